@@ -1,1 +1,6 @@
+//! The follower robot of a wavechain: its local acceleration law, the integrator it
+//! steps with, the message types that cross a process boundary, the transport that
+//! carries them, and the follower process loop.
 
+pub mod message;
+pub mod transport;
