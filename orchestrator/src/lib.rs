@@ -1,1 +1,15 @@
+//! The wavechain orchestrator: the CLI a person runs and the library behind it. It
+//! validates a scenario, computes the plan, and either simulates the chain in-process or
+//! runs it as one OS process per robot; it records the run and writes its directory.
+//!
+//! See `ARCHITECTURE.md` at the repository root for the map and the invariants.
 
+pub mod cli;
+pub mod output;
+pub mod progress;
+pub mod record;
+pub mod setup;
+pub mod sim;
+pub mod summary;
+
+pub use setup::Setup;

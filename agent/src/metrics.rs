@@ -1,0 +1,140 @@
+//! Per-agent error and effort accounting, done by whoever steps the agent (a follower
+//! process, a leader process, or the simulator) with the same code, and combined in agent
+//! order so every mode reports the same numbers.
+//!
+//! The tracking error of agent j is `|z_j - p_j|` (Euclidean over the dims). It is read
+//! over windows, not at one instant: with `cT = 2` an error injected at `t = 0` can be
+//! invisible exactly at `t = T`.
+
+/// Error windows, in steps: `[T, T + 2/c]` ("window", the headline), then
+/// `[T + 2/c, T + 4/c]` and `[T + 4/c, T + 6/c]` for the post-arrival studies.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
+pub struct Windows {
+    pub arrive_step: u64,
+    pub bounds: [[u64; 2]; 3],
+}
+
+pub const WINDOW_NAMES: [&str; 3] = ["window", "late_window", "later_window"];
+
+impl Windows {
+    pub fn new(t_arrive_secs: f64, wave_speed: f64, dt_secs: f64) -> Windows {
+        let tol = 1e-9;
+        let first = |t: f64| (t / dt_secs - tol).ceil().max(0.0) as u64;
+        let last = |t: f64| (t / dt_secs + tol).floor().max(0.0) as u64;
+        let cross = 2.0 / wave_speed;
+        let bounds = std::array::from_fn(|i| {
+            let lo = t_arrive_secs + cross * i as f64;
+            [first(lo), last(lo + cross)]
+        });
+        Windows { arrive_step: (t_arrive_secs / dt_secs).round() as u64, bounds }
+    }
+}
+
+/// Max and sum of squares over the samples of one window.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct ErrorAcc {
+    pub max: f64,
+    pub sum_sq: f64,
+    pub count: u64,
+}
+
+impl ErrorAcc {
+    fn add(&mut self, e: f64) {
+        self.max = self.max.max(e);
+        self.sum_sq += e * e;
+        self.count += 1;
+    }
+    /// Combine another accumulator into this one.
+    pub fn merge(&mut self, o: &ErrorAcc) {
+        self.max = self.max.max(o.max);
+        self.sum_sq += o.sum_sq;
+        self.count += o.count;
+    }
+    pub fn rms(&self) -> f64 {
+        if self.count == 0 {
+            0.0
+        } else {
+            (self.sum_sq / self.count as f64).sqrt()
+        }
+    }
+}
+
+/// One agent's accounting over a run.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(C)]
+pub struct AgentMetrics {
+    /// `|z_j - p_j|` at the step nearest T (negative until observed).
+    pub at_arrival: f64,
+    pub windows: [ErrorAcc; 3],
+    /// Peak `|a_j|` over the run.
+    pub accel_max: f64,
+    /// Last step observed.
+    pub last_step: u64,
+}
+
+impl AgentMetrics {
+    pub fn new() -> AgentMetrics {
+        AgentMetrics { at_arrival: -1.0, ..AgentMetrics::default() }
+    }
+
+    /// Account for the agent's state at `step`.
+    #[inline]
+    pub fn observe(&mut self, w: &Windows, step: u64, position: [f64; 3], target: [f64; 3], accel: [f64; 3]) {
+        let e = norm(std::array::from_fn(|i| position[i] - target[i]));
+        if step == w.arrive_step {
+            self.at_arrival = e;
+        }
+        for (acc, b) in self.windows.iter_mut().zip(&w.bounds) {
+            if step >= b[0] && step <= b[1] {
+                acc.add(e);
+            }
+        }
+        self.accel_max = self.accel_max.max(norm(accel));
+        self.last_step = step;
+    }
+}
+
+#[inline]
+pub fn norm(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+/// The chain's figures, combined from per-agent accounting in agent order.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ChainMetrics {
+    pub at_arrival_max: f64,
+    pub at_arrival_rms: f64,
+    pub windows: [ErrorAcc; 3],
+    pub follower_accel_max: f64,
+    pub leader_accel_max: f64,
+}
+
+impl ChainMetrics {
+    pub fn combine(agents: &[AgentMetrics]) -> ChainMetrics {
+        let n = agents.len();
+        let mut m = ChainMetrics::default();
+        let mut sq = 0.0;
+        let mut seen = 0usize;
+        for (j, a) in agents.iter().enumerate() {
+            if a.at_arrival >= 0.0 {
+                m.at_arrival_max = m.at_arrival_max.max(a.at_arrival);
+                sq += a.at_arrival * a.at_arrival;
+                seen += 1;
+            }
+            for (acc, w) in m.windows.iter_mut().zip(&a.windows) {
+                acc.merge(w);
+            }
+            if j == 0 || j + 1 == n {
+                m.leader_accel_max = m.leader_accel_max.max(a.accel_max);
+            } else {
+                m.follower_accel_max = m.follower_accel_max.max(a.accel_max);
+            }
+        }
+        if seen > 0 {
+            m.at_arrival_rms = (sq / seen as f64).sqrt();
+        }
+        m
+    }
+}

@@ -1,0 +1,102 @@
+//! Read-only looks at the file system and process limits. Nothing here deletes a file:
+//! removal always goes through iceoryx2.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use iceoryx2::config::Config;
+
+use super::names;
+
+/// Where POSIX shared memory objects live on Linux.
+const SHM_DIR: &str = "/dev/shm";
+
+fn iceoryx2_root() -> PathBuf {
+    PathBuf::from(Config::default().global.root_path().to_string())
+}
+
+/// Every entry of `dir` (recursively) whose file name satisfies `keep`.
+fn walk(dir: &Path, depth: usize, keep: &mut dyn FnMut(&str) -> bool, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        let path = entry.path();
+        if keep(&name) {
+            out.push(path.clone());
+        }
+        if depth > 0 && entry.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+            walk(&path, depth - 1, keep, out);
+        }
+    }
+}
+
+fn all_matching(keep: &mut dyn FnMut(&str) -> bool) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    walk(Path::new(SHM_DIR), 0, keep, &mut out);
+    walk(&iceoryx2_root(), 3, keep, &mut out);
+    out
+}
+
+/// Files in /dev/shm and under iceoryx2's root whose name starts with `prefix`.
+pub(super) fn files_with_prefix(prefix: &str) -> Vec<PathBuf> {
+    all_matching(&mut |name| name.starts_with(prefix))
+}
+
+/// Tags of all domains that have files and whose tag starts with `tag_prefix`.
+pub(super) fn domain_tags(tag_prefix: &str) -> BTreeSet<String> {
+    let mut tags = BTreeSet::new();
+    all_matching(&mut |name| {
+        if let Some(tag) = names::tag_of_file(name) {
+            if tag.starts_with(tag_prefix) {
+                tags.insert(tag.to_owned());
+            }
+        }
+        false
+    });
+    tags
+}
+
+/// (open descriptors, soft limit) of this process.
+pub(super) fn fd_usage() -> Option<(u64, u64)> {
+    let open = std::fs::read_dir("/proc/self/fd").ok()?.count() as u64;
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit writes into the struct we pass.
+    if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } != 0 {
+        return None;
+    }
+    Some((open, lim.rlim_cur as u64))
+}
+
+/// Raises the soft descriptor limit to the hard limit (best effort).
+pub(super) fn raise_fd_limit() {
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: plain libc calls on a local struct.
+    unsafe {
+        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
+            lim.rlim_cur = lim.rlim_max;
+            let _ = libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
+        }
+    }
+}
+
+/// Free bytes in /dev/shm.
+pub(super) fn shm_free_bytes() -> Option<u64> {
+    let path = std::ffi::CString::new(SHM_DIR).ok()?;
+    // SAFETY: statvfs writes into the zeroed struct we pass.
+    unsafe {
+        let mut st: libc::statvfs = std::mem::zeroed();
+        if libc::statvfs(path.as_ptr(), &mut st) != 0 {
+            return None;
+        }
+        Some(st.f_bavail as u64 * st.f_frsize as u64)
+    }
+}

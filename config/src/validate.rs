@@ -1,0 +1,329 @@
+//! Semantic checks on a deserialized scenario. All problems are collected.
+
+use crate::types::{InitialSpec, Scenario, TargetSpec};
+use crate::Problem;
+
+/// Smallest and largest number of agents.
+pub const AGENTS_RANGE: (usize, usize) = (3, 100_000);
+/// Largest number of integration steps of one run.
+pub const MAX_STEPS: u64 = 50_000_000;
+/// Largest agents x steps of one run.
+pub const MAX_AGENT_STEPS: f64 = 2e10;
+/// Largest number of recorded agent samples (frames x agents) of one run.
+pub const MAX_RECORDED_SAMPLES: f64 = 1e9;
+/// Largest number of rows (dimensions) of a sine series.
+pub const MAX_SINE_ROWS: usize = 3;
+/// Largest number of terms per sine-series row.
+pub const MAX_SINE_TERMS: usize = 1000;
+/// Smallest number of points of a `points` target.
+pub const MIN_POINTS: usize = 4;
+
+struct Checker {
+    problems: Vec<Problem>,
+}
+
+impl Checker {
+    fn push(&mut self, key: &str, message: String) {
+        self.problems.push(Problem::new(key, message));
+    }
+
+    /// True if finite; otherwise records a problem.
+    fn finite(&mut self, key: &str, v: f64) -> bool {
+        if v.is_finite() {
+            true
+        } else {
+            self.push(key, format!("must be a finite number, got {v}"));
+            false
+        }
+    }
+
+    fn finite3(&mut self, key: &str, v: &[f64; 3]) -> bool {
+        let mut ok = true;
+        for (i, x) in v.iter().enumerate() {
+            ok &= self.finite(&format!("{key}[{i}]"), *x);
+        }
+        ok
+    }
+
+    fn positive(&mut self, key: &str, v: f64) -> bool {
+        if !self.finite(key, v) {
+            return false;
+        }
+        if v <= 0.0 {
+            self.push(key, format!("must be > 0, got {v}"));
+            return false;
+        }
+        true
+    }
+
+    fn non_negative(&mut self, key: &str, v: f64) -> bool {
+        if !self.finite(key, v) {
+            return false;
+        }
+        if v < 0.0 {
+            self.push(key, format!("must be >= 0, got {v}"));
+            return false;
+        }
+        true
+    }
+
+    fn curve(&mut self, prefix: &str, t: &TargetSpec) {
+        let k = |name: &str| format!("{prefix}.{name}");
+        match t {
+            TargetSpec::Line { from, to } => {
+                self.finite3(&k("from"), from);
+                self.finite3(&k("to"), to);
+            }
+            TargetSpec::Circle {
+                center,
+                radius,
+                start_angle_rad,
+                ..
+            } => {
+                self.finite3(&k("center"), center);
+                self.positive(&k("radius"), *radius);
+                self.finite(&k("start_angle_rad"), *start_angle_rad);
+            }
+            TargetSpec::Knot {
+                frequencies,
+                phases,
+                amplitude,
+                center,
+            } => {
+                self.finite3(&k("frequencies"), frequencies);
+                self.finite3(&k("phases"), phases);
+                self.finite3(&k("amplitude"), amplitude);
+                self.finite3(&k("center"), center);
+            }
+            TargetSpec::SineSeries {
+                coefficients,
+                from,
+                to,
+            } => {
+                self.finite3(&k("from"), from);
+                self.finite3(&k("to"), to);
+                let key = k("coefficients");
+                if coefficients.is_empty() || coefficients.len() > MAX_SINE_ROWS {
+                    self.push(
+                        &key,
+                        format!(
+                            "needs 1 to {MAX_SINE_ROWS} rows (one per dimension), got {}",
+                            coefficients.len()
+                        ),
+                    );
+                }
+                for (i, row) in coefficients.iter().enumerate().take(MAX_SINE_ROWS) {
+                    if row.len() > MAX_SINE_TERMS {
+                        self.push(
+                            &format!("{key}[{i}]"),
+                            format!(
+                                "has {} terms; at most {MAX_SINE_TERMS} are allowed",
+                                row.len()
+                            ),
+                        );
+                        continue;
+                    }
+                    for (n, c) in row.iter().enumerate() {
+                        self.finite(&format!("{key}[{i}][{n}]"), *c);
+                    }
+                }
+            }
+            TargetSpec::Points { file, points, .. } => {
+                if file.as_os_str().is_empty() {
+                    self.push(
+                        &k("file"),
+                        "kind = \"points\" needs `file = \"path/to/points.csv\"`".to_string(),
+                    );
+                } else if points.len() < MIN_POINTS {
+                    self.push(
+                        &k("file"),
+                        format!(
+                            "{} has {} points; at least {MIN_POINTS} are needed",
+                            file.display(),
+                            points.len()
+                        ),
+                    );
+                }
+                if let Some((i, _)) = points
+                    .iter()
+                    .enumerate()
+                    .find(|(_, p)| p.iter().any(|v| !v.is_finite()))
+                {
+                    self.push(
+                        &k("file"),
+                        format!("point {} is not finite", i + 1),
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// Validate a scenario; see [`Scenario::validate`].
+pub fn validate(s: &Scenario) -> Vec<Problem> {
+    let mut c = Checker {
+        problems: Vec::new(),
+    };
+
+    let agents_ok = (AGENTS_RANGE.0..=AGENTS_RANGE.1).contains(&s.agents);
+    if !agents_ok {
+        c.push(
+            "agents",
+            format!(
+                "must be between {} and {} (it counts both leaders), got {}",
+                AGENTS_RANGE.0, AGENTS_RANGE.1, s.agents
+            ),
+        );
+    }
+    if let Some(d) = s.dims {
+        if !(1..=3).contains(&d) {
+            c.push("dims", format!("must be 1, 2 or 3, got {d}"));
+        }
+    }
+
+    let c_ok = c.positive("wave_speed", s.wave_speed);
+    let t_ok = c.finite("t_arrive_secs", s.t_arrive_secs);
+    if c_ok && t_ok {
+        let t_min = s.t_min_secs();
+        if s.t_arrive_secs <= t_min {
+            let formula = match s.method {
+                crate::Method::OneSided => "2/c",
+                crate::Method::TwoSided => "1/c",
+            };
+            c.push(
+                "t_arrive_secs",
+                format!(
+                    "{} s is at or below the minimum arrival time T_min = {} s of method {} ({} with c = {})",
+                    s.t_arrive_secs,
+                    t_min,
+                    s.method.name(),
+                    formula,
+                    s.wave_speed
+                ),
+            );
+        }
+    }
+
+    if c.finite("gevrey_sigma", s.gevrey_sigma) && s.gevrey_sigma <= 1.0 {
+        c.push(
+            "gevrey_sigma",
+            format!(
+                "must be > 1 (a Gevrey step of order 1 would be analytic and cannot be flat at both ends), got {}",
+                s.gevrey_sigma
+            ),
+        );
+    }
+
+    // Time step.
+    let mut dt_ok = true;
+    if s.courant.is_some() && s.dt_secs.is_some() {
+        c.push(
+            "dt_secs",
+            "`courant` and `dt_secs` are both set; give one of them (dt = courant * h / c)"
+                .to_string(),
+        );
+        dt_ok = false;
+    }
+    if let Some(nu) = s.courant {
+        if !c.finite("courant", nu) || nu <= 0.0 || nu > 1.0 {
+            if nu.is_finite() {
+                c.push(
+                    "courant",
+                    format!(
+                        "Courant number must be in (0, 1]: the explicit chain is unstable above 1 (got {nu})"
+                    ),
+                );
+            }
+            dt_ok = false;
+        }
+    }
+    if let Some(dt) = s.dt_secs {
+        if !c.positive("dt_secs", dt) {
+            dt_ok = false;
+        } else if agents_ok && c_ok {
+            let h = s.h();
+            let nu = dt * s.wave_speed / h;
+            if nu > 1.0 {
+                let mut dt_max = h / s.wave_speed;
+                while dt_max * s.wave_speed / h > 1.0 {
+                    dt_max = dt_max.next_down();
+                }
+                c.push(
+                    "dt_secs",
+                    format!(
+                        "{dt} s gives Courant number dt*c/h = {nu} > 1 and the explicit chain is unstable; \
+                         the largest allowed dt_secs is h/c = {dt_max} s (N = {}, c = {})",
+                        s.agents, s.wave_speed
+                    ),
+                );
+                dt_ok = false;
+            }
+        }
+    }
+    let mut dur_ok = t_ok && c_ok;
+    if let Some(d) = s.duration_secs {
+        dur_ok = c.positive("duration_secs", d);
+    }
+    if s.record_stride == Some(0) {
+        c.push("record_stride", "must be >= 1, got 0".to_string());
+    }
+
+    // Bounds on the amount of work.
+    if agents_ok && c_ok && dt_ok && dur_ok {
+        let steps = s.steps();
+        let (dt, dur) = (s.dt_secs(), s.duration_secs());
+        if steps > MAX_STEPS {
+            c.push(
+                "duration_secs",
+                format!(
+                    "the run needs {steps} steps (duration {dur} s / dt {dt} s), more than the limit of {MAX_STEPS}; \
+                     shorten duration_secs, lower agents (dt scales with h = 1/(N-1)) or raise courant"
+                ),
+            );
+        } else {
+            let work = s.agents as f64 * steps as f64;
+            if work > MAX_AGENT_STEPS {
+                c.push(
+                    "agents",
+                    format!(
+                        "agents x steps = {} x {steps} = {work:e} exceeds the limit of {MAX_AGENT_STEPS:e} agent-steps \
+                         (the step count grows with N, so the work grows like N^2); lower agents or duration_secs",
+                        s.agents
+                    ),
+                );
+            }
+            let stride = s.record_stride();
+            if stride >= 1 {
+                let frames = (steps / stride + 1) as f64;
+                let samples = frames * s.agents as f64;
+                if samples > MAX_RECORDED_SAMPLES {
+                    c.push(
+                        "record_stride",
+                        format!(
+                            "would record {frames} frames x {} agents = {samples:e} samples, more than the limit of \
+                             {MAX_RECORDED_SAMPLES:e}; raise record_stride or leave it unset (auto)",
+                            s.agents
+                        ),
+                    );
+                }
+            }
+        }
+    }
+
+    c.curve("target", &s.target);
+    match &s.initial {
+        InitialSpec::Origin => {}
+        InitialSpec::Point { at } => {
+            c.finite3("initial.at", at);
+        }
+        InitialSpec::Curve { curve } => c.curve("initial.curve", curve),
+    }
+
+    let r = &s.runtime;
+    c.positive("runtime.step_deadline_secs", r.step_deadline_secs);
+    c.positive("runtime.startup_deadline_secs", r.startup_deadline_secs);
+    c.non_negative("runtime.real_time_factor", r.real_time_factor);
+    c.non_negative("runtime.shutdown_grace_secs", r.shutdown_grace_secs);
+
+    c.problems
+}

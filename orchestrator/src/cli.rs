@@ -1,0 +1,284 @@
+//! The `wavechain` command line: one subcommand per job, each taking a scenario file
+//! and/or `--preset`, flag overrides of scenario fields, and `--out DIR`.
+//!
+//! Every top-level scenario field has a flag of the same name (`--agents 1000`,
+//! `--method two-sided`, `--courant 0.5`); nested fields take a dotted flag
+//! (`--target.radius 2`, `--runtime.step-deadline-secs 3`), or `--set KEY=VALUE`.
+//!
+//! Exit codes: 0 success; 1 failure while running or writing; 2 bad input (usage,
+//! scenario, plan); 3 the run was aborted (a robot died or hung); 130 interrupted by
+//! SIGINT/SIGTERM (what was recorded is still written).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use wavechain_config::{Scenario, Source};
+
+use crate::output::write_run_dir;
+use crate::setup::Setup;
+use crate::sim::simulate;
+use crate::summary::{PerfSummary, Summary};
+
+pub const EXIT_FAILURE: i32 = 1;
+pub const EXIT_BAD_INPUT: i32 = 2;
+pub const EXIT_ABORTED: i32 = 3;
+pub const EXIT_INTERRUPTED: i32 = 130;
+
+/// An error with the exit code it maps to; printed once, by `main`.
+#[derive(Debug)]
+pub struct CliError {
+    pub code: i32,
+    pub error: anyhow::Error,
+}
+
+impl CliError {
+    pub fn bad_input(error: impl Into<anyhow::Error>) -> CliError {
+        CliError { code: EXIT_BAD_INPUT, error: error.into() }
+    }
+}
+
+impl From<anyhow::Error> for CliError {
+    fn from(error: anyhow::Error) -> CliError {
+        CliError { code: EXIT_FAILURE, error }
+    }
+}
+
+#[derive(Parser, Debug)]
+#[command(name = "wavechain", version, about = "Leader-follower formation control of robot chains, planned on the wave equation")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Compute the leaders' plan and write plan.csv (no simulation).
+    Plan(ScenarioArgs),
+    /// Simulate the chain in one process (the reference simulator).
+    Simulate(ScenarioArgs),
+}
+
+#[derive(Args, Debug, Clone, Default)]
+pub struct ScenarioArgs {
+    /// Scenario TOML file (an empty file is a valid scenario; see config/examples/full.toml).
+    pub scenario: Option<PathBuf>,
+    /// Built-in scenario to start from: line, circle, knot (the paper's settings).
+    #[arg(long)]
+    pub preset: Option<String>,
+    /// Output directory [default: runs/<command>-<scenario name>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Set any scenario key, nested ones too: --set target.radius=2 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    #[arg(long, value_name = "N")]
+    pub agents: Option<String>,
+    #[arg(long)]
+    pub dims: Option<String>,
+    #[arg(long, value_name = "C")]
+    pub wave_speed: Option<String>,
+    #[arg(long, value_name = "T")]
+    pub t_arrive_secs: Option<String>,
+    #[arg(long, value_name = "one-sided|two-sided")]
+    pub method: Option<String>,
+    #[arg(long, value_name = "poly7|gevrey")]
+    pub smooth_step: Option<String>,
+    #[arg(long)]
+    pub gevrey_sigma: Option<String>,
+    #[arg(long, value_name = "NU")]
+    pub courant: Option<String>,
+    #[arg(long)]
+    pub dt_secs: Option<String>,
+    #[arg(long)]
+    pub duration_secs: Option<String>,
+    #[arg(long, value_name = "verlet|rk4")]
+    pub integrator: Option<String>,
+    #[arg(long)]
+    pub record_stride: Option<String>,
+    #[arg(long)]
+    pub seed: Option<String>,
+    #[arg(long, value_name = "coincide|spaced")]
+    pub closed_curve: Option<String>,
+    /// Overrides gathered from dotted flags (`--target.radius 2`) before clap parsing.
+    #[arg(skip)]
+    pub dotted: Vec<(String, String)>,
+}
+
+impl ScenarioArgs {
+    pub fn source(&self) -> Result<Source, CliError> {
+        let mut overrides = Vec::new();
+        let flags = [
+            ("agents", &self.agents),
+            ("dims", &self.dims),
+            ("wave_speed", &self.wave_speed),
+            ("t_arrive_secs", &self.t_arrive_secs),
+            ("method", &self.method),
+            ("smooth_step", &self.smooth_step),
+            ("gevrey_sigma", &self.gevrey_sigma),
+            ("courant", &self.courant),
+            ("dt_secs", &self.dt_secs),
+            ("duration_secs", &self.duration_secs),
+            ("integrator", &self.integrator),
+            ("record_stride", &self.record_stride),
+            ("seed", &self.seed),
+            ("closed_curve", &self.closed_curve),
+        ];
+        for (key, value) in flags {
+            if let Some(v) = value {
+                overrides.push((key.to_string(), v.clone()));
+            }
+        }
+        overrides.extend(self.dotted.iter().cloned());
+        for kv in &self.set {
+            let (k, v) = kv
+                .split_once('=')
+                .ok_or_else(|| CliError::bad_input(anyhow::anyhow!("--set expects KEY=VALUE, got `{kv}`")))?;
+            overrides.push((k.trim().to_string(), v.trim().to_string()));
+        }
+        Ok(Source { preset: self.preset.clone(), file: self.scenario.clone(), overrides })
+    }
+
+    /// Load and validate the scenario: bad input is reported whole, before anything runs.
+    pub fn load(&self) -> Result<Scenario, CliError> {
+        wavechain_config::load(&self.source()?).map_err(CliError::bad_input)
+    }
+
+    /// A short name for the scenario: the preset, the file stem, or "default".
+    pub fn name(&self) -> String {
+        match (&self.scenario, &self.preset) {
+            (Some(f), _) => f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into()),
+            (None, Some(p)) => p.clone(),
+            (None, None) => "default".into(),
+        }
+    }
+
+    pub fn out_dir(&self, command: &str) -> PathBuf {
+        self.out.clone().unwrap_or_else(|| Path::new("runs").join(format!("{command}-{}", self.name())))
+    }
+}
+
+/// Turn `--a.b VALUE` and `--a.b=VALUE` into overrides (clap has no dynamic flags).
+/// Returns the remaining arguments and the overrides.
+pub fn split_dotted_flags(args: Vec<String>) -> (Vec<String>, Vec<(String, String)>) {
+    let mut rest = Vec::with_capacity(args.len());
+    let mut dotted = Vec::new();
+    let mut it = args.into_iter();
+    while let Some(a) = it.next() {
+        let is_dotted = a.starts_with("--") && a[2..].split('=').next().is_some_and(|k| k.contains('.') && !k.starts_with('.'));
+        if !is_dotted {
+            rest.push(a);
+            continue;
+        }
+        let body = &a[2..];
+        if let Some((k, v)) = body.split_once('=') {
+            dotted.push((k.to_string(), v.to_string()));
+        } else if let Some(v) = it.next() {
+            dotted.push((body.to_string(), v));
+        } else {
+            // Leave it for clap, which will report the unknown flag.
+            rest.push(a);
+        }
+    }
+    (rest, dotted)
+}
+
+/// Run the CLI on these arguments (without the program name's dotted flags split yet).
+pub fn run(args: Vec<String>) -> Result<(), CliError> {
+    let (rest, dotted) = split_dotted_flags(args);
+    let cli = match Cli::try_parse_from(rest) {
+        Ok(c) => c,
+        Err(e) if !e.use_stderr() => {
+            // --help and --version
+            print!("{e}");
+            return Ok(());
+        }
+        Err(e) => return Err(CliError::bad_input(anyhow::anyhow!("{e}"))),
+    };
+    let command = cli.command.unwrap_or(Command::Simulate(ScenarioArgs::default()));
+    match command {
+        Command::Plan(mut a) => {
+            a.dotted = dotted;
+            cmd_plan(&a)
+        }
+        Command::Simulate(mut a) => {
+            a.dotted = dotted;
+            cmd_simulate(&a)
+        }
+    }
+}
+
+fn setup_of(args: &ScenarioArgs) -> Result<Setup, CliError> {
+    let scenario = args.load()?;
+    Setup::new(scenario).map_err(CliError::bad_input)
+}
+
+fn cmd_plan(args: &ScenarioArgs) -> Result<(), CliError> {
+    let setup = setup_of(args)?;
+    let dir = args.out_dir("plan");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let f = dir.join("plan.csv");
+    crate::record::write_plan_csv(&setup, &f).with_context(|| format!("writing {}", f.display()))?;
+    let plan = &setup.plan;
+    let (mut vmax, mut amax) = (0.0f64, 0.0f64);
+    for k in 0..=setup.steps {
+        for end in [wavechain_leader::End::Left, wavechain_leader::End::Right] {
+            let s = plan.leader(end, setup.t_of(k));
+            vmax = vmax.max(wavechain_agent::metrics::norm(s.velocity));
+            amax = amax.max(wavechain_agent::metrics::norm(s.acceleration));
+        }
+    }
+    let s = &setup.scenario;
+    println!(
+        "plan: {} target, {} method, N = {}, c = {}, T = {} s (T_min = {} s)",
+        s.target.kind_name(),
+        plan.spec().method.name(),
+        s.agents,
+        s.wave_speed,
+        s.t_arrive_secs,
+        s.t_min_secs()
+    );
+    println!("  peak leader speed {vmax:.4} m/s, peak leader acceleration {amax:.4} m/s^2");
+    println!("  wrote {}", f.display());
+    Ok(())
+}
+
+fn cmd_simulate(args: &ScenarioArgs) -> Result<(), CliError> {
+    let setup = setup_of(args)?;
+    let dir = args.out_dir("simulate");
+    let bar = crate::progress::bar(&setup, "simulate");
+    let outcome = simulate(&setup, &mut |k| bar.set_position(k));
+    bar.finish_and_clear();
+    let steps = outcome.steps_done as f64;
+    let perf = PerfSummary {
+        wall_secs: outcome.wall_secs,
+        steps_per_sec: steps / outcome.wall_secs.max(1e-12),
+        agent_steps_per_sec: steps * setup.n_agents as f64 / outcome.wall_secs.max(1e-12),
+        ..PerfSummary::default()
+    };
+    let summary = Summary::new("simulate", &setup, &outcome.metrics, outcome.steps_done, perf);
+    write_run_dir(&dir, &setup, &outcome.recording, &summary)?;
+    print_summary(&summary, &dir);
+    Ok(())
+}
+
+/// The short human summary printed at the end of a run.
+pub fn print_summary(s: &Summary, dir: &Path) {
+    println!(
+        "{}: {} agents, {} target, {} method, c = {}, T = {} s, dt = {:.3e} s, {} steps",
+        s.mode, s.agents, s.target, s.method, s.c, s.t_arrive_secs, s.dt_secs, s.steps_done
+    );
+    println!(
+        "  error at T: max {:.3e}  rms {:.3e}   over [T, T+2/c]: max {:.3e}  rms {:.3e}",
+        s.error.at_arrival_max, s.error.at_arrival_rms, s.error.window_max, s.error.window_rms
+    );
+    println!(
+        "  peak acceleration: followers {:.4}  leaders {:.4}",
+        s.effort.follower_accel_max, s.effort.leader_accel_max
+    );
+    println!(
+        "  {:.3} s wall, {:.0} steps/s, {:.3e} agent-steps/s",
+        s.perf.wall_secs, s.perf.steps_per_sec, s.perf.agent_steps_per_sec
+    );
+    println!("  wrote {}", dir.display());
+}

@@ -1,0 +1,30 @@
+//! A run directory: `summary.json`, `trajectory.csv`, `trajectory.npy`, `plan.csv`,
+//! and `scenario.json` (the resolved scenario, to rerun or inspect it).
+
+use std::fs;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+
+use crate::record::{write_plan_csv, Recording};
+use crate::setup::Setup;
+use crate::summary::Summary;
+
+/// Write everything of a finished (or cut-short) run into `dir`, creating it.
+pub fn write_run_dir(dir: &Path, setup: &Setup, recording: &Recording, summary: &Summary) -> Result<()> {
+    fs::create_dir_all(dir).with_context(|| format!("creating output directory {}", dir.display()))?;
+    write_json(&dir.join("summary.json"), summary)?;
+    write_json(&dir.join("scenario.json"), &setup.scenario)?;
+    let f = dir.join("trajectory.csv");
+    recording.write_csv(&f).with_context(|| format!("writing {}", f.display()))?;
+    let f = dir.join("trajectory.npy");
+    recording.write_npy(&f).with_context(|| format!("writing {}", f.display()))?;
+    let f = dir.join("plan.csv");
+    write_plan_csv(setup, &f).with_context(|| format!("writing {}", f.display()))?;
+    Ok(())
+}
+
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).context("serialising JSON")?;
+    fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
+}

@@ -1,0 +1,22 @@
+//! Progress bars for long runs (hidden on short ones and when stderr is not a terminal).
+
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::setup::Setup;
+
+/// Work (agent-steps) below which a run is too short to deserve a bar.
+const LONG_RUN_AGENT_STEPS: f64 = 5e7;
+
+pub fn bar(setup: &Setup, what: &str) -> ProgressBar {
+    let work = setup.n_agents as f64 * setup.steps as f64;
+    if work < LONG_RUN_AGENT_STEPS {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(setup.steps);
+    let style = ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} steps ({eta})")
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> ");
+    bar.set_style(style);
+    bar.set_prefix(what.to_string());
+    bar
+}

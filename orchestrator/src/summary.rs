@@ -1,0 +1,104 @@
+//! `summary.json`: the figures of one run, the same file for `simulate` and `run`.
+
+use serde::Serialize;
+use wavechain_agent::metrics::{AgentMetrics, ChainMetrics, WINDOW_NAMES};
+
+use crate::setup::Setup;
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Summary {
+    /// "simulate" (in-process) or "run" (one process per robot).
+    pub mode: String,
+    pub agents: usize,
+    pub dims: usize,
+    pub c: f64,
+    pub t_arrive_secs: f64,
+    pub t_min_secs: f64,
+    pub dt_secs: f64,
+    pub courant: f64,
+    pub steps: u64,
+    pub steps_done: u64,
+    pub duration_secs: f64,
+    pub method: String,
+    pub target: String,
+    pub seed: u64,
+    pub record_stride: u64,
+    pub error: ErrorSummary,
+    pub effort: EffortSummary,
+    pub perf: PerfSummary,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ErrorSummary {
+    /// max / RMS over agents of `|z_j - p_j|` at the step nearest T.
+    pub at_arrival_max: f64,
+    pub at_arrival_rms: f64,
+    /// Over `[T, T + 2/c]`: max over agents and steps, and RMS.
+    pub window_max: f64,
+    pub window_rms: f64,
+    pub window_start_secs: f64,
+    pub window_end_secs: f64,
+    /// Over `[T + 2/c, T + 4/c]` and `[T + 4/c, T + 6/c]`, when the run lasts that long.
+    pub late_window_max: Option<f64>,
+    pub later_window_max: Option<f64>,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct EffortSummary {
+    /// Peak `|a_j|` over the followers and the run.
+    pub follower_accel_max: f64,
+    /// Peak `|u''|` over both leaders and the run.
+    pub leader_accel_max: f64,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct PerfSummary {
+    pub wall_secs: f64,
+    pub steps_per_sec: f64,
+    pub agent_steps_per_sec: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub startup_secs: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peak_rss_bytes_per_agent: Option<u64>,
+}
+
+impl Summary {
+    pub fn new(mode: &str, setup: &Setup, metrics: &[AgentMetrics], steps_done: u64, perf: PerfSummary) -> Summary {
+        let s = &setup.scenario;
+        let m = ChainMetrics::combine(metrics);
+        let covered = |i: usize| {
+            let b = setup.windows.bounds[i];
+            (steps_done >= b[1] && m.windows[i].count > 0).then_some(m.windows[i].max)
+        };
+        debug_assert_eq!(WINDOW_NAMES[0], "window");
+        Summary {
+            mode: mode.to_string(),
+            agents: setup.n_agents,
+            dims: setup.dims,
+            c: s.wave_speed,
+            t_arrive_secs: s.t_arrive_secs,
+            t_min_secs: s.t_min_secs(),
+            dt_secs: setup.dt_secs,
+            courant: s.courant(),
+            steps: setup.steps,
+            steps_done,
+            duration_secs: s.duration_secs(),
+            method: setup.plan.spec().method.name().to_string(),
+            target: s.target.kind_name().to_string(),
+            seed: s.seed,
+            record_stride: setup.record_stride,
+            error: ErrorSummary {
+                at_arrival_max: m.at_arrival_max,
+                at_arrival_rms: m.at_arrival_rms,
+                window_max: m.windows[0].max,
+                window_rms: m.windows[0].rms(),
+                window_start_secs: s.t_arrive_secs,
+                window_end_secs: s.t_arrive_secs + 2.0 / s.wave_speed,
+                late_window_max: covered(1),
+                later_window_max: covered(2),
+            },
+            effort: EffortSummary { follower_accel_max: m.follower_accel_max, leader_accel_max: m.leader_accel_max },
+            perf,
+        }
+    }
+}
