@@ -2,8 +2,10 @@
 //! steps with, the per-agent accounting, the message types that cross a process
 //! boundary, the transport that carries them, and the follower process loop.
 
+pub mod board;
 pub mod integrate;
 pub mod law;
 pub mod message;
 pub mod metrics;
+pub mod process;
 pub mod transport;

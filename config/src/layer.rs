@@ -314,16 +314,14 @@ fn locate_in(root: &Table, path: &[&str], found: &mut Vec<(String, String)>) {
         if let Some(kind) = table.get("kind") {
             skeleton.insert("kind".to_string(), kind.clone());
         }
-        if !path.is_empty() {
-            if let Err(msg) = deserialize(&wrap(root, path, skeleton.clone())) {
-                let key = if table.contains_key("kind") {
-                    join(&dotted, "kind")
-                } else {
-                    dotted.clone()
-                };
-                found.push((key, msg));
-                return;
-            }
+        if let Err(msg) = deserialize(&wrap(root, path, skeleton.clone())) {
+            let key = if table.contains_key("kind") {
+                join(&dotted, "kind")
+            } else {
+                dotted.clone()
+            };
+            found.push((key, msg));
+            return;
         }
     }
     for (k, v) in table {
@@ -339,7 +337,11 @@ fn locate_in(root: &Table, path: &[&str], found: &mut Vec<(String, String)>) {
         };
         if let Err(msg) = deserialize(&doc) {
             let key = join(&dotted, k);
-            let nested = v.is_table() && matches!(key.as_str(), "target" | "initial" | "runtime" | "initial.curve");
+            let nested = v.is_table()
+                && matches!(
+                    key.as_str(),
+                    "target" | "initial" | "runtime" | "initial.curve"
+                );
             if nested {
                 let before = found.len();
                 let mut sub: Vec<&str> = path.to_vec();
@@ -462,9 +464,23 @@ fn build(
 
     if let Some(s) = scenario.as_mut() {
         let before = problems.len();
-        load_points(&mut s.target, "target", &merged, &ctx, default_origin, &mut problems);
+        load_points(
+            &mut s.target,
+            "target",
+            &merged,
+            &ctx,
+            default_origin,
+            &mut problems,
+        );
         if let InitialSpec::Curve { curve } = &mut s.initial {
-            load_points(curve, "initial.curve", &merged, &ctx, default_origin, &mut problems);
+            load_points(
+                curve,
+                "initial.curve",
+                &merged,
+                &ctx,
+                default_origin,
+                &mut problems,
+            );
         }
         let file_keys: Vec<String> = problems[before..].iter().map(|p| p.key.clone()).collect();
         for p in s.validate() {
@@ -519,20 +535,18 @@ pub fn load(source: &Source) -> Result<Scenario, ConfigError> {
                     origin: origin.clone(),
                 });
             }
-            Err(e) => problems.push(Problem {
-                origin: origin.clone(),
-                line: None,
-                column: None,
-                key: String::new(),
-                message: format!("cannot read scenario file: {e}"),
-            }),
+            Err(e) => {
+                fatal = true;
+                problems.push(Problem {
+                    origin: origin.clone(),
+                    line: None,
+                    column: None,
+                    key: String::new(),
+                    message: format!("cannot read scenario file: {e}"),
+                });
+            }
         }
-        fatal |= !layers.iter().any(|l| l.origin == origin);
-        file_dir = Some(
-            path.parent()
-                .map(Path::to_path_buf)
-                .unwrap_or_default(),
-        );
+        file_dir = Some(path.parent().map(Path::to_path_buf).unwrap_or_default());
         default_origin = origin.clone();
         file_origin = Some(origin);
     }
@@ -543,7 +557,14 @@ pub fn load(source: &Source) -> Result<Scenario, ConfigError> {
         file_origin: file_origin.as_deref(),
         file_dir: file_dir.as_deref(),
     };
-    build(layers, &source.overrides, ctx, &default_origin, problems, fatal)
+    build(
+        layers,
+        &source.overrides,
+        ctx,
+        &default_origin,
+        problems,
+        fatal,
+    )
 }
 
 /// See [`crate::from_toml_str`].

@@ -18,7 +18,11 @@ const MAX_REPORTED: usize = 10;
 /// `#` starts a comment; blank lines are skipped; the first content line may be a
 /// header (no field of it is a number). Every line must have the same number of
 /// columns. Missing columns are 0 in the result. Returns the points and the column count.
-pub fn parse_points(text: &str, origin: &str, key: &str) -> Result<(Vec<[f64; 3]>, usize), Vec<Problem>> {
+pub fn parse_points(
+    text: &str,
+    origin: &str,
+    key: &str,
+) -> Result<(Vec<[f64; 3]>, usize), Vec<Problem>> {
     let mut problems = Vec::new();
     let mut points = Vec::new();
     let mut columns: Option<(usize, usize)> = None; // (count, line where fixed)
@@ -52,7 +56,10 @@ pub fn parse_points(text: &str, origin: &str, key: &str) -> Result<(Vec<[f64; 3]
         if fields.is_empty() || fields.len() > 3 {
             problems.push(problem(
                 line_no,
-                format!("expected 1 to 3 columns (x[,y[,z]]), found {}", fields.len()),
+                format!(
+                    "expected 1 to 3 columns (x[,y[,z]]), found {}",
+                    fields.len()
+                ),
             ));
             continue;
         }
@@ -146,6 +153,7 @@ pub fn read_points(path: &Path, key: &str) -> Result<(Vec<[f64; 3]>, usize), Vec
         }
         Ok(_) => {}
     }
-    let text = std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read points file: {e}")))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read points file: {e}")))?;
     parse_points(&text, &origin, key)
 }

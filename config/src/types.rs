@@ -210,7 +210,7 @@ pub enum Plane {
     Yz,
 }
 
-/// A curve p : [0,1] -> R^n. In TOML, tagged by `kind` (default `circle`).
+/// A curve `p : [0,1] -> R^n`. In TOML, tagged by `kind` (default `circle`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "kind", rename_all = "kebab-case")]
 pub enum TargetSpec {
@@ -243,7 +243,7 @@ pub enum TargetSpec {
         /// Centre.
         center: [f64; 3],
     },
-    /// p_i(x) = from_i + (to_i - from_i) x + sum_n coefficients[i][n-1] sin(n pi x).
+    /// `p_i(x) = from_i + (to_i - from_i) x + sum_n coefficients[i][n-1] sin(n pi x)`.
     SineSeries {
         /// One row per dimension (1 to 3 rows, each at most 1000 terms).
         coefficients: Vec<Vec<f64>>,

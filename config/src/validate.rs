@@ -149,10 +149,7 @@ impl Checker {
                     .enumerate()
                     .find(|(_, p)| p.iter().any(|v| !v.is_finite()))
                 {
-                    self.push(
-                        &k("file"),
-                        format!("point {} is not finite", i + 1),
-                    );
+                    self.push(&k("file"), format!("point {} is not finite", i + 1));
                 }
             }
         }

@@ -74,7 +74,10 @@ fn presets_load_with_the_paper_values() {
     assert_eq!(preset_names()[..3], ["line", "circle", "knot"]);
     for name in preset_names() {
         let text = preset_toml(name).unwrap();
-        assert!(text.trim_start().starts_with('#'), "preset {name} has no comment");
+        assert!(
+            text.trim_start().starts_with('#'),
+            "preset {name} has no comment"
+        );
         let s = load(&Source {
             preset: Some(name.to_string()),
             ..Source::default()
@@ -123,7 +126,12 @@ fn presets_load_with_the_paper_values() {
     assert_eq!(knot.dims(), 3);
     assert!(knot.target.is_closed());
     // The knot preset equals the knot defaults.
-    assert_eq!(from_toml_str("[target]\nkind = \"knot\"", "x").unwrap().target, knot.target);
+    assert_eq!(
+        from_toml_str("[target]\nkind = \"knot\"", "x")
+            .unwrap()
+            .target,
+        knot.target
+    );
     let sine = load(&Source {
         preset: Some("sine".into()),
         ..Source::default()
@@ -167,7 +175,10 @@ fn typo_names_key_file_and_line() {
     assert_eq!(p.line, Some(1));
     assert_eq!(p.column, Some(1));
     let shown = e.to_string();
-    assert!(shown.starts_with("scenario.toml:1:1: key `agnets`"), "{shown}");
+    assert!(
+        shown.starts_with("scenario.toml:1:1: key `agnets`"),
+        "{shown}"
+    );
 
     let e = err("seed = 3\n\n[target]\nkind = \"circle\"\nradiuss = 2\n");
     let p = find(&e, "target.radiuss");
@@ -191,7 +202,10 @@ fn wrong_type_names_key_and_line() {
     let e = err("[target]\nkind = \"spiral\"\n");
     let p = find(&e, "target.kind");
     assert_eq!(p.line, Some(2));
-    assert!(p.message.contains("spiral") && p.message.contains("knot"), "{p}");
+    assert!(
+        p.message.contains("spiral") && p.message.contains("knot"),
+        "{p}"
+    );
 
     let e = err("method = \"three-sided\"\n");
     assert_eq!(find(&e, "method").line, Some(1));
@@ -341,11 +355,7 @@ fn target_kinds_and_dims() {
     .unwrap();
     assert_eq!(s.dims(), 2);
     assert!(!s.target.is_closed());
-    let s = from_toml_str(
-        "[target]\nkind = \"knot\"\nfrequencies = [1.5, 2, 3]",
-        "x",
-    )
-    .unwrap();
+    let s = from_toml_str("[target]\nkind = \"knot\"\nfrequencies = [1.5, 2, 3]", "x").unwrap();
     assert!(!s.target.is_closed());
     let e = err("dims = 4\n");
     find(&e, "dims");
@@ -372,7 +382,9 @@ fn serialized_default_round_trips() {
         dims: Some(3),
         courant: Some(0.9),
         record_stride: Some(7),
-        initial: InitialSpec::Point { at: [1.0, 2.0, 3.0] },
+        initial: InitialSpec::Point {
+            at: [1.0, 2.0, 3.0],
+        },
         ..Scenario::default()
     };
     let text = toml::to_string(&s).unwrap();
@@ -501,7 +513,9 @@ fn overrides_win_over_file_over_preset() {
     })
     .unwrap();
     assert_eq!(s.agents, 60);
-    assert!(matches!(s.target, TargetSpec::Circle { radius, center, .. } if radius == 3.0 && center == [0.0; 3]));
+    assert!(
+        matches!(s.target, TargetSpec::Circle { radius, center, .. } if radius == 3.0 && center == [0.0; 3])
+    );
 
     // Changing the kind replaces the preset's table instead of merging into it.
     let s = load(&Source {
@@ -518,6 +532,22 @@ fn overrides_win_over_file_over_preset() {
         TargetSpec::Line {
             from: [0.0; 3],
             to: [2.0, 0.0, 0.0]
+        }
+    );
+
+    // Same when the file changes the preset's kind.
+    let to_line = write(&dir, "line.toml", "[target]\nkind = \"line\"\n");
+    let s = load(&Source {
+        preset: Some("circle".into()),
+        file: Some(to_line),
+        overrides: vec![],
+    })
+    .unwrap();
+    assert_eq!(
+        s.target,
+        TargetSpec::Line {
+            from: [0.0; 3],
+            to: [1.0, 1.0, 0.0]
         }
     );
 
@@ -544,7 +574,10 @@ fn bad_override_names_command_line_and_key() {
     .unwrap_err();
     let p = find(&e, "target.radius");
     assert!(p.origin.starts_with("command line"), "{p}");
-    assert!(p.to_string().contains("command line: --target.radius"), "{p}");
+    assert!(
+        p.to_string().contains("command line: --target.radius"),
+        "{p}"
+    );
 
     let e = load(&Source {
         preset: Some("line".into()),
@@ -593,4 +626,20 @@ fn missing_scenario_file_is_a_problem() {
     .unwrap_err();
     assert_eq!(e.problems.len(), 1);
     assert!(e.problems[0].origin.contains("s.toml"));
+}
+
+#[test]
+fn deep_nesting_does_not_overflow() {
+    for depth in [100, 10_000, 200_000] {
+        let text = format!("a = {}{}", "[".repeat(depth), "]".repeat(depth));
+        assert!(from_toml_str(&text, "deep.toml").is_err());
+        let text = format!(
+            "[target]\ncoefficients = {}{}",
+            "[".repeat(depth),
+            "]".repeat(depth)
+        );
+        assert!(from_toml_str(&text, "deep.toml").is_err());
+        let text = format!("x = {}1{}", "{a = ".repeat(depth), "}".repeat(depth));
+        assert!(from_toml_str(&text, "deep.toml").is_err());
+    }
 }

@@ -1,1 +1,7 @@
-fn main() {}
+//! `wavechain-leader`: one leader robot process, started by the orchestrator. It replays
+//! its planned boundary trajectory step by step (the plan is on the run board).
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    std::process::exit(wavechain_agent::process::main_with_args("wavechain-leader", &args));
+}

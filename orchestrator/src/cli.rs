@@ -16,6 +16,7 @@ use clap::{Args, Parser, Subcommand};
 use wavechain_config::{Scenario, Source};
 
 use crate::output::write_run_dir;
+use crate::runtime::{LaunchOptions, RobotBin, RuntimeError, Swarm};
 use crate::setup::Setup;
 use crate::sim::simulate;
 use crate::summary::{PerfSummary, Summary};
@@ -57,6 +58,44 @@ pub enum Command {
     Plan(ScenarioArgs),
     /// Simulate the chain in one process (the reference simulator).
     Simulate(ScenarioArgs),
+    /// Run the chain as one OS process per robot over shared memory (the default).
+    Run(RunArgs),
+}
+
+#[derive(Args, Debug, Clone, Default)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Which executable the robots run: `self` (this binary, the default), `dedicated`
+    /// (the lean wavechain-agent / wavechain-leader next to this binary), or a path to a
+    /// directory holding those two.
+    #[arg(long, default_value = "self")]
+    pub robots: String,
+}
+
+impl RunArgs {
+    pub fn robot_bin(&self) -> Result<RobotBin, CliError> {
+        let here = std::env::current_exe()
+            .ok()
+            .and_then(|p| p.parent().map(Path::to_path_buf))
+            .unwrap_or_else(|| PathBuf::from("."));
+        let dir = match self.robots.as_str() {
+            "self" => return Ok(RobotBin::SelfExe),
+            "dedicated" => here,
+            other => PathBuf::from(other),
+        };
+        for name in ["wavechain-agent", "wavechain-leader"] {
+            if !dir.join(name).is_file() {
+                return Err(CliError::bad_input(anyhow::anyhow!(
+                    "--robots {}: {} not found in {} (build it with `cargo build --release --workspace`)",
+                    self.robots,
+                    name,
+                    dir.display()
+                )));
+            }
+        }
+        Ok(RobotBin::Dedicated(dir))
+    }
 }
 
 #[derive(Args, Debug, Clone, Default)]
@@ -195,7 +234,8 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
         }
         Err(e) => return Err(CliError::bad_input(anyhow::anyhow!("{e}"))),
     };
-    let command = cli.command.unwrap_or(Command::Simulate(ScenarioArgs::default()));
+    // No subcommand: the main job, the default scenario through the multi-process runtime.
+    let command = cli.command.unwrap_or(Command::Run(RunArgs { robots: "self".into(), ..RunArgs::default() }));
     match command {
         Command::Plan(mut a) => {
             a.dotted = dotted;
@@ -204,6 +244,10 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
         Command::Simulate(mut a) => {
             a.dotted = dotted;
             cmd_simulate(&a)
+        }
+        Command::Run(mut a) => {
+            a.scenario.dotted = dotted;
+            cmd_run(&a)
         }
     }
 }
@@ -260,6 +304,52 @@ fn cmd_simulate(args: &ScenarioArgs) -> Result<(), CliError> {
     write_run_dir(&dir, &setup, &outcome.recording, &summary)?;
     print_summary(&summary, &dir);
     Ok(())
+}
+
+fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
+    let setup = setup_of(&args.scenario)?;
+    if setup.scenario.integrator == wavechain_config::Integrator::Rk4 {
+        return Err(CliError::bad_input(anyhow::anyhow!(
+            "integrator = \"rk4\" is available in `simulate` only: each RK4 stage would need its own neighbour exchange"
+        )));
+    }
+    let robot_bin = args.robot_bin()?;
+    let dir = args.scenario.out_dir("run");
+    let opts = LaunchOptions { robot_bin, work_dir: dir.clone(), handle_interrupts: true };
+    let mut swarm = Swarm::launch(&setup, &opts).context("starting the robot processes")?;
+    let startup = swarm.startup_secs();
+    tracing::info!("{} robots connected in {startup:.3} s", setup.n_agents);
+    let bar = crate::progress::bar(&setup, "run");
+    let result = swarm.run_to_end(&mut |k| bar.set_position(k));
+    bar.finish_and_clear();
+    let wall = swarm.running_secs();
+    let (recording, last_step) = swarm.recording(&setup);
+    let metrics = swarm.metrics();
+    let rss = swarm.peak_rss_bytes_per_agent();
+    swarm.shutdown();
+    let steps_done = if result.is_ok() { setup.steps } else { last_step };
+    let perf = PerfSummary {
+        wall_secs: wall,
+        steps_per_sec: steps_done as f64 / wall.max(1e-12),
+        agent_steps_per_sec: steps_done as f64 * setup.n_agents as f64 / wall.max(1e-12),
+        startup_secs: Some(startup),
+        peak_rss_bytes_per_agent: rss,
+    };
+    let summary = Summary::new("run", &setup, &metrics, steps_done, perf);
+    // What was recorded is kept, whatever ended the run.
+    write_run_dir(&dir, &setup, &recording, &summary)?;
+    print_summary(&summary, &dir);
+    match result {
+        Ok(()) => Ok(()),
+        Err(e) => {
+            let code = match &e {
+                RuntimeError::Interrupted { .. } => EXIT_INTERRUPTED,
+                e if e.is_robot_failure() => EXIT_ABORTED,
+                _ => EXIT_FAILURE,
+            };
+            Err(CliError { code, error: anyhow::Error::new(e).context(format!("run aborted; recorded steps kept in {}", dir.display())) })
+        }
+    }
 }
 
 /// The short human summary printed at the end of a run.

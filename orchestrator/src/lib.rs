@@ -8,7 +8,9 @@ pub mod cli;
 pub mod output;
 pub mod progress;
 pub mod record;
+pub mod runtime;
 pub mod setup;
+pub mod signals;
 pub mod sim;
 pub mod summary;
 

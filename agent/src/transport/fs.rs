@@ -100,3 +100,70 @@ pub(super) fn shm_free_bytes() -> Option<u64> {
         Some(st.f_bavail as u64 * st.f_frsize as u64)
     }
 }
+
+/// Whether the unix socket `fd` is bound or connected to a path containing `prefix`.
+fn unix_socket_has_prefix(fd: i32, prefix: &[u8]) -> bool {
+    type NameFn = unsafe extern "C" fn(i32, *mut libc::sockaddr, *mut libc::socklen_t) -> i32;
+    let names: [NameFn; 2] = [libc::getsockname, libc::getpeername];
+    names.iter().any(|f| {
+        // SAFETY: a zeroed sockaddr_un and its size are passed to getsockname/getpeername.
+        unsafe {
+            let mut addr: libc::sockaddr_un = std::mem::zeroed();
+            let mut len = std::mem::size_of::<libc::sockaddr_un>() as libc::socklen_t;
+            if f(fd, &mut addr as *mut _ as *mut libc::sockaddr, &mut len) != 0
+                || addr.sun_family as i32 != libc::AF_UNIX
+            {
+                return false;
+            }
+            let path: Vec<u8> = addr
+                .sun_path
+                .iter()
+                .take_while(|&&c| c != 0)
+                .map(|&c| c as u8)
+                .collect();
+            path.windows(prefix.len()).any(|w| w == prefix)
+        }
+    })
+}
+
+/// iceoryx2 0.10 opens most of its files and sockets *without* `O_CLOEXEC` (node monitor
+/// and lock files, static service files, port tags, unix datagram sockets; only the
+/// `/dev/shm` segments have it). Every process spawned afterwards would inherit them: the
+/// orchestrator's ~4 descriptors per robot would end up in every robot. This marks every
+/// descriptor of the domain close-on-exec. Returns how many were changed.
+pub(super) fn set_cloexec_on_domain_fds(prefix: &str) -> usize {
+    let Ok(entries) = std::fs::read_dir("/proc/self/fd") else {
+        return 0;
+    };
+    let fds: Vec<i32> = entries
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse().ok())
+        .collect();
+    let mut changed = 0;
+    for fd in fds {
+        if fd <= 2 {
+            continue;
+        }
+        let Ok(target) = std::fs::read_link(format!("/proc/self/fd/{fd}")) else {
+            continue;
+        };
+        let target = target.to_string_lossy();
+        let ours = if target.starts_with("socket:") {
+            unix_socket_has_prefix(fd, prefix.as_bytes())
+        } else {
+            target.contains(prefix)
+        };
+        if !ours {
+            continue;
+        }
+        // SAFETY: fcntl on a descriptor of this process; only the FD_CLOEXEC bit changes.
+        unsafe {
+            let flags = libc::fcntl(fd, libc::F_GETFD);
+            if flags >= 0 && flags & libc::FD_CLOEXEC == 0 {
+                libc::fcntl(fd, libc::F_SETFD, flags | libc::FD_CLOEXEC);
+                changed += 1;
+            }
+        }
+    }
+    changed
+}

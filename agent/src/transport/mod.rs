@@ -198,16 +198,24 @@ impl Domain {
 /// its [`Port`] or died and been cleaned up), iceoryx2 removes all files of the services.
 pub struct ChainServices {
     n_agents: usize,
+    /// Descriptors marked close-on-exec so far (diagnostics).
+    cloexec_marked: usize,
+    ready_seen: Vec<bool>,
+    ready_count: usize,
+    /// `None` only while dropping.
+    owned: Option<Owned>,
+    domain: Domain,
+}
+
+/// The iceoryx2 resources of [`ChainServices`].
+struct Owned {
     // Field order is drop order: ports, then service handles, then the node.
     ready_listener: Listener<Svc>,
     wake_notifiers: Vec<Option<Notifier<Svc>>>,
-    ready_seen: Vec<bool>,
-    ready_count: usize,
     wake: Vec<EventFactory<Svc>>,
     _state: Vec<PubSubFactory<Svc, AgentState, ()>>,
     _ready: EventFactory<Svc>,
     node: Node<Svc>,
-    domain: Domain,
 }
 
 impl core::fmt::Debug for ChainServices {
@@ -234,6 +242,24 @@ impl ChainServices {
             });
         }
         fs::raise_fd_limit();
+        match Self::create_owned(domain, n_agents) {
+            Ok(owned) => Ok(ChainServices {
+                cloexec_marked: fs::set_cloexec_on_domain_fds(&domain.prefix),
+                n_agents,
+                ready_seen: vec![false; n_agents],
+                ready_count: 0,
+                owned: Some(owned),
+                domain: domain.clone(),
+            }),
+            Err(e) => {
+                // whatever was created is gone again; drop the domain's last file too
+                remove_domain_if_unused(domain);
+                Err(e)
+            }
+        }
+    }
+
+    fn create_owned(domain: &Domain, n_agents: usize) -> Result<Owned, TransportError> {
         let node = domain.create_node("wc-orchestrator", None)?;
         let mut state = Vec::with_capacity(n_agents);
         let mut wake = Vec::with_capacity(n_agents);
@@ -300,18 +326,18 @@ impl ChainServices {
             })
         })?;
 
-        Ok(ChainServices {
-            n_agents,
+        Ok(Owned {
             ready_listener,
             wake_notifiers: (0..n_agents).map(|_| None).collect(),
-            ready_seen: vec![false; n_agents],
-            ready_count: 0,
             wake,
             _state: state,
             _ready: ready,
             node,
-            domain: domain.clone(),
         })
+    }
+
+    fn owned(&mut self) -> &mut Owned {
+        self.owned.as_mut().expect("ChainServices is alive")
     }
 
     /// Number of robots the services were created for.
@@ -334,8 +360,10 @@ impl ChainServices {
                 n_agents: self.n_agents,
             });
         }
-        if self.wake_notifiers[agent].is_none() {
-            let notifier = self.wake[agent]
+        let owned = self.owned();
+        let fresh = owned.wake_notifiers[agent].is_none();
+        if fresh {
+            let notifier = owned.wake[agent]
                 .notifier_builder()
                 .default_event_id(WAKE_FROM_ORCHESTRATOR)
                 .create()
@@ -347,13 +375,17 @@ impl ChainServices {
                         detail: format!("{e:?}"),
                     })
                 })?;
-            self.wake_notifiers[agent] = Some(notifier);
+            owned.wake_notifiers[agent] = Some(notifier);
         }
-        let notifier = self.wake_notifiers[agent].as_ref().expect("created above");
+        let notifier = owned.wake_notifiers[agent].as_ref().expect("created above");
         notifier.notify().map_err(|e| TransportError::Notify {
             agent,
             detail: format!("{e:?}"),
         })?;
+        if fresh {
+            // the notifier's socket to the robot's listener exists only after a notify
+            self.cloexec_marked += fs::set_cloexec_on_domain_fds(&self.domain.prefix);
+        }
         Ok(())
     }
 
@@ -395,6 +427,7 @@ impl ChainServices {
     fn drain_ready(&mut self, timeout: Option<Duration>) -> Result<(), TransportError> {
         let seen = &mut self.ready_seen;
         let count = &mut self.ready_count;
+        let listener = &self.owned.as_ref().expect("alive").ready_listener;
         let mut mark = |id: usize| {
             if let Some(s) = seen.get_mut(id) {
                 if !*s {
@@ -404,12 +437,8 @@ impl ChainServices {
             }
         };
         let result = match timeout {
-            None => self
-                .ready_listener
-                .try_wait(|activation| mark(activation.id.as_value())),
-            Some(t) => self
-                .ready_listener
-                .timed_wait(|activation| mark(activation.id.as_value()), t),
+            None => listener.try_wait(|activation| mark(activation.id.as_value())),
+            Some(t) => listener.timed_wait(|activation| mark(activation.id.as_value()), t),
         };
         result.map(|_| ()).map_err(|e| TransportError::Wait {
             agent: None,
@@ -418,16 +447,21 @@ impl ChainServices {
     }
 
     /// Removes what dead processes of this domain left (see [`cleanup_dead_nodes`]).
-    pub fn cleanup_dead_nodes(&self) -> usize {
-        self.node.try_cleanup_dead_nodes().cleanups as usize
+    pub fn cleanup_dead_nodes(&mut self) -> usize {
+        self.owned().node.try_cleanup_dead_nodes().cleanups as usize
     }
 }
 
 impl Drop for ChainServices {
+    /// Cleans up dead robots' nodes (a killed robot still counts as a user of its services
+    /// until then), drops every service handle (iceoryx2 removes a service with its last
+    /// user) and, if no process of the domain is left, the domain's last file.
     fn drop(&mut self) {
-        // A robot that was killed still counts as a user of its services until its node is
-        // cleaned up; clean up first so that dropping the handles below removes the files.
-        let _ = self.node.try_cleanup_dead_nodes();
+        if let Some(owned) = self.owned.take() {
+            let _ = owned.node.try_cleanup_dead_nodes();
+            drop(owned);
+        }
+        remove_domain_if_unused(&self.domain);
     }
 }
 
@@ -468,6 +502,9 @@ pub struct PortStats {
     pub wakes: u64,
     /// [`Port::wait`] calls that timed out.
     pub timeouts: u64,
+    /// Early returns of the underlying listener without any event (absorbed by
+    /// [`Port::wait`], which keeps waiting).
+    pub empty_wakes: u64,
 }
 
 /// One robot's ports. Only [`Port::open`]s services created by [`ChainServices`].
@@ -574,6 +611,8 @@ impl Port {
         }
 
         report_ready(&node, agent)?;
+        // A robot spawns nothing today, but must not leak the run's descriptors if it does.
+        fs::set_cloexec_on_domain_fds(&domain.prefix);
 
         Ok(Port {
             agent,
@@ -659,26 +698,33 @@ impl Port {
     /// Blocks on this robot's wake event until it is notified (`Ok(true)`) or `timeout`
     /// passes (`Ok(false)`). Returns at once if a notification is already pending, and
     /// consumes every pending notification, so one wait absorbs any number of notifies.
+    ///
+    /// iceoryx2's listener can return early with zero events (a notification whose event
+    /// bits an earlier wait already drained); such a return is not a wake, and the wait
+    /// continues until a real notification or the deadline.
     pub fn wait(&mut self, timeout: Duration) -> Result<bool, TransportError> {
-        let mut woken = false;
-        let result = self
-            .listener
-            .timed_wait(|_| woken = true, timeout)
-            .map_err(|e| TransportError::Wait {
-                agent: Some(self.agent),
-                detail: format!("{e:?}"),
-            });
-        match result {
-            Ok(n) => {
-                let woken = woken || n > 0;
-                if woken {
-                    self.stats.wakes += 1;
-                } else {
-                    self.stats.timeouts += 1;
-                }
-                Ok(woken)
+        let deadline = Instant::now() + timeout;
+        let mut remaining = timeout;
+        loop {
+            let mut woken = false;
+            let n = self
+                .listener
+                .timed_wait(|_| woken = true, remaining)
+                .map_err(|e| TransportError::Wait {
+                    agent: Some(self.agent),
+                    detail: format!("{e:?}"),
+                })?;
+            if woken || n > 0 {
+                self.stats.wakes += 1;
+                return Ok(true);
             }
-            Err(e) => Err(e),
+            let now = Instant::now();
+            if now >= deadline {
+                self.stats.timeouts += 1;
+                return Ok(false);
+            }
+            self.stats.empty_wakes += 1;
+            remaining = deadline - now;
         }
     }
 
@@ -836,9 +882,33 @@ pub fn cleanup_stale_domains(tag_prefix: &str) -> Result<usize, TransportError> 
             cleanup_dead_nodes(&domain)?;
         }
         remove_orphan_services(&domain)?;
+        remove_domain_if_unused(&domain);
         cleaned += 1;
     }
     Ok(cleaned)
+}
+
+/// Removes the domain's global management segment (`/dev/shm/<prefix><hash>_node.<version>.global_mgmt`,
+/// a persistent node-id counter that iceoryx2 creates on the first node of a domain and
+/// never removes by itself) once the domain has no node at all.
+///
+/// Uses iceoryx2's own (doc-hidden) removal function; a process that creates a node in the
+/// domain afterwards simply creates the segment again.
+fn remove_domain_if_unused(domain: &Domain) {
+    let mut nodes = 0usize;
+    if Node::<Svc>::list(&domain.config, |_| {
+        nodes += 1;
+        CallbackProgression::Continue
+    })
+    .is_err()
+    {
+        return;
+    }
+    if nodes == 0 {
+        // SAFETY: no node of this domain exists, so no process uses the segment (a process
+        // uses it only while creating a node).
+        let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Svc>(&domain.config) };
+    }
 }
 
 /// Services of a domain without a live node (e.g. the orchestrator died while creating
@@ -866,6 +936,7 @@ fn remove_orphan_services(domain: &Domain) -> Result<(), TransportError> {
         // SAFETY: no live node exists in this domain, so no process uses the service.
         let _ = unsafe { node.force_remove_service(&name, pattern) };
     }
+    drop(node);
     Ok(())
 }
 

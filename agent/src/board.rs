@@ -1,0 +1,330 @@
+//! The run board: one file-backed shared mapping per run that the orchestrator creates
+//! before spawning and every robot maps. It carries what is not neighbour-to-neighbour
+//! traffic: the run's constants, each robot's parameters and start state, the leaders'
+//! replay tables, the control words the orchestrator writes (step budget, stop), each
+//! robot's live status and counters, and the recording.
+//!
+//! Why a file and not a topic: the recording must survive a robot's crash (the page
+//! cache keeps what a SIGKILLed process wrote), the orchestrator must not hold thousands
+//! of subscriber ports (file descriptors, see the design note), and a robot writing its
+//! own slot costs no syscall. Every robot writes only its own slot and its own records;
+//! the orchestrator writes only the header's control words and, before spawning, the
+//! parameters. The layout is `#[repr(C)]` types only: like the messages, it is part of
+//! the boundary between processes.
+
+use std::fs::OpenOptions;
+use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use memmap2::MmapRaw;
+
+use crate::integrate::Kinematics;
+use crate::metrics::{AgentMetrics, Windows};
+
+const MAGIC: u64 = 0x7761_7665_6368_6169; // "wavechai"
+const VERSION: u64 = 1;
+
+/// Robot status values in [`Slot::status`].
+pub mod status {
+    pub const SPAWNED: u64 = 0;
+    pub const READY: u64 = 1;
+    pub const RUNNING: u64 = 2;
+    /// Completed the last step; waiting for its neighbours to finish reading.
+    pub const DONE: u64 = 3;
+    /// Stopped early on the orchestrator's stop word.
+    pub const STOPPED: u64 = 4;
+    /// Ended on an error it could report (see the process's stderr).
+    pub const FAILED: u64 = 5;
+}
+
+/// The run's constants and control words.
+#[repr(C)]
+#[derive(Debug)]
+pub struct Header {
+    pub magic: u64,
+    pub version: u64,
+    pub run_id: u64,
+    pub n_agents: u64,
+    /// Steps of the run: robots compute states 0..=steps.
+    pub steps: u64,
+    pub record_stride: u64,
+    pub frames: u64,
+    pub dt_secs: f64,
+    /// `K = (c/h)^2`.
+    pub gain: f64,
+    pub windows: Windows,
+    /// Robots may publish states of steps `< budget` (the orchestrator owns time).
+    pub budget: AtomicU64,
+    /// Nonzero: stop now.
+    pub stop: AtomicU64,
+    /// How long one wait of a robot lasts before it re-checks the stop word and its
+    /// parent (it then waits again: the orchestrator alone decides when a stall is a hang).
+    pub wait_slice_ms: u64,
+    /// The orchestrator's pid: a robot whose parent is no longer this process exits.
+    pub orchestrator_pid: u64,
+    pub _reserved: [u64; 8],
+}
+
+/// One robot's parameters (written before spawning) and live state (written by it).
+#[repr(C)]
+#[derive(Debug)]
+pub struct Slot {
+    // --- parameters: written by the orchestrator before the robot exists ---
+    pub start: Kinematics,
+    pub forcing: [f64; 3],
+    pub target: [f64; 3],
+    // --- live: written by the robot only ---
+    pub status: AtomicU64,
+    pub pid: AtomicU64,
+    /// Steps completed: the state of step `progress - 1` is final (0: none yet).
+    pub progress: AtomicU64,
+    /// Messages refused at the receive boundary (wrong run, agent or step, not finite).
+    pub rejected: AtomicU64,
+    /// Neighbour samples used although older than wanted (paced mode).
+    pub stale: AtomicU64,
+    /// Waits that timed out (the robot kept waiting).
+    pub wait_timeouts: AtomicU64,
+    /// Peak resident set size of the robot process, in KiB (written when it finishes).
+    pub peak_rss_kib: AtomicU64,
+    /// The latest completed state (valid while the robot is paused at the budget).
+    pub state: Kinematics,
+    /// Accounting, written at every recorded frame and at the end.
+    pub metrics: AgentMetrics,
+}
+
+/// A leader's replay table entry: the plan at one step.
+pub type ReplayEntry = Kinematics;
+
+/// The shared mapping.
+pub struct Board {
+    map: MmapRaw,
+    n: usize,
+    steps: usize,
+    frames: usize,
+}
+
+// Safety: the board is plain shared memory; every field that more than one process
+// writes is an atomic, and each non-atomic field has exactly one writer (see module doc).
+unsafe impl Send for Board {}
+unsafe impl Sync for Board {}
+
+#[derive(Debug, thiserror::Error)]
+pub enum BoardError {
+    #[error("run board {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+    #[error("run board {path} is not a wavechain board of this version (or is truncated)")]
+    Invalid { path: String },
+}
+
+/// Sizes of the regions, in bytes.
+fn layout(n: usize, steps: usize, frames: usize) -> [usize; 5] {
+    let header = std::mem::size_of::<Header>();
+    let slots = n * std::mem::size_of::<Slot>();
+    let replay = 2 * (steps + 1) * std::mem::size_of::<ReplayEntry>();
+    let records = n * frames * std::mem::size_of::<[f64; 3]>();
+    [header, slots, replay, records, header + slots + replay + records]
+}
+
+/// What the orchestrator fills the board with.
+pub struct BoardInit<'a> {
+    pub run_id: u64,
+    pub steps: u64,
+    pub record_stride: u64,
+    pub frames: u64,
+    pub dt_secs: f64,
+    pub gain: f64,
+    pub windows: Windows,
+    pub wait_slice_ms: u64,
+    pub start: &'a [Kinematics],
+    pub forcing: &'a [[f64; 3]],
+    pub targets: &'a [[f64; 3]],
+    /// The two leaders' plans at every step 0..=steps.
+    pub replay: [&'a [ReplayEntry]; 2],
+}
+
+impl Board {
+    /// Create (or replace) the board file and fill in everything but the live fields.
+    pub fn create(path: &Path, init: &BoardInit) -> Result<Board, BoardError> {
+        let n = init.start.len();
+        let (steps, frames) = (init.steps as usize, init.frames as usize);
+        let total = layout(n, steps, frames)[4];
+        let io = |source| BoardError::Io { path: path.display().to_string(), source };
+        let file = OpenOptions::new().read(true).write(true).create(true).truncate(true).open(path).map_err(io)?;
+        file.set_len(total as u64).map_err(io)?;
+        let map = MmapRaw::map_raw(&file).map_err(io)?;
+        let board = Board { map, n, steps, frames };
+        // Safety: fresh zeroed mapping of the right size; nothing else maps it yet.
+        unsafe {
+            let h = board.map.as_mut_ptr() as *mut Header;
+            h.write(Header {
+                magic: MAGIC,
+                version: VERSION,
+                run_id: init.run_id,
+                n_agents: n as u64,
+                steps: init.steps,
+                record_stride: init.record_stride,
+                frames: init.frames,
+                dt_secs: init.dt_secs,
+                gain: init.gain,
+                windows: init.windows,
+                budget: AtomicU64::new(0),
+                stop: AtomicU64::new(0),
+                wait_slice_ms: init.wait_slice_ms,
+                orchestrator_pid: u64::from(std::process::id()),
+                _reserved: [0; 8],
+            });
+            for j in 0..n {
+                board.slot_ptr(j).write(Slot {
+                    start: init.start[j],
+                    forcing: init.forcing[j],
+                    target: init.targets[j],
+                    status: AtomicU64::new(status::SPAWNED),
+                    pid: AtomicU64::new(0),
+                    progress: AtomicU64::new(0),
+                    rejected: AtomicU64::new(0),
+                    stale: AtomicU64::new(0),
+                    wait_timeouts: AtomicU64::new(0),
+                    peak_rss_kib: AtomicU64::new(0),
+                    state: init.start[j],
+                    metrics: AgentMetrics::new(),
+                });
+            }
+            for (side, table) in init.replay.iter().enumerate() {
+                let dst = board.replay_ptr(side);
+                std::ptr::copy_nonoverlapping(table.as_ptr(), dst, table.len().min(steps + 1));
+            }
+        }
+        Ok(board)
+    }
+
+    /// Map an existing board (a robot process does this once at start).
+    pub fn open(path: &Path) -> Result<Board, BoardError> {
+        let io = |source| BoardError::Io { path: path.display().to_string(), source };
+        let invalid = || BoardError::Invalid { path: path.display().to_string() };
+        let file = OpenOptions::new().read(true).write(true).open(path).map_err(io)?;
+        let map = MmapRaw::map_raw(&file).map_err(io)?;
+        if map.len() < std::mem::size_of::<Header>() {
+            return Err(invalid());
+        }
+        // Safety: size checked; the header is plain data written before any robot exists.
+        let h = unsafe { &*(map.as_ptr() as *const Header) };
+        if h.magic != MAGIC || h.version != VERSION {
+            return Err(invalid());
+        }
+        let (n, steps, frames) = (h.n_agents as usize, h.steps as usize, h.frames as usize);
+        if map.len() < layout(n, steps, frames)[4] {
+            return Err(invalid());
+        }
+        Ok(Board { map, n, steps, frames })
+    }
+
+    pub fn header(&self) -> &Header {
+        // Safety: validated at open/create; the mapping outlives the reference.
+        unsafe { &*(self.map.as_ptr() as *const Header) }
+    }
+
+    pub fn n_agents(&self) -> usize {
+        self.n
+    }
+
+    fn slot_ptr(&self, j: usize) -> *mut Slot {
+        assert!(j < self.n, "slot {j} out of range ({} agents)", self.n);
+        let [h, ..] = layout(self.n, self.steps, self.frames);
+        // Safety: in bounds by the assert and the layout.
+        unsafe { (self.map.as_mut_ptr().add(h) as *mut Slot).add(j) }
+    }
+
+    fn replay_ptr(&self, side: usize) -> *mut ReplayEntry {
+        assert!(side < 2);
+        let [h, s, ..] = layout(self.n, self.steps, self.frames);
+        // Safety: in bounds by the layout.
+        unsafe { (self.map.as_mut_ptr().add(h + s) as *mut ReplayEntry).add(side * (self.steps + 1)) }
+    }
+
+    fn record_ptr(&self, j: usize) -> *mut [f64; 3] {
+        let [h, s, r, ..] = layout(self.n, self.steps, self.frames);
+        // Safety: j < n checked by callers through `slot`; records are agent-major.
+        unsafe { (self.map.as_mut_ptr().add(h + s + r) as *mut [f64; 3]).add(j * self.frames) }
+    }
+
+    /// Shared view of robot j's slot (atomics and parameters).
+    pub fn slot(&self, j: usize) -> &Slot {
+        // Safety: in bounds; non-atomic fields are only read here.
+        unsafe { &*self.slot_ptr(j) }
+    }
+
+    /// Robot j's writer: only robot j (or the simulator of it) may hold one.
+    ///
+    /// # Safety
+    /// At most one `SlotWriter` for a given j may exist at a time, across all processes.
+    pub unsafe fn writer(&self, j: usize) -> SlotWriter<'_> {
+        let _ = self.slot(j);
+        SlotWriter { board: self, j }
+    }
+
+    /// Leader replay entry: side 0 = left (agent 0), 1 = right (agent N-1).
+    pub fn replay(&self, side: usize, step: u64) -> ReplayEntry {
+        assert!(step as usize <= self.steps, "replay step {step} past the run's {} steps", self.steps);
+        // Safety: in bounds; written once before spawning.
+        unsafe { *self.replay_ptr(side).add(step as usize) }
+    }
+
+    /// Robot j's recorded positions, one per frame (frames not reached are zero).
+    pub fn records(&self, j: usize) -> Vec<[f64; 3]> {
+        let _ = self.slot(j);
+        // Safety: in bounds; the writer may still be writing later frames, which are
+        // plain f64 stores (a torn value is impossible on x86-64/aarch64 for aligned f64).
+        unsafe { std::slice::from_raw_parts(self.record_ptr(j), self.frames).to_vec() }
+    }
+
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    pub fn budget(&self) -> u64 {
+        self.header().budget.load(Ordering::Acquire)
+    }
+    pub fn set_budget(&self, b: u64) {
+        self.header().budget.store(b, Ordering::Release);
+    }
+    pub fn stop_requested(&self) -> bool {
+        self.header().stop.load(Ordering::Acquire) != 0
+    }
+    pub fn request_stop(&self) {
+        self.header().stop.store(1, Ordering::Release);
+    }
+}
+
+/// Robot j's exclusive writing rights on its slot and records.
+pub struct SlotWriter<'a> {
+    board: &'a Board,
+    j: usize,
+}
+
+impl SlotWriter<'_> {
+    pub fn slot(&self) -> &Slot {
+        self.board.slot(self.j)
+    }
+    pub fn set_status(&self, s: u64) {
+        self.slot().status.store(s, Ordering::Release);
+    }
+    /// Publish the completed state of `step` (and make it the latest).
+    pub fn complete(&self, step: u64, state: &Kinematics, metrics: &AgentMetrics, frame: Option<usize>) {
+        // Safety: single writer per slot (the contract of `Board::writer`).
+        unsafe {
+            let p = self.board.slot_ptr(self.j);
+            std::ptr::addr_of_mut!((*p).state).write(*state);
+            if let Some(f) = frame {
+                if f < self.board.frames {
+                    self.board.record_ptr(self.j).add(f).write(state.position);
+                }
+                std::ptr::addr_of_mut!((*p).metrics).write(*metrics);
+            }
+        }
+        self.slot().progress.store(step + 1, Ordering::Release);
+    }
+    pub fn write_metrics(&self, metrics: &AgentMetrics) {
+        // Safety: single writer per slot.
+        unsafe { std::ptr::addr_of_mut!((*self.board.slot_ptr(self.j)).metrics).write(*metrics) }
+    }
+}

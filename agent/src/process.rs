@@ -1,0 +1,311 @@
+//! The robot process loop, shared by followers (`wavechain-agent`) and leaders
+//! (`wavechain-leader`): dataflow lockstep over the transport.
+//!
+//! Robot j publishes its state at step k, waits until it holds both neighbours' step-k
+//! states, and only then computes step k+1. No global barrier: neighbours are at most
+//! one step apart, and the result is the in-process simulator's, bit for bit, whatever
+//! the OS schedules. Every wait is bounded (a slice, after which the robot re-checks the
+//! stop word and its parent, then waits again); the orchestrator alone decides when a
+//! stall is a hang. Every received sample is validated; rejects are counted, never used.
+
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use crate::board::{status, Board, BoardError};
+use crate::integrate::{drift, kick, Kinematics};
+use crate::law::follower_accel;
+use crate::message::AgentState;
+use crate::metrics::AgentMetrics;
+use crate::transport::{Domain, Port, Side, TransportError};
+
+/// What a robot process is started with (everything else is on the board).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotArgs {
+    pub board: PathBuf,
+    pub index: usize,
+    pub domain: String,
+}
+
+impl RobotArgs {
+    /// Parse `--board PATH --index J --domain TAG` (the orchestrator's spawn line).
+    pub fn parse(args: &[String]) -> Result<RobotArgs, String> {
+        let mut board = None;
+        let mut index = None;
+        let mut domain = None;
+        let mut it = args.iter();
+        while let Some(a) = it.next() {
+            let mut value = || it.next().cloned().ok_or_else(|| format!("{a} needs a value"));
+            match a.as_str() {
+                "--board" => board = Some(PathBuf::from(value()?)),
+                "--index" => index = Some(value()?.parse::<usize>().map_err(|e| format!("--index: {e}"))?),
+                "--domain" => domain = Some(value()?),
+                other => return Err(format!("unexpected argument `{other}`")),
+            }
+        }
+        Ok(RobotArgs {
+            board: board.ok_or("missing --board")?,
+            index: index.ok_or("missing --index")?,
+            domain: domain.ok_or("missing --domain")?,
+        })
+    }
+
+    pub fn to_args(&self) -> Vec<String> {
+        vec![
+            "--board".into(),
+            self.board.display().to_string(),
+            "--index".into(),
+            self.index.to_string(),
+            "--domain".into(),
+            self.domain.clone(),
+        ]
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RobotError {
+    #[error(transparent)]
+    Board(#[from] BoardError),
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    #[error("robot index {index} is outside the chain of {n} robots")]
+    BadIndex { index: usize, n: usize },
+    #[error("the orchestrator (pid {0}) is gone")]
+    Orphaned(u64),
+}
+
+/// How a robot's run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RobotEnd {
+    Done,
+    Stopped,
+}
+
+/// A leader replays its plan; a follower applies the law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    Leader { side: usize },
+    Follower,
+}
+
+/// Up to two pending samples per neighbour (it can be one step ahead of us).
+#[derive(Debug, Default)]
+struct Inbox {
+    slots: [Option<AgentState>; 2],
+}
+
+impl Inbox {
+    fn put(&mut self, s: AgentState) {
+        let i = (s.step % 2) as usize;
+        self.slots[i] = Some(s);
+    }
+    fn get(&self, step: u64) -> Option<&AgentState> {
+        self.slots[(step % 2) as usize].as_ref().filter(|s| s.step == step)
+    }
+    fn take(&mut self, step: u64) {
+        let i = (step % 2) as usize;
+        if self.slots[i].is_some_and(|s| s.step == step) {
+            self.slots[i] = None;
+        }
+    }
+}
+
+/// Run robot `args.index` to the end of the run. Returns how it ended.
+pub fn run(args: &RobotArgs) -> Result<RobotEnd, RobotError> {
+    let board = Board::open(&args.board)?;
+    let n = board.n_agents();
+    let j = args.index;
+    if j >= n {
+        return Err(RobotError::BadIndex { index: j, n });
+    }
+    // Safety: the orchestrator spawns exactly one process per index.
+    let me_w = unsafe { board.writer(j) };
+    let slot = me_w.slot();
+    slot.pid.store(u64::from(std::process::id()), Ordering::Relaxed);
+    let result = run_inner(&board, &me_w, args);
+    match &result {
+        Ok(RobotEnd::Done) => me_w.set_status(status::DONE),
+        Ok(RobotEnd::Stopped) => me_w.set_status(status::STOPPED),
+        Err(_) => me_w.set_status(status::FAILED),
+    }
+    slot.peak_rss_kib.store(peak_rss_kib(), Ordering::Relaxed);
+    result
+}
+
+fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArgs) -> Result<RobotEnd, RobotError> {
+    let h = board.header();
+    let n = board.n_agents();
+    let j = args.index;
+    let (steps, dt, gain, run_id) = (h.steps, h.dt_secs, h.gain, h.run_id);
+    let windows = h.windows;
+    let slice = Duration::from_millis(h.wait_slice_ms.max(1));
+    let parent = h.orchestrator_pid;
+    let role = if j == 0 {
+        Role::Leader { side: 0 }
+    } else if j + 1 == n {
+        Role::Leader { side: 1 }
+    } else {
+        Role::Follower
+    };
+    let slot = me_w.slot();
+    let (forcing, target) = (slot.forcing, slot.target);
+    let stride = h.record_stride.max(1);
+    let frames = board.frames() as u64;
+
+    let domain = Domain::new(&args.domain)?;
+    let mut port = Port::open(&domain, j, n)?;
+    me_w.set_status(status::READY);
+
+    let mut me: Kinematics = match role {
+        Role::Leader { side } => board.replay(side, 0),
+        Role::Follower => slot.start,
+    };
+    let mut v_half = me.velocity;
+    let mut metrics = AgentMetrics::new();
+    let mut inbox = [Inbox::default(), Inbox::default()];
+    let sides = [Side::Left, Side::Right];
+    let neighbour = [j.checked_sub(1), (j + 1 < n).then_some(j + 1)];
+    let mut rejected = 0u64;
+    let mut timeouts = 0u64;
+
+    let check_alive = |timeouts: &mut u64| -> Result<Option<RobotEnd>, RobotError> {
+        *timeouts += 1;
+        slot.wait_timeouts.store(*timeouts, Ordering::Relaxed);
+        if board.stop_requested() {
+            return Ok(Some(RobotEnd::Stopped));
+        }
+        // Safety: getppid has no preconditions.
+        if u64::from(unsafe { libc::getppid() } as u32) != parent {
+            return Err(RobotError::Orphaned(parent));
+        }
+        Ok(None)
+    };
+
+    let mut k: u64 = 0;
+    loop {
+        // The orchestrator owns time: publish step k only within the budget.
+        while board.budget() <= k {
+            if board.stop_requested() {
+                return Ok(RobotEnd::Stopped);
+            }
+            if !port.wait(slice)? {
+                if let Some(end) = check_alive(&mut timeouts)? {
+                    return Ok(end);
+                }
+            }
+        }
+        if k == 0 {
+            me_w.set_status(status::RUNNING);
+        }
+        let velocity = match role {
+            Role::Leader { .. } => me.velocity,
+            Role::Follower => v_half,
+        };
+        port.publish(&AgentState::new(run_id, j as u32, k, me.position, velocity))?;
+
+        // Gather both neighbours' step-k states.
+        loop {
+            let mut complete = true;
+            for (s, side) in sides.iter().enumerate() {
+                let Some(nb) = neighbour[s] else { continue };
+                while let Some(sample) = port.receive(*side)? {
+                    match sample.validate(run_id, nb as u32, k..=k + 1) {
+                        Ok(()) => inbox[s].put(sample),
+                        Err(_) => {
+                            rejected += 1;
+                            slot.rejected.store(rejected, Ordering::Relaxed);
+                        }
+                    }
+                }
+                complete &= inbox[s].get(k).is_some();
+            }
+            if complete {
+                break;
+            }
+            if board.stop_requested() {
+                return Ok(RobotEnd::Stopped);
+            }
+            if !port.wait(slice)? {
+                if let Some(end) = check_alive(&mut timeouts)? {
+                    return Ok(end);
+                }
+            }
+        }
+
+        if role == Role::Follower {
+            let left = inbox[0].get(k).map_or(me.position, |s| s.position);
+            let right = inbox[1].get(k).map_or(me.position, |s| s.position);
+            let a = follower_accel(gain, left, me.position, right, forcing);
+            if k > 0 {
+                me.velocity = kick(v_half, a, dt);
+            }
+            me.acceleration = a;
+        }
+        metrics.observe(&windows, k, me.position, target, me.acceleration);
+        let frame = (k % stride == 0 || k == steps).then(|| if k == steps { frames - 1 } else { k / stride });
+        me_w.complete(k, &me, &metrics, frame.map(|f| f as usize));
+        inbox[0].take(k);
+        inbox[1].take(k);
+        if k == steps {
+            break;
+        }
+        match role {
+            Role::Follower => {
+                let (x, vh) = drift(&me, dt);
+                me.position = x;
+                v_half = vh;
+            }
+            Role::Leader { side } => me = board.replay(side, k + 1),
+        }
+        k += 1;
+    }
+    me_w.write_metrics(&metrics);
+    me_w.set_status(status::DONE);
+
+    // Stay until both neighbours hold our last state (their own last step needs it):
+    // leaving earlier could take the sample away with our publisher.
+    let finished = |i: Option<usize>| i.is_none_or(|i| board.slot(i).status.load(Ordering::Acquire) >= status::DONE);
+    let linger = Duration::from_millis(20);
+    while !(finished(neighbour[0]) && finished(neighbour[1])) {
+        if board.stop_requested() {
+            break;
+        }
+        if !port.wait(linger)? && check_alive(&mut timeouts)?.is_some() {
+            break;
+        }
+    }
+    Ok(RobotEnd::Done)
+}
+
+fn peak_rss_kib() -> u64 {
+    // Safety: getrusage writes into the struct we pass.
+    unsafe {
+        let mut ru: libc::rusage = std::mem::zeroed();
+        if libc::getrusage(libc::RUSAGE_SELF, &mut ru) == 0 {
+            ru.ru_maxrss.max(0) as u64
+        } else {
+            0
+        }
+    }
+}
+
+/// The `main` of a robot process: parse, run, map the outcome to an exit code
+/// (0: done or stopped on request; 1: error, reported on stderr; 2: bad arguments).
+pub fn main_with_args(kind: &str, args: &[String]) -> i32 {
+    crate::transport::silence_iceoryx2_logs();
+    let parsed = match RobotArgs::parse(args) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("{kind}: {e}");
+            eprintln!("usage: {kind} --board PATH --index J --domain TAG  (started by `wavechain run`)");
+            return 2;
+        }
+    };
+    match run(&parsed) {
+        Ok(_) => 0,
+        Err(e) => {
+            eprintln!("{kind} {}: {e}", parsed.index);
+            1
+        }
+    }
+}

@@ -1,0 +1,651 @@
+//! Multi-process tests of the iceoryx2 transport.
+//!
+//! The parent tests re-execute this test binary (`--exact child_process_entry`) once per
+//! robot; environment variables tell a child what to be. Every process has a deadline:
+//! children run a watchdog thread that aborts them, and the parent SIGKILLs children that
+//! outlive theirs. After each test no file of the test's domain may remain.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{mpsc, Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use wavechain_agent::message::AgentState;
+use wavechain_agent::transport::{
+    cleanup_dead_nodes, cleanup_stale_domains, ChainServices, Domain, Port, Side, TransportError,
+};
+
+const CHILD_TEST: &str = "child_process_entry";
+const ENV_MODE: &str = "WC_TRANSPORT_TEST_MODE";
+const ENV_TAG: &str = "WC_TRANSPORT_TEST_TAG";
+const ENV_AGENT: &str = "WC_TRANSPORT_TEST_AGENT";
+const ENV_N: &str = "WC_TRANSPORT_TEST_N";
+const ENV_STEPS: &str = "WC_TRANSPORT_TEST_STEPS";
+const ENV_OUT: &str = "WC_TRANSPORT_TEST_OUT";
+const ENV_WAIT_MS: &str = "WC_TRANSPORT_TEST_WAIT_MS";
+
+const RUN_ID: u64 = 0x5eed;
+/// Exit code of a child whose bounded wait for a neighbour expired.
+const EXIT_NEIGHBOUR_TIMEOUT: i32 = 3;
+/// Exit code of a child that hit its watchdog deadline.
+const EXIT_WATCHDOG: i32 = 4;
+/// Exit code of a child that failed otherwise.
+const EXIT_ERROR: i32 = 5;
+
+// ---------------------------------------------------------------------------------------
+// The law and its in-process reference
+// ---------------------------------------------------------------------------------------
+
+fn initial_state(agent: usize) -> AgentState {
+    let x = agent as f64 * 0.5;
+    AgentState::new(RUN_ID, agent as u32, 0, [x, -x, 1.0], [0.0; 3])
+}
+
+/// Trivial law: position = mean of the neighbours' positions + (1, 2, 3) * 1/8.
+fn law(own: &AgentState, left: Option<&AgentState>, right: Option<&AgentState>) -> AgentState {
+    let mut sum = [0.0f64; 3];
+    let mut n = 0.0;
+    for s in [left, right].into_iter().flatten() {
+        for (acc, v) in sum.iter_mut().zip(s.position) {
+            *acc += v;
+        }
+        n += 1.0;
+    }
+    let mut next = *own;
+    next.step += 1;
+    for d in 0..3 {
+        let p = sum[d] / n + (d as f64 + 1.0) * 0.125;
+        next.velocity[d] = p - own.position[d];
+        next.position[d] = p;
+    }
+    next
+}
+
+fn reference(n: usize, steps: u64) -> Vec<AgentState> {
+    let mut states: Vec<AgentState> = (0..n).map(initial_state).collect();
+    for _ in 0..steps {
+        states = (0..n)
+            .map(|j| {
+                let left = j.checked_sub(1).map(|l| &states[l]);
+                let right = states.get(j + 1);
+                law(&states[j], left, right)
+            })
+            .collect();
+    }
+    states
+}
+
+// ---------------------------------------------------------------------------------------
+// Child side
+// ---------------------------------------------------------------------------------------
+
+/// Entry point of the child processes, not a test of its own: when this binary is run
+/// without the child environment (a normal `cargo test`), it says so and returns.
+#[test]
+fn child_process_entry() {
+    let Ok(mode) = std::env::var(ENV_MODE) else {
+        println!("{CHILD_TEST}: not spawned by a transport test, nothing to do");
+        return;
+    };
+    let env = |k: &str| std::env::var(k).unwrap_or_else(|_| panic!("{k} missing"));
+    let tag = env(ENV_TAG);
+    let deadline = Duration::from_secs(60);
+    std::thread::spawn(move || {
+        std::thread::sleep(deadline);
+        eprintln!("child watchdog: deadline {deadline:?} exceeded");
+        std::process::exit(EXIT_WATCHDOG);
+    });
+    let code = match mode.as_str() {
+        "chain" => {
+            let agent: usize = env(ENV_AGENT).parse().unwrap();
+            let n: usize = env(ENV_N).parse().unwrap();
+            let steps: u64 = env(ENV_STEPS).parse().unwrap();
+            let wait = Duration::from_millis(env(ENV_WAIT_MS).parse().unwrap());
+            let out = PathBuf::from(env(ENV_OUT));
+            match run_chain_agent(&tag, agent, n, steps, wait, &out) {
+                Ok(()) => 0,
+                Err(ChildError::NeighbourTimeout(msg)) => {
+                    eprintln!("agent {agent}: {msg}");
+                    EXIT_NEIGHBOUR_TIMEOUT
+                }
+                Err(ChildError::Other(msg)) => {
+                    eprintln!("agent {agent}: {msg}");
+                    EXIT_ERROR
+                }
+            }
+        }
+        "orphan-owner" => run_orphan_owner(&tag),
+        other => panic!("unknown child mode {other}"),
+    };
+    std::process::exit(code);
+}
+
+enum ChildError {
+    NeighbourTimeout(String),
+    Other(String),
+}
+
+impl From<TransportError> for ChildError {
+    fn from(e: TransportError) -> Self {
+        ChildError::Other(e.to_string())
+    }
+}
+
+/// One robot of the lockstep protocol: wait for the release (orchestrator or first
+/// neighbour sample), publish step 0, then for every step wait for both neighbours'
+/// samples of that step, compute the next state and publish it.
+fn run_chain_agent(
+    tag: &str,
+    agent: usize,
+    n: usize,
+    steps: u64,
+    wait: Duration,
+    out: &Path,
+) -> Result<(), ChildError> {
+    let domain = Domain::new(tag)?;
+    let mut port = Port::open(&domain, agent, n)?;
+
+    // Released by the orchestrator (ends) or by a neighbour's step-0 sample (interior).
+    if !port.wait(Duration::from_secs(30))? {
+        return Err(ChildError::NeighbourTimeout("never released".into()));
+    }
+    let mut state = initial_state(agent);
+    port.publish(&state)?;
+    let mut rejects = 0u64;
+    for k in 0..steps {
+        let mut got: [Option<AgentState>; 2] = [None, None];
+        let need = |side: Side, got: &[Option<AgentState>; 2], port: &Port| {
+            port.has_neighbour(side) && got[side as usize].is_none()
+        };
+        let deadline = Instant::now() + wait;
+        loop {
+            for side in [Side::Left, Side::Right] {
+                if need(side, &got, &port) {
+                    if let Some(s) = port.receive(side)? {
+                        let from = match side {
+                            Side::Left => agent - 1,
+                            Side::Right => agent + 1,
+                        };
+                        match s.validate(RUN_ID, from as u32, k..=k) {
+                            Ok(()) => got[side as usize] = Some(s),
+                            Err(_) => rejects += 1,
+                        }
+                    }
+                }
+            }
+            if !need(Side::Left, &got, &port) && !need(Side::Right, &got, &port) {
+                break;
+            }
+            let now = Instant::now();
+            if now >= deadline || !port.wait(deadline - now)? {
+                // one last look: a sample may have arrived with the timeout
+                if (need(Side::Left, &got, &port) && port.receive(Side::Left)?.is_none())
+                    || (need(Side::Right, &got, &port) && port.receive(Side::Right)?.is_none())
+                {
+                    return Err(ChildError::NeighbourTimeout(format!(
+                        "timed out after {wait:?} waiting for the neighbours' step {k} \
+                         (have left: {}, right: {})",
+                        got[0].is_some(),
+                        got[1].is_some()
+                    )));
+                }
+            }
+        }
+        state = law(&state, got[0].as_ref(), got[1].as_ref());
+        port.publish(&state)?;
+    }
+    if rejects != 0 {
+        return Err(ChildError::Other(format!("{rejects} samples rejected")));
+    }
+    let stats = port.stats();
+    let bits: Vec<String> = state
+        .position
+        .iter()
+        .chain(&state.velocity)
+        .map(|v| format!("{:016x}", v.to_bits()))
+        .collect();
+    let line = format!(
+        "{} {} {} wakes={} timeouts={} undelivered={}\n",
+        agent,
+        state.step,
+        bits.join(" "),
+        stats.wakes,
+        stats.timeouts,
+        stats.undelivered
+    );
+    std::fs::write(out, line).map_err(|e| ChildError::Other(e.to_string()))?;
+    Ok(())
+}
+
+/// An orchestrator stand-in that dies with its services alive (the parent SIGKILLs it).
+fn run_orphan_owner(tag: &str) -> i32 {
+    let domain = Domain::new(tag).unwrap();
+    let mut services = ChainServices::create(&domain, 2).unwrap();
+    let port = Port::open(&domain, 0, 2).unwrap();
+    services.wait_ready(Duration::from_secs(1)).unwrap_err();
+    println!("READY");
+    std::thread::sleep(Duration::from_secs(60));
+    drop((port, services));
+    0
+}
+
+// ---------------------------------------------------------------------------------------
+// Parent side
+// ---------------------------------------------------------------------------------------
+
+fn unique_tag(what: &str) -> String {
+    static SEQ: AtomicU64 = AtomicU64::new(0);
+    format!(
+        "t{what}-{}-{}",
+        std::process::id(),
+        SEQ.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+/// Children with a parent-side deadline: a watchdog thread SIGKILLs every child that is
+/// still unreaped when the deadline passes. Reaping and killing happen under one lock, so
+/// a reused pid is never signalled.
+struct Children {
+    children: Arc<Mutex<Vec<Option<Child>>>>,
+    cancel: Option<mpsc::Sender<()>>,
+    watchdog: Option<std::thread::JoinHandle<bool>>,
+}
+
+impl Children {
+    fn spawn(cmds: Vec<Command>, deadline: Duration) -> Children {
+        let children: Vec<Option<Child>> = cmds
+            .into_iter()
+            .map(|mut c| Some(c.spawn().expect("spawn child")))
+            .collect();
+        let children = Arc::new(Mutex::new(children));
+        let (tx, rx) = mpsc::channel::<()>();
+        let shared = children.clone();
+        let watchdog = std::thread::spawn(move || {
+            if rx.recv_timeout(deadline) == Err(mpsc::RecvTimeoutError::Timeout) {
+                let mut guard = shared.lock().unwrap();
+                for c in guard.iter_mut().flatten() {
+                    let _ = c.kill();
+                }
+                return true;
+            }
+            false
+        });
+        Children {
+            children,
+            cancel: Some(tx),
+            watchdog: Some(watchdog),
+        }
+    }
+
+    fn pid(&self, i: usize) -> u32 {
+        self.children.lock().unwrap()[i].as_ref().unwrap().id()
+    }
+
+    fn take_stdout(&self, i: usize) -> std::process::ChildStdout {
+        self.children.lock().unwrap()[i]
+            .as_mut()
+            .unwrap()
+            .stdout
+            .take()
+            .unwrap()
+    }
+
+    /// Blocks until child `i` has exited (without reaping it), then reaps it under the lock.
+    fn wait(&self, i: usize) -> ExitStatus {
+        let pid = self.pid(i);
+        // SAFETY: waitid on our own child with WNOWAIT leaves it reapable.
+        unsafe {
+            let mut info: libc::siginfo_t = std::mem::zeroed();
+            let rc = libc::waitid(
+                libc::P_PID,
+                pid as libc::id_t,
+                &mut info,
+                libc::WEXITED | libc::WNOWAIT,
+            );
+            assert_eq!(rc, 0, "waitid failed");
+        }
+        let mut guard = self.children.lock().unwrap();
+        let mut child = guard[i].take().unwrap();
+        child.wait().expect("reap")
+    }
+
+    fn kill(&self, i: usize) {
+        let mut guard = self.children.lock().unwrap();
+        if let Some(c) = guard[i].as_mut() {
+            c.kill().expect("kill");
+        }
+    }
+
+    /// Waits for all remaining children; true if the watchdog had to kill any.
+    fn wait_all(mut self) -> (Vec<Option<ExitStatus>>, bool) {
+        let n = self.children.lock().unwrap().len();
+        let statuses = (0..n)
+            .map(|i| {
+                let present = self.children.lock().unwrap()[i].is_some();
+                present.then(|| self.wait(i))
+            })
+            .collect();
+        drop(self.cancel.take());
+        let fired = self.watchdog.take().unwrap().join().unwrap();
+        (statuses, fired)
+    }
+}
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        // On a failing assertion: no child may outlive the test.
+        if let Ok(mut guard) = self.children.lock() {
+            for c in guard.iter_mut().flatten() {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+}
+
+fn child_command(mode: &str, tag: &str) -> Command {
+    let mut cmd = Command::new(std::env::current_exe().unwrap());
+    cmd.args(["--exact", CHILD_TEST, "--nocapture", "--test-threads=1"])
+        .env(ENV_MODE, mode)
+        .env(ENV_TAG, tag)
+        .stdin(Stdio::null());
+    cmd
+}
+
+fn chain_commands(tag: &str, n: usize, steps: u64, wait_ms: u64, out_dir: &Path) -> Vec<Command> {
+    (0..n)
+        .map(|j| {
+            let mut cmd = child_command("chain", tag);
+            cmd.env(ENV_AGENT, j.to_string())
+                .env(ENV_N, n.to_string())
+                .env(ENV_STEPS, steps.to_string())
+                .env(ENV_WAIT_MS, wait_ms.to_string())
+                .env(ENV_OUT, out_dir.join(format!("agent-{j}.txt")))
+                .stdout(Stdio::null());
+            cmd
+        })
+        .collect()
+}
+
+fn out_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("wavechain-transport-{tag}"));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn assert_no_leftovers(domain: &Domain) {
+    let left = domain.leftover_files();
+    assert!(
+        left.is_empty(),
+        "files of domain {} remain: {left:#?}",
+        domain.tag()
+    );
+}
+
+fn parse_result(line: &str) -> (usize, u64, [f64; 6]) {
+    let mut it = line.split_whitespace();
+    let agent = it.next().unwrap().parse().unwrap();
+    let step = it.next().unwrap().parse().unwrap();
+    let mut v = [0.0; 6];
+    for x in v.iter_mut() {
+        *x = f64::from_bits(u64::from_str_radix(it.next().unwrap(), 16).unwrap());
+    }
+    (agent, step, v)
+}
+
+#[test]
+fn chain_of_processes_runs_lockstep_and_matches_reference() {
+    const N: usize = 5;
+    const STEPS: u64 = 200;
+    let tag = unique_tag("chain");
+    let domain = Domain::new(&tag).unwrap();
+    let dir = out_dir(&tag);
+    let mut services = ChainServices::create(&domain, N).unwrap();
+    assert!(!domain.leftover_files().is_empty(), "services create files");
+
+    let children = Children::spawn(
+        chain_commands(&tag, N, STEPS, 10_000, &dir),
+        Duration::from_secs(90),
+    );
+    services
+        .wait_ready(Duration::from_secs(30))
+        .expect("all agents ready");
+    assert_eq!(services.ready_agents().unwrap(), N);
+    services.notify(0).unwrap();
+    services.notify(N - 1).unwrap();
+    let (statuses, watchdog_fired) = children.wait_all();
+    assert!(!watchdog_fired, "children exceeded their deadline");
+    for (j, s) in statuses.iter().enumerate() {
+        assert!(s.unwrap().success(), "agent {j} failed: {s:?}");
+    }
+
+    let expected = reference(N, STEPS);
+    for (j, exp) in expected.iter().enumerate() {
+        let line = std::fs::read_to_string(dir.join(format!("agent-{j}.txt"))).unwrap();
+        let (agent, step, v) = parse_result(&line);
+        assert_eq!((agent, step), (j, STEPS), "{line}");
+        assert_eq!(&v[..3], &exp.position[..], "agent {j} position");
+        assert_eq!(&v[3..], &exp.velocity[..], "agent {j} velocity");
+        println!("{line}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+
+    assert_eq!(cleanup_dead_nodes(&domain).unwrap(), 0, "no process died");
+    drop(services);
+    assert_no_leftovers(&domain);
+}
+
+#[test]
+fn killed_agent_is_detected_and_cleaned_up() {
+    const N: usize = 3;
+    let tag = unique_tag("kill");
+    let domain = Domain::new(&tag).unwrap();
+    let dir = out_dir(&tag);
+    let mut services = ChainServices::create(&domain, N).unwrap();
+    // effectively endless, with a short bounded wait so the neighbours notice the death
+    let children = Children::spawn(
+        chain_commands(&tag, N, u64::MAX / 2, 1_000, &dir),
+        Duration::from_secs(60),
+    );
+    services.wait_ready(Duration::from_secs(30)).unwrap();
+    services.notify(0).unwrap();
+    services.notify(N - 1).unwrap();
+    std::thread::sleep(Duration::from_millis(300)); // let it run for a while
+    children.kill(1);
+    let killed = children.wait(1);
+    assert_eq!(
+        std::os::unix::process::ExitStatusExt::signal(&killed),
+        Some(libc::SIGKILL)
+    );
+    let (statuses, watchdog_fired) = children.wait_all();
+    assert!(!watchdog_fired, "a dead neighbour must not hang the others");
+    for j in [0, 2] {
+        assert_eq!(
+            statuses[j].unwrap().code(),
+            Some(EXIT_NEIGHBOUR_TIMEOUT),
+            "agent {j} must fail its bounded wait"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+
+    // The killed agent's node is dead (reaped above) and only iceoryx2's cleanup removes it.
+    let cleaned = cleanup_dead_nodes(&domain).unwrap();
+    assert_eq!(cleaned, 1, "exactly the killed agent's node");
+    assert_eq!(cleanup_dead_nodes(&domain).unwrap(), 0);
+    drop(services);
+    assert_no_leftovers(&domain);
+}
+
+#[test]
+fn killed_orchestrator_domain_is_cleaned_as_stale() {
+    let tag = unique_tag("orphan");
+    let domain = Domain::new(&tag).unwrap();
+    let mut cmd = child_command("orphan-owner", &tag);
+    cmd.stdout(Stdio::piped());
+    let children = Children::spawn(vec![cmd], Duration::from_secs(30));
+    // libtest prints its own lines first; the child's READY follows
+    let ready = BufReader::new(children.take_stdout(0))
+        .lines()
+        .map_while(Result::ok)
+        .any(|line| line.contains("READY"));
+    assert!(ready, "child did not get ready");
+    assert!(!domain.leftover_files().is_empty());
+    // A live run is never touched.
+    assert_eq!(cleanup_stale_domains(&tag).unwrap(), 0);
+    assert!(!domain.leftover_files().is_empty());
+
+    children.kill(0);
+    children.wait(0);
+    let _ = children.wait_all();
+    assert_eq!(cleanup_stale_domains(&tag).unwrap(), 1);
+    assert_no_leftovers(&domain);
+    assert_eq!(cleanup_stale_domains(&tag).unwrap(), 0);
+}
+
+#[test]
+fn wait_ready_names_missing_agents() {
+    let tag = unique_tag("ready");
+    let domain = Domain::new(&tag).unwrap();
+    let mut services = ChainServices::create(&domain, 3).unwrap();
+    let _port = Port::open(&domain, 1, 3).unwrap();
+    let start = Instant::now();
+    match services.wait_ready(Duration::from_millis(200)) {
+        Err(TransportError::NotReady { missing, n_agents }) => {
+            assert_eq!(missing, vec![0, 2]);
+            assert_eq!(n_agents, 3);
+        }
+        other => panic!("expected NotReady, got {other:?}"),
+    }
+    assert!(start.elapsed() >= Duration::from_millis(200));
+    assert_eq!(services.ready_agents().unwrap(), 1);
+    drop(_port);
+    drop(services);
+    assert_no_leftovers(&domain);
+}
+
+#[test]
+fn in_process_ports_exchange_in_order_and_validate() {
+    let tag = unique_tag("inproc");
+    let domain = Domain::new(&tag).unwrap();
+    let mut services = ChainServices::create(&domain, 2).unwrap();
+    let mut a = Port::open(&domain, 0, 2).unwrap();
+    let mut b = Port::open(&domain, 1, 2).unwrap();
+    services.wait_ready(Duration::from_secs(1)).unwrap();
+    assert!(!a.has_neighbour(Side::Left) && a.has_neighbour(Side::Right));
+    assert_eq!(a.receive(Side::Left).unwrap(), None, "no such neighbour");
+    assert_eq!(b.receive(Side::Left).unwrap(), None, "nothing sent yet");
+    assert!(!b.wait(Duration::from_millis(10)).unwrap(), "times out");
+
+    // Up to the buffer size, samples arrive oldest first, none lost.
+    for k in 0..4 {
+        a.publish(&AgentState::new(RUN_ID, 0, k, [k as f64; 3], [0.0; 3]))
+            .unwrap();
+    }
+    assert!(b.wait(Duration::from_secs(1)).unwrap(), "woken");
+    assert!(!b.try_wait().unwrap(), "one wait drains all notifications");
+    for k in 0..4 {
+        let s = b.receive(Side::Left).unwrap().expect("sample");
+        assert_eq!(s.step, k);
+        s.validate(RUN_ID, 0, k..=k).unwrap();
+    }
+    assert_eq!(b.receive(Side::Left).unwrap(), None);
+    assert_eq!(a.stats().undelivered, 0);
+
+    // A full buffer is never overwritten: the new sample is discarded and counted.
+    for k in 10..15 {
+        a.publish(&AgentState::new(RUN_ID, 0, k, [0.0; 3], [0.0; 3]))
+            .unwrap();
+    }
+    assert_eq!(a.stats().undelivered, 1);
+    let steps: Vec<u64> = std::iter::from_fn(|| b.receive(Side::Left).unwrap())
+        .map(|s| s.step)
+        .collect();
+    assert_eq!(steps, vec![10, 11, 12, 13]);
+
+    // The orchestrator's notify wakes a robot.
+    services.notify(1).unwrap();
+    services.notify(1).unwrap();
+    assert!(b.wait(Duration::from_secs(1)).unwrap());
+    assert!(!b.try_wait().unwrap());
+    assert!(matches!(
+        services.notify(2),
+        Err(TransportError::NoSuchAgent { agent: 2, .. })
+    ));
+    drop((a, b, services));
+    assert_no_leftovers(&domain);
+}
+
+fn open_fds() -> usize {
+    std::fs::read_dir("/proc/self/fd").unwrap().count()
+}
+
+fn fd_targets() -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir("/proc/self/fd")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| std::fs::read_link(e.path()).ok())
+        .map(|p| p.display().to_string())
+        .collect();
+    v.sort();
+    v
+}
+
+/// Prints which files a run creates and what ports cost in descriptors (for the docs).
+#[test]
+#[ignore = "diagnostic output only; run with --ignored --nocapture"]
+fn probe_resources() {
+    let tag = unique_tag("probe");
+    let domain = Domain::new(&tag).unwrap();
+    let fd0 = open_fds();
+    let mut services = ChainServices::create(&domain, 3).unwrap();
+    let fd1 = open_fds();
+    let files_services = domain.leftover_files();
+    println!("ChainServices(3): {} fds, files:", fd1 - fd0);
+    for f in &files_services {
+        println!("  {}", f.display());
+    }
+    let before = fd_targets();
+    let mut port = Port::open(&domain, 1, 3).unwrap();
+    let fd2 = open_fds();
+    let mut after = fd_targets();
+    for b in &before {
+        if let Some(i) = after.iter().position(|a| a == b) {
+            after.remove(i);
+        }
+    }
+    println!("Port(1 of 3) fds: {after:#?}");
+    println!("Port(1 of 3): {} fds, new files:", fd2 - fd1);
+    let files_port = domain.leftover_files();
+    for f in files_port.iter().filter(|f| !files_services.contains(f)) {
+        println!("  {}", f.display());
+    }
+    let mut p0 = Port::open(&domain, 0, 3).unwrap();
+    let mut p2 = Port::open(&domain, 2, 3).unwrap();
+    let fd3 = open_fds();
+    services.wait_ready(Duration::from_secs(1)).unwrap();
+    services.notify(0).unwrap();
+    for p in [&mut p0, &mut port, &mut p2] {
+        let s = AgentState::new(RUN_ID, p.agent() as u32, 0, [0.0; 3], [0.0; 3]);
+        p.publish(&s).unwrap();
+    }
+    for p in [&mut p0, &mut port, &mut p2] {
+        p.wait(Duration::from_millis(10)).unwrap();
+        let _ = p.receive(Side::Left).unwrap();
+        let _ = p.receive(Side::Right).unwrap();
+    }
+    let fd4 = open_fds();
+    println!(
+        "Ports 0 and 2: {} fds; after first exchange +{} fds",
+        fd3 - fd2,
+        fd4 - fd3
+    );
+    let files_run = domain.leftover_files();
+    println!("files after the first exchange ({} total), new:", files_run.len());
+    for f in files_run.iter().filter(|f| !files_port.contains(f)) {
+        println!("  {}", f.display());
+    }
+    drop((p0, port, p2, services));
+    assert_no_leftovers(&domain);
+}
