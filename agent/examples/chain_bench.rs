@@ -79,9 +79,7 @@ fn main() {
             let rate = run_pipe(&o, &dir);
             println!(
                 "[{r}] pipe  N={} steps/s={:.0}  ({:.2} us per agent-step)",
-                o.n,
-                rate.0,
-                rate.1
+                o.n, rate.0, rate.1
             );
         }
         if o.mode == "both" || o.mode == "iox" {
@@ -199,12 +197,18 @@ fn child_iox(a: &[String]) -> i32 {
     let mut port = Port::open(&domain, j, n).unwrap();
     let fds = std::fs::read_dir("/proc/self/fd").unwrap().count();
     let wait = Duration::from_secs(30);
-    assert!(port.wait(Duration::from_secs(120)).unwrap(), "never released");
+    assert!(
+        port.wait(Duration::from_secs(120)).unwrap(),
+        "never released"
+    );
     let t_release = now_ns();
     let mut t_warm = t_release;
     let mut state = AgentState::new(RUN_ID, j as u32, 0, [j as f64; 3], [0.0; 3]);
     port.publish(&state).unwrap();
-    let has = [port.has_neighbour(Side::Left), port.has_neighbour(Side::Right)];
+    let has = [
+        port.has_neighbour(Side::Left),
+        port.has_neighbour(Side::Right),
+    ];
     for k in 0..steps {
         if k == warmup {
             t_warm = now_ns();

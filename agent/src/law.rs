@@ -12,7 +12,13 @@ pub fn gain(wave_speed: f64, n_agents: usize) -> f64 {
 /// Written in relative positions, the only thing a robot without global positioning
 /// can measure; `f` is the agent's constant, known to it alone.
 #[inline]
-pub fn follower_accel(k: f64, left: [f64; 3], me: [f64; 3], right: [f64; 3], f: [f64; 3]) -> [f64; 3] {
+pub fn follower_accel(
+    k: f64,
+    left: [f64; 3],
+    me: [f64; 3],
+    right: [f64; 3],
+    f: [f64; 3],
+) -> [f64; 3] {
     std::array::from_fn(|i| k * ((right[i] - me[i]) - (me[i] - left[i])) + f[i])
 }
 

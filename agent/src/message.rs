@@ -70,13 +70,7 @@ impl std::error::Error for Reject {}
 
 impl AgentState {
     /// A state of `agent` at `step` with zero flags.
-    pub fn new(
-        run_id: u64,
-        agent: u32,
-        step: u64,
-        position: [f64; 3],
-        velocity: [f64; 3],
-    ) -> Self {
+    pub fn new(run_id: u64, agent: u32, step: u64, position: [f64; 3], velocity: [f64; 3]) -> Self {
         Self {
             run_id,
             agent,
@@ -89,7 +83,10 @@ impl AgentState {
 
     /// True when every position and velocity component is finite.
     pub fn is_finite(&self) -> bool {
-        self.position.iter().chain(&self.velocity).all(|v| v.is_finite())
+        self.position
+            .iter()
+            .chain(&self.velocity)
+            .all(|v| v.is_finite())
     }
 
     /// True when the sender set [`flags::CORRUPT`].

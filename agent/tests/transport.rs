@@ -55,8 +55,8 @@ fn law(own: &AgentState, left: Option<&AgentState>, right: Option<&AgentState>) 
     }
     let mut next = *own;
     next.step += 1;
-    for d in 0..3 {
-        let p = sum[d] / n + (d as f64 + 1.0) * 0.125;
+    for (d, total) in sum.iter().enumerate() {
+        let p = total / n + (d as f64 + 1.0) * 0.125;
         next.velocity[d] = p - own.position[d];
         next.position[d] = p;
     }
@@ -642,7 +642,10 @@ fn probe_resources() {
         fd4 - fd3
     );
     let files_run = domain.leftover_files();
-    println!("files after the first exchange ({} total), new:", files_run.len());
+    println!(
+        "files after the first exchange ({} total), new:",
+        files_run.len()
+    );
     for f in files_run.iter().filter(|f| !files_port.contains(f)) {
         println!("  {}", f.display());
     }

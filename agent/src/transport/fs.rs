@@ -70,7 +70,7 @@ pub(super) fn fd_usage() -> Option<(u64, u64)> {
     if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } != 0 {
         return None;
     }
-    Some((open, lim.rlim_cur as u64))
+    Some((open, lim.rlim_cur))
 }
 
 /// Raises the soft descriptor limit to the hard limit (best effort).

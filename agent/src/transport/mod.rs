@@ -49,12 +49,12 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{
-    BackpressureStrategy, CallbackProgression, EventId, LogLevel, MessagingPattern,
-    NodeName, ServiceName, SignalHandlingMode,
+    BackpressureStrategy, CallbackProgression, EventId, LogLevel, MessagingPattern, NodeName,
+    ServiceName, SignalHandlingMode,
 };
-use iceoryx2::service::Service as _;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2::service::Service as _;
 
 use crate::message::AgentState;
 
@@ -182,10 +182,12 @@ impl Domain {
             // The runtime decides what SIGINT/SIGTERM do; iceoryx2 must not swallow them.
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
-            .map_err(|e| error::classify(TransportError::NodeCreation {
-                agent,
-                detail: format!("{e:?}"),
-            }))
+            .map_err(|e| {
+                error::classify(TransportError::NodeCreation {
+                    agent,
+                    detail: format!("{e:?}"),
+                })
+            })
     }
 }
 
@@ -236,10 +238,7 @@ impl ChainServices {
     /// orchestrator holds two service handles per robot.
     pub fn create(domain: &Domain, n_agents: usize) -> Result<Self, TransportError> {
         if n_agents == 0 {
-            return Err(TransportError::NoSuchAgent {
-                agent: 0,
-                n_agents,
-            });
+            return Err(TransportError::NoSuchAgent { agent: 0, n_agents });
         }
         fs::raise_fd_limit();
         match Self::create_owned(domain, n_agents) {
@@ -421,7 +420,9 @@ impl ChainServices {
 
     /// Robots that have not reported ready yet, as of the last drain.
     pub fn missing_agents(&self) -> Vec<usize> {
-        (0..self.n_agents).filter(|&j| !self.ready_seen[j]).collect()
+        (0..self.n_agents)
+            .filter(|&j| !self.ready_seen[j])
+            .collect()
     }
 
     fn drain_ready(&mut self, timeout: Option<Duration>) -> Result<(), TransportError> {
@@ -774,7 +775,11 @@ fn open_state(
         })
 }
 
-fn open_wake(node: &Node<Svc>, of: usize, agent: usize) -> Result<EventFactory<Svc>, TransportError> {
+fn open_wake(
+    node: &Node<Svc>,
+    of: usize,
+    agent: usize,
+) -> Result<EventFactory<Svc>, TransportError> {
     let name = names::wake_service(of);
     node.service_builder(&service_name(&name)?)
         .event()
@@ -925,7 +930,7 @@ fn remove_orphan_services(domain: &Domain) -> Result<(), TransportError> {
             #[allow(unreachable_patterns)]
             _ => return CallbackProgression::Continue,
         };
-        orphans.push((details.static_details.name().clone(), pattern));
+        orphans.push((*details.static_details.name(), pattern));
         CallbackProgression::Continue
     });
     if orphans.is_empty() {

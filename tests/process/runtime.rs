@@ -1,0 +1,144 @@
+//! The multi-process runtime on real processes: bit-identity with the simulator,
+//! concurrent runs, dead and hung robots, and cleanup. Every test runs under a watchdog.
+
+mod support;
+
+use std::time::Duration;
+
+use support::*;
+use wavechain::runtime::{RuntimeError, Swarm};
+use wavechain::sim::simulate;
+use wavechain::Setup;
+
+/// Run through the runtime and the simulator; return (runtime recording, sim recording).
+fn run_both(setup: &Setup, tag: &str) -> (wavechain::record::Recording, wavechain::record::Recording) {
+    let dir = scratch(tag);
+    let mut swarm = Swarm::launch(setup, &options(&dir)).unwrap_or_else(|e| panic!("{tag}: launch: {e}"));
+    let prefix = swarm.domain().prefix().to_string();
+    let pids = swarm.pids();
+    swarm.run_to_end(&mut |_| {}).unwrap_or_else(|e| panic!("{tag}: {e}"));
+    let (rec, last) = swarm.recording(setup);
+    assert_eq!(last, setup.steps, "{tag}: not every step completed");
+    let metrics = swarm.metrics();
+    drop(swarm);
+    assert_eq!(all_gone_within(&pids, 5.0), Ok(()), "{tag}: robots left running");
+    assert!(shm_files_with(&prefix).is_empty(), "{tag}: leftover files {:?}", shm_files_with(&prefix));
+    let sim = simulate(setup, &mut |_| {});
+    assert_eq!(metrics, sim.metrics, "{tag}: per-robot accounting differs from the simulator");
+    let _ = std::fs::remove_dir_all(&dir);
+    (rec, sim.recording)
+}
+
+#[test]
+fn run_is_bit_identical_to_simulate() {
+    let cases: &[(&str, &str, &str)] =
+        &[("line", "3", "one-sided"), ("circle", "17", "two-sided"), ("knot", "40", "one-sided"), ("circle", "64", "one-sided"), ("knot", "25", "two-sided")];
+    watchdog(300, "bit-identity", || {
+        for (preset, n, method) in cases {
+            let s = setup(preset, &[("agents", n), ("method", method)]);
+            let tag = format!("{preset}-{n}-{method}");
+            let (run, sim) = run_both(&s, &tag);
+            assert_eq!(run.steps, sim.steps, "{tag}");
+            assert_eq!(run.positions.len(), sim.positions.len(), "{tag}");
+            for (i, (a, b)) in run.positions.iter().zip(&sim.positions).enumerate() {
+                // Compare bits, not values: -0.0 vs 0.0 or a NaN would be a difference.
+                let same = a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+                assert!(same, "{tag}: frame {} agent {}: run {a:?} sim {b:?}", i / s.n_agents, i % s.n_agents);
+            }
+        }
+    });
+}
+
+#[test]
+fn two_runs_at_once_do_not_interfere() {
+    watchdog(240, "concurrent runs", || {
+        let a = setup("circle", &[("agents", "30")]);
+        let b = setup("knot", &[("agents", "30"), ("method", "two-sided")]);
+        let (ra, rb) = std::thread::scope(|s| {
+            let ha = s.spawn(|| run_both(&a, "conc-a"));
+            let hb = s.spawn(|| run_both(&b, "conc-b"));
+            (ha.join(), hb.join())
+        });
+        let (run_a, sim_a) = ra.unwrap_or_else(|_| panic!("run a panicked"));
+        let (run_b, sim_b) = rb.unwrap_or_else(|_| panic!("run b panicked"));
+        assert_eq!(run_a, sim_a);
+        assert_eq!(run_b, sim_b);
+    });
+}
+
+#[test]
+fn library_can_step_pause_and_read_states() {
+    watchdog(120, "step_to", || {
+        let s = setup("circle", &[("agents", "12")]);
+        let dir = scratch("step");
+        let mut swarm = Swarm::launch(&s, &options(&dir)).unwrap_or_else(|e| panic!("{e}"));
+        swarm.step_to(50).unwrap_or_else(|e| panic!("{e}"));
+        // Paused exactly at step 50: nobody runs ahead of the budget.
+        assert_eq!(swarm.progress(), 51);
+        std::thread::sleep(Duration::from_millis(100));
+        assert_eq!(swarm.progress(), 51, "robots ran past the budget");
+        let states = swarm.states();
+        let sim = simulate(&s, &mut |_| {});
+        let frame = sim.recording.steps.iter().position(|&k| k == 50).unwrap_or_else(|| panic!("step 50 not recorded"));
+        for (j, st) in states.iter().enumerate() {
+            assert_eq!(st.position, sim.recording.at(frame, j), "robot {j} at step 50");
+        }
+        swarm.run_to_end(&mut |_| {}).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(swarm.progress(), s.steps + 1);
+    });
+}
+
+#[test]
+fn a_killed_robot_ends_the_run_with_its_name_and_leaves_nothing() {
+    watchdog(120, "killed robot", || {
+        let s = setup("circle", &[("agents", "20"), ("duration_secs", "60")]);
+        let dir = scratch("kill");
+        let mut swarm = Swarm::launch(&s, &options(&dir)).unwrap_or_else(|e| panic!("{e}"));
+        let prefix = swarm.domain().prefix().to_string();
+        let pids = swarm.pids();
+        swarm.step_to(100).unwrap_or_else(|e| panic!("{e}"));
+        swarm.signal_robot(7, libc::SIGKILL).unwrap_or_else(|e| panic!("{e}"));
+        let err = swarm.run_to_end(&mut |_| {}).expect_err("a dead robot must end the run");
+        match &err {
+            RuntimeError::RobotDied { agent, pid, step, how } => {
+                assert_eq!(*agent, 7, "{err}");
+                assert_eq!(*pid, pids[7]);
+                assert_eq!(*step, 100, "it died while paused at step 100");
+                assert!(how.contains("signal 9"), "{how}");
+            }
+            other => panic!("expected RobotDied, got {other}"),
+        }
+        let (rec, last) = swarm.recording(&s);
+        assert_eq!(last, 100);
+        assert!(rec.frames() > 0, "what was recorded before the failure is kept");
+        drop(swarm);
+        assert_eq!(all_gone_within(&pids, 5.0), Ok(()));
+        assert!(shm_files_with(&prefix).is_empty(), "leftovers: {:?}", shm_files_with(&prefix));
+    });
+}
+
+#[test]
+fn a_frozen_robot_is_reported_hung_within_the_deadline() {
+    watchdog(120, "frozen robot", || {
+        let s = setup("circle", &[("agents", "20"), ("duration_secs", "60"), ("runtime.step_deadline_secs", "1")]);
+        let dir = scratch("freeze");
+        let mut swarm = Swarm::launch(&s, &options(&dir)).unwrap_or_else(|e| panic!("{e}"));
+        let prefix = swarm.domain().prefix().to_string();
+        let pids = swarm.pids();
+        swarm.step_to(10).unwrap_or_else(|e| panic!("{e}"));
+        swarm.signal_robot(12, libc::SIGSTOP).unwrap_or_else(|e| panic!("{e}"));
+        let t = std::time::Instant::now();
+        let err = swarm.run_to_end(&mut |_| {}).expect_err("a frozen robot must end the run");
+        assert!(t.elapsed() < Duration::from_secs(10), "detection took {:?}", t.elapsed());
+        match &err {
+            RuntimeError::RobotHung { agent, state, .. } => {
+                assert_eq!(*agent, 12, "{err}");
+                assert!(state.contains("stopped"), "{err}");
+            }
+            other => panic!("expected RobotHung, got {other}"),
+        }
+        drop(swarm); // SIGKILL reaches a stopped process too
+        assert_eq!(all_gone_within(&pids, 5.0), Ok(()));
+        assert!(shm_files_with(&prefix).is_empty(), "leftovers: {:?}", shm_files_with(&prefix));
+    });
+}

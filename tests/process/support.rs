@@ -1,0 +1,127 @@
+//! Shared helpers of the multi-process tests: scenarios, the robot binary cargo built,
+//! a watchdog, and leak checks.
+
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use wavechain::runtime::{LaunchOptions, RobotBin};
+use wavechain::Setup;
+use wavechain_config::{load, Scenario, Source};
+
+pub fn scenario(preset: &str, overrides: &[(&str, &str)]) -> Scenario {
+    let source = Source {
+        preset: Some(preset.into()),
+        file: None,
+        overrides: overrides.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
+    };
+    load(&source).unwrap_or_else(|e| panic!("{e}"))
+}
+
+pub fn setup(preset: &str, overrides: &[(&str, &str)]) -> Setup {
+    Setup::new(scenario(preset, overrides)).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The `wavechain` binary cargo built for these tests.
+pub fn wavechain_exe() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_wavechain"))
+}
+
+/// A fresh scratch directory under the target dir (removed by the caller if wanted).
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("wavechain-test-{}-{name}-{}", std::process::id(), nanos()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    dir
+}
+
+fn nanos() -> u128 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0)
+}
+
+pub fn options(dir: &std::path::Path) -> LaunchOptions {
+    LaunchOptions { robot_bin: RobotBin::Exe(wavechain_exe()), work_dir: dir.to_path_buf(), handle_interrupts: false }
+}
+
+/// Runs `f`; if it has not returned after `secs`, kills every process whose parent is
+/// this test process (the robots) and aborts: a hung test is a failed test.
+pub fn watchdog<T>(secs: u64, what: &str, f: impl FnOnce() -> T) -> T {
+    let done = Arc::new(AtomicBool::new(false));
+    let flag = done.clone();
+    let what = what.to_string();
+    let guard = std::thread::spawn(move || {
+        let until = Instant::now() + Duration::from_secs(secs);
+        while Instant::now() < until {
+            if flag.load(Ordering::SeqCst) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        eprintln!("WATCHDOG: `{what}` exceeded {secs} s; killing its processes and aborting");
+        for pid in children_of(std::process::id()) {
+            // Safety: kill on a pid we just read as our child.
+            unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+        }
+        std::process::abort();
+    });
+    let out = f();
+    done.store(true, Ordering::SeqCst);
+    let _ = guard.join();
+    out
+}
+
+/// Pids whose parent is `ppid` (from /proc).
+pub fn children_of(ppid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    let Ok(rd) = std::fs::read_dir("/proc") else { return out };
+    for e in rd.flatten() {
+        let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else { continue };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else { continue };
+        let Some((_, rest)) = stat.rsplit_once(')') else { continue };
+        let fields: Vec<&str> = rest.split_whitespace().collect();
+        if fields.get(1).and_then(|p| p.parse::<u32>().ok()) == Some(ppid) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+pub fn alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => !stat.rsplit_once(')').is_some_and(|(_, r)| r.trim_start().starts_with('Z')),
+        Err(_) => false,
+    }
+}
+
+/// Waits up to `secs` for every pid to be gone.
+pub fn all_gone_within(pids: &[u32], secs: f64) -> Result<(), Vec<u32>> {
+    let until = Instant::now() + Duration::from_secs_f64(secs);
+    loop {
+        let left: Vec<u32> = pids.iter().copied().filter(|p| alive(*p)).collect();
+        if left.is_empty() {
+            return Ok(());
+        }
+        if Instant::now() >= until {
+            return Err(left);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Files in /dev/shm (and iceoryx2's root dir) whose name contains `needle`.
+pub fn shm_files_with(needle: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+        if let Ok(rd) = std::fs::read_dir(dir) {
+            for e in rd.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if name.contains(needle) {
+                    out.push(format!("{dir}/{name}"));
+                }
+            }
+        }
+    }
+    out
+}
