@@ -5,6 +5,7 @@
 //! ```text
 //! cargo run --release -p wavechain-agent --example chain_bench -- [--n 100] [--steps 3000]
 //!     [--warmup 300] [--mode both|iox|pipe] [--repeat 1]
+//! cargo run --release -p wavechain-agent --example chain_bench -- --cleanup-stale [tag-prefix]
 //! ```
 //!
 //! Each child re-executes this binary. Times are CLOCK_MONOTONIC, comparable across
@@ -69,6 +70,12 @@ fn main() {
     match args.first().map(String::as_str) {
         Some("--child-iox") => std::process::exit(child_iox(&args[1..])),
         Some("--child-pipe") => std::process::exit(child_pipe(&args[1..])),
+        Some("--cleanup-stale") => {
+            let prefix = args.get(1).map(String::as_str).unwrap_or("bench-");
+            let n = wavechain_agent::transport::cleanup_stale_domains(prefix).unwrap();
+            println!("cleaned {n} stale domains with tag prefix {prefix:?}");
+            return;
+        }
         _ => {}
     }
     let o = parse_opts(&args);

@@ -402,7 +402,19 @@ fn load_points(
     }
     match crate::points::read_points(file, &key) {
         Ok((p, _columns)) => *points = p,
-        Err(mut e) => problems.append(&mut e),
+        Err(e) => {
+            // A problem with the file as a whole (missing, too big, too few points) is
+            // reported where the scenario names the file; one inside it, at its own line.
+            for mut p in e {
+                if p.line.is_none() {
+                    p.message = format!("points file {}: {}", file.display(), p.message);
+                    p.origin = loc.origin.clone();
+                    p.line = loc.line;
+                    p.column = loc.column;
+                }
+                problems.push(p);
+            }
+        }
     }
 }
 

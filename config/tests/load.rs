@@ -405,7 +405,10 @@ fn points_file_missing_names_file_and_key() {
     })
     .unwrap_err();
     let p = find(&e, "target.file");
-    assert!(p.origin.contains("nope.csv"), "{p}");
+    // Named where the scenario names it: the scenario file, its line, and the path.
+    assert!(p.origin.ends_with("s.toml"), "{p}");
+    assert_eq!(p.line, Some(3), "{p}");
+    assert!(p.message.contains("nope.csv"), "{p}");
     assert_eq!(e.problems.len(), 1, "{e}");
 }
 
@@ -430,7 +433,8 @@ fn points_file_malformed_names_its_line() {
 
     for (text, line) in [
         ("0,0\n1,1\n2\n3,3\n", Some(3)),
-        ("0\n1\n2\n", None),
+        // Too few points: a problem of the file as a whole, at the scenario's `file =` line.
+        ("0\n1\n2\n", Some(3)),
         ("0,0\n1,1\n2,inf\n3,3\n", Some(3)),
         ("0,0,0,0\n", Some(1)),
     ] {

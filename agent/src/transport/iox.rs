@@ -1,0 +1,408 @@
+//! The iceoryx2 backend, generic over the iceoryx2 service type `S` (which selects the
+//! event mechanism: unix datagram sockets or shared-memory semaphores). The public types
+//! in `mod.rs` hold these behind trait objects, so no iceoryx2 type leaks out.
+
+use std::time::Duration;
+
+use iceoryx2::node::Node;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::{BackpressureStrategy, EventId, NodeBuilder, NodeName, ServiceName};
+use iceoryx2::prelude::SignalHandlingMode;
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2::service::Service;
+
+use super::{error, fs, limits, names, neighbour_of, Domain, Side, TransportError};
+use crate::message::AgentState;
+
+/// Wake event ids (informational; `Port::wait` does not distinguish them).
+const WAKE_FROM_ORCHESTRATOR: EventId = EventId::new(0);
+const WAKE_FROM_LEFT: EventId = EventId::new(1);
+const WAKE_FROM_RIGHT: EventId = EventId::new(2);
+
+/// What `ChainServices` needs from a backend.
+pub(super) trait ChainBackend {
+    /// Wakes robot `agent`; `Ok(true)` if the notifier was created by this call.
+    fn notify(&mut self, agent: usize) -> Result<bool, TransportError>;
+    /// Drains the ready listener (blocking up to `timeout` if `Some`), reporting each
+    /// robot index that reported ready.
+    fn drain_ready(
+        &mut self,
+        timeout: Option<Duration>,
+        mark: &mut dyn FnMut(usize),
+    ) -> Result<(), TransportError>;
+    /// iceoryx2's dead-node cleanup through this process's node.
+    fn cleanup_dead_nodes(&self) -> usize;
+}
+
+/// What `Port` needs from a backend.
+pub(super) trait PortBackend {
+    fn has_neighbour(&self, side: Side) -> bool;
+    /// Sends the sample; returns how many subscribers received it.
+    fn send(&mut self, state: &AgentState) -> Result<usize, String>;
+    /// Wakes both neighbours.
+    fn notify_neighbours(&mut self) -> Result<(), String>;
+    fn receive(&mut self, side: Side) -> Result<Option<AgentState>, String>;
+    /// One wait on the listener: `Ok(true)` if any event was consumed.
+    fn timed_wait(&mut self, timeout: Duration) -> Result<bool, String>;
+    fn try_wait(&mut self) -> Result<bool, String>;
+}
+
+pub(super) fn create_node<S: Service>(
+    domain: &Domain,
+    name: &str,
+    agent: Option<usize>,
+) -> Result<Node<S>, TransportError> {
+    let node_name = NodeName::new(name).map_err(|e| TransportError::NodeCreation {
+        agent,
+        detail: format!("invalid node name {name:?}: {e:?}"),
+    })?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&domain.config)
+        // The runtime decides what SIGINT/SIGTERM do; iceoryx2 must not swallow them.
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<S>()
+        .map_err(|e| {
+            error::classify(TransportError::NodeCreation {
+                agent,
+                detail: format!("{e:?}"),
+            })
+        })
+}
+
+fn service_name(name: &str) -> Result<ServiceName, TransportError> {
+    ServiceName::new(name).map_err(|e| TransportError::CreateService {
+        service: name.to_owned(),
+        detail: format!("invalid service name: {e:?}"),
+    })
+}
+
+fn create_err(service: &str) -> impl FnOnce(String) -> TransportError + '_ {
+    move |detail| {
+        error::classify(TransportError::CreateService {
+            service: service.to_owned(),
+            detail,
+        })
+    }
+}
+
+fn port_err<'a>(
+    port: &'static str,
+    service: &'a str,
+    agent: Option<usize>,
+) -> impl FnOnce(String) -> TransportError + 'a {
+    move |detail| {
+        error::classify(TransportError::CreatePort {
+            port,
+            service: service.to_owned(),
+            agent,
+            detail,
+        })
+    }
+}
+
+fn open_err(service: &str, agent: usize) -> impl FnOnce(String) -> TransportError + '_ {
+    move |detail| {
+        error::classify(TransportError::OpenService {
+            service: service.to_owned(),
+            agent,
+            detail,
+        })
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Orchestrator side
+// ---------------------------------------------------------------------------------------
+
+/// The iceoryx2 resources of `ChainServices`.
+pub(super) struct IoxChain<S: Service> {
+    events: super::EventMechanism,
+    // Field order is drop order: ports, then service handles, then the node.
+    ready_listener: Listener<S>,
+    wake_notifiers: Vec<Option<Notifier<S>>>,
+    wake: Vec<EventFactory<S>>,
+    _state: Vec<PubSubFactory<S, AgentState, ()>>,
+    _ready: EventFactory<S>,
+    node: Node<S>,
+}
+
+impl<S: Service> IoxChain<S> {
+    pub(super) fn create(domain: &Domain, n_agents: usize) -> Result<Self, TransportError> {
+        let events = domain.events;
+        let node = create_node::<S>(domain, "wc-orchestrator", None)?;
+        let mut state = Vec::with_capacity(n_agents);
+        let mut wake = Vec::with_capacity(n_agents);
+        for j in 0..n_agents {
+            let name = names::state_service(j);
+            let service = node
+                .service_builder(&service_name(&name)?)
+                .publish_subscribe::<AgentState>()
+                .max_publishers(limits::STATE_MAX_PUBLISHERS)
+                .max_subscribers(limits::STATE_MAX_SUBSCRIBERS)
+                .subscriber_max_buffer_size(limits::STATE_BUFFER)
+                .history_size(limits::STATE_HISTORY)
+                .subscriber_max_borrowed_samples(limits::STATE_MAX_BORROWED)
+                .enable_safe_overflow(false)
+                .max_nodes(limits::STATE_MAX_NODES)
+                .create()
+                .map_err(|e| create_err(&name)(format!("{e:?}")))?;
+            state.push(service);
+
+            let name = names::wake_service(j, events);
+            let service = node
+                .service_builder(&service_name(&name)?)
+                .event()
+                .max_listeners(limits::WAKE_MAX_LISTENERS)
+                .max_notifiers(limits::WAKE_MAX_NOTIFIERS)
+                .max_nodes(limits::WAKE_MAX_NODES)
+                .event_id_max_value(limits::WAKE_MAX_EVENT_ID)
+                .create()
+                .map_err(|e| create_err(&name)(format!("{e:?}")))?;
+            wake.push(service);
+        }
+
+        let name = names::ready_service(events);
+        let ready = node
+            .service_builder(&service_name(&name)?)
+            .event()
+            .max_listeners(1)
+            .max_notifiers(n_agents + 1)
+            .max_nodes(n_agents + 2)
+            .event_id_max_value(n_agents)
+            .create()
+            .map_err(|e| create_err(&name)(format!("{e:?}")))?;
+        let ready_listener = ready
+            .listener_builder()
+            .create()
+            .map_err(|e| port_err("listener", &name, None)(format!("{e:?}")))?;
+
+        Ok(IoxChain {
+            events,
+            ready_listener,
+            wake_notifiers: (0..n_agents).map(|_| None).collect(),
+            wake,
+            _state: state,
+            _ready: ready,
+            node,
+        })
+    }
+}
+
+impl<S: Service> ChainBackend for IoxChain<S> {
+    fn notify(&mut self, agent: usize) -> Result<bool, TransportError> {
+        let fresh = self.wake_notifiers[agent].is_none();
+        if fresh {
+            let name = names::wake_service(agent, self.events);
+            let notifier = self.wake[agent]
+                .notifier_builder()
+                .default_event_id(WAKE_FROM_ORCHESTRATOR)
+                .create()
+                .map_err(|e| port_err("notifier", &name, Some(agent))(format!("{e:?}")))?;
+            self.wake_notifiers[agent] = Some(notifier);
+        }
+        let notifier = self.wake_notifiers[agent].as_ref().expect("created above");
+        notifier.notify().map_err(|e| TransportError::Notify {
+            agent,
+            detail: format!("{e:?}"),
+        })?;
+        Ok(fresh)
+    }
+
+    fn drain_ready(
+        &mut self,
+        timeout: Option<Duration>,
+        mark: &mut dyn FnMut(usize),
+    ) -> Result<(), TransportError> {
+        let result = match timeout {
+            None => self
+                .ready_listener
+                .try_wait(|activation| mark(activation.id.as_value())),
+            Some(t) => self
+                .ready_listener
+                .timed_wait(|activation| mark(activation.id.as_value()), t),
+        };
+        result.map(|_| ()).map_err(|e| TransportError::Wait {
+            agent: None,
+            detail: format!("ready listener: {e:?}"),
+        })
+    }
+
+    fn cleanup_dead_nodes(&self) -> usize {
+        self.node.try_cleanup_dead_nodes().cleanups as usize
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Robot side
+// ---------------------------------------------------------------------------------------
+
+/// One robot's iceoryx2 ports.
+pub(super) struct IoxPort<S: Service> {
+    // Field order is drop order: ports first, the node last.
+    publisher: Publisher<S, AgentState, ()>,
+    subscribers: [Option<Subscriber<S, AgentState, ()>>; 2],
+    listener: Listener<S>,
+    notifiers: [Option<Notifier<S>>; 2],
+    _node: Node<S>,
+}
+
+fn open_state<S: Service>(
+    node: &Node<S>,
+    of: usize,
+    agent: usize,
+) -> Result<PubSubFactory<S, AgentState, ()>, TransportError> {
+    let name = names::state_service(of);
+    node.service_builder(&service_name(&name)?)
+        .publish_subscribe::<AgentState>()
+        .open()
+        .map_err(|e| open_err(&name, agent)(format!("{e:?}")))
+}
+
+fn open_event<S: Service>(
+    node: &Node<S>,
+    name: &str,
+    agent: usize,
+) -> Result<EventFactory<S>, TransportError> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .open()
+        .map_err(|e| open_err(name, agent)(format!("{e:?}")))
+}
+
+impl<S: Service> IoxPort<S> {
+    pub(super) fn open(domain: &Domain, agent: usize, n_agents: usize) -> Result<Self, TransportError> {
+        let events = domain.events;
+        let node = create_node::<S>(domain, &format!("wc-agent-{agent}"), Some(agent))?;
+
+        let own_state = open_state(&node, agent, agent)?;
+        let publisher = own_state
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|e| {
+                port_err("publisher", &names::state_service(agent), Some(agent))(format!("{e:?}"))
+            })?;
+        let own_wake_name = names::wake_service(agent, events);
+        let listener = open_event(&node, &own_wake_name, agent)?
+            .listener_builder()
+            .create()
+            .map_err(|e| port_err("listener", &own_wake_name, Some(agent))(format!("{e:?}")))?;
+
+        let mut subscribers = [None, None];
+        let mut notifiers = [None, None];
+        for side in [Side::Left, Side::Right] {
+            let Some(other) = neighbour_of(agent, n_agents, side) else {
+                continue;
+            };
+            let subscriber = open_state(&node, other, agent)?
+                .subscriber_builder()
+                .buffer_size(limits::STATE_BUFFER)
+                .create()
+                .map_err(|e| {
+                    port_err("subscriber", &names::state_service(other), Some(agent))(format!(
+                        "{e:?}"
+                    ))
+                })?;
+            subscribers[side.index()] = Some(subscriber);
+
+            // The neighbour learns from the id which side woke it: we are its right
+            // neighbour if it is our left one.
+            let id = match side {
+                Side::Left => WAKE_FROM_RIGHT,
+                Side::Right => WAKE_FROM_LEFT,
+            };
+            let wake_name = names::wake_service(other, events);
+            let notifier = open_event(&node, &wake_name, agent)?
+                .notifier_builder()
+                .default_event_id(id)
+                .create()
+                .map_err(|e| port_err("notifier", &wake_name, Some(agent))(format!("{e:?}")))?;
+            notifiers[side.index()] = Some(notifier);
+        }
+
+        report_ready(&node, agent, events)?;
+        // A robot spawns nothing today, but must not leak the run's descriptors if it does.
+        fs::set_cloexec_on_domain_fds(&domain.prefix);
+
+        Ok(IoxPort {
+            publisher,
+            subscribers,
+            listener,
+            notifiers,
+            _node: node,
+        })
+    }
+}
+
+/// Tells the orchestrator that `agent`'s ports exist. The service handle and notifier are
+/// dropped right away: a robot keeps no resources for this one-off report.
+fn report_ready<S: Service>(
+    node: &Node<S>,
+    agent: usize,
+    events: super::EventMechanism,
+) -> Result<(), TransportError> {
+    let name = names::ready_service(events);
+    let notifier = open_event(node, &name, agent)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| port_err("notifier", &name, Some(agent))(format!("{e:?}")))?;
+    notifier
+        .notify_with_custom_event_id(EventId::new(agent))
+        .map_err(|e| TransportError::Notify {
+            agent,
+            detail: format!("ready report: {e:?}"),
+        })?;
+    Ok(())
+}
+
+impl<S: Service> PortBackend for IoxPort<S> {
+    fn has_neighbour(&self, side: Side) -> bool {
+        self.subscribers[side.index()].is_some()
+    }
+
+    fn send(&mut self, state: &AgentState) -> Result<usize, String> {
+        self.publisher.send_copy(*state).map_err(|e| format!("{e:?}"))
+    }
+
+    fn notify_neighbours(&mut self) -> Result<(), String> {
+        for notifier in self.notifiers.iter().flatten() {
+            notifier.notify().map_err(|e| format!("{e:?}"))?;
+        }
+        Ok(())
+    }
+
+    fn receive(&mut self, side: Side) -> Result<Option<AgentState>, String> {
+        let Some(subscriber) = &self.subscribers[side.index()] else {
+            return Ok(None);
+        };
+        match subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(format!("{e:?}")),
+        }
+    }
+
+    fn timed_wait(&mut self, timeout: Duration) -> Result<bool, String> {
+        let mut woken = false;
+        let n = self
+            .listener
+            .timed_wait(|_| woken = true, timeout)
+            .map_err(|e| format!("{e:?}"))?;
+        Ok(woken || n > 0)
+    }
+
+    fn try_wait(&mut self) -> Result<bool, String> {
+        let mut woken = false;
+        let n = self
+            .listener
+            .try_wait(|_| woken = true)
+            .map_err(|e| format!("{e:?}"))?;
+        Ok(woken || n > 0)
+    }
+}

@@ -1,0 +1,167 @@
+//! The `wavechain` command line as a user runs it: outputs, bad input, signals.
+
+mod support;
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use support::*;
+
+fn wavechain(args: &[&str]) -> std::process::Output {
+    Command::new(wavechain_exe())
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap_or_else(|e| panic!("running wavechain: {e}"))
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+#[test]
+fn simulate_circle_1000_writes_the_run_directory() {
+    watchdog(120, "simulate 1000", || {
+        let dir = scratch("sim1000").join("out");
+        let out = wavechain(&["simulate", "--preset", "circle", "--agents", "1000", "--out", dir.to_str().unwrap_or_default()]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let s = json(&dir.join("summary.json"));
+        assert_eq!(s["agents"], 1000);
+        let w = s["error"]["window_max"].as_f64().unwrap_or(f64::NAN);
+        assert!(w < 1e-3, "window error {w}");
+        for key in ["at_arrival_max", "at_arrival_rms", "window_rms"] {
+            assert!(s["error"][key].as_f64().is_some(), "error.{key} missing");
+        }
+        for key in ["follower_accel_max", "leader_accel_max"] {
+            assert!(s["effort"][key].as_f64().is_some_and(|v| v > 0.0), "effort.{key}");
+        }
+        for key in ["wall_secs", "steps_per_sec"] {
+            assert!(s["perf"][key].as_f64().is_some_and(|v| v > 0.0), "perf.{key}");
+        }
+        let (shape, values) = wavechain::record::Recording::read_npy(&dir.join("trajectory.npy")).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(shape[1..], [1000, 3]);
+        assert_eq!(values.len(), shape.iter().product::<usize>());
+        let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap_or_default();
+        assert!(csv.starts_with("step,t_secs,agent,x,y,z\n"));
+        assert_eq!(csv.lines().count(), 1 + shape[0] * 1000);
+        let plan = std::fs::read_to_string(dir.join("plan.csv")).unwrap_or_default();
+        assert!(plan.starts_with("step,t_secs,left_x"));
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(stdout.contains("over [T, T+2/c]"), "{stdout}");
+    });
+}
+
+/// Bad input exits 2, names the key and the line, and writes nothing.
+#[test]
+fn bad_scenarios_are_refused_with_key_and_line() {
+    let dir = scratch("bad");
+    let cases: &[(&str, &str, &[&str])] = &[
+        ("typo", "agents = 10\nagnets = 100\n", &["agnets", ":2"]),
+        ("type", "\nagents = \"many\"\n", &["agents", ":2"]),
+        ("short", "method = \"one-sided\"\nwave_speed = 2.0\nt_arrive_secs = 0.9\n", &["t_arrive_secs", "T_min", ":3"]),
+        ("points", "[target]\nkind = \"points\"\nfile = \"nowhere.csv\"\n", &["nowhere.csv", "target.file"]),
+        ("courant", "courant = 1.01\n", &["courant", ":1"]),
+    ];
+    for (name, text, needles) in cases {
+        let file = dir.join(format!("{name}.toml"));
+        std::fs::write(&file, text).unwrap_or_else(|e| panic!("{e}"));
+        let out_dir = dir.join(format!("out-{name}"));
+        for cmd in ["simulate", "run", "plan"] {
+            let out = wavechain(&[cmd, file.to_str().unwrap_or_default(), "--out", out_dir.to_str().unwrap_or_default()]);
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{name} {cmd}: {err}");
+            assert!(err.contains(file.to_str().unwrap_or_default()), "{name} {cmd}: file not named: {err}");
+            for n in *needles {
+                assert!(err.contains(n), "{name} {cmd}: `{n}` not in: {err}");
+            }
+            assert!(!out_dir.exists(), "{name} {cmd}: wrote output on bad input");
+        }
+    }
+    // A bad flag value names the command line and the key.
+    let out = wavechain(&["simulate", "--agents", "two", "--out", dir.join("o").to_str().unwrap_or_default()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("agents") && err.contains("command line"), "{err}");
+}
+
+/// The robots of a `wavechain run` started from outside: (orchestrator, robot pids, domain tag).
+fn start_long_run(dir: &Path, agents: &str) -> (std::process::Child, Vec<u32>, String) {
+    let child = Command::new(wavechain_exe())
+        .args(["run", "--preset", "circle", "--agents", agents, "--duration-secs", "600", "--out", dir.to_str().unwrap_or_default()])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let want: usize = agents.parse().unwrap_or(0);
+    let until = Instant::now() + Duration::from_secs(60);
+    loop {
+        let robots = children_of(child.id());
+        if robots.len() == want {
+            // Let it get past start-up and make some progress.
+            std::thread::sleep(Duration::from_millis(1500));
+            let cmdline = std::fs::read(format!("/proc/{}/cmdline", robots[0])).unwrap_or_default();
+            let args: Vec<String> = cmdline.split(|b| *b == 0).map(|s| String::from_utf8_lossy(s).into_owned()).collect();
+            let tag = args.iter().position(|a| a == "--domain").and_then(|i| args.get(i + 1)).cloned().unwrap_or_default();
+            assert!(!tag.is_empty(), "no --domain in {args:?}");
+            return (child, robots, tag);
+        }
+        assert!(Instant::now() < until, "robots never all started ({} of {want})", robots.len());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn wait_exit(child: &mut std::process::Child, secs: u64) -> std::process::ExitStatus {
+    let until = Instant::now() + Duration::from_secs(secs);
+    loop {
+        if let Ok(Some(st)) = child.try_wait() {
+            return st;
+        }
+        if Instant::now() > until {
+            let _ = child.kill();
+            panic!("wavechain did not exit within {secs} s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn sigint_stops_the_run_keeps_the_recording_and_exits_130() {
+    watchdog(120, "sigint", || {
+        let dir = scratch("sigint").join("out");
+        let (mut child, robots, tag) = start_long_run(&dir, "30");
+        // Safety: signalling our own child.
+        unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+        let st = wait_exit(&mut child, 30);
+        let mut err = String::new();
+        if let Some(mut e) = child.stderr.take() {
+            use std::io::Read;
+            let _ = e.read_to_string(&mut err);
+        }
+        assert_eq!(st.code(), Some(130), "{err}");
+        assert!(err.contains("interrupted"), "{err}");
+        let s = json(&dir.join("summary.json"));
+        let done = s["steps_done"].as_u64().unwrap_or(0);
+        assert!(done > 0 && done < s["steps"].as_u64().unwrap_or(0), "steps_done {done}");
+        assert!(dir.join("trajectory.npy").is_file() && dir.join("trajectory.csv").is_file());
+        assert_eq!(all_gone_within(&robots, 5.0), Ok(()), "robots outlived the run");
+        assert!(shm_files_with(&tag).is_empty(), "leftovers: {:?}", shm_files_with(&tag));
+    });
+}
+
+#[test]
+fn sigkill_of_the_orchestrator_takes_every_robot_down_and_the_next_run_cleans_up() {
+    watchdog(120, "sigkill orchestrator", || {
+        let dir = scratch("sigkill").join("out");
+        let (mut child, robots, tag) = start_long_run(&dir, "20");
+        let _ = child.kill(); // SIGKILL
+        let _ = child.wait();
+        assert_eq!(all_gone_within(&robots, 5.0), Ok(()), "robots outlived a SIGKILLed orchestrator");
+        // The dead run's domain is cleaned by the next launch (here: its cleanup step).
+        let n = wavechain_agent::transport::cleanup_stale_domains(wavechain::runtime::TAG_BASE).unwrap_or_else(|e| panic!("{e}"));
+        assert!(n >= 1, "the dead run's domain was not found");
+        assert!(shm_files_with(&tag).is_empty(), "leftovers: {:?}", shm_files_with(&tag));
+    });
+}
