@@ -19,15 +19,12 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use wavechain_agent::message::AgentState;
-use wavechain_agent::transport::{ChainServices, Domain, Port, Side};
+use wavechain_agent::transport::{ChainServices, Domain, EventMechanism, Port, Side};
 
 const RUN_ID: u64 = 42;
 
 fn now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
     // SAFETY: clock_gettime writes into ts.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -41,14 +38,23 @@ struct Opts {
     repeat: usize,
 }
 
+fn events_arg(e: EventMechanism) -> &'static str {
+    match e {
+        EventMechanism::UnixDatagram => "socket",
+        EventMechanism::Semaphore => "semaphore",
+    }
+}
+
+fn parse_events(s: &str) -> EventMechanism {
+    match s {
+        "socket" => EventMechanism::UnixDatagram,
+        "semaphore" => EventMechanism::Semaphore,
+        other => panic!("unknown event mechanism {other}"),
+    }
+}
+
 fn parse_opts(args: &[String]) -> Opts {
-    let mut o = Opts {
-        n: 100,
-        steps: 3000,
-        warmup: 300,
-        mode: "both".into(),
-        repeat: 1,
-    };
+    let mut o = Opts { n: 100, steps: 3000, warmup: 300, mode: "both".into(), repeat: 1 };
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let mut val = || it.next().expect("missing value").clone();
@@ -56,7 +62,7 @@ fn parse_opts(args: &[String]) -> Opts {
             "--n" => o.n = val().parse().unwrap(),
             "--steps" => o.steps = val().parse().unwrap(),
             "--warmup" => o.warmup = val().parse().unwrap(),
-            "--mode" => o.mode = val(),
+            "--mode" => o.mode = val(), // both | pipe | iox | socket | semaphore
             "--repeat" => o.repeat = val().parse().unwrap(),
             other => panic!("unknown argument {other}"),
         }
@@ -84,17 +90,14 @@ fn main() {
     for r in 0..o.repeat {
         if o.mode == "both" || o.mode == "pipe" {
             let rate = run_pipe(&o, &dir);
-            println!(
-                "[{r}] pipe  N={} steps/s={:.0}  ({:.2} us per agent-step)",
-                o.n, rate.0, rate.1
-            );
+            println!("[{r}] pipe            N={} steps/s={:.0}  ({:.2} us per agent-step)", o.n, rate.0, rate.1);
         }
-        if o.mode == "both" || o.mode == "iox" {
-            let (rate, per, extra) = run_iox(&o, &dir);
-            println!(
-                "[{r}] iox2  N={} steps/s={rate:.0}  ({per:.2} us per agent-step)  {extra}",
-                o.n
-            );
+        for events in [EventMechanism::UnixDatagram, EventMechanism::Semaphore] {
+            let name = events_arg(events);
+            if o.mode == "both" || o.mode == "iox" || o.mode == name {
+                let (rate, per, extra) = run_iox(&o, &dir, events);
+                println!("[{r}] iox2/{name:<9} N={} steps/s={rate:.0}  ({per:.2} us per agent-step)  {extra}", o.n);
+            }
         }
     }
     std::fs::remove_dir_all(&dir).unwrap();
@@ -148,9 +151,9 @@ fn summarize(o: &Opts, dir: &Path) -> (f64, f64, String) {
 // iceoryx2
 // ---------------------------------------------------------------------------------------
 
-fn run_iox(o: &Opts, dir: &Path) -> (f64, f64, String) {
+fn run_iox(o: &Opts, dir: &Path, events: EventMechanism) -> (f64, f64, String) {
     let tag = Domain::unique_tag("bench-");
-    let domain = Domain::new(&tag).unwrap();
+    let domain = Domain::with_events(&tag, events).unwrap();
     let t0 = Instant::now();
     let mut services = ChainServices::create(&domain, o.n).unwrap();
     let t_create = t0.elapsed();
@@ -161,6 +164,7 @@ fn run_iox(o: &Opts, dir: &Path) -> (f64, f64, String) {
                 .args([
                     "--child-iox".to_string(),
                     tag.clone(),
+                    events_arg(events).to_string(),
                     j.to_string(),
                     o.n.to_string(),
                     o.steps.to_string(),
@@ -195,27 +199,22 @@ fn run_iox(o: &Opts, dir: &Path) -> (f64, f64, String) {
 
 fn child_iox(a: &[String]) -> i32 {
     let tag = &a[0];
-    let j: usize = a[1].parse().unwrap();
-    let n: usize = a[2].parse().unwrap();
-    let steps: u64 = a[3].parse().unwrap();
-    let warmup: u64 = a[4].parse().unwrap();
-    let out = PathBuf::from(&a[5]);
-    let domain = Domain::new(tag).unwrap();
+    let events = parse_events(&a[1]);
+    let j: usize = a[2].parse().unwrap();
+    let n: usize = a[3].parse().unwrap();
+    let steps: u64 = a[4].parse().unwrap();
+    let warmup: u64 = a[5].parse().unwrap();
+    let out = PathBuf::from(&a[6]);
+    let domain = Domain::with_events(tag, events).unwrap();
     let mut port = Port::open(&domain, j, n).unwrap();
     let fds = std::fs::read_dir("/proc/self/fd").unwrap().count();
     let wait = Duration::from_secs(30);
-    assert!(
-        port.wait(Duration::from_secs(120)).unwrap(),
-        "never released"
-    );
+    assert!(port.wait(Duration::from_secs(120)).unwrap(), "never released");
     let t_release = now_ns();
     let mut t_warm = t_release;
     let mut state = AgentState::new(RUN_ID, j as u32, 0, [j as f64; 3], [0.0; 3]);
     port.publish(&state).unwrap();
-    let has = [
-        port.has_neighbour(Side::Left),
-        port.has_neighbour(Side::Right),
-    ];
+    let has = [port.has_neighbour(Side::Left), port.has_neighbour(Side::Right)];
     for k in 0..steps {
         if k == warmup {
             t_warm = now_ns();
@@ -249,14 +248,7 @@ fn child_iox(a: &[String]) -> i32 {
     }
     let t_end = now_ns();
     let st = port.stats();
-    std::fs::write(
-        out,
-        format!(
-            "{t_release} {t_warm} {t_end} {} {} {fds}\n",
-            st.wakes, st.empty_wakes
-        ),
-    )
-    .unwrap();
+    std::fs::write(out, format!("{t_release} {t_warm} {t_end} {} {} {fds}\n", st.wakes, st.empty_wakes)).unwrap();
     0
 }
 

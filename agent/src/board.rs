@@ -111,10 +111,7 @@ unsafe impl Sync for Board {}
 #[derive(Debug, thiserror::Error)]
 pub enum BoardError {
     #[error("run board {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    Io { path: String, source: std::io::Error },
     #[error("run board {path} is not a wavechain board of this version (or is truncated)")]
     Invalid { path: String },
 }
@@ -125,13 +122,7 @@ fn layout(n: usize, steps: usize, frames: usize) -> [usize; 5] {
     let slots = n * std::mem::size_of::<Slot>();
     let replay = 2 * (steps + 1) * std::mem::size_of::<ReplayEntry>();
     let records = n * frames * std::mem::size_of::<[f64; 3]>();
-    [
-        header,
-        slots,
-        replay,
-        records,
-        header + slots + replay + records,
-    ]
+    [header, slots, replay, records, header + slots + replay + records]
 }
 
 /// What the orchestrator fills the board with.
@@ -157,25 +148,11 @@ impl Board {
         let n = init.start.len();
         let (steps, frames) = (init.steps as usize, init.frames as usize);
         let total = layout(n, steps, frames)[4];
-        let io = |source| BoardError::Io {
-            path: path.display().to_string(),
-            source,
-        };
-        let file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(true)
-            .open(path)
-            .map_err(io)?;
+        let io = |source| BoardError::Io { path: path.display().to_string(), source };
+        let file = OpenOptions::new().read(true).write(true).create(true).truncate(true).open(path).map_err(io)?;
         file.set_len(total as u64).map_err(io)?;
         let map = MmapRaw::map_raw(&file).map_err(io)?;
-        let board = Board {
-            map,
-            n,
-            steps,
-            frames,
-        };
+        let board = Board { map, n, steps, frames };
         // Safety: fresh zeroed mapping of the right size; nothing else maps it yet.
         unsafe {
             let h = board.map.as_mut_ptr() as *mut Header;
@@ -222,18 +199,9 @@ impl Board {
 
     /// Map an existing board (a robot process does this once at start).
     pub fn open(path: &Path) -> Result<Board, BoardError> {
-        let io = |source| BoardError::Io {
-            path: path.display().to_string(),
-            source,
-        };
-        let invalid = || BoardError::Invalid {
-            path: path.display().to_string(),
-        };
-        let file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .open(path)
-            .map_err(io)?;
+        let io = |source| BoardError::Io { path: path.display().to_string(), source };
+        let invalid = || BoardError::Invalid { path: path.display().to_string() };
+        let file = OpenOptions::new().read(true).write(true).open(path).map_err(io)?;
         let map = MmapRaw::map_raw(&file).map_err(io)?;
         if map.len() < std::mem::size_of::<Header>() {
             return Err(invalid());
@@ -247,12 +215,7 @@ impl Board {
         if map.len() < layout(n, steps, frames)[4] {
             return Err(invalid());
         }
-        Ok(Board {
-            map,
-            n,
-            steps,
-            frames,
-        })
+        Ok(Board { map, n, steps, frames })
     }
 
     pub fn header(&self) -> &Header {
@@ -275,9 +238,7 @@ impl Board {
         assert!(side < 2);
         let [h, s, ..] = layout(self.n, self.steps, self.frames);
         // Safety: in bounds by the layout.
-        unsafe {
-            (self.map.as_mut_ptr().add(h + s) as *mut ReplayEntry).add(side * (self.steps + 1))
-        }
+        unsafe { (self.map.as_mut_ptr().add(h + s) as *mut ReplayEntry).add(side * (self.steps + 1)) }
     }
 
     fn record_ptr(&self, j: usize) -> *mut [f64; 3] {
@@ -303,11 +264,7 @@ impl Board {
 
     /// Leader replay entry: side 0 = left (agent 0), 1 = right (agent N-1).
     pub fn replay(&self, side: usize, step: u64) -> ReplayEntry {
-        assert!(
-            step as usize <= self.steps,
-            "replay step {step} past the run's {} steps",
-            self.steps
-        );
+        assert!(step as usize <= self.steps, "replay step {step} past the run's {} steps", self.steps);
         // Safety: in bounds; written once before spawning.
         unsafe { *self.replay_ptr(side).add(step as usize) }
     }
@@ -352,13 +309,7 @@ impl SlotWriter<'_> {
         self.slot().status.store(s, Ordering::Release);
     }
     /// Publish the completed state of `step` (and make it the latest).
-    pub fn complete(
-        &self,
-        step: u64,
-        state: &Kinematics,
-        metrics: &AgentMetrics,
-        frame: Option<usize>,
-    ) {
+    pub fn complete(&self, step: u64, state: &Kinematics, metrics: &AgentMetrics, frame: Option<usize>) {
         // Safety: single writer per slot (the contract of `Board::writer`).
         unsafe {
             let p = self.board.slot_ptr(self.j);

@@ -12,13 +12,7 @@ pub fn gain(wave_speed: f64, n_agents: usize) -> f64 {
 /// Written in relative positions, the only thing a robot without global positioning
 /// can measure; `f` is the agent's constant, known to it alone.
 #[inline]
-pub fn follower_accel(
-    k: f64,
-    left: [f64; 3],
-    me: [f64; 3],
-    right: [f64; 3],
-    f: [f64; 3],
-) -> [f64; 3] {
+pub fn follower_accel(k: f64, left: [f64; 3], me: [f64; 3], right: [f64; 3], f: [f64; 3]) -> [f64; 3] {
     std::array::from_fn(|i| k * ((right[i] - me[i]) - (me[i] - left[i])) + f[i])
 }
 
@@ -33,13 +27,7 @@ pub fn forcing(k: f64, left: [f64; 3], me: [f64; 3], right: [f64; 3]) -> [f64; 3
 pub fn chain_forcing(k: f64, targets: &[[f64; 3]]) -> Vec<[f64; 3]> {
     let n = targets.len();
     (0..n)
-        .map(|j| {
-            if j == 0 || j + 1 == n {
-                [0.0; 3]
-            } else {
-                forcing(k, targets[j - 1], targets[j], targets[j + 1])
-            }
-        })
+        .map(|j| if j == 0 || j + 1 == n { [0.0; 3] } else { forcing(k, targets[j - 1], targets[j], targets[j + 1]) })
         .collect()
 }
 

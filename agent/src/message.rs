@@ -71,22 +71,12 @@ impl std::error::Error for Reject {}
 impl AgentState {
     /// A state of `agent` at `step` with zero flags.
     pub fn new(run_id: u64, agent: u32, step: u64, position: [f64; 3], velocity: [f64; 3]) -> Self {
-        Self {
-            run_id,
-            agent,
-            flags: 0,
-            step,
-            position,
-            velocity,
-        }
+        Self { run_id, agent, flags: 0, step, position, velocity }
     }
 
     /// True when every position and velocity component is finite.
     pub fn is_finite(&self) -> bool {
-        self.position
-            .iter()
-            .chain(&self.velocity)
-            .all(|v| v.is_finite())
+        self.position.iter().chain(&self.velocity).all(|v| v.is_finite())
     }
 
     /// True when the sender set [`flags::CORRUPT`].
@@ -131,10 +121,7 @@ mod tests {
     fn layout_is_fixed() {
         assert_eq!(core::mem::size_of::<AgentState>(), 72);
         assert_eq!(core::mem::align_of::<AgentState>(), 8);
-        assert_eq!(
-            unsafe { <AgentState as ZeroCopySend>::type_name() },
-            "wavechain::AgentState"
-        );
+        assert_eq!(unsafe { <AgentState as ZeroCopySend>::type_name() }, "wavechain::AgentState");
     }
 
     #[test]

@@ -27,10 +27,7 @@ impl Windows {
             let lo = t_arrive_secs + cross * i as f64;
             [first(lo), last(lo + cross)]
         });
-        Windows {
-            arrive_step: (t_arrive_secs / dt_secs).round() as u64,
-            bounds,
-        }
+        Windows { arrive_step: (t_arrive_secs / dt_secs).round() as u64, bounds }
     }
 }
 
@@ -79,22 +76,12 @@ pub struct AgentMetrics {
 
 impl AgentMetrics {
     pub fn new() -> AgentMetrics {
-        AgentMetrics {
-            at_arrival: -1.0,
-            ..AgentMetrics::default()
-        }
+        AgentMetrics { at_arrival: -1.0, ..AgentMetrics::default() }
     }
 
     /// Account for the agent's state at `step`.
     #[inline]
-    pub fn observe(
-        &mut self,
-        w: &Windows,
-        step: u64,
-        position: [f64; 3],
-        target: [f64; 3],
-        accel: [f64; 3],
-    ) {
+    pub fn observe(&mut self, w: &Windows, step: u64, position: [f64; 3], target: [f64; 3], accel: [f64; 3]) {
         let e = norm(std::array::from_fn(|i| position[i] - target[i]));
         if step == w.arrive_step {
             self.at_arrival = e;

@@ -35,20 +35,10 @@ impl RobotArgs {
         let mut domain = None;
         let mut it = args.iter();
         while let Some(a) = it.next() {
-            let mut value = || {
-                it.next()
-                    .cloned()
-                    .ok_or_else(|| format!("{a} needs a value"))
-            };
+            let mut value = || it.next().cloned().ok_or_else(|| format!("{a} needs a value"));
             match a.as_str() {
                 "--board" => board = Some(PathBuf::from(value()?)),
-                "--index" => {
-                    index = Some(
-                        value()?
-                            .parse::<usize>()
-                            .map_err(|e| format!("--index: {e}"))?,
-                    )
-                }
+                "--index" => index = Some(value()?.parse::<usize>().map_err(|e| format!("--index: {e}"))?),
                 "--domain" => domain = Some(value()?),
                 other => return Err(format!("unexpected argument `{other}`")),
             }
@@ -110,9 +100,7 @@ impl Inbox {
         self.slots[i] = Some(s);
     }
     fn get(&self, step: u64) -> Option<&AgentState> {
-        self.slots[(step % 2) as usize]
-            .as_ref()
-            .filter(|s| s.step == step)
+        self.slots[(step % 2) as usize].as_ref().filter(|s| s.step == step)
     }
     fn take(&mut self, step: u64) {
         let i = (step % 2) as usize;
@@ -133,8 +121,7 @@ pub fn run(args: &RobotArgs) -> Result<RobotEnd, RobotError> {
     // Safety: the orchestrator spawns exactly one process per index.
     let me_w = unsafe { board.writer(j) };
     let slot = me_w.slot();
-    slot.pid
-        .store(u64::from(std::process::id()), Ordering::Relaxed);
+    slot.pid.store(u64::from(std::process::id()), Ordering::Relaxed);
     let result = run_inner(&board, &me_w, args);
     match &result {
         Ok(RobotEnd::Done) => me_w.set_status(status::DONE),
@@ -145,11 +132,7 @@ pub fn run(args: &RobotArgs) -> Result<RobotEnd, RobotError> {
     result
 }
 
-fn run_inner(
-    board: &Board,
-    me_w: &crate::board::SlotWriter<'_>,
-    args: &RobotArgs,
-) -> Result<RobotEnd, RobotError> {
+fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArgs) -> Result<RobotEnd, RobotError> {
     let h = board.header();
     let n = board.n_agents();
     let j = args.index;
@@ -259,9 +242,7 @@ fn run_inner(
             me.acceleration = a;
         }
         metrics.observe(&windows, k, me.position, target, me.acceleration);
-        let frame =
-            (k % stride == 0 || k == steps)
-                .then(|| if k == steps { frames - 1 } else { k / stride });
+        let frame = (k % stride == 0 || k == steps).then(|| if k == steps { frames - 1 } else { k / stride });
         me_w.complete(k, &me, &metrics, frame.map(|f| f as usize));
         inbox[0].take(k);
         inbox[1].take(k);
@@ -283,9 +264,7 @@ fn run_inner(
 
     // Stay until both neighbours hold our last state (their own last step needs it):
     // leaving earlier could take the sample away with our publisher.
-    let finished = |i: Option<usize>| {
-        i.is_none_or(|i| board.slot(i).status.load(Ordering::Acquire) >= status::DONE)
-    };
+    let finished = |i: Option<usize>| i.is_none_or(|i| board.slot(i).status.load(Ordering::Acquire) >= status::DONE);
     let linger = Duration::from_millis(20);
     while !(finished(neighbour[0]) && finished(neighbour[1])) {
         if board.stop_requested() {
@@ -318,9 +297,7 @@ pub fn main_with_args(kind: &str, args: &[String]) -> i32 {
         Ok(a) => a,
         Err(e) => {
             eprintln!("{kind}: {e}");
-            eprintln!(
-                "usage: {kind} --board PATH --index J --domain TAG  (started by `wavechain run`)"
-            );
+            eprintln!("usage: {kind} --board PATH --index J --domain TAG  (started by `wavechain run`)");
             return 2;
         }
     };

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use wavechain_agent::message::AgentState;
 use wavechain_agent::transport::{
-    cleanup_dead_nodes, cleanup_stale_domains, ChainServices, Domain, Port, Side, TransportError,
+    cleanup_dead_nodes, cleanup_stale_domains, ChainServices, Domain, EventMechanism, Port, Side, TransportError,
 };
 
 const CHILD_TEST: &str = "child_process_entry";
@@ -25,6 +25,21 @@ const ENV_N: &str = "WC_TRANSPORT_TEST_N";
 const ENV_STEPS: &str = "WC_TRANSPORT_TEST_STEPS";
 const ENV_OUT: &str = "WC_TRANSPORT_TEST_OUT";
 const ENV_WAIT_MS: &str = "WC_TRANSPORT_TEST_WAIT_MS";
+const ENV_EVENTS: &str = "WC_TRANSPORT_TEST_EVENTS";
+
+fn events_name(e: EventMechanism) -> &'static str {
+    match e {
+        EventMechanism::UnixDatagram => "socket",
+        EventMechanism::Semaphore => "semaphore",
+    }
+}
+
+fn events_from_env() -> EventMechanism {
+    match std::env::var(ENV_EVENTS).as_deref() {
+        Ok("semaphore") => EventMechanism::Semaphore,
+        _ => EventMechanism::UnixDatagram,
+    }
+}
 
 const RUN_ID: u64 = 0x5eed;
 /// Exit code of a child whose bounded wait for a neighbour expired.
@@ -116,7 +131,7 @@ fn child_process_entry() {
                 }
             }
         }
-        "orphan-owner" => run_orphan_owner(&tag),
+        "orphan-owner" => run_orphan_owner(&tag, events_from_env()),
         other => panic!("unknown child mode {other}"),
     };
     std::process::exit(code);
@@ -144,7 +159,7 @@ fn run_chain_agent(
     wait: Duration,
     out: &Path,
 ) -> Result<(), ChildError> {
-    let domain = Domain::new(tag)?;
+    let domain = Domain::with_events(tag, events_from_env())?;
     let mut port = Port::open(&domain, agent, n)?;
 
     // Released by the orchestrator (ends) or by a neighbour's step-0 sample (interior).
@@ -200,12 +215,8 @@ fn run_chain_agent(
         return Err(ChildError::Other(format!("{rejects} samples rejected")));
     }
     let stats = port.stats();
-    let bits: Vec<String> = state
-        .position
-        .iter()
-        .chain(&state.velocity)
-        .map(|v| format!("{:016x}", v.to_bits()))
-        .collect();
+    let bits: Vec<String> =
+        state.position.iter().chain(&state.velocity).map(|v| format!("{:016x}", v.to_bits())).collect();
     let line = format!(
         "{} {} {} wakes={} timeouts={} undelivered={}\n",
         agent,
@@ -220,8 +231,8 @@ fn run_chain_agent(
 }
 
 /// An orchestrator stand-in that dies with its services alive (the parent SIGKILLs it).
-fn run_orphan_owner(tag: &str) -> i32 {
-    let domain = Domain::new(tag).unwrap();
+fn run_orphan_owner(tag: &str, events: EventMechanism) -> i32 {
+    let domain = Domain::with_events(tag, events).unwrap();
     let mut services = ChainServices::create(&domain, 2).unwrap();
     let port = Port::open(&domain, 0, 2).unwrap();
     services.wait_ready(Duration::from_secs(1)).unwrap_err();
@@ -237,11 +248,7 @@ fn run_orphan_owner(tag: &str) -> i32 {
 
 fn unique_tag(what: &str) -> String {
     static SEQ: AtomicU64 = AtomicU64::new(0);
-    format!(
-        "t{what}-{}-{}",
-        std::process::id(),
-        SEQ.fetch_add(1, Ordering::Relaxed)
-    )
+    format!("t{what}-{}-{}", std::process::id(), SEQ.fetch_add(1, Ordering::Relaxed))
 }
 
 /// Children with a parent-side deadline: a watchdog thread SIGKILLs every child that is
@@ -255,10 +262,8 @@ struct Children {
 
 impl Children {
     fn spawn(cmds: Vec<Command>, deadline: Duration) -> Children {
-        let children: Vec<Option<Child>> = cmds
-            .into_iter()
-            .map(|mut c| Some(c.spawn().expect("spawn child")))
-            .collect();
+        let children: Vec<Option<Child>> =
+            cmds.into_iter().map(|mut c| Some(c.spawn().expect("spawn child"))).collect();
         let children = Arc::new(Mutex::new(children));
         let (tx, rx) = mpsc::channel::<()>();
         let shared = children.clone();
@@ -272,11 +277,7 @@ impl Children {
             }
             false
         });
-        Children {
-            children,
-            cancel: Some(tx),
-            watchdog: Some(watchdog),
-        }
+        Children { children, cancel: Some(tx), watchdog: Some(watchdog) }
     }
 
     fn pid(&self, i: usize) -> u32 {
@@ -284,12 +285,7 @@ impl Children {
     }
 
     fn take_stdout(&self, i: usize) -> std::process::ChildStdout {
-        self.children.lock().unwrap()[i]
-            .as_mut()
-            .unwrap()
-            .stdout
-            .take()
-            .unwrap()
+        self.children.lock().unwrap()[i].as_mut().unwrap().stdout.take().unwrap()
     }
 
     /// Blocks until child `i` has exited (without reaping it), then reaps it under the lock.
@@ -298,12 +294,7 @@ impl Children {
         // SAFETY: waitid on our own child with WNOWAIT leaves it reapable.
         unsafe {
             let mut info: libc::siginfo_t = std::mem::zeroed();
-            let rc = libc::waitid(
-                libc::P_PID,
-                pid as libc::id_t,
-                &mut info,
-                libc::WEXITED | libc::WNOWAIT,
-            );
+            let rc = libc::waitid(libc::P_PID, pid as libc::id_t, &mut info, libc::WEXITED | libc::WNOWAIT);
             assert_eq!(rc, 0, "waitid failed");
         }
         let mut guard = self.children.lock().unwrap();
@@ -345,19 +336,20 @@ impl Drop for Children {
     }
 }
 
-fn child_command(mode: &str, tag: &str) -> Command {
+fn child_command(mode: &str, domain: &Domain) -> Command {
     let mut cmd = Command::new(std::env::current_exe().unwrap());
     cmd.args(["--exact", CHILD_TEST, "--nocapture", "--test-threads=1"])
         .env(ENV_MODE, mode)
-        .env(ENV_TAG, tag)
+        .env(ENV_TAG, domain.tag())
+        .env(ENV_EVENTS, events_name(domain.events()))
         .stdin(Stdio::null());
     cmd
 }
 
-fn chain_commands(tag: &str, n: usize, steps: u64, wait_ms: u64, out_dir: &Path) -> Vec<Command> {
+fn chain_commands(domain: &Domain, n: usize, steps: u64, wait_ms: u64, out_dir: &Path) -> Vec<Command> {
     (0..n)
         .map(|j| {
-            let mut cmd = child_command("chain", tag);
+            let mut cmd = child_command("chain", domain);
             cmd.env(ENV_AGENT, j.to_string())
                 .env(ENV_N, n.to_string())
                 .env(ENV_STEPS, steps.to_string())
@@ -377,11 +369,7 @@ fn out_dir(tag: &str) -> PathBuf {
 
 fn assert_no_leftovers(domain: &Domain) {
     let left = domain.leftover_files();
-    assert!(
-        left.is_empty(),
-        "files of domain {} remain: {left:#?}",
-        domain.tag()
-    );
+    assert!(left.is_empty(), "files of domain {} remain: {left:#?}", domain.tag());
 }
 
 fn parse_result(line: &str) -> (usize, u64, [f64; 6]) {
@@ -397,21 +385,25 @@ fn parse_result(line: &str) -> (usize, u64, [f64; 6]) {
 
 #[test]
 fn chain_of_processes_runs_lockstep_and_matches_reference() {
+    chain_of_processes(EventMechanism::UnixDatagram);
+}
+
+#[test]
+fn chain_of_processes_runs_lockstep_with_semaphore_events() {
+    chain_of_processes(EventMechanism::Semaphore);
+}
+
+fn chain_of_processes(events: EventMechanism) {
     const N: usize = 5;
     const STEPS: u64 = 200;
     let tag = unique_tag("chain");
-    let domain = Domain::new(&tag).unwrap();
+    let domain = Domain::with_events(&tag, events).unwrap();
     let dir = out_dir(&tag);
     let mut services = ChainServices::create(&domain, N).unwrap();
     assert!(!domain.leftover_files().is_empty(), "services create files");
 
-    let children = Children::spawn(
-        chain_commands(&tag, N, STEPS, 10_000, &dir),
-        Duration::from_secs(90),
-    );
-    services
-        .wait_ready(Duration::from_secs(30))
-        .expect("all agents ready");
+    let children = Children::spawn(chain_commands(&domain, N, STEPS, 10_000, &dir), Duration::from_secs(90));
+    services.wait_ready(Duration::from_secs(30)).expect("all agents ready");
     assert_eq!(services.ready_agents().unwrap(), N);
     services.notify(0).unwrap();
     services.notify(N - 1).unwrap();
@@ -439,34 +431,33 @@ fn chain_of_processes_runs_lockstep_and_matches_reference() {
 
 #[test]
 fn killed_agent_is_detected_and_cleaned_up() {
+    killed_agent(EventMechanism::UnixDatagram);
+}
+
+#[test]
+fn killed_agent_is_detected_and_cleaned_up_with_semaphore_events() {
+    killed_agent(EventMechanism::Semaphore);
+}
+
+fn killed_agent(events: EventMechanism) {
     const N: usize = 3;
     let tag = unique_tag("kill");
-    let domain = Domain::new(&tag).unwrap();
+    let domain = Domain::with_events(&tag, events).unwrap();
     let dir = out_dir(&tag);
     let mut services = ChainServices::create(&domain, N).unwrap();
     // effectively endless, with a short bounded wait so the neighbours notice the death
-    let children = Children::spawn(
-        chain_commands(&tag, N, u64::MAX / 2, 1_000, &dir),
-        Duration::from_secs(60),
-    );
+    let children = Children::spawn(chain_commands(&domain, N, u64::MAX / 2, 1_000, &dir), Duration::from_secs(60));
     services.wait_ready(Duration::from_secs(30)).unwrap();
     services.notify(0).unwrap();
     services.notify(N - 1).unwrap();
     std::thread::sleep(Duration::from_millis(300)); // let it run for a while
     children.kill(1);
     let killed = children.wait(1);
-    assert_eq!(
-        std::os::unix::process::ExitStatusExt::signal(&killed),
-        Some(libc::SIGKILL)
-    );
+    assert_eq!(std::os::unix::process::ExitStatusExt::signal(&killed), Some(libc::SIGKILL));
     let (statuses, watchdog_fired) = children.wait_all();
     assert!(!watchdog_fired, "a dead neighbour must not hang the others");
     for j in [0, 2] {
-        assert_eq!(
-            statuses[j].unwrap().code(),
-            Some(EXIT_NEIGHBOUR_TIMEOUT),
-            "agent {j} must fail its bounded wait"
-        );
+        assert_eq!(statuses[j].unwrap().code(), Some(EXIT_NEIGHBOUR_TIMEOUT), "agent {j} must fail its bounded wait");
     }
     std::fs::remove_dir_all(&dir).unwrap();
 
@@ -480,16 +471,23 @@ fn killed_agent_is_detected_and_cleaned_up() {
 
 #[test]
 fn killed_orchestrator_domain_is_cleaned_as_stale() {
+    killed_orchestrator(EventMechanism::UnixDatagram);
+}
+
+#[test]
+fn killed_orchestrator_domain_is_cleaned_as_stale_with_semaphore_events() {
+    killed_orchestrator(EventMechanism::Semaphore);
+}
+
+fn killed_orchestrator(events: EventMechanism) {
     let tag = unique_tag("orphan");
-    let domain = Domain::new(&tag).unwrap();
-    let mut cmd = child_command("orphan-owner", &tag);
+    let domain = Domain::with_events(&tag, events).unwrap();
+    let mut cmd = child_command("orphan-owner", &domain);
     cmd.stdout(Stdio::piped());
     let children = Children::spawn(vec![cmd], Duration::from_secs(30));
     // libtest prints its own lines first; the child's READY follows
-    let ready = BufReader::new(children.take_stdout(0))
-        .lines()
-        .map_while(Result::ok)
-        .any(|line| line.contains("READY"));
+    let ready =
+        BufReader::new(children.take_stdout(0)).lines().map_while(Result::ok).any(|line| line.contains("READY"));
     assert!(ready, "child did not get ready");
     assert!(!domain.leftover_files().is_empty());
     // A live run is never touched.
@@ -527,8 +525,35 @@ fn wait_ready_names_missing_agents() {
 
 #[test]
 fn in_process_ports_exchange_in_order_and_validate() {
+    in_process_ports(EventMechanism::UnixDatagram);
+}
+
+#[test]
+fn in_process_ports_exchange_in_order_with_semaphore_events() {
+    in_process_ports(EventMechanism::Semaphore);
+}
+
+#[test]
+fn mismatched_event_mechanism_fails_to_open() {
+    let tag = unique_tag("mismatch");
+    let domain = Domain::with_events(&tag, EventMechanism::UnixDatagram).unwrap();
+    let services = ChainServices::create(&domain, 2).unwrap();
+    let other = Domain::with_events(&tag, EventMechanism::Semaphore).unwrap();
+    match Port::open(&other, 0, 2) {
+        Err(TransportError::OpenService { service, agent, detail }) => {
+            assert_eq!(agent, 0);
+            assert!(service.contains("wake-sem"), "{service}");
+            assert!(detail.contains("DoesNotExist"), "{detail}");
+        }
+        other => panic!("expected OpenService error, got {other:?}"),
+    }
+    drop(services);
+    assert_no_leftovers(&domain);
+}
+
+fn in_process_ports(events: EventMechanism) {
     let tag = unique_tag("inproc");
-    let domain = Domain::new(&tag).unwrap();
+    let domain = Domain::with_events(&tag, events).unwrap();
     let mut services = ChainServices::create(&domain, 2).unwrap();
     let mut a = Port::open(&domain, 0, 2).unwrap();
     let mut b = Port::open(&domain, 1, 2).unwrap();
@@ -540,8 +565,7 @@ fn in_process_ports_exchange_in_order_and_validate() {
 
     // Up to the buffer size, samples arrive oldest first, none lost.
     for k in 0..4 {
-        a.publish(&AgentState::new(RUN_ID, 0, k, [k as f64; 3], [0.0; 3]))
-            .unwrap();
+        a.publish(&AgentState::new(RUN_ID, 0, k, [k as f64; 3], [0.0; 3])).unwrap();
     }
     assert!(b.wait(Duration::from_secs(1)).unwrap(), "woken");
     assert!(!b.try_wait().unwrap(), "one wait drains all notifications");
@@ -555,13 +579,10 @@ fn in_process_ports_exchange_in_order_and_validate() {
 
     // A full buffer is never overwritten: the new sample is discarded and counted.
     for k in 10..15 {
-        a.publish(&AgentState::new(RUN_ID, 0, k, [0.0; 3], [0.0; 3]))
-            .unwrap();
+        a.publish(&AgentState::new(RUN_ID, 0, k, [0.0; 3], [0.0; 3])).unwrap();
     }
     assert_eq!(a.stats().undelivered, 1);
-    let steps: Vec<u64> = std::iter::from_fn(|| b.receive(Side::Left).unwrap())
-        .map(|s| s.step)
-        .collect();
+    let steps: Vec<u64> = std::iter::from_fn(|| b.receive(Side::Left).unwrap()).map(|s| s.step).collect();
     assert_eq!(steps, vec![10, 11, 12, 13]);
 
     // The orchestrator's notify wakes a robot.
@@ -569,10 +590,7 @@ fn in_process_ports_exchange_in_order_and_validate() {
     services.notify(1).unwrap();
     assert!(b.wait(Duration::from_secs(1)).unwrap());
     assert!(!b.try_wait().unwrap());
-    assert!(matches!(
-        services.notify(2),
-        Err(TransportError::NoSuchAgent { agent: 2, .. })
-    ));
+    assert!(matches!(services.notify(2), Err(TransportError::NoSuchAgent { agent: 2, .. })));
     drop((a, b, services));
     assert_no_leftovers(&domain);
 }
@@ -636,16 +654,9 @@ fn probe_resources() {
         let _ = p.receive(Side::Right).unwrap();
     }
     let fd4 = open_fds();
-    println!(
-        "Ports 0 and 2: {} fds; after first exchange +{} fds",
-        fd3 - fd2,
-        fd4 - fd3
-    );
+    println!("Ports 0 and 2: {} fds; after first exchange +{} fds", fd3 - fd2, fd4 - fd3);
     let files_run = domain.leftover_files();
-    println!(
-        "files after the first exchange ({} total), new:",
-        files_run.len()
-    );
+    println!("files after the first exchange ({} total), new:", files_run.len());
     for f in files_run.iter().filter(|f| !files_port.contains(f)) {
         println!("  {}", f.display());
     }

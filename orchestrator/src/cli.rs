@@ -60,6 +60,20 @@ pub enum Command {
     Simulate(ScenarioArgs),
     /// Run the chain as one OS process per robot over shared memory (the default).
     Run(RunArgs),
+    /// Benchmark: simulator, runtime and a plain-pipes chain side by side, at each N.
+    Bench(BenchArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct BenchArgs {
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// Chain lengths to measure.
+    #[arg(long = "sizes", value_delimiter = ',', default_value = "100,1000")]
+    pub sizes: Vec<usize>,
+    /// Steps per measurement (the scenario's duration is set to match).
+    #[arg(long, default_value_t = 2000)]
+    pub bench_steps: u64,
 }
 
 #[derive(Args, Debug, Clone, Default)]
@@ -249,6 +263,10 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
             a.scenario.dotted = dotted;
             cmd_run(&a)
         }
+        Command::Bench(mut a) => {
+            a.run.scenario.dotted = dotted;
+            cmd_bench(&a)
+        }
     }
 }
 
@@ -350,6 +368,30 @@ fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
             Err(CliError { code, error: anyhow::Error::new(e).context(format!("run aborted; recorded steps kept in {}", dir.display())) })
         }
     }
+}
+
+fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
+    let robot_bin = args.run.robot_bin()?;
+    let dir = args.run.scenario.out_dir("bench");
+    let mut rows = Vec::new();
+    println!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
+    for &n in &args.sizes {
+        let mut a = args.run.scenario.clone();
+        a.agents = Some(n.to_string());
+        // Duration for the asked number of steps at this N (dt shrinks with N).
+        let probe = setup_of(&a)?;
+        a.duration_secs = Some(format!("{}", probe.dt_secs * args.bench_steps as f64));
+        let setup = setup_of(&a)?;
+        eprintln!("bench: N = {n}, {} steps ...", setup.steps);
+        rows.push(crate::bench::bench_one(&setup, &robot_bin, &dir)?);
+    }
+    crate::bench::print_table(&rows);
+    let _ = std::fs::remove_dir(&dir);
+    Ok(())
+}
+
+fn available_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 /// The short human summary printed at the end of a run.

@@ -4,8 +4,10 @@
 //!
 //! See `ARCHITECTURE.md` at the repository root for the map and the invariants.
 
+pub mod bench;
 pub mod cli;
 pub mod output;
+pub mod pipes;
 pub mod progress;
 pub mod record;
 pub mod runtime;

@@ -11,6 +11,9 @@ fn main() {
         let kind = args.get(2).cloned().unwrap_or_else(|| "wavechain-agent".into());
         std::process::exit(wavechain_agent::process::main_with_args(&kind, args.get(3..).unwrap_or(&[])));
     }
+    if args.get(1).map(String::as_str) == Some("__pipe-node") {
+        std::process::exit(wavechain::pipes::node_main(args.get(2..).unwrap_or(&[])));
+    }
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
         .with_writer(std::io::stderr)

@@ -153,19 +153,12 @@ fn list(agents: &[usize]) -> String {
 pub(super) fn classify(error: TransportError) -> TransportError {
     if let Some((open, limit)) = super::fs::fd_usage() {
         if open + 4 >= limit {
-            return TransportError::FdLimit {
-                what: error.to_string(),
-                open,
-                limit,
-            };
+            return TransportError::FdLimit { what: error.to_string(), open, limit };
         }
     }
     if let Some(free_bytes) = super::fs::shm_free_bytes() {
         if free_bytes < 1 << 20 {
-            return TransportError::ShmFull {
-                what: error.to_string(),
-                free_bytes,
-            };
+            return TransportError::ShmFull { what: error.to_string(), free_bytes };
         }
     }
     error

@@ -62,10 +62,7 @@ pub(super) fn domain_tags(tag_prefix: &str) -> BTreeSet<String> {
 /// (open descriptors, soft limit) of this process.
 pub(super) fn fd_usage() -> Option<(u64, u64)> {
     let open = std::fs::read_dir("/proc/self/fd").ok()?.count() as u64;
-    let mut lim = libc::rlimit {
-        rlim_cur: 0,
-        rlim_max: 0,
-    };
+    let mut lim = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
     // SAFETY: getrlimit writes into the struct we pass.
     if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } != 0 {
         return None;
@@ -75,10 +72,7 @@ pub(super) fn fd_usage() -> Option<(u64, u64)> {
 
 /// Raises the soft descriptor limit to the hard limit (best effort).
 pub(super) fn raise_fd_limit() {
-    let mut lim = libc::rlimit {
-        rlim_cur: 0,
-        rlim_max: 0,
-    };
+    let mut lim = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
     // SAFETY: plain libc calls on a local struct.
     unsafe {
         if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
@@ -115,12 +109,7 @@ fn unix_socket_has_prefix(fd: i32, prefix: &[u8]) -> bool {
             {
                 return false;
             }
-            let path: Vec<u8> = addr
-                .sun_path
-                .iter()
-                .take_while(|&&c| c != 0)
-                .map(|&c| c as u8)
-                .collect();
+            let path: Vec<u8> = addr.sun_path.iter().take_while(|&&c| c != 0).map(|&c| c as u8).collect();
             path.windows(prefix.len()).any(|w| w == prefix)
         }
     })
@@ -135,10 +124,7 @@ pub(super) fn set_cloexec_on_domain_fds(prefix: &str) -> usize {
     let Ok(entries) = std::fs::read_dir("/proc/self/fd") else {
         return 0;
     };
-    let fds: Vec<i32> = entries
-        .flatten()
-        .filter_map(|e| e.file_name().to_str()?.parse().ok())
-        .collect();
+    let fds: Vec<i32> = entries.flatten().filter_map(|e| e.file_name().to_str()?.parse().ok()).collect();
     let mut changed = 0;
     for fd in fds {
         if fd <= 2 {

@@ -9,8 +9,8 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::{BackpressureStrategy, EventId, NodeBuilder, NodeName, ServiceName};
 use iceoryx2::prelude::SignalHandlingMode;
+use iceoryx2::prelude::{BackpressureStrategy, EventId, NodeBuilder, NodeName, ServiceName};
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::service::Service;
@@ -29,11 +29,7 @@ pub(super) trait ChainBackend {
     fn notify(&mut self, agent: usize) -> Result<bool, TransportError>;
     /// Drains the ready listener (blocking up to `timeout` if `Some`), reporting each
     /// robot index that reported ready.
-    fn drain_ready(
-        &mut self,
-        timeout: Option<Duration>,
-        mark: &mut dyn FnMut(usize),
-    ) -> Result<(), TransportError>;
+    fn drain_ready(&mut self, timeout: Option<Duration>, mark: &mut dyn FnMut(usize)) -> Result<(), TransportError>;
     /// iceoryx2's dead-node cleanup through this process's node.
     fn cleanup_dead_nodes(&self) -> usize;
 }
@@ -56,22 +52,15 @@ pub(super) fn create_node<S: Service>(
     name: &str,
     agent: Option<usize>,
 ) -> Result<Node<S>, TransportError> {
-    let node_name = NodeName::new(name).map_err(|e| TransportError::NodeCreation {
-        agent,
-        detail: format!("invalid node name {name:?}: {e:?}"),
-    })?;
+    let node_name = NodeName::new(name)
+        .map_err(|e| TransportError::NodeCreation { agent, detail: format!("invalid node name {name:?}: {e:?}") })?;
     NodeBuilder::new()
         .name(&node_name)
         .config(&domain.config)
         // The runtime decides what SIGINT/SIGTERM do; iceoryx2 must not swallow them.
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<S>()
-        .map_err(|e| {
-            error::classify(TransportError::NodeCreation {
-                agent,
-                detail: format!("{e:?}"),
-            })
-        })
+        .map_err(|e| error::classify(TransportError::NodeCreation { agent, detail: format!("{e:?}") }))
 }
 
 fn service_name(name: &str) -> Result<ServiceName, TransportError> {
@@ -82,12 +71,7 @@ fn service_name(name: &str) -> Result<ServiceName, TransportError> {
 }
 
 fn create_err(service: &str) -> impl FnOnce(String) -> TransportError + '_ {
-    move |detail| {
-        error::classify(TransportError::CreateService {
-            service: service.to_owned(),
-            detail,
-        })
-    }
+    move |detail| error::classify(TransportError::CreateService { service: service.to_owned(), detail })
 }
 
 fn port_err<'a>(
@@ -95,24 +79,11 @@ fn port_err<'a>(
     service: &'a str,
     agent: Option<usize>,
 ) -> impl FnOnce(String) -> TransportError + 'a {
-    move |detail| {
-        error::classify(TransportError::CreatePort {
-            port,
-            service: service.to_owned(),
-            agent,
-            detail,
-        })
-    }
+    move |detail| error::classify(TransportError::CreatePort { port, service: service.to_owned(), agent, detail })
 }
 
 fn open_err(service: &str, agent: usize) -> impl FnOnce(String) -> TransportError + '_ {
-    move |detail| {
-        error::classify(TransportError::OpenService {
-            service: service.to_owned(),
-            agent,
-            detail,
-        })
-    }
+    move |detail| error::classify(TransportError::OpenService { service: service.to_owned(), agent, detail })
 }
 
 // ---------------------------------------------------------------------------------------
@@ -176,10 +147,8 @@ impl<S: Service> IoxChain<S> {
             .event_id_max_value(n_agents)
             .create()
             .map_err(|e| create_err(&name)(format!("{e:?}")))?;
-        let ready_listener = ready
-            .listener_builder()
-            .create()
-            .map_err(|e| port_err("listener", &name, None)(format!("{e:?}")))?;
+        let ready_listener =
+            ready.listener_builder().create().map_err(|e| port_err("listener", &name, None)(format!("{e:?}")))?;
 
         Ok(IoxChain {
             events,
@@ -206,30 +175,16 @@ impl<S: Service> ChainBackend for IoxChain<S> {
             self.wake_notifiers[agent] = Some(notifier);
         }
         let notifier = self.wake_notifiers[agent].as_ref().expect("created above");
-        notifier.notify().map_err(|e| TransportError::Notify {
-            agent,
-            detail: format!("{e:?}"),
-        })?;
+        notifier.notify().map_err(|e| TransportError::Notify { agent, detail: format!("{e:?}") })?;
         Ok(fresh)
     }
 
-    fn drain_ready(
-        &mut self,
-        timeout: Option<Duration>,
-        mark: &mut dyn FnMut(usize),
-    ) -> Result<(), TransportError> {
+    fn drain_ready(&mut self, timeout: Option<Duration>, mark: &mut dyn FnMut(usize)) -> Result<(), TransportError> {
         let result = match timeout {
-            None => self
-                .ready_listener
-                .try_wait(|activation| mark(activation.id.as_value())),
-            Some(t) => self
-                .ready_listener
-                .timed_wait(|activation| mark(activation.id.as_value()), t),
+            None => self.ready_listener.try_wait(|activation| mark(activation.id.as_value())),
+            Some(t) => self.ready_listener.timed_wait(|activation| mark(activation.id.as_value()), t),
         };
-        result.map(|_| ()).map_err(|e| TransportError::Wait {
-            agent: None,
-            detail: format!("ready listener: {e:?}"),
-        })
+        result.map(|_| ()).map_err(|e| TransportError::Wait { agent: None, detail: format!("ready listener: {e:?}") })
     }
 
     fn cleanup_dead_nodes(&self) -> usize {
@@ -263,15 +218,8 @@ fn open_state<S: Service>(
         .map_err(|e| open_err(&name, agent)(format!("{e:?}")))
 }
 
-fn open_event<S: Service>(
-    node: &Node<S>,
-    name: &str,
-    agent: usize,
-) -> Result<EventFactory<S>, TransportError> {
-    node.service_builder(&service_name(name)?)
-        .event()
-        .open()
-        .map_err(|e| open_err(name, agent)(format!("{e:?}")))
+fn open_event<S: Service>(node: &Node<S>, name: &str, agent: usize) -> Result<EventFactory<S>, TransportError> {
+    node.service_builder(&service_name(name)?).event().open().map_err(|e| open_err(name, agent)(format!("{e:?}")))
 }
 
 impl<S: Service> IoxPort<S> {
@@ -285,9 +233,7 @@ impl<S: Service> IoxPort<S> {
             .max_loaned_samples(1)
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
-            .map_err(|e| {
-                port_err("publisher", &names::state_service(agent), Some(agent))(format!("{e:?}"))
-            })?;
+            .map_err(|e| port_err("publisher", &names::state_service(agent), Some(agent))(format!("{e:?}")))?;
         let own_wake_name = names::wake_service(agent, events);
         let listener = open_event(&node, &own_wake_name, agent)?
             .listener_builder()
@@ -304,11 +250,7 @@ impl<S: Service> IoxPort<S> {
                 .subscriber_builder()
                 .buffer_size(limits::STATE_BUFFER)
                 .create()
-                .map_err(|e| {
-                    port_err("subscriber", &names::state_service(other), Some(agent))(format!(
-                        "{e:?}"
-                    ))
-                })?;
+                .map_err(|e| port_err("subscriber", &names::state_service(other), Some(agent))(format!("{e:?}")))?;
             subscribers[side.index()] = Some(subscriber);
 
             // The neighbour learns from the id which side woke it: we are its right
@@ -330,23 +272,13 @@ impl<S: Service> IoxPort<S> {
         // A robot spawns nothing today, but must not leak the run's descriptors if it does.
         fs::set_cloexec_on_domain_fds(&domain.prefix);
 
-        Ok(IoxPort {
-            publisher,
-            subscribers,
-            listener,
-            notifiers,
-            _node: node,
-        })
+        Ok(IoxPort { publisher, subscribers, listener, notifiers, _node: node })
     }
 }
 
 /// Tells the orchestrator that `agent`'s ports exist. The service handle and notifier are
 /// dropped right away: a robot keeps no resources for this one-off report.
-fn report_ready<S: Service>(
-    node: &Node<S>,
-    agent: usize,
-    events: super::EventMechanism,
-) -> Result<(), TransportError> {
+fn report_ready<S: Service>(node: &Node<S>, agent: usize, events: super::EventMechanism) -> Result<(), TransportError> {
     let name = names::ready_service(events);
     let notifier = open_event(node, &name, agent)?
         .notifier_builder()
@@ -354,10 +286,7 @@ fn report_ready<S: Service>(
         .map_err(|e| port_err("notifier", &name, Some(agent))(format!("{e:?}")))?;
     notifier
         .notify_with_custom_event_id(EventId::new(agent))
-        .map_err(|e| TransportError::Notify {
-            agent,
-            detail: format!("ready report: {e:?}"),
-        })?;
+        .map_err(|e| TransportError::Notify { agent, detail: format!("ready report: {e:?}") })?;
     Ok(())
 }
 
@@ -390,19 +319,13 @@ impl<S: Service> PortBackend for IoxPort<S> {
 
     fn timed_wait(&mut self, timeout: Duration) -> Result<bool, String> {
         let mut woken = false;
-        let n = self
-            .listener
-            .timed_wait(|_| woken = true, timeout)
-            .map_err(|e| format!("{e:?}"))?;
+        let n = self.listener.timed_wait(|_| woken = true, timeout).map_err(|e| format!("{e:?}"))?;
         Ok(woken || n > 0)
     }
 
     fn try_wait(&mut self) -> Result<bool, String> {
         let mut woken = false;
-        let n = self
-            .listener
-            .try_wait(|_| woken = true)
-            .map_err(|e| format!("{e:?}"))?;
+        let n = self.listener.try_wait(|_| woken = true).map_err(|e| format!("{e:?}"))?;
         Ok(woken || n > 0)
     }
 }

@@ -37,34 +37,46 @@
 
 mod error;
 mod fs;
+mod iox;
 mod names;
+mod semaphore;
 
 use std::sync::Once;
 use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
-use iceoryx2::node::{Node, NodeBuilder, NodeState};
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::{
-    BackpressureStrategy, CallbackProgression, EventId, LogLevel, MessagingPattern, NodeName,
-    ServiceName, SignalHandlingMode,
-};
-use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
-use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
-use iceoryx2::service::Service as _;
+use iceoryx2::node::{Node, NodeState};
+use iceoryx2::prelude::{CallbackProgression, LogLevel, MessagingPattern};
+use iceoryx2::service::Service;
 
 use crate::message::AgentState;
 
 pub use error::TransportError;
+use iox::{ChainBackend, IoxChain, IoxPort, PortBackend};
+use semaphore::SemaphoreService;
 
-/// The iceoryx2 service flavour used for every service of a run.
+/// The stock iceoryx2 IPC service type (unix datagram events). Node monitoring, static
+/// and dynamic storage are the same for both flavours, so it is also used for listing
+/// nodes and services of either flavour.
 type Svc = iceoryx2::service::ipc::Service;
 
-type StatePublisher = Publisher<Svc, AgentState, ()>;
-type StateSubscriber = Subscriber<Svc, AgentState, ()>;
+/// How a robot is woken. All processes of a run use the domain's mechanism; the event
+/// services carry it in their names, so a process using the other one fails to open them
+/// (`DoesNotExist`) instead of waiting forever.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum EventMechanism {
+    /// iceoryx2's default: a unix datagram socket per listener, one `sendto` per notify
+    /// (skipped while the listener has a wake pending). Works with iceoryx2's WaitSet.
+    UnixDatagram,
+    /// A POSIX semaphore in the listener's shared memory: no socket, a futex wake per
+    /// notify. No WaitSet support (not needed: a robot waits on one listener).
+    Semaphore,
+}
+
+impl EventMechanism {
+    /// The mechanism [`Domain::new`] uses.
+    pub const DEFAULT: EventMechanism = EventMechanism::UnixDatagram;
+}
 
 /// The limits every service of a run is created with. They are derived from the chain
 /// structure: each state has one publisher (its robot) and two readers (the neighbours),
@@ -98,11 +110,6 @@ pub mod limits {
     pub const WAKE_MAX_EVENT_ID: usize = 2;
 }
 
-/// Wake event ids (informational; [`Port::wait`] does not distinguish them).
-const WAKE_FROM_ORCHESTRATOR: EventId = EventId::new(0);
-const WAKE_FROM_LEFT: EventId = EventId::new(1);
-const WAKE_FROM_RIGHT: EventId = EventId::new(2);
-
 /// Silences iceoryx2's own logging (config-file warnings etc.) down to errors, unless the
 /// environment variable `IOX2_LOG_LEVEL` says otherwise. Idempotent; [`Domain::new`]
 /// calls it.
@@ -124,6 +131,7 @@ pub fn silence_iceoryx2_logs() {
 pub struct Domain {
     tag: String,
     prefix: String,
+    events: EventMechanism,
     config: Config,
 }
 
@@ -132,19 +140,21 @@ impl Domain {
     /// `/tmp/iceoryx2/<prefix><39-digit id>.event`, and a socket path has at most 107 bytes.
     pub const MAX_TAG_LEN: usize = 40;
 
-    /// Opens (or, for the first process, establishes) the domain of `run_tag`.
+    /// The domain of `run_tag` with the default [`EventMechanism`].
     /// A tag is 1 to [`Self::MAX_TAG_LEN`] characters of `[A-Za-z0-9-]`; see
     /// [`Domain::unique_tag`] for tags that embed the owner's pid.
     pub fn new(run_tag: &str) -> Result<Domain, TransportError> {
+        Self::with_events(run_tag, EventMechanism::DEFAULT)
+    }
+
+    /// The domain of `run_tag` with an explicit event mechanism (every process of the run
+    /// must pass the same one).
+    pub fn with_events(run_tag: &str, events: EventMechanism) -> Result<Domain, TransportError> {
         names::validate_tag(run_tag)?;
         silence_iceoryx2_logs();
         let prefix = names::prefix_of(run_tag);
         let config = names::domain_config(&prefix)?;
-        Ok(Domain {
-            tag: run_tag.to_owned(),
-            prefix,
-            config,
-        })
+        Ok(Domain { tag: run_tag.to_owned(), prefix, events, config })
     }
 
     /// A fresh tag `<base><pid>-<seq>-<time>` for a run owned by this process; `base`
@@ -160,6 +170,11 @@ impl Domain {
         &self.tag
     }
 
+    /// The event mechanism of this domain.
+    pub fn events(&self) -> EventMechanism {
+        self.events
+    }
+
     /// The file-name prefix of every iceoryx2 resource of this domain (`wc_<tag>_`).
     pub fn prefix(&self) -> &str {
         &self.prefix
@@ -169,25 +184,6 @@ impl Domain {
     /// `/dev/shm` and under iceoryx2's root directory. Empty once a run is fully cleaned up.
     pub fn leftover_files(&self) -> Vec<std::path::PathBuf> {
         fs::files_with_prefix(&self.prefix)
-    }
-
-    fn create_node(&self, name: &str, agent: Option<usize>) -> Result<Node<Svc>, TransportError> {
-        let node_name = NodeName::new(name).map_err(|e| TransportError::NodeCreation {
-            agent,
-            detail: format!("invalid node name {name:?}: {e:?}"),
-        })?;
-        NodeBuilder::new()
-            .name(&node_name)
-            .config(&self.config)
-            // The runtime decides what SIGINT/SIGTERM do; iceoryx2 must not swallow them.
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Svc>()
-            .map_err(|e| {
-                error::classify(TransportError::NodeCreation {
-                    agent,
-                    detail: format!("{e:?}"),
-                })
-            })
     }
 }
 
@@ -205,27 +201,18 @@ pub struct ChainServices {
     ready_seen: Vec<bool>,
     ready_count: usize,
     /// `None` only while dropping.
-    owned: Option<Owned>,
+    backend: Option<Box<dyn ChainBackend>>,
     domain: Domain,
-}
-
-/// The iceoryx2 resources of [`ChainServices`].
-struct Owned {
-    // Field order is drop order: ports, then service handles, then the node.
-    ready_listener: Listener<Svc>,
-    wake_notifiers: Vec<Option<Notifier<Svc>>>,
-    wake: Vec<EventFactory<Svc>>,
-    _state: Vec<PubSubFactory<Svc, AgentState, ()>>,
-    _ready: EventFactory<Svc>,
-    node: Node<Svc>,
 }
 
 impl core::fmt::Debug for ChainServices {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("ChainServices")
             .field("domain", &self.domain.tag)
+            .field("events", &self.domain.events)
             .field("n_agents", &self.n_agents)
             .field("ready", &self.ready_count)
+            .field("cloexec_marked", &self.cloexec_marked)
             .finish()
     }
 }
@@ -234,20 +221,27 @@ impl ChainServices {
     /// Creates the state and wake services of `n_agents` robots and the ready service.
     /// Fails if any of them already exists (a domain belongs to one run).
     ///
-    /// Also raises this process's soft file-descriptor limit to the hard limit: the
-    /// orchestrator holds two service handles per robot.
+    /// Also raises this process's soft file-descriptor limit to the hard limit (the
+    /// orchestrator holds about 4 descriptors per robot) and marks every descriptor of
+    /// the domain close-on-exec, so that robots spawned afterwards do not inherit them.
     pub fn create(domain: &Domain, n_agents: usize) -> Result<Self, TransportError> {
         if n_agents == 0 {
             return Err(TransportError::NoSuchAgent { agent: 0, n_agents });
         }
         fs::raise_fd_limit();
-        match Self::create_owned(domain, n_agents) {
-            Ok(owned) => Ok(ChainServices {
+        let backend: Result<Box<dyn ChainBackend>, TransportError> = match domain.events {
+            EventMechanism::UnixDatagram => IoxChain::<Svc>::create(domain, n_agents).map(|c| Box::new(c) as _),
+            EventMechanism::Semaphore => {
+                IoxChain::<SemaphoreService>::create(domain, n_agents).map(|c| Box::new(c) as _)
+            }
+        };
+        match backend {
+            Ok(backend) => Ok(ChainServices {
                 cloexec_marked: fs::set_cloexec_on_domain_fds(&domain.prefix),
                 n_agents,
                 ready_seen: vec![false; n_agents],
                 ready_count: 0,
-                owned: Some(owned),
+                backend: Some(backend),
                 domain: domain.clone(),
             }),
             Err(e) => {
@@ -258,85 +252,8 @@ impl ChainServices {
         }
     }
 
-    fn create_owned(domain: &Domain, n_agents: usize) -> Result<Owned, TransportError> {
-        let node = domain.create_node("wc-orchestrator", None)?;
-        let mut state = Vec::with_capacity(n_agents);
-        let mut wake = Vec::with_capacity(n_agents);
-        for j in 0..n_agents {
-            let name = names::state_service(j);
-            let service = node
-                .service_builder(&service_name(&name)?)
-                .publish_subscribe::<AgentState>()
-                .max_publishers(limits::STATE_MAX_PUBLISHERS)
-                .max_subscribers(limits::STATE_MAX_SUBSCRIBERS)
-                .subscriber_max_buffer_size(limits::STATE_BUFFER)
-                .history_size(limits::STATE_HISTORY)
-                .subscriber_max_borrowed_samples(limits::STATE_MAX_BORROWED)
-                .enable_safe_overflow(false)
-                .max_nodes(limits::STATE_MAX_NODES)
-                .create()
-                .map_err(|e| {
-                    error::classify(TransportError::CreateService {
-                        service: name.clone(),
-                        detail: format!("{e:?}"),
-                    })
-                })?;
-            state.push(service);
-
-            let name = names::wake_service(j);
-            let service = node
-                .service_builder(&service_name(&name)?)
-                .event()
-                .max_listeners(limits::WAKE_MAX_LISTENERS)
-                .max_notifiers(limits::WAKE_MAX_NOTIFIERS)
-                .max_nodes(limits::WAKE_MAX_NODES)
-                .event_id_max_value(limits::WAKE_MAX_EVENT_ID)
-                .create()
-                .map_err(|e| {
-                    error::classify(TransportError::CreateService {
-                        service: name.clone(),
-                        detail: format!("{e:?}"),
-                    })
-                })?;
-            wake.push(service);
-        }
-
-        let name = names::READY_SERVICE.to_owned();
-        let ready = node
-            .service_builder(&service_name(&name)?)
-            .event()
-            .max_listeners(1)
-            .max_notifiers(n_agents + 1)
-            .max_nodes(n_agents + 2)
-            .event_id_max_value(n_agents)
-            .create()
-            .map_err(|e| {
-                error::classify(TransportError::CreateService {
-                    service: name.clone(),
-                    detail: format!("{e:?}"),
-                })
-            })?;
-        let ready_listener = ready.listener_builder().create().map_err(|e| {
-            error::classify(TransportError::CreatePort {
-                port: "listener",
-                service: name.clone(),
-                agent: None,
-                detail: format!("{e:?}"),
-            })
-        })?;
-
-        Ok(Owned {
-            ready_listener,
-            wake_notifiers: (0..n_agents).map(|_| None).collect(),
-            wake,
-            _state: state,
-            _ready: ready,
-            node,
-        })
-    }
-
-    fn owned(&mut self) -> &mut Owned {
-        self.owned.as_mut().expect("ChainServices is alive")
+    fn backend(&mut self) -> &mut dyn ChainBackend {
+        self.backend.as_deref_mut().expect("ChainServices is alive")
     }
 
     /// Number of robots the services were created for.
@@ -354,35 +271,10 @@ impl ChainServices {
     /// notification each (nothing at all while the robot has an unconsumed wake pending).
     pub fn notify(&mut self, agent: usize) -> Result<(), TransportError> {
         if agent >= self.n_agents {
-            return Err(TransportError::NoSuchAgent {
-                agent,
-                n_agents: self.n_agents,
-            });
+            return Err(TransportError::NoSuchAgent { agent, n_agents: self.n_agents });
         }
-        let owned = self.owned();
-        let fresh = owned.wake_notifiers[agent].is_none();
-        if fresh {
-            let notifier = owned.wake[agent]
-                .notifier_builder()
-                .default_event_id(WAKE_FROM_ORCHESTRATOR)
-                .create()
-                .map_err(|e| {
-                    error::classify(TransportError::CreatePort {
-                        port: "notifier",
-                        service: names::wake_service(agent),
-                        agent: Some(agent),
-                        detail: format!("{e:?}"),
-                    })
-                })?;
-            owned.wake_notifiers[agent] = Some(notifier);
-        }
-        let notifier = owned.wake_notifiers[agent].as_ref().expect("created above");
-        notifier.notify().map_err(|e| TransportError::Notify {
-            agent,
-            detail: format!("{e:?}"),
-        })?;
-        if fresh {
-            // the notifier's socket to the robot's listener exists only after a notify
+        if self.backend().notify(agent)? {
+            // a new notifier's socket to the robot's listener exists only after a notify
             self.cloexec_marked += fs::set_cloexec_on_domain_fds(&self.domain.prefix);
         }
         Ok(())
@@ -400,15 +292,9 @@ impl ChainServices {
             }
             let now = Instant::now();
             if now >= deadline {
-                return Err(TransportError::NotReady {
-                    missing: self.missing_agents(),
-                    n_agents: self.n_agents,
-                });
+                return Err(TransportError::NotReady { missing: self.missing_agents(), n_agents: self.n_agents });
             }
             self.drain_ready(Some(deadline - now))?;
-            if self.ready_count == self.n_agents {
-                return Ok(());
-            }
         }
     }
 
@@ -420,15 +306,12 @@ impl ChainServices {
 
     /// Robots that have not reported ready yet, as of the last drain.
     pub fn missing_agents(&self) -> Vec<usize> {
-        (0..self.n_agents)
-            .filter(|&j| !self.ready_seen[j])
-            .collect()
+        (0..self.n_agents).filter(|&j| !self.ready_seen[j]).collect()
     }
 
     fn drain_ready(&mut self, timeout: Option<Duration>) -> Result<(), TransportError> {
         let seen = &mut self.ready_seen;
         let count = &mut self.ready_count;
-        let listener = &self.owned.as_ref().expect("alive").ready_listener;
         let mut mark = |id: usize| {
             if let Some(s) = seen.get_mut(id) {
                 if !*s {
@@ -437,19 +320,12 @@ impl ChainServices {
                 }
             }
         };
-        let result = match timeout {
-            None => listener.try_wait(|activation| mark(activation.id.as_value())),
-            Some(t) => listener.timed_wait(|activation| mark(activation.id.as_value()), t),
-        };
-        result.map(|_| ()).map_err(|e| TransportError::Wait {
-            agent: None,
-            detail: format!("ready listener: {e:?}"),
-        })
+        self.backend.as_deref_mut().expect("ChainServices is alive").drain_ready(timeout, &mut mark)
     }
 
     /// Removes what dead processes of this domain left (see [`cleanup_dead_nodes`]).
     pub fn cleanup_dead_nodes(&mut self) -> usize {
-        self.owned().node.try_cleanup_dead_nodes().cleanups as usize
+        self.backend().cleanup_dead_nodes()
     }
 }
 
@@ -458,9 +334,9 @@ impl Drop for ChainServices {
     /// until then), drops every service handle (iceoryx2 removes a service with its last
     /// user) and, if no process of the domain is left, the domain's last file.
     fn drop(&mut self) {
-        if let Some(owned) = self.owned.take() {
-            let _ = owned.node.try_cleanup_dead_nodes();
-            drop(owned);
+        if let Some(backend) = self.backend.take() {
+            let _ = backend.cleanup_dead_nodes();
+            drop(backend);
         }
         remove_domain_if_unused(&self.domain);
     }
@@ -485,6 +361,13 @@ impl Side {
             Side::Left => 0,
             Side::Right => 1,
         }
+    }
+}
+
+fn neighbour_of(agent: usize, n_agents: usize, side: Side) -> Option<usize> {
+    match side {
+        Side::Left => agent.checked_sub(1),
+        Side::Right => (agent + 1 < n_agents).then_some(agent + 1),
     }
 }
 
@@ -514,12 +397,7 @@ pub struct Port {
     n_agents: usize,
     neighbours: usize,
     stats: PortStats,
-    // Field order is drop order: ports first, the node last.
-    publisher: StatePublisher,
-    subscribers: [Option<StateSubscriber>; 2],
-    listener: Listener<Svc>,
-    notifiers: [Option<Notifier<Svc>>; 2],
-    _node: Node<Svc>,
+    backend: Box<dyn PortBackend>,
 }
 
 impl core::fmt::Debug for Port {
@@ -540,92 +418,13 @@ impl Port {
         if agent >= n_agents {
             return Err(TransportError::NoSuchAgent { agent, n_agents });
         }
-        let node = domain.create_node(&format!("wc-agent-{agent}"), Some(agent))?;
-
-        let own_state = open_state(&node, agent, agent)?;
-        let publisher = own_state
-            .publisher_builder()
-            .max_loaned_samples(1)
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
-            .create()
-            .map_err(|e| {
-                error::classify(TransportError::CreatePort {
-                    port: "publisher",
-                    service: names::state_service(agent),
-                    agent: Some(agent),
-                    detail: format!("{e:?}"),
-                })
-            })?;
-        let own_wake = open_wake(&node, agent, agent)?;
-        let listener = own_wake.listener_builder().create().map_err(|e| {
-            error::classify(TransportError::CreatePort {
-                port: "listener",
-                service: names::wake_service(agent),
-                agent: Some(agent),
-                detail: format!("{e:?}"),
-            })
-        })?;
-
-        let mut subscribers = [None, None];
-        let mut notifiers = [None, None];
-        let mut neighbours = 0;
-        for side in [Side::Left, Side::Right] {
-            let Some(other) = neighbour_of(agent, n_agents, side) else {
-                continue;
-            };
-            neighbours += 1;
-            let state = open_state(&node, other, agent)?;
-            let subscriber = state
-                .subscriber_builder()
-                .buffer_size(limits::STATE_BUFFER)
-                .create()
-                .map_err(|e| {
-                    error::classify(TransportError::CreatePort {
-                        port: "subscriber",
-                        service: names::state_service(other),
-                        agent: Some(agent),
-                        detail: format!("{e:?}"),
-                    })
-                })?;
-            subscribers[side.index()] = Some(subscriber);
-
-            // The neighbour learns from the id which side woke it: we are its right
-            // neighbour if it is our left one.
-            let id = match side {
-                Side::Left => WAKE_FROM_RIGHT,
-                Side::Right => WAKE_FROM_LEFT,
-            };
-            let wake = open_wake(&node, other, agent)?;
-            let notifier = wake
-                .notifier_builder()
-                .default_event_id(id)
-                .create()
-                .map_err(|e| {
-                    error::classify(TransportError::CreatePort {
-                        port: "notifier",
-                        service: names::wake_service(other),
-                        agent: Some(agent),
-                        detail: format!("{e:?}"),
-                    })
-                })?;
-            notifiers[side.index()] = Some(notifier);
-        }
-
-        report_ready(&node, agent)?;
-        // A robot spawns nothing today, but must not leak the run's descriptors if it does.
-        fs::set_cloexec_on_domain_fds(&domain.prefix);
-
-        Ok(Port {
-            agent,
-            n_agents,
-            neighbours,
-            stats: PortStats::default(),
-            publisher,
-            subscribers,
-            listener,
-            notifiers,
-            _node: node,
-        })
+        let backend: Box<dyn PortBackend> = match domain.events {
+            EventMechanism::UnixDatagram => Box::new(IoxPort::<Svc>::open(domain, agent, n_agents)?),
+            EventMechanism::Semaphore => Box::new(IoxPort::<SemaphoreService>::open(domain, agent, n_agents)?),
+        };
+        let neighbours =
+            [Side::Left, Side::Right].into_iter().filter(|&s| neighbour_of(agent, n_agents, s).is_some()).count();
+        Ok(Port { agent, n_agents, neighbours, stats: PortStats::default(), backend })
     }
 
     /// This robot's index.
@@ -640,7 +439,7 @@ impl Port {
 
     /// Whether this robot has a neighbour on `side`.
     pub fn has_neighbour(&self, side: Side) -> bool {
-        self.subscribers[side.index()].is_some()
+        self.backend.has_neighbour(side)
     }
 
     /// The counters of this port.
@@ -655,45 +454,27 @@ impl Port {
     /// finished its run is gone by design); it is counted in [`PortStats::undelivered`],
     /// and the robot that misses it fails its own bounded wait.
     pub fn publish(&mut self, state: &AgentState) -> Result<(), TransportError> {
-        let delivered = self
-            .publisher
-            .send_copy(*state)
-            .map_err(|e| TransportError::Send {
-                agent: self.agent,
-                step: state.step,
-                detail: format!("{e:?}"),
-            })?;
+        let delivered = self.backend.send(state).map_err(|detail| TransportError::Send {
+            agent: self.agent,
+            step: state.step,
+            detail,
+        })?;
         self.stats.published += 1;
         if delivered < self.neighbours {
             self.stats.undelivered += 1;
         }
-        for notifier in self.notifiers.iter().flatten() {
-            notifier.notify().map_err(|e| TransportError::Notify {
-                agent: self.agent,
-                detail: format!("{e:?}"),
-            })?;
-        }
-        Ok(())
+        self.backend.notify_neighbours().map_err(|detail| TransportError::Notify { agent: self.agent, detail })
     }
 
     /// The oldest unread sample from the neighbour on `side`; `Ok(None)` if there is none
     /// or the robot has no neighbour there. Samples are copied out; nothing is borrowed.
     pub fn receive(&mut self, side: Side) -> Result<Option<AgentState>, TransportError> {
-        let Some(subscriber) = &self.subscribers[side.index()] else {
-            return Ok(None);
-        };
-        match subscriber.receive() {
-            Ok(Some(sample)) => {
-                self.stats.received += 1;
-                Ok(Some(*sample.payload()))
-            }
-            Ok(None) => Ok(None),
-            Err(e) => Err(TransportError::Receive {
-                agent: self.agent,
-                side,
-                detail: format!("{e:?}"),
-            }),
+        let r =
+            self.backend.receive(side).map_err(|detail| TransportError::Receive { agent: self.agent, side, detail })?;
+        if r.is_some() {
+            self.stats.received += 1;
         }
+        Ok(r)
     }
 
     /// Blocks on this robot's wake event until it is notified (`Ok(true)`) or `timeout`
@@ -707,15 +488,11 @@ impl Port {
         let deadline = Instant::now() + timeout;
         let mut remaining = timeout;
         loop {
-            let mut woken = false;
-            let n = self
-                .listener
-                .timed_wait(|_| woken = true, remaining)
-                .map_err(|e| TransportError::Wait {
-                    agent: Some(self.agent),
-                    detail: format!("{e:?}"),
-                })?;
-            if woken || n > 0 {
+            let woken = self
+                .backend
+                .timed_wait(remaining)
+                .map_err(|detail| TransportError::Wait { agent: Some(self.agent), detail })?;
+            if woken {
                 self.stats.wakes += 1;
                 return Ok(true);
             }
@@ -731,98 +508,8 @@ impl Port {
 
     /// Consumes pending notifications without blocking; true if there were any.
     pub fn try_wait(&mut self) -> Result<bool, TransportError> {
-        let mut woken = false;
-        let n = self
-            .listener
-            .try_wait(|_| woken = true)
-            .map_err(|e| TransportError::Wait {
-                agent: Some(self.agent),
-                detail: format!("{e:?}"),
-            })?;
-        Ok(woken || n > 0)
+        self.backend.try_wait().map_err(|detail| TransportError::Wait { agent: Some(self.agent), detail })
     }
-}
-
-fn neighbour_of(agent: usize, n_agents: usize, side: Side) -> Option<usize> {
-    match side {
-        Side::Left => agent.checked_sub(1),
-        Side::Right => (agent + 1 < n_agents).then_some(agent + 1),
-    }
-}
-
-fn service_name(name: &str) -> Result<ServiceName, TransportError> {
-    ServiceName::new(name).map_err(|e| TransportError::CreateService {
-        service: name.to_owned(),
-        detail: format!("invalid service name: {e:?}"),
-    })
-}
-
-fn open_state(
-    node: &Node<Svc>,
-    of: usize,
-    agent: usize,
-) -> Result<PubSubFactory<Svc, AgentState, ()>, TransportError> {
-    let name = names::state_service(of);
-    node.service_builder(&service_name(&name)?)
-        .publish_subscribe::<AgentState>()
-        .open()
-        .map_err(|e| {
-            error::classify(TransportError::OpenService {
-                service: name,
-                agent,
-                detail: format!("{e:?}"),
-            })
-        })
-}
-
-fn open_wake(
-    node: &Node<Svc>,
-    of: usize,
-    agent: usize,
-) -> Result<EventFactory<Svc>, TransportError> {
-    let name = names::wake_service(of);
-    node.service_builder(&service_name(&name)?)
-        .event()
-        .open()
-        .map_err(|e| {
-            error::classify(TransportError::OpenService {
-                service: name,
-                agent,
-                detail: format!("{e:?}"),
-            })
-        })
-}
-
-/// Tells the orchestrator that `agent`'s ports exist. The service handle and notifier are
-/// dropped right away: a robot keeps no resources for this one-off report.
-fn report_ready(node: &Node<Svc>, agent: usize) -> Result<(), TransportError> {
-    let name = names::READY_SERVICE;
-    let ready = node
-        .service_builder(&service_name(name)?)
-        .event()
-        .open()
-        .map_err(|e| {
-            error::classify(TransportError::OpenService {
-                service: name.to_owned(),
-                agent,
-                detail: format!("{e:?}"),
-            })
-        })?;
-    let notifier = ready.notifier_builder().create().map_err(|e| {
-        error::classify(TransportError::CreatePort {
-            port: "notifier",
-            service: name.to_owned(),
-            agent: Some(agent),
-            detail: format!("{e:?}"),
-        })
-    })?;
-    notifier
-        .notify_with_custom_event_id(EventId::new(agent))
-        .map_err(|e| TransportError::Notify {
-            agent,
-            detail: format!("ready report: {e:?}"),
-        })?;
-    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------
@@ -831,12 +518,19 @@ fn report_ready(node: &Node<Svc>, agent: usize) -> Result<(), TransportError> {
 
 /// Removes what dead processes of this domain left: iceoryx2's dead-node cleanup (their
 /// ports, connections, node files, and services whose last user they were), for this
-/// domain only. Reap dead children first (`waitpid`). Returns the number of dead nodes
-/// cleaned up.
+/// domain only. Reap dead children first (`waitpid`): iceoryx2 sees a process as dead
+/// once its node's lock file is unlocked. Returns the number of dead nodes cleaned up.
 pub fn cleanup_dead_nodes(domain: &Domain) -> Result<usize, TransportError> {
+    match domain.events {
+        EventMechanism::UnixDatagram => cleanup_dead_nodes_as::<Svc>(domain),
+        EventMechanism::Semaphore => cleanup_dead_nodes_as::<SemaphoreService>(domain),
+    }
+}
+
+fn cleanup_dead_nodes_as<S: Service>(domain: &Domain) -> Result<usize, TransportError> {
     let mut cleaned = 0;
     let mut failures = Vec::new();
-    Node::<Svc>::list(&domain.config, |state| {
+    Node::<S>::list(&domain.config, |state| {
         if let NodeState::Dead(view) = state {
             match view.try_remove_stale_resources() {
                 Ok(()) => cleaned += 1,
@@ -845,15 +539,9 @@ pub fn cleanup_dead_nodes(domain: &Domain) -> Result<usize, TransportError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| TransportError::Cleanup {
-        domain: domain.tag.clone(),
-        detail: format!("listing nodes: {e:?}"),
-    })?;
+    .map_err(|e| TransportError::Cleanup { domain: domain.tag.clone(), detail: format!("listing nodes: {e:?}") })?;
     if cleaned == 0 && !failures.is_empty() {
-        return Err(TransportError::Cleanup {
-            domain: domain.tag.clone(),
-            detail: failures.join(", "),
-        });
+        return Err(TransportError::Cleanup { domain: domain.tag.clone(), detail: failures.join(", ") });
     }
     Ok(cleaned)
 }
@@ -862,17 +550,18 @@ pub fn cleanup_dead_nodes(domain: &Domain) -> Result<usize, TransportError> {
 /// live process uses any more: a domain is stale when none of its iceoryx2 nodes is alive
 /// (iceoryx2 tracks liveness with a lock file per node, which dies with its process, so a
 /// reused pid cannot fool it). Its dead nodes are cleaned up, then any service left
-/// without users is removed through iceoryx2. Returns the number of domains cleaned.
-/// Domains with a live node (a run in progress) are never touched.
+/// without users is removed through iceoryx2, then the domain's management segment.
+/// Returns the number of domains cleaned. Domains with a live node (a run in progress,
+/// or robots that outlived a killed orchestrator) are never touched.
 pub fn cleanup_stale_domains(tag_prefix: &str) -> Result<usize, TransportError> {
     let mut cleaned = 0;
     for tag in fs::domain_tags(tag_prefix) {
-        let Ok(domain) = Domain::new(&tag) else {
+        let Ok(probe) = Domain::new(&tag) else {
             continue;
         };
         let mut alive = 0usize;
         let mut dead = 0usize;
-        let _ = Node::<Svc>::list(&domain.config, |state| {
+        let _ = Node::<Svc>::list(&probe.config, |state| {
             match state {
                 NodeState::Alive(_) => alive += 1,
                 NodeState::Dead(_) => dead += 1,
@@ -883,10 +572,20 @@ pub fn cleanup_stale_domains(tag_prefix: &str) -> Result<usize, TransportError> 
         if alive > 0 {
             continue;
         }
+        let services = list_services(&probe);
+        let events = if services.iter().any(|(name, _)| names::is_semaphore_service(name)) {
+            EventMechanism::Semaphore
+        } else {
+            EventMechanism::UnixDatagram
+        };
+        let domain = Domain::with_events(&tag, events)?;
         if dead > 0 {
             cleanup_dead_nodes(&domain)?;
         }
-        remove_orphan_services(&domain)?;
+        match events {
+            EventMechanism::UnixDatagram => remove_orphan_services::<Svc>(&domain)?,
+            EventMechanism::Semaphore => remove_orphan_services::<SemaphoreService>(&domain)?,
+        }
         remove_domain_if_unused(&domain);
         cleaned += 1;
     }
@@ -894,7 +593,7 @@ pub fn cleanup_stale_domains(tag_prefix: &str) -> Result<usize, TransportError> 
 }
 
 /// Removes the domain's global management segment (`/dev/shm/<prefix><hash>_node.<version>.global_mgmt`,
-/// a persistent node-id counter that iceoryx2 creates on the first node of a domain and
+/// a persistent node-id counter that iceoryx2 creates with the first node of a domain and
 /// never removes by itself) once the domain has no node at all.
 ///
 /// Uses iceoryx2's own (doc-hidden) removal function; a process that creates a node in the
@@ -916,12 +615,10 @@ fn remove_domain_if_unused(domain: &Domain) {
     }
 }
 
-/// Services of a domain without a live node (e.g. the orchestrator died while creating
-/// them). Only called for domains without any live node.
-fn remove_orphan_services(domain: &Domain) -> Result<(), TransportError> {
-    let mut orphans = Vec::new();
+fn list_services(domain: &Domain) -> Vec<(String, MessagingPattern)> {
+    use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as Static;
+    let mut services = Vec::new();
     let _ = Svc::list(&domain.config, |details| {
-        use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as Static;
         let pattern = match details.static_details.messaging_pattern() {
             Static::PublishSubscribe(_) => MessagingPattern::PublishSubscribe,
             Static::Event(_) => MessagingPattern::Event,
@@ -930,14 +627,24 @@ fn remove_orphan_services(domain: &Domain) -> Result<(), TransportError> {
             #[allow(unreachable_patterns)]
             _ => return CallbackProgression::Continue,
         };
-        orphans.push((*details.static_details.name(), pattern));
+        services.push((details.static_details.name().to_string(), pattern));
         CallbackProgression::Continue
     });
+    services
+}
+
+/// Services of a domain without a live node (e.g. the orchestrator died while creating
+/// them). Only called for domains without any live node.
+fn remove_orphan_services<S: Service>(domain: &Domain) -> Result<(), TransportError> {
+    let orphans = list_services(domain);
     if orphans.is_empty() {
         return Ok(());
     }
-    let node = domain.create_node("wc-cleanup", None)?;
+    let node = iox::create_node::<S>(domain, "wc-cleanup", None)?;
     for (name, pattern) in orphans {
+        let Ok(name) = iceoryx2::prelude::ServiceName::new(&name) else {
+            continue;
+        };
         // SAFETY: no live node exists in this domain, so no process uses the service.
         let _ = unsafe { node.force_remove_service(&name, pattern) };
     }

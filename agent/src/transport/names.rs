@@ -12,14 +12,32 @@ pub(super) const PREFIX_HEAD: &str = "wc_";
 /// Ends the prefix. Tags never contain it, so a file name can be split back into its tag.
 pub(super) const PREFIX_END: char = '_';
 
-pub(super) const READY_SERVICE: &str = "wc/ready";
+use super::EventMechanism;
+
+/// Marks event services of the semaphore flavour.
+const SEMAPHORE_MARK: &str = "-sem";
+
+fn event_mark(events: EventMechanism) -> &'static str {
+    match events {
+        EventMechanism::UnixDatagram => "",
+        EventMechanism::Semaphore => SEMAPHORE_MARK,
+    }
+}
+
+pub(super) fn is_semaphore_service(name: &str) -> bool {
+    name.contains(SEMAPHORE_MARK)
+}
+
+pub(super) fn ready_service(events: EventMechanism) -> String {
+    format!("wc/ready{}", event_mark(events))
+}
 
 pub(super) fn state_service(agent: usize) -> String {
     format!("wc/state/{agent}")
 }
 
-pub(super) fn wake_service(agent: usize) -> String {
-    format!("wc/wake/{agent}")
+pub(super) fn wake_service(agent: usize, events: EventMechanism) -> String {
+    format!("wc/wake{}/{agent}", event_mark(events))
 }
 
 pub(super) fn is_tag_char(c: char) -> bool {
@@ -37,10 +55,7 @@ pub(super) fn validate_tag(tag: &str) -> Result<(), TransportError> {
         None
     };
     match reason {
-        Some(reason) => Err(TransportError::InvalidTag {
-            tag: tag.to_owned(),
-            reason,
-        }),
+        Some(reason) => Err(TransportError::InvalidTag { tag: tag.to_owned(), reason }),
         None => Ok(()),
     }
 }
@@ -66,11 +81,10 @@ pub(super) fn tag_of_file(name: &str) -> Option<&str> {
 /// explicitly ([`super::cleanup_dead_nodes`], and when [`super::ChainServices`] drops).
 pub(super) fn domain_config(prefix: &str) -> Result<Config, TransportError> {
     let mut config = Config::default();
-    config.global.prefix =
-        FileName::new(prefix.as_bytes()).map_err(|_| TransportError::InvalidTag {
-            tag: prefix.to_owned(),
-            reason: "the prefix is not a valid file name",
-        })?;
+    config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|_| TransportError::InvalidTag {
+        tag: prefix.to_owned(),
+        reason: "the prefix is not a valid file name",
+    })?;
     config.global.node.cleanup_dead_nodes_on_creation = false;
     config.global.node.cleanup_dead_nodes_on_destruction = false;
     config.global.service.cleanup_dead_nodes_on_open = false;

@@ -1,0 +1,76 @@
+//! `wavechain bench`: the simulator, the multi-process runtime and the pipe baseline,
+//! side by side in one invocation on the same machine, at each N asked for.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+
+use crate::runtime::{LaunchOptions, RobotBin, Swarm};
+use crate::setup::Setup;
+use crate::sim::simulate;
+
+#[derive(Debug, Clone)]
+pub struct BenchRow {
+    pub agents: usize,
+    pub steps: u64,
+    pub sim_steps_per_sec: f64,
+    pub run_steps_per_sec: f64,
+    pub run_startup_secs: f64,
+    pub run_rss_bytes_per_agent: Option<u64>,
+    pub pipe_steps_per_sec: f64,
+}
+
+/// Bench one scenario: the steps come from the scenario (set its duration to taste).
+pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path) -> Result<BenchRow> {
+    let sim = simulate(setup, &mut |_| {});
+    let opts = LaunchOptions { robot_bin: robot_bin.clone(), work_dir: work_dir.to_path_buf(), handle_interrupts: true };
+    let mut swarm = Swarm::launch(setup, &opts).context("starting the robots")?;
+    let startup = swarm.startup_secs();
+    swarm.run_to_end(&mut |_| {}).context("running the chain")?;
+    let run_secs = swarm.running_secs();
+    let rss = swarm.peak_rss_bytes_per_agent();
+    swarm.shutdown();
+    let exe = std::env::current_exe().context("locating the wavechain binary")?;
+    let pipe = crate::pipes::run_chain(&exe, setup.n_agents, setup.steps).context("running the pipe baseline")?;
+    Ok(BenchRow {
+        agents: setup.n_agents,
+        steps: setup.steps,
+        sim_steps_per_sec: setup.steps as f64 / sim.wall_secs.max(1e-12),
+        run_steps_per_sec: setup.steps as f64 / run_secs.max(1e-12),
+        run_startup_secs: startup,
+        run_rss_bytes_per_agent: rss,
+        pipe_steps_per_sec: pipe,
+    })
+}
+
+pub fn print_table(rows: &[BenchRow]) {
+    println!(
+        "{:>6} {:>7} | {:>12} {:>14} | {:>10} {:>13} {:>9} {:>10} {:>10} | {:>10} {:>13}",
+        "N", "steps", "sim steps/s", "sim agent-st/s", "run st/s", "run agent-st/s", "vs pipes", "startup s", "RSS MB/rb", "pipe st/s", "pipe agent-st/s"
+    );
+    for r in rows {
+        let n = r.agents as f64;
+        println!(
+            "{:>6} {:>7} | {:>12.0} {:>14.3e} | {:>10.0} {:>13.3e} {:>8.0}% {:>10.2} {:>10} | {:>10.0} {:>13.3e}",
+            r.agents,
+            r.steps,
+            r.sim_steps_per_sec,
+            r.sim_steps_per_sec * n,
+            r.run_steps_per_sec,
+            r.run_steps_per_sec * n,
+            100.0 * r.run_steps_per_sec / r.pipe_steps_per_sec,
+            r.run_startup_secs,
+            r.run_rss_bytes_per_agent.map_or("-".into(), |b| format!("{:.2}", b as f64 / 1e6)),
+            r.pipe_steps_per_sec,
+            r.pipe_steps_per_sec * n,
+        );
+    }
+}
+
+/// The CPU model, from /proc/cpuinfo.
+pub fn machine_line() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| t.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .unwrap_or_else(|| "unknown CPU".into())
+}
