@@ -384,7 +384,7 @@ fn parse_result(line: &str) -> (usize, u64, [f64; 6]) {
 }
 
 #[test]
-fn chain_of_processes_runs_lockstep_and_matches_reference() {
+fn chain_of_processes_runs_lockstep_with_socket_events() {
     chain_of_processes(EventMechanism::UnixDatagram);
 }
 
@@ -430,7 +430,7 @@ fn chain_of_processes(events: EventMechanism) {
 }
 
 #[test]
-fn killed_agent_is_detected_and_cleaned_up() {
+fn killed_agent_is_detected_and_cleaned_up_with_socket_events() {
     killed_agent(EventMechanism::UnixDatagram);
 }
 
@@ -470,7 +470,7 @@ fn killed_agent(events: EventMechanism) {
 }
 
 #[test]
-fn killed_orchestrator_domain_is_cleaned_as_stale() {
+fn killed_orchestrator_domain_is_cleaned_as_stale_with_socket_events() {
     killed_orchestrator(EventMechanism::UnixDatagram);
 }
 
@@ -524,7 +524,7 @@ fn wait_ready_names_missing_agents() {
 }
 
 #[test]
-fn in_process_ports_exchange_in_order_and_validate() {
+fn in_process_ports_exchange_in_order_with_socket_events() {
     in_process_ports(EventMechanism::UnixDatagram);
 }
 
@@ -662,4 +662,27 @@ fn probe_resources() {
     }
     drop((p0, port, p2, services));
     assert_no_leftovers(&domain);
+}
+
+/// A robot that finished may exit while a slower neighbour has not yet read its last
+/// samples: iceoryx2 keeps a dropped publisher's delivered samples readable (expired
+/// connection buffer), so the neighbour still receives them, oldest first.
+#[test]
+fn samples_survive_the_publishers_exit() {
+    for events in [EventMechanism::UnixDatagram, EventMechanism::Semaphore] {
+        let tag = unique_tag("exit");
+        let domain = Domain::with_events(&tag, events).unwrap();
+        let mut services = ChainServices::create(&domain, 2).unwrap();
+        let mut a = Port::open(&domain, 0, 2).unwrap();
+        let mut b = Port::open(&domain, 1, 2).unwrap();
+        services.wait_ready(Duration::from_secs(1)).unwrap();
+        for k in 0..2 {
+            a.publish(&AgentState::new(RUN_ID, 0, k, [k as f64; 3], [0.0; 3])).unwrap();
+        }
+        drop(a);
+        let steps: Vec<u64> = std::iter::from_fn(|| b.receive(Side::Left).unwrap()).map(|s| s.step).collect();
+        assert_eq!(steps, vec![0, 1], "{events:?}");
+        drop((b, services));
+        assert_no_leftovers(&domain);
+    }
 }

@@ -113,6 +113,12 @@ pub enum TransportError {
         /// iceoryx2's error; `InterruptSignal` when a signal arrived.
         detail: String,
     },
+    /// A signal interrupted a robot's wait (EINTR); check termination flags, then retry.
+    #[error("agent {agent}: wait interrupted by a signal")]
+    Interrupted {
+        /// The waiting robot.
+        agent: usize,
+    },
     /// Not every robot reported ready in time.
     #[error("{} of {n_agents} agents did not report ready: {}", missing.len(), list(missing))]
     NotReady {

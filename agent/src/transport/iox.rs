@@ -30,8 +30,6 @@ pub(super) trait ChainBackend {
     /// Drains the ready listener (blocking up to `timeout` if `Some`), reporting each
     /// robot index that reported ready.
     fn drain_ready(&mut self, timeout: Option<Duration>, mark: &mut dyn FnMut(usize)) -> Result<(), TransportError>;
-    /// iceoryx2's dead-node cleanup through this process's node.
-    fn cleanup_dead_nodes(&self) -> usize;
 }
 
 /// What `Port` needs from a backend.
@@ -43,8 +41,24 @@ pub(super) trait PortBackend {
     fn notify_neighbours(&mut self) -> Result<(), String>;
     fn receive(&mut self, side: Side) -> Result<Option<AgentState>, String>;
     /// One wait on the listener: `Ok(true)` if any event was consumed.
-    fn timed_wait(&mut self, timeout: Duration) -> Result<bool, String>;
-    fn try_wait(&mut self) -> Result<bool, String>;
+    fn timed_wait(&mut self, timeout: Duration) -> Result<bool, WaitError>;
+    fn try_wait(&mut self) -> Result<bool, WaitError>;
+}
+
+/// A failed listener wait.
+pub(super) enum WaitError {
+    /// A signal interrupted the wait (EINTR).
+    Interrupted,
+    /// Anything else, rendered.
+    Other(String),
+}
+
+fn wait_error(e: iceoryx2::port::listener::ListenerWaitError) -> WaitError {
+    if e == iceoryx2::port::listener::ListenerWaitError::InterruptSignal {
+        WaitError::Interrupted
+    } else {
+        WaitError::Other(format!("{e:?}"))
+    }
 }
 
 pub(super) fn create_node<S: Service>(
@@ -99,7 +113,7 @@ pub(super) struct IoxChain<S: Service> {
     wake: Vec<EventFactory<S>>,
     _state: Vec<PubSubFactory<S, AgentState, ()>>,
     _ready: EventFactory<S>,
-    node: Node<S>,
+    _node: Node<S>,
 }
 
 impl<S: Service> IoxChain<S> {
@@ -157,7 +171,7 @@ impl<S: Service> IoxChain<S> {
             wake,
             _state: state,
             _ready: ready,
-            node,
+            _node: node,
         })
     }
 }
@@ -185,10 +199,6 @@ impl<S: Service> ChainBackend for IoxChain<S> {
             Some(t) => self.ready_listener.timed_wait(|activation| mark(activation.id.as_value()), t),
         };
         result.map(|_| ()).map_err(|e| TransportError::Wait { agent: None, detail: format!("ready listener: {e:?}") })
-    }
-
-    fn cleanup_dead_nodes(&self) -> usize {
-        self.node.try_cleanup_dead_nodes().cleanups as usize
     }
 }
 
@@ -317,15 +327,15 @@ impl<S: Service> PortBackend for IoxPort<S> {
         }
     }
 
-    fn timed_wait(&mut self, timeout: Duration) -> Result<bool, String> {
+    fn timed_wait(&mut self, timeout: Duration) -> Result<bool, WaitError> {
         let mut woken = false;
-        let n = self.listener.timed_wait(|_| woken = true, timeout).map_err(|e| format!("{e:?}"))?;
+        let n = self.listener.timed_wait(|_| woken = true, timeout).map_err(wait_error)?;
         Ok(woken || n > 0)
     }
 
-    fn try_wait(&mut self) -> Result<bool, String> {
+    fn try_wait(&mut self) -> Result<bool, WaitError> {
         let mut woken = false;
-        let n = self.listener.try_wait(|_| woken = true).map_err(|e| format!("{e:?}"))?;
+        let n = self.listener.try_wait(|_| woken = true).map_err(wait_error)?;
         Ok(woken || n > 0)
     }
 }

@@ -14,11 +14,14 @@
 //!
 //! # Services of a run with `n` robots
 //!
-//! | service name     | pattern      | created by    | used by                                   |
-//! |------------------|--------------|---------------|-------------------------------------------|
-//! | `wc/state/<j>`   | pub-sub      | orchestrator  | robot j publishes, j-1 and j+1 subscribe  |
-//! | `wc/wake/<j>`    | event        | orchestrator  | robot j listens, j-1, j+1, orchestrator notify |
-//! | `wc/ready`       | event        | orchestrator  | orchestrator listens, robot j notifies once with event id j |
+//! | service name         | pattern | used by                                                    |
+//! |----------------------|---------|------------------------------------------------------------|
+//! | `wc/state/<j>`       | pub-sub | robot j publishes, j-1 and j+1 subscribe                   |
+//! | `wc/wake[-sem]/<j>`  | event   | robot j listens; j-1, j+1 and the orchestrator notify      |
+//! | `wc/ready[-sem]`     | event   | orchestrator listens; robot j notifies once, event id = j  |
+//!
+//! All are created by [`ChainServices::create`]; `-sem` marks the semaphore flavour (see
+//! [`EventMechanism`]), so that processes disagreeing about it fail with `DoesNotExist`.
 //!
 //! # Start-up protocol (no polling, no race)
 //!
@@ -27,13 +30,39 @@
 //!    all of the robot's ports and then reports "ready" (event id = robot index).
 //! 3. The orchestrator blocks in [`ChainServices::wait_ready`] until every robot reported.
 //!    From then on every sample that is published reaches its subscribers: a publisher
-//!    connects to all registered subscribers on each send, a notifier to all registered
-//!    listeners on each notify.
+//!    connects to all registered subscribers on each send (iceoryx2 calls
+//!    `update_connections` inside `send`), a notifier to all registered listeners on each
+//!    notify, so no explicit `update_connections` is needed.
 //! 4. It releases the chain with [`ChainServices::notify`].
 //!
 //! Samples published *before* both neighbours' ports exist are lost (the state services
 //! keep no history, on purpose: a late subscriber must never see a stale step). This is
 //! what the ready barrier is for.
+//!
+//! # Files (all named `<prefix>...`, prefix `wc_<tag>_`; root `/tmp/iceoryx2/`)
+//!
+//! * per service: `services/<prefix><hash>.service` (static config) and
+//!   `/dev/shm/<prefix><hash>_<id>.dynamic` (dynamic config);
+//! * per node: `nodes/<prefix><node-id>.node_monitor{,_owner_lock,_context}` (liveness
+//!   lock files) and a directory `nodes/<node-id>/` holding `<prefix>node.details`, one
+//!   `.service_tag` per opened service and one `.port_tag` per port;
+//! * per publisher: `/dev/shm/<prefix>..._<port-id>.data` (sample pool); per connected
+//!   publisher/subscriber pair: `/dev/shm/<prefix>..._<pub>_<sub>.connection`;
+//! * per listener: `/dev/shm/<prefix>..._<id>.event_mgmt` (event state, and for the
+//!   semaphore flavour the semaphore) plus, socket flavour only, a unix socket
+//!   `<prefix><listener-id>.event` directly in the root;
+//! * per domain: `/dev/shm/<prefix><hash>_node.0_10_0.global_mgmt`, a node-id counter that
+//!   iceoryx2 never removes; [`ChainServices`]'s drop and [`cleanup_stale_domains`] remove
+//!   it once no node of the domain exists.
+//!
+//! # File descriptors
+//!
+//! iceoryx2 keeps about two descriptors per opened service (static file, dynamic shm),
+//! one per port (port tag), four per node, plus one per data segment, connection,
+//! listener state and socket. Measured: an interior robot holds about 33 after the first
+//! exchange, the orchestrator about `4 n + 6` (+2 per robot it notifies). iceoryx2 opens most of them *without*
+//! `O_CLOEXEC`; this module marks them close-on-exec (see `fs::set_cloexec_on_domain_fds`)
+//! so that robots do not inherit the orchestrator's `4 n` descriptors.
 
 mod error;
 mod fs;
@@ -52,7 +81,7 @@ use iceoryx2::service::Service;
 use crate::message::AgentState;
 
 pub use error::TransportError;
-use iox::{ChainBackend, IoxChain, IoxPort, PortBackend};
+use iox::{ChainBackend, IoxChain, IoxPort, PortBackend, WaitError};
 use semaphore::SemaphoreService;
 
 /// The stock iceoryx2 IPC service type (unix datagram events). Node monitoring, static
@@ -74,8 +103,9 @@ pub enum EventMechanism {
 }
 
 impl EventMechanism {
-    /// The mechanism [`Domain::new`] uses.
-    pub const DEFAULT: EventMechanism = EventMechanism::UnixDatagram;
+    /// The mechanism [`Domain::new`] uses: semaphores, measured about twice as fast as
+    /// unix datagrams for the lockstep chain (see `examples/chain_bench.rs`).
+    pub const DEFAULT: EventMechanism = EventMechanism::Semaphore;
 }
 
 /// The limits every service of a run is created with. They are derived from the chain
@@ -324,8 +354,8 @@ impl ChainServices {
     }
 
     /// Removes what dead processes of this domain left (see [`cleanup_dead_nodes`]).
-    pub fn cleanup_dead_nodes(&mut self) -> usize {
-        self.backend().cleanup_dead_nodes()
+    pub fn cleanup_dead_nodes(&self) -> Result<usize, TransportError> {
+        cleanup_dead_nodes(&self.domain)
     }
 }
 
@@ -334,10 +364,8 @@ impl Drop for ChainServices {
     /// until then), drops every service handle (iceoryx2 removes a service with its last
     /// user) and, if no process of the domain is left, the domain's last file.
     fn drop(&mut self) {
-        if let Some(backend) = self.backend.take() {
-            let _ = backend.cleanup_dead_nodes();
-            drop(backend);
-        }
+        let _ = cleanup_dead_nodes(&self.domain);
+        drop(self.backend.take());
         remove_domain_if_unused(&self.domain);
     }
 }
@@ -483,15 +511,14 @@ impl Port {
     ///
     /// iceoryx2's listener can return early with zero events (a notification whose event
     /// bits an earlier wait already drained); such a return is not a wake, and the wait
-    /// continues until a real notification or the deadline.
+    /// continues until a real notification or the deadline. A signal delivered to the
+    /// process (with a handler installed) ends the wait with
+    /// [`TransportError::Interrupted`], so the caller can check its termination flag.
     pub fn wait(&mut self, timeout: Duration) -> Result<bool, TransportError> {
         let deadline = Instant::now() + timeout;
         let mut remaining = timeout;
         loop {
-            let woken = self
-                .backend
-                .timed_wait(remaining)
-                .map_err(|detail| TransportError::Wait { agent: Some(self.agent), detail })?;
+            let woken = self.backend.timed_wait(remaining).map_err(|e| self.wait_error(e))?;
             if woken {
                 self.stats.wakes += 1;
                 return Ok(true);
@@ -508,7 +535,14 @@ impl Port {
 
     /// Consumes pending notifications without blocking; true if there were any.
     pub fn try_wait(&mut self) -> Result<bool, TransportError> {
-        self.backend.try_wait().map_err(|detail| TransportError::Wait { agent: Some(self.agent), detail })
+        self.backend.try_wait().map_err(|e| self.wait_error(e))
+    }
+
+    fn wait_error(&self, e: WaitError) -> TransportError {
+        match e {
+            WaitError::Interrupted => TransportError::Interrupted { agent: self.agent },
+            WaitError::Other(detail) => TransportError::Wait { agent: Some(self.agent), detail },
+        }
     }
 }
 
@@ -528,12 +562,21 @@ pub fn cleanup_dead_nodes(domain: &Domain) -> Result<usize, TransportError> {
 }
 
 fn cleanup_dead_nodes_as<S: Service>(domain: &Domain) -> Result<usize, TransportError> {
+    use iceoryx2::node::NodeCleanupFailure;
+    // iceoryx2 guards its cleanup with one *process-wide* flag: a second thread cleaning
+    // up at the same time (any node, any domain) fails with
+    // AnotherInstanceIsCleaningUpTheNode. Serialise this process's cleanups.
+    static CLEANUP: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _guard = CLEANUP.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
     let mut cleaned = 0;
     let mut failures = Vec::new();
     Node::<S>::list(&domain.config, |state| {
         if let NodeState::Dead(view) = state {
             match view.try_remove_stale_resources() {
                 Ok(()) => cleaned += 1,
+                // another process is doing it, or has done it
+                Err(NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode)
+                | Err(NodeCleanupFailure::ResourcesAlreadyCleanedUp) => {}
                 Err(e) => failures.push(format!("{e:?}")),
             }
         }
