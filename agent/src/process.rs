@@ -112,7 +112,17 @@ impl Inbox {
 
 /// Run robot `args.index` to the end of the run. Returns how it ended.
 pub fn run(args: &RobotArgs) -> Result<RobotEnd, RobotError> {
+    // Die with the orchestrator, whatever kills it. Set here rather than between fork and
+    // exec so the orchestrator can spawn with posix_spawn; the parent check below closes
+    // the window in which the orchestrator could have died before this line.
+    // Safety: prctl with constant arguments.
+    unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) };
     let board = Board::open(&args.board)?;
+    let parent = board.header().orchestrator_pid;
+    // Safety: getppid has no preconditions.
+    if u64::from(unsafe { libc::getppid() } as u32) != parent {
+        return Err(RobotError::Orphaned(parent));
+    }
     let n = board.n_agents();
     let j = args.index;
     if j >= n {
@@ -242,7 +252,7 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
             me.acceleration = a;
         }
         metrics.observe(&windows, k, me.position, target, me.acceleration);
-        let frame = (k % stride == 0 || k == steps).then(|| if k == steps { frames - 1 } else { k / stride });
+        let frame = (k.is_multiple_of(stride) || k == steps).then(|| if k == steps { frames - 1 } else { k / stride });
         me_w.complete(k, &me, &metrics, frame.map(|f| f as usize));
         inbox[0].take(k);
         inbox[1].take(k);
@@ -277,16 +287,18 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
     Ok(RobotEnd::Done)
 }
 
+/// Peak resident set of this process image, in KiB: `VmHWM` of /proc/self/status.
+/// (Not getrusage: its maxrss carries over the pre-exec memory, which after posix_spawn
+/// is the orchestrator's.)
 fn peak_rss_kib() -> u64 {
-    // Safety: getrusage writes into the struct we pass.
-    unsafe {
-        let mut ru: libc::rusage = std::mem::zeroed();
-        if libc::getrusage(libc::RUSAGE_SELF, &mut ru) == 0 {
-            ru.ru_maxrss.max(0) as u64
-        } else {
-            0
-        }
-    }
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse().ok()))
+        })
+        .unwrap_or(0)
 }
 
 /// The `main` of a robot process: parse, run, map the outcome to an exit code

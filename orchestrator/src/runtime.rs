@@ -16,7 +16,7 @@
 //! On any end, robots get the stop word, then SIGTERM, then SIGKILL after the grace;
 //! all are reaped, dead nodes are cleaned up, and the services are removed.
 
-use std::os::unix::process::CommandExt;
+use std::os::unix::process::CommandExt as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::atomic::Ordering;
@@ -140,6 +140,7 @@ impl Swarm {
         let rt = &setup.scenario.runtime;
         let domain = Domain::new(&Domain::unique_tag(TAG_BASE))?;
         let services = ChainServices::create(&domain, n)?;
+        tracing::info!("{n} robots' services created in {:.3} s", t0.elapsed().as_secs_f64());
         std::fs::create_dir_all(&opts.work_dir)
             .map_err(|source| BoardError::Io { path: opts.work_dir.display().to_string(), source })?;
         let board_path = opts.work_dir.join(format!("{}.board", domain.tag()));
@@ -193,6 +194,7 @@ impl Swarm {
             let pid = swarm.spawn_robot(j, &opts.robot_bin)?;
             swarm.children.push(Child { pid, exit: None });
         }
+        tracing::info!("{n} robots spawned at {:.3} s", t0.elapsed().as_secs_f64());
         swarm.wait_all_ready(Duration::from_secs_f64(rt.startup_deadline_secs))?;
         swarm.startup_secs = t0.elapsed().as_secs_f64();
         swarm.last_progress = (0, Instant::now());
@@ -214,16 +216,9 @@ impl Swarm {
             cmd.arg("__robot").arg(name);
         }
         cmd.args(args.to_args()).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::inherit());
-        // Safety: between fork and exec only async-signal-safe calls (prctl).
-        unsafe {
-            cmd.pre_exec(|| {
-                // The robot dies with the orchestrator, whatever killed it.
-                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
-                    return Err(std::io::Error::last_os_error());
-                }
-                Ok(())
-            });
-        }
+        // No pre_exec hook: without one, std spawns with posix_spawn (vfork-like), which
+        // stays cheap however many mappings and descriptors the orchestrator holds. The
+        // robot sets its own parent-death signal first thing (see agent::process).
         let child = cmd.spawn().map_err(|source| RuntimeError::Spawn { agent: j, exe: exe.display().to_string(), source })?;
         // We reap by pid ourselves (waitpid); the std handle is not needed.
         Ok(child.id())
@@ -467,10 +462,21 @@ impl Swarm {
             return;
         }
         self.shut_down = true;
+        let t0 = Instant::now();
+        self.reap();
+        tracing::info!(
+            "shutdown: {} of {} robots already exited",
+            self.children.iter().filter(|c| c.exit.is_some()).count(),
+            self.n
+        );
         self.board.request_stop();
+        // Wake the robots still running so they see the stop word at once (a notifier is
+        // created per robot on first use, so robots that are gone cost nothing).
         if let Some(s) = self.services.as_mut() {
-            for j in 0..self.n {
-                let _ = s.notify(j);
+            for (j, c) in self.children.iter().enumerate() {
+                if c.exit.is_none() {
+                    let _ = s.notify(j);
+                }
             }
         }
         self.wait_exit(self.grace / 2);
@@ -482,11 +488,13 @@ impl Swarm {
             let _ = self.signal_robot(j, libc::SIGKILL);
         }
         self.wait_exit(Duration::from_secs(10));
+        tracing::info!("robots gone {:.3} s after stop", t0.elapsed().as_secs_f64());
         if let Err(e) = cleanup_dead_nodes(&self.domain) {
             tracing::warn!("cleaning up dead robots of {}: {e}", self.domain.tag());
         }
         self.services = None; // removes the services (and the domain's last files)
         let _ = std::fs::remove_file(&self.board_path);
+        tracing::info!("run resources released {:.3} s after stop", t0.elapsed().as_secs_f64());
     }
 
     /// Reap until every child is gone or `max` passes.

@@ -12,7 +12,10 @@ use super::names;
 const SHM_DIR: &str = "/dev/shm";
 
 fn iceoryx2_root() -> PathBuf {
-    PathBuf::from(Config::default().global.root_path().to_string())
+    match names::domain_config("wc_probe_") {
+        Ok(c) => PathBuf::from(c.global.root_path().to_string()),
+        Err(_) => PathBuf::from(Config::default().global.root_path().to_string()),
+    }
 }
 
 /// Every entry of `dir` (recursively) whose file name satisfies `keep`.

@@ -39,7 +39,7 @@
 //! keep no history, on purpose: a late subscriber must never see a stale step). This is
 //! what the ready barrier is for.
 //!
-//! # Files (all named `<prefix>...`, prefix `wc_<tag>_`; root `/tmp/iceoryx2/`)
+//! # Files (all named `<prefix>...`, prefix `wc_<tag>_`; root `/dev/shm/wc-iox2/`, see `names::ROOT_DIR`)
 //!
 //! * per service: `services/<prefix><hash>.service` (static config) and
 //!   `/dev/shm/<prefix><hash>_<id>.dynamic` (dynamic config);
@@ -155,7 +155,7 @@ pub fn silence_iceoryx2_logs() {
 // ---------------------------------------------------------------------------------------
 
 /// One iceoryx2 instance per run. Every file iceoryx2 creates for the run (in `/dev/shm`
-/// and under `/tmp/iceoryx2/`) starts with [`Domain::prefix`], `wc_<tag>_`, so concurrent
+/// and under `/dev/shm/wc-iox2/`) starts with [`Domain::prefix`], `wc_<tag>_`, so concurrent
 /// runs and parallel tests never see each other.
 #[derive(Debug, Clone)]
 pub struct Domain {
@@ -167,8 +167,8 @@ pub struct Domain {
 
 impl Domain {
     /// Longest accepted run tag. iceoryx2 puts a unix socket per listener at
-    /// `/tmp/iceoryx2/<prefix><39-digit id>.event`, and a socket path has at most 107 bytes.
-    pub const MAX_TAG_LEN: usize = 40;
+    /// `/dev/shm/wc-iox2/<prefix><39-digit id>.event`, and a socket path has at most 107 bytes.
+    pub const MAX_TAG_LEN: usize = 37;
 
     /// The domain of `run_tag` with the default [`EventMechanism`].
     /// A tag is 1 to [`Self::MAX_TAG_LEN`] characters of `[A-Za-z0-9-]`; see

@@ -79,12 +79,25 @@ pub(super) fn tag_of_file(name: &str) -> Option<&str> {
 /// created or dropped and whenever a service is opened. With n robots starting at once
 /// that is O(n^2) lock-file probes during start-up; the orchestrator instead cleans up
 /// explicitly ([`super::cleanup_dead_nodes`], and when [`super::ChainServices`] drops).
+/// iceoryx2's root directory for wavechain domains (in tmpfs; the default is /tmp/iceoryx2/).
+pub(super) const ROOT_DIR: &str = "/dev/shm/wc-iox2/";
+const ROOT_DIR_PARENT: &str = "/dev/shm";
+
 pub(super) fn domain_config(prefix: &str) -> Result<Config, TransportError> {
     let mut config = Config::default();
     config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|_| TransportError::InvalidTag {
         tag: prefix.to_owned(),
         reason: "the prefix is not a valid file name",
     })?;
+    // iceoryx2's root holds node and service files, which it fsyncs: on /tmp (a disk
+    // here) that cost ~5 ms a robot at start-up. tmpfs makes fsync free.
+    if std::path::Path::new(ROOT_DIR_PARENT).is_dir() {
+        let root = iceoryx2_bb_system_types::path::Path::new(ROOT_DIR.as_bytes()).map_err(|_| TransportError::InvalidTag {
+            tag: ROOT_DIR.to_owned(),
+            reason: "the iceoryx2 root directory is not a valid path",
+        })?;
+        config.global.set_root_path(&root);
+    }
     config.global.node.cleanup_dead_nodes_on_creation = false;
     config.global.node.cleanup_dead_nodes_on_destruction = false;
     config.global.service.cleanup_dead_nodes_on_open = false;
