@@ -21,13 +21,7 @@ pub struct Problem {
 impl Problem {
     /// A problem without location (origin `scenario`), as [`crate::Scenario::validate`] makes.
     pub fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
-        Problem {
-            origin: "scenario".to_string(),
-            line: None,
-            column: None,
-            key: key.into(),
-            message: message.into(),
-        }
+        Problem { origin: "scenario".to_string(), line: None, column: None, key: key.into(), message: message.into() }
     }
 }
 
@@ -60,11 +54,7 @@ fn render(problems: &[Problem]) -> String {
     if problems.is_empty() {
         return "invalid scenario".to_string();
     }
-    problems
-        .iter()
-        .map(|p| p.to_string())
-        .collect::<Vec<_>>()
-        .join("\n")
+    problems.iter().map(|p| p.to_string()).collect::<Vec<_>>().join("\n")
 }
 
 impl From<Vec<Problem>> for ConfigError {

@@ -70,9 +70,7 @@ fn effective_kind<'a>(table: &'a Table, path: &str) -> Option<&'a str> {
 
 /// Whether `top` changes the kind of the tagged table `base` (then `top` replaces it).
 fn kind_changes(base: &Table, top: &Table, path: &str) -> bool {
-    default_kind(path).is_some()
-        && top.contains_key("kind")
-        && effective_kind(base, path) != effective_kind(top, path)
+    default_kind(path).is_some() && top.contains_key("kind") && effective_kind(base, path) != effective_kind(top, path)
 }
 
 fn remove_prov_under(prov: &mut BTreeMap<String, Loc>, path: &str) {
@@ -117,14 +115,7 @@ fn collect_spans(
     for (k, v) in table.iter() {
         let path = join(prefix, k.get_ref());
         let (line, column) = line_col(text, k.span().start);
-        prov.insert(
-            path.clone(),
-            Loc {
-                origin: origin.to_string(),
-                line: Some(line),
-                column: Some(column),
-            },
-        );
+        prov.insert(path.clone(), Loc { origin: origin.to_string(), line: Some(line), column: Some(column) });
         if let toml::de::DeValue::Table(t) = v.get_ref() {
             collect_spans(t, &path, text, origin, prov);
         }
@@ -159,13 +150,8 @@ impl Merged {
         let bare = typed.trim().trim_start_matches('-');
         let key = bare.replace('-', "_");
         let origin = format!("command line: --{bare}");
-        let fail = |message: String| Problem {
-            origin: origin.clone(),
-            line: None,
-            column: None,
-            key: key.clone(),
-            message,
-        };
+        let fail =
+            |message: String| Problem { origin: origin.clone(), line: None, column: None, key: key.clone(), message };
         let segments: Vec<&str> = key.split('.').collect();
         if segments.iter().any(|s| s.is_empty()) {
             return Err(fail("is not a valid dotted key".to_string()));
@@ -178,17 +164,10 @@ impl Merged {
         let mut path = String::new();
         for seg in parents {
             path = join(&path, seg);
-            let entry = table
-                .entry(seg.to_string())
-                .or_insert_with(|| Value::Table(Table::new()));
+            let entry = table.entry(seg.to_string()).or_insert_with(|| Value::Table(Table::new()));
             match entry {
                 Value::Table(t) => table = t,
-                other => {
-                    return Err(fail(format!(
-                        "cannot set it: `{path}` is a {}, not a table",
-                        other.type_str()
-                    )))
-                }
+                other => return Err(fail(format!("cannot set it: `{path}` is a {}, not a table", other.type_str()))),
             }
         }
         if *last == "kind" && default_kind(&path).is_some() {
@@ -201,14 +180,7 @@ impl Merged {
         }
         table.insert(last.to_string(), value);
         remove_prov_under(&mut self.prov, &key);
-        self.prov.insert(
-            key.clone(),
-            Loc {
-                origin,
-                line: None,
-                column: None,
-            },
-        );
+        self.prov.insert(key.clone(), Loc { origin, line: None, column: None });
         Ok(())
     }
 
@@ -223,18 +195,10 @@ impl Merged {
         while let Some(i) = path.rfind('.') {
             path = &path[..i];
             if let Some(loc) = self.prov.get(path) {
-                return Loc {
-                    origin: loc.origin.clone(),
-                    line: None,
-                    column: None,
-                };
+                return Loc { origin: loc.origin.clone(), line: None, column: None };
             }
         }
-        Loc {
-            origin: default.to_string(),
-            line: None,
-            column: None,
-        }
+        Loc { origin: default.to_string(), line: None, column: None }
     }
 
     fn place(&self, mut p: Problem, default: &str) -> Problem {
@@ -315,11 +279,7 @@ fn locate_in(root: &Table, path: &[&str], found: &mut Vec<(String, String)>) {
             skeleton.insert("kind".to_string(), kind.clone());
         }
         if let Err(msg) = deserialize(&wrap(root, path, skeleton.clone())) {
-            let key = if table.contains_key("kind") {
-                join(&dotted, "kind")
-            } else {
-                dotted.clone()
-            };
+            let key = if table.contains_key("kind") { join(&dotted, "kind") } else { dotted.clone() };
             found.push((key, msg));
             return;
         }
@@ -330,18 +290,10 @@ fn locate_in(root: &Table, path: &[&str], found: &mut Vec<(String, String)>) {
         }
         let mut candidate = skeleton.clone();
         candidate.insert(k.clone(), v.clone());
-        let doc = if path.is_empty() {
-            candidate
-        } else {
-            wrap(root, path, candidate)
-        };
+        let doc = if path.is_empty() { candidate } else { wrap(root, path, candidate) };
         if let Err(msg) = deserialize(&doc) {
             let key = join(&dotted, k);
-            let nested = v.is_table()
-                && matches!(
-                    key.as_str(),
-                    "target" | "initial" | "runtime" | "initial.curve"
-                );
+            let nested = v.is_table() && matches!(key.as_str(), "target" | "initial" | "runtime" | "initial.curve");
             if nested {
                 let before = found.len();
                 let mut sub: Vec<&str> = path.to_vec();
@@ -476,23 +428,9 @@ fn build(
 
     if let Some(s) = scenario.as_mut() {
         let before = problems.len();
-        load_points(
-            &mut s.target,
-            "target",
-            &merged,
-            &ctx,
-            default_origin,
-            &mut problems,
-        );
+        load_points(&mut s.target, "target", &merged, &ctx, default_origin, &mut problems);
         if let InitialSpec::Curve { curve } = &mut s.initial {
-            load_points(
-                curve,
-                "initial.curve",
-                &merged,
-                &ctx,
-                default_origin,
-                &mut problems,
-            );
+            load_points(curve, "initial.curve", &merged, &ctx, default_origin, &mut problems);
         }
         let file_keys: Vec<String> = problems[before..].iter().map(|p| p.key.clone()).collect();
         for p in s.validate() {
@@ -518,10 +456,7 @@ pub fn load(source: &Source) -> Result<Scenario, ConfigError> {
         match crate::presets::preset_toml(name) {
             Some(text) => {
                 default_origin = format!("preset {name}");
-                layers.push(Layer {
-                    text: text.to_string(),
-                    origin: default_origin.clone(),
-                });
+                layers.push(Layer { text: text.to_string(), origin: default_origin.clone() });
             }
             None => problems.push(Problem {
                 origin: "command line: --preset".to_string(),
@@ -542,10 +477,7 @@ pub fn load(source: &Source) -> Result<Scenario, ConfigError> {
         let origin = path.display().to_string();
         match std::fs::read_to_string(path) {
             Ok(text) => {
-                layers.push(Layer {
-                    text,
-                    origin: origin.clone(),
-                });
+                layers.push(Layer { text, origin: origin.clone() });
             }
             Err(e) => {
                 fatal = true;
@@ -565,30 +497,14 @@ pub fn load(source: &Source) -> Result<Scenario, ConfigError> {
     if source.file.is_none() && source.preset.is_none() && !source.overrides.is_empty() {
         default_origin = "command line".to_string();
     }
-    let ctx = PathContext {
-        file_origin: file_origin.as_deref(),
-        file_dir: file_dir.as_deref(),
-    };
-    build(
-        layers,
-        &source.overrides,
-        ctx,
-        &default_origin,
-        problems,
-        fatal,
-    )
+    let ctx = PathContext { file_origin: file_origin.as_deref(), file_dir: file_dir.as_deref() };
+    build(layers, &source.overrides, ctx, &default_origin, problems, fatal)
 }
 
 /// See [`crate::from_toml_str`].
 pub fn from_toml_str(text: &str, origin: &str) -> Result<Scenario, ConfigError> {
-    let layers = vec![Layer {
-        text: text.to_string(),
-        origin: origin.to_string(),
-    }];
-    let ctx = PathContext {
-        file_origin: None,
-        file_dir: None,
-    };
+    let layers = vec![Layer { text: text.to_string(), origin: origin.to_string() }];
+    let ctx = PathContext { file_origin: None, file_dir: None };
     build(layers, &[], ctx, origin, Vec::new(), false)
 }
 
@@ -607,9 +523,6 @@ mod tests {
         assert_eq!(parse_value("7"), Value::Integer(7));
         assert_eq!(parse_value("two-sided"), Value::String("two-sided".into()));
         assert_eq!(parse_value("\"x\""), Value::String("x".into()));
-        assert_eq!(
-            parse_value("1\nagents = 5"),
-            Value::String("1\nagents = 5".into())
-        );
+        assert_eq!(parse_value("1\nagents = 5"), Value::String("1\nagents = 5".into()));
     }
 }

@@ -30,12 +30,11 @@ pub use error::{ConfigError, Problem};
 pub use points::parse_points;
 pub use presets::{preset_names, preset_toml};
 pub use types::{
-    ClosedCurve, InitialSpec, Integrator, Method, Plane, RuntimeSpec, Scenario, SmoothStep,
-    TargetSpec, DEFAULT_COURANT, INITIAL_KINDS, TARGET_KINDS,
+    ClosedCurve, InitialSpec, Integrator, Method, Plane, RuntimeSpec, Scenario, SmoothStep, TargetSpec,
+    DEFAULT_COURANT, INITIAL_KINDS, TARGET_KINDS,
 };
 pub use validate::{
-    AGENTS_RANGE, MAX_AGENT_STEPS, MAX_RECORDED_SAMPLES, MAX_SINE_ROWS, MAX_SINE_TERMS, MAX_STEPS,
-    MIN_POINTS,
+    AGENTS_RANGE, MAX_AGENT_STEPS, MAX_RECORDED_SAMPLES, MAX_SINE_ROWS, MAX_SINE_TERMS, MAX_STEPS, MIN_POINTS,
 };
 
 /// Where a scenario comes from; the layers are applied in this order.

@@ -18,11 +18,7 @@ const MAX_REPORTED: usize = 10;
 /// `#` starts a comment; blank lines are skipped; the first content line may be a
 /// header (no field of it is a number). Every line must have the same number of
 /// columns. Missing columns are 0 in the result. Returns the points and the column count.
-pub fn parse_points(
-    text: &str,
-    origin: &str,
-    key: &str,
-) -> Result<(Vec<[f64; 3]>, usize), Vec<Problem>> {
+pub fn parse_points(text: &str, origin: &str, key: &str) -> Result<(Vec<[f64; 3]>, usize), Vec<Problem>> {
     let mut problems = Vec::new();
     let mut points = Vec::new();
     let mut columns: Option<(usize, usize)> = None; // (count, line where fixed)
@@ -54,13 +50,7 @@ pub fn parse_points(
             break;
         }
         if fields.is_empty() || fields.len() > 3 {
-            problems.push(problem(
-                line_no,
-                format!(
-                    "expected 1 to 3 columns (x[,y[,z]]), found {}",
-                    fields.len()
-                ),
-            ));
+            problems.push(problem(line_no, format!("expected 1 to 3 columns (x[,y[,z]]), found {}", fields.len())));
             continue;
         }
         match columns {
@@ -68,10 +58,7 @@ pub fn parse_points(
             Some((n, at)) if n != fields.len() => {
                 problems.push(problem(
                     line_no,
-                    format!(
-                        "found {} columns, but line {at} has {n}; every point needs the same number",
-                        fields.len()
-                    ),
+                    format!("found {} columns, but line {at} has {n}; every point needs the same number", fields.len()),
                 ));
                 continue;
             }
@@ -83,18 +70,12 @@ pub fn parse_points(
             match f.parse::<f64>() {
                 Ok(v) if v.is_finite() => p[j] = v,
                 Ok(v) => {
-                    problems.push(problem(
-                        line_no,
-                        format!("column {} is {v}; coordinates must be finite", j + 1),
-                    ));
+                    problems.push(problem(line_no, format!("column {} is {v}; coordinates must be finite", j + 1)));
                     ok = false;
                     break;
                 }
                 Err(_) => {
-                    problems.push(problem(
-                        line_no,
-                        format!("column {} is `{f}`, not a number", j + 1),
-                    ));
+                    problems.push(problem(line_no, format!("column {} is `{f}`, not a number", j + 1)));
                     ok = false;
                     break;
                 }
@@ -102,10 +83,7 @@ pub fn parse_points(
         }
         if ok {
             if points.len() >= MAX_POINTS {
-                problems.push(problem(
-                    line_no,
-                    format!("more than {MAX_POINTS} points; thin the curve out"),
-                ));
+                problems.push(problem(line_no, format!("more than {MAX_POINTS} points; thin the curve out")));
                 break;
             }
             points.push(p);
@@ -117,11 +95,7 @@ pub fn parse_points(
             line: None,
             column: None,
             key: key.to_string(),
-            message: format!(
-                "has {} points; at least {} are needed",
-                points.len(),
-                crate::validate::MIN_POINTS
-            ),
+            message: format!("has {} points; at least {} are needed", points.len(), crate::validate::MIN_POINTS),
         });
     }
     if problems.is_empty() {
@@ -135,13 +109,7 @@ pub fn parse_points(
 pub fn read_points(path: &Path, key: &str) -> Result<(Vec<[f64; 3]>, usize), Vec<Problem>> {
     let origin = path.display().to_string();
     let fail = |message: String| {
-        vec![Problem {
-            origin: origin.clone(),
-            line: None,
-            column: None,
-            key: key.to_string(),
-            message,
-        }]
+        vec![Problem { origin: origin.clone(), line: None, column: None, key: key.to_string(), message }]
     };
     match std::fs::metadata(path) {
         Err(e) => return Err(fail(format!("cannot read points file: {e}"))),
@@ -153,7 +121,6 @@ pub fn read_points(path: &Path, key: &str) -> Result<(Vec<[f64; 3]>, usize), Vec
         }
         Ok(_) => {}
     }
-    let text =
-        std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read points file: {e}")))?;
+    let text = std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read points file: {e}")))?;
     parse_points(&text, &origin, key)
 }

@@ -120,8 +120,7 @@ impl Scenario {
 
     /// Resolved duration: `duration_secs`, else T + 2/c.
     pub fn duration_secs(&self) -> f64 {
-        self.duration_secs
-            .unwrap_or(self.t_arrive_secs + 2.0 / self.wave_speed)
+        self.duration_secs.unwrap_or(self.t_arrive_secs + 2.0 / self.wave_speed)
     }
 
     /// Number of steps: ceil(duration/dt - 1e-9), at least 1 (saturating).
@@ -133,8 +132,7 @@ impl Scenario {
 
     /// Resolved record stride: `record_stride`, else max(1, steps/400).
     pub fn record_stride(&self) -> u64 {
-        self.record_stride
-            .unwrap_or_else(|| (self.steps() / 400).max(1))
+        self.record_stride.unwrap_or_else(|| (self.steps() / 400).max(1))
     }
 
     /// The semantic checks (origin `scenario`, no line information).
@@ -269,12 +267,7 @@ pub const TARGET_KINDS: &[&str] = &["line", "circle", "knot", "sine-series", "po
 
 impl Default for TargetSpec {
     fn default() -> Self {
-        TargetSpec::Circle {
-            center: [0.0; 3],
-            radius: 1.0,
-            plane: Plane::Xy,
-            start_angle_rad: 0.0,
-        }
+        TargetSpec::Circle { center: [0.0; 3], radius: 1.0, plane: Plane::Xy, start_angle_rad: 0.0 }
     }
 }
 
@@ -331,9 +324,7 @@ impl TargetSpec {
     pub fn is_closed(&self) -> bool {
         match self {
             TargetSpec::Circle { .. } => true,
-            TargetSpec::Knot { frequencies, .. } => frequencies
-                .iter()
-                .all(|f| f.is_finite() && f.fract() == 0.0),
+            TargetSpec::Knot { frequencies, .. } => frequencies.iter().all(|f| f.is_finite() && f.fract() == 0.0),
             TargetSpec::Points { closed, .. } => *closed,
             TargetSpec::Line { .. } | TargetSpec::SineSeries { .. } => false,
         }
@@ -394,10 +385,7 @@ impl Default for RuntimeSpec {
 fn vec3<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
     let v = Vec::<f64>::deserialize(d)?;
     if v.is_empty() || v.len() > 3 {
-        return Err(D::Error::custom(format!(
-            "expected an array of 1 to 3 numbers, got {} elements",
-            v.len()
-        )));
+        return Err(D::Error::custom(format!("expected an array of 1 to 3 numbers, got {} elements", v.len())));
     }
     let mut out = [0.0; 3];
     out[..v.len()].copy_from_slice(&v);
@@ -415,10 +403,7 @@ struct LineDe {
 
 impl Default for LineDe {
     fn default() -> Self {
-        LineDe {
-            from: [0.0, 0.0, 0.0],
-            to: [1.0, 1.0, 0.0],
-        }
+        LineDe { from: [0.0, 0.0, 0.0], to: [1.0, 1.0, 0.0] }
     }
 }
 
@@ -434,12 +419,7 @@ struct CircleDe {
 
 impl Default for CircleDe {
     fn default() -> Self {
-        CircleDe {
-            center: [0.0; 3],
-            radius: 1.0,
-            plane: Plane::Xy,
-            start_angle_rad: 0.0,
-        }
+        CircleDe { center: [0.0; 3], radius: 1.0, plane: Plane::Xy, start_angle_rad: 0.0 }
     }
 }
 
@@ -479,11 +459,7 @@ struct SineSeriesDe {
 
 impl Default for SineSeriesDe {
     fn default() -> Self {
-        SineSeriesDe {
-            coefficients: vec![vec![0.0, 1.0, 0.0, 0.0, 0.0, 1.0]],
-            from: [0.0; 3],
-            to: [0.0; 3],
-        }
+        SineSeriesDe { coefficients: vec![vec![0.0, 1.0, 0.0, 0.0, 0.0, 1.0]], from: [0.0; 3], to: [0.0; 3] }
     }
 }
 
@@ -542,10 +518,7 @@ impl<'de> Deserialize<'de> for TargetSpec {
         Ok(match kind.as_str() {
             "line" => {
                 let l: LineDe = sub(rest)?;
-                TargetSpec::Line {
-                    from: l.from,
-                    to: l.to,
-                }
+                TargetSpec::Line { from: l.from, to: l.to }
             }
             "circle" => {
                 let c: CircleDe = sub(rest)?;
@@ -567,19 +540,11 @@ impl<'de> Deserialize<'de> for TargetSpec {
             }
             "sine-series" => {
                 let s: SineSeriesDe = sub(rest)?;
-                TargetSpec::SineSeries {
-                    coefficients: s.coefficients,
-                    from: s.from,
-                    to: s.to,
-                }
+                TargetSpec::SineSeries { coefficients: s.coefficients, from: s.from, to: s.to }
             }
             "points" => {
                 let p: PointsDe = sub(rest)?;
-                TargetSpec::Points {
-                    file: p.file,
-                    closed: p.closed,
-                    points: Vec::new(),
-                }
+                TargetSpec::Points { file: p.file, closed: p.closed, points: Vec::new() }
             }
             other => {
                 return Err(D::Error::custom(format!(

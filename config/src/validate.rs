@@ -74,52 +74,32 @@ impl Checker {
                 self.finite3(&k("from"), from);
                 self.finite3(&k("to"), to);
             }
-            TargetSpec::Circle {
-                center,
-                radius,
-                start_angle_rad,
-                ..
-            } => {
+            TargetSpec::Circle { center, radius, start_angle_rad, .. } => {
                 self.finite3(&k("center"), center);
                 self.positive(&k("radius"), *radius);
                 self.finite(&k("start_angle_rad"), *start_angle_rad);
             }
-            TargetSpec::Knot {
-                frequencies,
-                phases,
-                amplitude,
-                center,
-            } => {
+            TargetSpec::Knot { frequencies, phases, amplitude, center } => {
                 self.finite3(&k("frequencies"), frequencies);
                 self.finite3(&k("phases"), phases);
                 self.finite3(&k("amplitude"), amplitude);
                 self.finite3(&k("center"), center);
             }
-            TargetSpec::SineSeries {
-                coefficients,
-                from,
-                to,
-            } => {
+            TargetSpec::SineSeries { coefficients, from, to } => {
                 self.finite3(&k("from"), from);
                 self.finite3(&k("to"), to);
                 let key = k("coefficients");
                 if coefficients.is_empty() || coefficients.len() > MAX_SINE_ROWS {
                     self.push(
                         &key,
-                        format!(
-                            "needs 1 to {MAX_SINE_ROWS} rows (one per dimension), got {}",
-                            coefficients.len()
-                        ),
+                        format!("needs 1 to {MAX_SINE_ROWS} rows (one per dimension), got {}", coefficients.len()),
                     );
                 }
                 for (i, row) in coefficients.iter().enumerate().take(MAX_SINE_ROWS) {
                     if row.len() > MAX_SINE_TERMS {
                         self.push(
                             &format!("{key}[{i}]"),
-                            format!(
-                                "has {} terms; at most {MAX_SINE_TERMS} are allowed",
-                                row.len()
-                            ),
+                            format!("has {} terms; at most {MAX_SINE_TERMS} are allowed", row.len()),
                         );
                         continue;
                     }
@@ -130,25 +110,14 @@ impl Checker {
             }
             TargetSpec::Points { file, points, .. } => {
                 if file.as_os_str().is_empty() {
-                    self.push(
-                        &k("file"),
-                        "kind = \"points\" needs `file = \"path/to/points.csv\"`".to_string(),
-                    );
+                    self.push(&k("file"), "kind = \"points\" needs `file = \"path/to/points.csv\"`".to_string());
                 } else if points.len() < MIN_POINTS {
                     self.push(
                         &k("file"),
-                        format!(
-                            "{} has {} points; at least {MIN_POINTS} are needed",
-                            file.display(),
-                            points.len()
-                        ),
+                        format!("{} has {} points; at least {MIN_POINTS} are needed", file.display(), points.len()),
                     );
                 }
-                if let Some((i, _)) = points
-                    .iter()
-                    .enumerate()
-                    .find(|(_, p)| p.iter().any(|v| !v.is_finite()))
-                {
+                if let Some((i, _)) = points.iter().enumerate().find(|(_, p)| p.iter().any(|v| !v.is_finite())) {
                     self.push(&k("file"), format!("point {} is not finite", i + 1));
                 }
             }
@@ -158,9 +127,7 @@ impl Checker {
 
 /// Validate a scenario; see [`Scenario::validate`].
 pub fn validate(s: &Scenario) -> Vec<Problem> {
-    let mut c = Checker {
-        problems: Vec::new(),
-    };
+    let mut c = Checker { problems: Vec::new() };
 
     let agents_ok = (AGENTS_RANGE.0..=AGENTS_RANGE.1).contains(&s.agents);
     if !agents_ok {
@@ -214,11 +181,7 @@ pub fn validate(s: &Scenario) -> Vec<Problem> {
     // Time step.
     let mut dt_ok = true;
     if s.courant.is_some() && s.dt_secs.is_some() {
-        c.push(
-            "dt_secs",
-            "`courant` and `dt_secs` are both set; give one of them (dt = courant * h / c)"
-                .to_string(),
-        );
+        c.push("dt_secs", "`courant` and `dt_secs` are both set; give one of them (dt = courant * h / c)".to_string());
         dt_ok = false;
     }
     if let Some(nu) = s.courant {
@@ -226,9 +189,7 @@ pub fn validate(s: &Scenario) -> Vec<Problem> {
             if nu.is_finite() {
                 c.push(
                     "courant",
-                    format!(
-                        "Courant number must be in (0, 1]: the explicit chain is unstable above 1 (got {nu})"
-                    ),
+                    format!("Courant number must be in (0, 1]: the explicit chain is unstable above 1 (got {nu})"),
                 );
             }
             dt_ok = false;

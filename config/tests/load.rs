@@ -3,8 +3,8 @@
 use std::path::{Path, PathBuf};
 
 use wavechain_config::{
-    from_toml_str, load, preset_names, preset_toml, ConfigError, InitialSpec, Method, Plane,
-    Problem, Scenario, Source, TargetSpec,
+    from_toml_str, load, preset_names, preset_toml, ConfigError, InitialSpec, Method, Plane, Problem, Scenario, Source,
+    TargetSpec,
 };
 
 fn err(text: &str) -> ConfigError {
@@ -15,10 +15,7 @@ fn err(text: &str) -> ConfigError {
 }
 
 fn find<'a>(e: &'a ConfigError, key: &str) -> &'a Problem {
-    e.problems
-        .iter()
-        .find(|p| p.key == key)
-        .unwrap_or_else(|| panic!("no problem with key {key}: {e}"))
+    e.problems.iter().find(|p| p.key == key).unwrap_or_else(|| panic!("no problem with key {key}: {e}"))
 }
 
 /// A fresh temporary directory for one test.
@@ -53,12 +50,7 @@ fn empty_file_is_the_default() {
     assert_eq!(s.record_stride(), 2);
     assert!(s.validate().is_empty());
     match s.target {
-        TargetSpec::Circle {
-            center,
-            radius,
-            plane,
-            start_angle_rad,
-        } => {
+        TargetSpec::Circle { center, radius, plane, start_angle_rad } => {
             assert_eq!(center, [0.0; 3]);
             assert_eq!(radius, 1.0);
             assert_eq!(plane, Plane::Xy);
@@ -74,46 +66,22 @@ fn presets_load_with_the_paper_values() {
     assert_eq!(preset_names()[..3], ["line", "circle", "knot"]);
     for name in preset_names() {
         let text = preset_toml(name).unwrap();
-        assert!(
-            text.trim_start().starts_with('#'),
-            "preset {name} has no comment"
-        );
-        let s = load(&Source {
-            preset: Some(name.to_string()),
-            ..Source::default()
-        })
-        .unwrap_or_else(|e| panic!("preset {name}: {e}"));
+        assert!(text.trim_start().starts_with('#'), "preset {name} has no comment");
+        let s = load(&Source { preset: Some(name.to_string()), ..Source::default() })
+            .unwrap_or_else(|e| panic!("preset {name}: {e}"));
         assert_eq!(s.agents, 100, "{name}");
         assert_eq!(s.t_arrive_secs, 2.0, "{name}");
         assert_eq!(s.wave_speed, 2.0, "{name}");
         assert_eq!(s.method, Method::OneSided, "{name}");
         assert_eq!(s.initial, InitialSpec::Origin, "{name}");
     }
-    let line = load(&Source {
-        preset: Some("line".into()),
-        ..Source::default()
-    })
-    .unwrap();
-    assert_eq!(
-        line.target,
-        TargetSpec::Line {
-            from: [0.0; 3],
-            to: [1.0, 1.0, 0.0]
-        }
-    );
+    let line = load(&Source { preset: Some("line".into()), ..Source::default() }).unwrap();
+    assert_eq!(line.target, TargetSpec::Line { from: [0.0; 3], to: [1.0, 1.0, 0.0] });
     assert_eq!(line.dims(), 2);
-    let circle = load(&Source {
-        preset: Some("circle".into()),
-        ..Source::default()
-    })
-    .unwrap();
+    let circle = load(&Source { preset: Some("circle".into()), ..Source::default() }).unwrap();
     assert_eq!(circle.target, TargetSpec::default());
     assert!(circle.target.is_closed());
-    let knot = load(&Source {
-        preset: Some("knot".into()),
-        ..Source::default()
-    })
-    .unwrap();
+    let knot = load(&Source { preset: Some("knot".into()), ..Source::default() }).unwrap();
     assert_eq!(
         knot.target,
         TargetSpec::Knot {
@@ -126,27 +94,14 @@ fn presets_load_with_the_paper_values() {
     assert_eq!(knot.dims(), 3);
     assert!(knot.target.is_closed());
     // The knot preset equals the knot defaults.
-    assert_eq!(
-        from_toml_str("[target]\nkind = \"knot\"", "x")
-            .unwrap()
-            .target,
-        knot.target
-    );
-    let sine = load(&Source {
-        preset: Some("sine".into()),
-        ..Source::default()
-    })
-    .unwrap();
+    assert_eq!(from_toml_str("[target]\nkind = \"knot\"", "x").unwrap().target, knot.target);
+    let sine = load(&Source { preset: Some("sine".into()), ..Source::default() }).unwrap();
     assert_eq!(sine.dims(), 1);
 }
 
 #[test]
 fn unknown_preset_lists_the_names() {
-    let e = load(&Source {
-        preset: Some("helix".into()),
-        ..Source::default()
-    })
-    .unwrap_err();
+    let e = load(&Source { preset: Some("helix".into()), ..Source::default() }).unwrap_err();
     let p = find(&e, "preset");
     assert!(p.message.contains("helix"), "{p}");
     for name in ["line", "circle", "knot"] {
@@ -157,11 +112,7 @@ fn unknown_preset_lists_the_names() {
 #[test]
 fn example_full_toml_loads_and_is_the_default() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/full.toml");
-    let s = load(&Source {
-        file: Some(path),
-        ..Source::default()
-    })
-    .unwrap();
+    let s = load(&Source { file: Some(path), ..Source::default() }).unwrap();
     assert_eq!(s, Scenario::default());
 }
 
@@ -175,10 +126,7 @@ fn typo_names_key_file_and_line() {
     assert_eq!(p.line, Some(1));
     assert_eq!(p.column, Some(1));
     let shown = e.to_string();
-    assert!(
-        shown.starts_with("scenario.toml:1:1: key `agnets`"),
-        "{shown}"
-    );
+    assert!(shown.starts_with("scenario.toml:1:1: key `agnets`"), "{shown}");
 
     let e = err("seed = 3\n\n[target]\nkind = \"circle\"\nradiuss = 2\n");
     let p = find(&e, "target.radiuss");
@@ -202,10 +150,7 @@ fn wrong_type_names_key_and_line() {
     let e = err("[target]\nkind = \"spiral\"\n");
     let p = find(&e, "target.kind");
     assert_eq!(p.line, Some(2));
-    assert!(
-        p.message.contains("spiral") && p.message.contains("knot"),
-        "{p}"
-    );
+    assert!(p.message.contains("spiral") && p.message.contains("knot"), "{p}");
 
     let e = err("method = \"three-sided\"\n");
     assert_eq!(find(&e, "method").line, Some(1));
@@ -263,15 +208,7 @@ fn dt_too_large_names_the_largest_dt() {
     let ok = from_toml_str("dt_secs = 0.005", "x").unwrap();
     assert!((ok.courant() - 0.005 * 2.0 * 99.0).abs() < 1e-12);
     // The printed largest dt is itself accepted.
-    let dt_max: String = p
-        .message
-        .split("h/c = ")
-        .nth(1)
-        .unwrap()
-        .split(' ')
-        .next()
-        .unwrap()
-        .to_string();
+    let dt_max: String = p.message.split("h/c = ").nth(1).unwrap().split(' ').next().unwrap().to_string();
     let s = from_toml_str(&format!("dt_secs = {dt_max}"), "x").unwrap();
     assert!(s.courant() <= 1.0);
 }
@@ -348,11 +285,7 @@ fn target_kinds_and_dims() {
     assert_eq!(s.dims(), 1);
     let s = from_toml_str("[target]\nplane = \"xz\"", "x").unwrap();
     assert_eq!(s.dims(), 3);
-    let s = from_toml_str(
-        "[target]\nkind = \"sine-series\"\ncoefficients = [[1], [0, 1]]",
-        "x",
-    )
-    .unwrap();
+    let s = from_toml_str("[target]\nkind = \"sine-series\"\ncoefficients = [[1], [0, 1]]", "x").unwrap();
     assert_eq!(s.dims(), 2);
     assert!(!s.target.is_closed());
     let s = from_toml_str("[target]\nkind = \"knot\"\nfrequencies = [1.5, 2, 3]", "x").unwrap();
@@ -361,17 +294,8 @@ fn target_kinds_and_dims() {
     find(&e, "dims");
     let e = err("[target]\nkind = \"sine-series\"\ncoefficients = [[], [], [], []]\n");
     find(&e, "target.coefficients");
-    let s = from_toml_str(
-        "[initial]\nkind = \"curve\"\n[initial.curve]\nkind = \"knot\"\n",
-        "x",
-    )
-    .unwrap();
-    assert!(matches!(
-        s.initial,
-        InitialSpec::Curve {
-            curve: TargetSpec::Knot { .. }
-        }
-    ));
+    let s = from_toml_str("[initial]\nkind = \"curve\"\n[initial.curve]\nkind = \"knot\"\n", "x").unwrap();
+    assert!(matches!(s.initial, InitialSpec::Curve { curve: TargetSpec::Knot { .. } }));
     let e = err("[initial]\nkind = \"curve\"\n[initial.curve]\nkind = \"line\"\nradius = 1\n");
     assert_eq!(find(&e, "initial.curve.radius").line, Some(5));
 }
@@ -382,9 +306,7 @@ fn serialized_default_round_trips() {
         dims: Some(3),
         courant: Some(0.9),
         record_stride: Some(7),
-        initial: InitialSpec::Point {
-            at: [1.0, 2.0, 3.0],
-        },
+        initial: InitialSpec::Point { at: [1.0, 2.0, 3.0] },
         ..Scenario::default()
     };
     let text = toml::to_string(&s).unwrap();
@@ -394,16 +316,8 @@ fn serialized_default_round_trips() {
 #[test]
 fn points_file_missing_names_file_and_key() {
     let dir = temp_dir("missing");
-    let scenario = write(
-        &dir,
-        "s.toml",
-        "[target]\nkind = \"points\"\nfile = \"nope.csv\"\n",
-    );
-    let e = load(&Source {
-        file: Some(scenario),
-        ..Source::default()
-    })
-    .unwrap_err();
+    let scenario = write(&dir, "s.toml", "[target]\nkind = \"points\"\nfile = \"nope.csv\"\n");
+    let e = load(&Source { file: Some(scenario), ..Source::default() }).unwrap_err();
     let p = find(&e, "target.file");
     // Named where the scenario names it: the scenario file, its line, and the path.
     assert!(p.origin.ends_with("s.toml"), "{p}");
@@ -416,16 +330,8 @@ fn points_file_missing_names_file_and_key() {
 fn points_file_malformed_names_its_line() {
     let dir = temp_dir("malformed");
     write(&dir, "c.csv", "x,y\n0,0\n1,abc\n2,0\n3,1\n");
-    let scenario = write(
-        &dir,
-        "s.toml",
-        "[target]\nkind = \"points\"\nfile = \"c.csv\"\n",
-    );
-    let e = load(&Source {
-        file: Some(scenario),
-        ..Source::default()
-    })
-    .unwrap_err();
+    let scenario = write(&dir, "s.toml", "[target]\nkind = \"points\"\nfile = \"c.csv\"\n");
+    let e = load(&Source { file: Some(scenario), ..Source::default() }).unwrap_err();
     let p = find(&e, "target.file");
     assert!(p.origin.ends_with("c.csv"), "{p}");
     assert_eq!(p.line, Some(3));
@@ -439,11 +345,7 @@ fn points_file_malformed_names_its_line() {
         ("0,0,0,0\n", Some(1)),
     ] {
         write(&dir, "c.csv", text);
-        let e = load(&Source {
-            file: Some(dir.join("s.toml")),
-            ..Source::default()
-        })
-        .unwrap_err();
+        let e = load(&Source { file: Some(dir.join("s.toml")), ..Source::default() }).unwrap_err();
         assert_eq!(find(&e, "target.file").line, line, "{text:?}: {e}");
         assert_eq!(e.problems.len(), 1, "{e}");
     }
@@ -452,27 +354,11 @@ fn points_file_malformed_names_its_line() {
 #[test]
 fn good_points_file_loads() {
     let dir = temp_dir("good");
-    write(
-        &dir,
-        "c.csv",
-        "# a square\nx,y\n0,0\n1,0\n\n1,1  # corner\n0,1\n0,0\n",
-    );
-    let scenario = write(
-        &dir,
-        "s.toml",
-        "[target]\nkind = \"points\"\nfile = \"c.csv\"\nclosed = true\n",
-    );
-    let s = load(&Source {
-        file: Some(scenario),
-        ..Source::default()
-    })
-    .unwrap();
+    write(&dir, "c.csv", "# a square\nx,y\n0,0\n1,0\n\n1,1  # corner\n0,1\n0,0\n");
+    let scenario = write(&dir, "s.toml", "[target]\nkind = \"points\"\nfile = \"c.csv\"\nclosed = true\n");
+    let s = load(&Source { file: Some(scenario), ..Source::default() }).unwrap();
     match &s.target {
-        TargetSpec::Points {
-            file,
-            closed,
-            points,
-        } => {
+        TargetSpec::Points { file, closed, points } => {
             assert!(*closed);
             assert_eq!(file, &dir.join("c.csv"));
             assert_eq!(points.len(), 5);
@@ -517,52 +403,25 @@ fn overrides_win_over_file_over_preset() {
     })
     .unwrap();
     assert_eq!(s.agents, 60);
-    assert!(
-        matches!(s.target, TargetSpec::Circle { radius, center, .. } if radius == 3.0 && center == [0.0; 3])
-    );
+    assert!(matches!(s.target, TargetSpec::Circle { radius, center, .. } if radius == 3.0 && center == [0.0; 3]));
 
     // Changing the kind replaces the preset's table instead of merging into it.
     let s = load(&Source {
         preset: Some("circle".into()),
         file: None,
-        overrides: vec![
-            ("target.to".into(), "[2, 0]".into()),
-            ("target.kind".into(), "line".into()),
-        ],
+        overrides: vec![("target.to".into(), "[2, 0]".into()), ("target.kind".into(), "line".into())],
     })
     .unwrap();
-    assert_eq!(
-        s.target,
-        TargetSpec::Line {
-            from: [0.0; 3],
-            to: [2.0, 0.0, 0.0]
-        }
-    );
+    assert_eq!(s.target, TargetSpec::Line { from: [0.0; 3], to: [2.0, 0.0, 0.0] });
 
     // Same when the file changes the preset's kind.
     let to_line = write(&dir, "line.toml", "[target]\nkind = \"line\"\n");
-    let s = load(&Source {
-        preset: Some("circle".into()),
-        file: Some(to_line),
-        overrides: vec![],
-    })
-    .unwrap();
-    assert_eq!(
-        s.target,
-        TargetSpec::Line {
-            from: [0.0; 3],
-            to: [1.0, 1.0, 0.0]
-        }
-    );
+    let s = load(&Source { preset: Some("circle".into()), file: Some(to_line), overrides: vec![] }).unwrap();
+    assert_eq!(s.target, TargetSpec::Line { from: [0.0; 3], to: [1.0, 1.0, 0.0] });
 
     // A semantic problem caused by the file points at the file.
     let bad = write(&dir, "bad.toml", "seed = 1\nagents = 2\n");
-    let e = load(&Source {
-        preset: Some("knot".into()),
-        file: Some(bad.clone()),
-        overrides: vec![],
-    })
-    .unwrap_err();
+    let e = load(&Source { preset: Some("knot".into()), file: Some(bad.clone()), overrides: vec![] }).unwrap_err();
     let p = find(&e, "agents");
     assert_eq!(p.origin, bad.display().to_string());
     assert_eq!(p.line, Some(2));
@@ -570,33 +429,19 @@ fn overrides_win_over_file_over_preset() {
 
 #[test]
 fn bad_override_names_command_line_and_key() {
-    let e = load(&Source {
-        preset: None,
-        file: None,
-        overrides: vec![("target.radius".into(), "-2".into())],
-    })
-    .unwrap_err();
+    let e =
+        load(&Source { preset: None, file: None, overrides: vec![("target.radius".into(), "-2".into())] }).unwrap_err();
     let p = find(&e, "target.radius");
     assert!(p.origin.starts_with("command line"), "{p}");
-    assert!(
-        p.to_string().contains("command line: --target.radius"),
-        "{p}"
-    );
+    assert!(p.to_string().contains("command line: --target.radius"), "{p}");
 
-    let e = load(&Source {
-        preset: Some("line".into()),
-        file: None,
-        overrides: vec![("agents".into(), "lots".into())],
-    })
-    .unwrap_err();
+    let e =
+        load(&Source { preset: Some("line".into()), file: None, overrides: vec![("agents".into(), "lots".into())] })
+            .unwrap_err();
     let p = find(&e, "agents");
     assert!(p.origin.starts_with("command line"), "{p}");
 
-    let e = load(&Source {
-        overrides: vec![("agnets".into(), "5".into())],
-        ..Source::default()
-    })
-    .unwrap_err();
+    let e = load(&Source { overrides: vec![("agnets".into(), "5".into())], ..Source::default() }).unwrap_err();
     assert!(find(&e, "agnets").origin.starts_with("command line"));
 
     let e = load(&Source {
@@ -623,11 +468,8 @@ fn problem_from_preset_names_the_preset() {
 
 #[test]
 fn missing_scenario_file_is_a_problem() {
-    let e = load(&Source {
-        file: Some(PathBuf::from("/nonexistent/wavechain/s.toml")),
-        ..Source::default()
-    })
-    .unwrap_err();
+    let e =
+        load(&Source { file: Some(PathBuf::from("/nonexistent/wavechain/s.toml")), ..Source::default() }).unwrap_err();
     assert_eq!(e.problems.len(), 1);
     assert!(e.problems[0].origin.contains("s.toml"));
 }
@@ -637,11 +479,7 @@ fn deep_nesting_does_not_overflow() {
     for depth in [100, 10_000, 200_000] {
         let text = format!("a = {}{}", "[".repeat(depth), "]".repeat(depth));
         assert!(from_toml_str(&text, "deep.toml").is_err());
-        let text = format!(
-            "[target]\ncoefficients = {}{}",
-            "[".repeat(depth),
-            "]".repeat(depth)
-        );
+        let text = format!("[target]\ncoefficients = {}{}", "[".repeat(depth), "]".repeat(depth));
         assert!(from_toml_str(&text, "deep.toml").is_err());
         let text = format!("x = {}1{}", "{a = ".repeat(depth), "}".repeat(depth));
         assert!(from_toml_str(&text, "deep.toml").is_err());

@@ -93,16 +93,8 @@ const VALUES: &[&str] = &[
     "\"/nonexistent.csv\"",
 ];
 
-const HEADERS: &[&str] = &[
-    "[target]",
-    "[initial]",
-    "[initial.curve]",
-    "[runtime]",
-    "[target.x]",
-    "[[target]]",
-    "[agents]",
-    "[[x]]",
-];
+const HEADERS: &[&str] =
+    &["[target]", "[initial]", "[initial.curve]", "[runtime]", "[target.x]", "[[target]]", "[agents]", "[[x]]"];
 
 fn fragment() -> impl Strategy<Value = String> {
     prop_oneof![
@@ -120,23 +112,13 @@ fn finite3(v: &[f64; 3]) -> bool {
 fn curve_finite(t: &TargetSpec) -> bool {
     match t {
         TargetSpec::Line { from, to } => finite3(from) && finite3(to),
-        TargetSpec::Circle {
-            center,
-            radius,
-            start_angle_rad,
-            ..
-        } => finite3(center) && radius.is_finite() && *radius > 0.0 && start_angle_rad.is_finite(),
-        TargetSpec::Knot {
-            frequencies,
-            phases,
-            amplitude,
-            center,
-        } => finite3(frequencies) && finite3(phases) && finite3(amplitude) && finite3(center),
-        TargetSpec::SineSeries {
-            coefficients,
-            from,
-            to,
-        } => {
+        TargetSpec::Circle { center, radius, start_angle_rad, .. } => {
+            finite3(center) && radius.is_finite() && *radius > 0.0 && start_angle_rad.is_finite()
+        }
+        TargetSpec::Knot { frequencies, phases, amplitude, center } => {
+            finite3(frequencies) && finite3(phases) && finite3(amplitude) && finite3(center)
+        }
+        TargetSpec::SineSeries { coefficients, from, to } => {
             (1..=3).contains(&coefficients.len())
                 && coefficients.iter().flatten().all(|c| c.is_finite())
                 && finite3(from)
@@ -150,11 +132,7 @@ fn check_invariants(s: &Scenario) -> Result<(), TestCaseError> {
     prop_assert!((3..=100_000).contains(&s.agents));
     prop_assert!((1..=3).contains(&s.dims()));
     prop_assert!(s.wave_speed.is_finite() && s.wave_speed > 0.0);
-    prop_assert!(
-        s.courant() > 0.0 && s.courant() <= 1.0,
-        "courant {}",
-        s.courant()
-    );
+    prop_assert!(s.courant() > 0.0 && s.courant() <= 1.0, "courant {}", s.courant());
     prop_assert!(s.dt_secs() * s.wave_speed / s.h() <= 1.0 + 1e-12);
     prop_assert!(s.dt_secs().is_finite() && s.dt_secs() > 0.0);
     prop_assert!(s.t_arrive_secs.is_finite() && s.t_arrive_secs > s.t_min_secs());
@@ -196,17 +174,13 @@ fn optional<S: Strategy<Value = String>>(s: S) -> impl Strategy<Value = Option<S
 fn target_text() -> impl Strategy<Value = String> {
     prop_oneof![
         Just(String::new()),
-        (float_text(), float_text()).prop_map(|(a, b)| format!(
-            "[target]\nkind = \"line\"\nfrom = [{a}, 0]\nto = [1, {b}, 0]\n"
-        )),
-        (float_text(), prop::sample::select(&["xy", "xz", "yz"][..])).prop_map(|(r, p)| format!(
-            "[target]\nkind = \"circle\"\nradius = {r}\nplane = \"{p}\"\n"
-        )),
-        float_text()
-            .prop_map(|f| format!("[target]\nkind = \"knot\"\nfrequencies = [3, 2, {f}]\n")),
-        (prop::collection::vec(prop::collection::vec(-2.0f64..2.0, 0..5), 0..5)).prop_map(
-            |rows| format!("[target]\nkind = \"sine-series\"\ncoefficients = {rows:?}\n")
-        ),
+        (float_text(), float_text())
+            .prop_map(|(a, b)| format!("[target]\nkind = \"line\"\nfrom = [{a}, 0]\nto = [1, {b}, 0]\n")),
+        (float_text(), prop::sample::select(&["xy", "xz", "yz"][..]))
+            .prop_map(|(r, p)| format!("[target]\nkind = \"circle\"\nradius = {r}\nplane = \"{p}\"\n")),
+        float_text().prop_map(|f| format!("[target]\nkind = \"knot\"\nfrequencies = [3, 2, {f}]\n")),
+        (prop::collection::vec(prop::collection::vec(-2.0f64..2.0, 0..5), 0..5))
+            .prop_map(|rows| format!("[target]\nkind = \"sine-series\"\ncoefficients = {rows:?}\n")),
     ]
 }
 
@@ -343,9 +317,6 @@ fn generated_scenarios_are_not_all_rejected() {
             accepted += 1;
         }
     }
-    assert!(
-        accepted >= 25,
-        "only {accepted} of 256 generated scenarios accepted"
-    );
+    assert!(accepted >= 25, "only {accepted} of 256 generated scenarios accepted");
     println!("accepted {accepted} of 256");
 }

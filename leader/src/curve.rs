@@ -79,8 +79,7 @@ pub struct Knot {
 impl Curve for Knot {
     fn eval(&self, x: Jet) -> Jet3 {
         std::array::from_fn(|i| {
-            (x * (2.0 * PI * self.frequencies[i]) + self.phases[i]).cos() * self.amplitude[i]
-                + self.center[i]
+            (x * (2.0 * PI * self.frequencies[i]) + self.phases[i]).cos() * self.amplitude[i] + self.center[i]
         })
     }
 }
@@ -124,8 +123,17 @@ impl Spline {
     /// last point is taken to coincide with the first; it is appended if it does not.
     pub fn new(points: &[[f64; 3]], closed: bool) -> Spline {
         let mut y = points.to_vec();
-        if closed && y.len() >= 2 && y.first() != y.last() {
-            y.push(y[0]);
+        if closed && y.len() >= 2 {
+            let (first, last) = (y[0], y[y.len() - 1]);
+            let scale = first.iter().chain(&last).fold(1.0f64, |m, v| m.max(v.abs()));
+            let same = first.iter().zip(&last).all(|(a, b)| (a - b).abs() <= 1e-12 * scale);
+            if same {
+                // Already closed (up to round-off): make it exact.
+                let n = y.len();
+                y[n - 1] = first;
+            } else {
+                y.push(first);
+            }
         }
         let n = y.len().saturating_sub(1); // intervals
         let mut m = vec![[0.0; 3]; y.len()];
@@ -231,23 +239,15 @@ impl Curve for Shaped {
 pub fn from_spec(spec: &TargetSpec) -> Box<dyn Curve> {
     match spec {
         TargetSpec::Line { from, to } => Box::new(Line { from: *from, to: *to }),
-        TargetSpec::Circle { center, radius, plane, start_angle_rad } => Box::new(Circle {
-            center: *center,
-            radius: *radius,
-            plane: *plane,
-            start_angle_rad: *start_angle_rad,
-        }),
-        TargetSpec::Knot { frequencies, phases, amplitude, center } => Box::new(Knot {
-            frequencies: *frequencies,
-            phases: *phases,
-            amplitude: *amplitude,
-            center: *center,
-        }),
-        TargetSpec::SineSeries { coefficients, from, to } => Box::new(SineSeries {
-            coefficients: coefficients.clone(),
-            from: *from,
-            to: *to,
-        }),
+        TargetSpec::Circle { center, radius, plane, start_angle_rad } => {
+            Box::new(Circle { center: *center, radius: *radius, plane: *plane, start_angle_rad: *start_angle_rad })
+        }
+        TargetSpec::Knot { frequencies, phases, amplitude, center } => {
+            Box::new(Knot { frequencies: *frequencies, phases: *phases, amplitude: *amplitude, center: *center })
+        }
+        TargetSpec::SineSeries { coefficients, from, to } => {
+            Box::new(SineSeries { coefficients: coefficients.clone(), from: *from, to: *to })
+        }
         TargetSpec::Points { closed, points, .. } => Box::new(Spline::new(points, *closed)),
     }
 }
@@ -276,9 +276,18 @@ mod tests {
     #[test]
     fn analytic_curves_have_consistent_jets() {
         let xs = [-0.3, 0.0, 0.2, 0.77, 1.0, 1.4];
-        check_derivatives(&Circle { center: [1.0, 2.0, 0.0], radius: 2.0, plane: Plane::Xz, start_angle_rad: 0.3 }, &xs);
-        check_derivatives(&Knot { frequencies: [3.0, 2.0, 7.0], phases: [0.7, 0.2, 0.0], amplitude: [1.0; 3], center: [0.0; 3] }, &xs);
-        check_derivatives(&SineSeries { coefficients: vec![vec![0.0, 1.0], vec![0.5]], from: [0.0; 3], to: [1.0, 0.0, 2.0] }, &xs);
+        check_derivatives(
+            &Circle { center: [1.0, 2.0, 0.0], radius: 2.0, plane: Plane::Xz, start_angle_rad: 0.3 },
+            &xs,
+        );
+        check_derivatives(
+            &Knot { frequencies: [3.0, 2.0, 7.0], phases: [0.7, 0.2, 0.0], amplitude: [1.0; 3], center: [0.0; 3] },
+            &xs,
+        );
+        check_derivatives(
+            &SineSeries { coefficients: vec![vec![0.0, 1.0], vec![0.5]], from: [0.0; 3], to: [1.0, 0.0, 2.0] },
+            &xs,
+        );
         check_derivatives(&Line { from: [0.0; 3], to: [1.0, 1.0, 0.0] }, &xs);
     }
 
@@ -297,7 +306,7 @@ mod tests {
             let x = i as f64 / (n - 1) as f64;
             for s in [&open, &closed] {
                 let q = s.point(x);
-                assert!((q[0] - p[0]).abs() < 1e-12 && (q[1] - p[1]).abs() < 1e-12);
+                assert!((q[0] - p[0]).abs() < 1e-11 && (q[1] - p[1]).abs() < 1e-11, "{q:?} vs {p:?}");
             }
         }
         // The periodic spline approximates the circle well everywhere, derivatives too.

@@ -59,7 +59,7 @@ impl Jet {
     pub fn powi(self, n: i32) -> Jet {
         let x = self.v;
         let f1 = if n == 0 { 0.0 } else { f64::from(n) * x.powi(n - 1) };
-        let f2 = if n < 2 && n >= 0 { 0.0 } else { f64::from(n) * f64::from(n - 1) * x.powi(n - 2) };
+        let f2 = if (0..2).contains(&n) { 0.0 } else { f64::from(n) * f64::from(n - 1) * x.powi(n - 2) };
         self.chain(x.powi(n), f1, f2)
     }
     pub fn scale(self, k: f64) -> Jet {
@@ -88,11 +88,7 @@ impl Neg for Jet {
 impl Mul for Jet {
     type Output = Jet;
     fn mul(self, o: Jet) -> Jet {
-        Jet {
-            v: self.v * o.v,
-            d: self.d * o.v + self.v * o.d,
-            dd: self.dd * o.v + 2.0 * self.d * o.d + self.v * o.dd,
-        }
+        Jet { v: self.v * o.v, d: self.d * o.v + self.v * o.d, dd: self.dd * o.v + 2.0 * self.d * o.d + self.v * o.dd }
     }
 }
 impl Div for Jet {

@@ -247,9 +247,7 @@ impl Plan {
     pub fn start_state(&self, n_agents: usize) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
         let pos = sample(self.spec.start_position.as_ref(), n_agents);
         let vel = match &self.spec.start_velocity {
-            Some(v) => (0..n_agents)
-                .map(|j| value3(v.velocity(Jet::constant(x_of(j, n_agents)))))
-                .collect(),
+            Some(v) => (0..n_agents).map(|j| value3(v.velocity(Jet::constant(x_of(j, n_agents))))).collect(),
             None => vec![[0.0; 3]; n_agents],
         };
         (pos, vel)

@@ -11,11 +11,7 @@ use crate::step::Step;
 /// `[0, (N-1)/N]` so that the two leaders end one spacing apart instead of coinciding.
 pub fn shaped(spec: &TargetSpec, scenario: &Scenario) -> Box<dyn Curve> {
     let n = scenario.agents as f64;
-    let x_scale = if spec.is_closed() && scenario.closed_curve == ClosedCurve::Spaced {
-        (n - 1.0) / n
-    } else {
-        1.0
-    };
+    let x_scale = if spec.is_closed() && scenario.closed_curve == ClosedCurve::Spaced { (n - 1.0) / n } else { 1.0 };
     Box::new(Shaped { inner: from_spec(spec), x_scale, dims: scenario.dims() })
 }
 

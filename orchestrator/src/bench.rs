@@ -23,7 +23,8 @@ pub struct BenchRow {
 /// Bench one scenario: the steps come from the scenario (set its duration to taste).
 pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path) -> Result<BenchRow> {
     let sim = simulate(setup, &mut |_| {});
-    let opts = LaunchOptions { robot_bin: robot_bin.clone(), work_dir: work_dir.to_path_buf(), handle_interrupts: true };
+    let opts =
+        LaunchOptions { robot_bin: robot_bin.clone(), work_dir: work_dir.to_path_buf(), handle_interrupts: true };
     let mut swarm = Swarm::launch(setup, &opts).context("starting the robots")?;
     let startup = swarm.startup_secs();
     swarm.run_to_end(&mut |_| {}).context("running the chain")?;
@@ -46,7 +47,17 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path) -> Result
 pub fn print_table(rows: &[BenchRow]) {
     println!(
         "{:>6} {:>7} | {:>12} {:>14} | {:>10} {:>13} {:>9} {:>10} {:>10} | {:>10} {:>13}",
-        "N", "steps", "sim steps/s", "sim agent-st/s", "run st/s", "run agent-st/s", "vs pipes", "startup s", "RSS MB/rb", "pipe st/s", "pipe agent-st/s"
+        "N",
+        "steps",
+        "sim steps/s",
+        "sim agent-st/s",
+        "run st/s",
+        "run agent-st/s",
+        "vs pipes",
+        "startup s",
+        "RSS MB/rb",
+        "pipe st/s",
+        "pipe agent-st/s"
     );
     for r in rows {
         let n = r.agents as f64;
@@ -71,6 +82,10 @@ pub fn print_table(rows: &[BenchRow]) {
 pub fn machine_line() -> String {
     std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|t| t.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
         .unwrap_or_else(|| "unknown CPU".into())
 }

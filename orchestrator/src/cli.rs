@@ -46,7 +46,11 @@ impl From<anyhow::Error> for CliError {
 }
 
 #[derive(Parser, Debug)]
-#[command(name = "wavechain", version, about = "Leader-follower formation control of robot chains, planned on the wave equation")]
+#[command(
+    name = "wavechain",
+    version,
+    about = "Leader-follower formation control of robot chains, planned on the wave equation"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
@@ -200,7 +204,9 @@ impl ScenarioArgs {
     /// A short name for the scenario: the preset, the file stem, or "default".
     pub fn name(&self) -> String {
         match (&self.scenario, &self.preset) {
-            (Some(f), _) => f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into()),
+            (Some(f), _) => {
+                f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scenario".into())
+            }
             (None, Some(p)) => p.clone(),
             (None, None) => "default".into(),
         }
@@ -218,7 +224,8 @@ pub fn split_dotted_flags(args: Vec<String>) -> (Vec<String>, Vec<(String, Strin
     let mut dotted = Vec::new();
     let mut it = args.into_iter();
     while let Some(a) = it.next() {
-        let is_dotted = a.starts_with("--") && a[2..].split('=').next().is_some_and(|k| k.contains('.') && !k.starts_with('.'));
+        let is_dotted =
+            a.starts_with("--") && a[2..].split('=').next().is_some_and(|k| k.contains('.') && !k.starts_with('.'));
         if !is_dotted {
             rest.push(a);
             continue;
@@ -365,7 +372,10 @@ fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
                 e if e.is_robot_failure() => EXIT_ABORTED,
                 _ => EXIT_FAILURE,
             };
-            Err(CliError { code, error: anyhow::Error::new(e).context(format!("run aborted; recorded steps kept in {}", dir.display())) })
+            Err(CliError {
+                code,
+                error: anyhow::Error::new(e).context(format!("run aborted; recorded steps kept in {}", dir.display())),
+            })
         }
     }
 }

@@ -81,11 +81,8 @@ impl Recording {
         if !header.contains("'descr': '<f8'") {
             return Err(bad("dtype is not <f8"));
         }
-        let shape_txt = header
-            .split("'shape': (")
-            .nth(1)
-            .and_then(|s| s.split(')').next())
-            .ok_or_else(|| bad("no shape"))?;
+        let shape_txt =
+            header.split("'shape': (").nth(1).and_then(|s| s.split(')').next()).ok_or_else(|| bad("no shape"))?;
         let shape: Vec<usize> = shape_txt
             .split(',')
             .filter(|s| !s.trim().is_empty())

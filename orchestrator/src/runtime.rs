@@ -153,7 +153,11 @@ impl Swarm {
                 .collect()
         });
         let start: Vec<Kinematics> = (0..n)
-            .map(|j| Kinematics { position: setup.start_position[j], velocity: setup.start_velocity[j], acceleration: [0.0; 3] })
+            .map(|j| Kinematics {
+                position: setup.start_position[j],
+                velocity: setup.start_velocity[j],
+                acceleration: [0.0; 3],
+            })
             .collect();
         let run_id = run_id_of(domain.tag());
         let board = Board::create(
@@ -219,7 +223,8 @@ impl Swarm {
         // No pre_exec hook: without one, std spawns with posix_spawn (vfork-like), which
         // stays cheap however many mappings and descriptors the orchestrator holds. The
         // robot sets its own parent-death signal first thing (see agent::process).
-        let child = cmd.spawn().map_err(|source| RuntimeError::Spawn { agent: j, exe: exe.display().to_string(), source })?;
+        let child =
+            cmd.spawn().map_err(|source| RuntimeError::Spawn { agent: j, exe: exe.display().to_string(), source })?;
         // We reap by pid ourselves (waitpid); the std handle is not needed.
         Ok(child.id())
     }
@@ -426,7 +431,8 @@ impl Swarm {
 
     /// Peak resident memory over the robot processes that reported it, in bytes.
     pub fn peak_rss_bytes_per_agent(&self) -> Option<u64> {
-        let v: Vec<u64> = (0..self.n).map(|j| self.board.slot(j).peak_rss_kib.load(Ordering::Relaxed)).filter(|v| *v > 0).collect();
+        let v: Vec<u64> =
+            (0..self.n).map(|j| self.board.slot(j).peak_rss_kib.load(Ordering::Relaxed)).filter(|v| *v > 0).collect();
         v.iter().max().map(|m| m * 1024)
     }
 

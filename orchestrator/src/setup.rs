@@ -62,7 +62,7 @@ impl Setup {
     /// Whether step k is recorded (every `record_stride` steps, and the last one).
     #[inline]
     pub fn records(&self, step: u64) -> bool {
-        step % self.record_stride == 0 || step == self.steps
+        step.is_multiple_of(self.record_stride) || step == self.steps
     }
 
     /// The recorded steps, in order.

@@ -32,7 +32,11 @@ pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
     let mut rec = Recording::new(setup);
     let mut metrics = vec![AgentMetrics::new(); n];
     let mut st: Vec<Kinematics> = (0..n)
-        .map(|j| Kinematics { position: setup.start_position[j], velocity: setup.start_velocity[j], acceleration: [0.0; 3] })
+        .map(|j| Kinematics {
+            position: setup.start_position[j],
+            velocity: setup.start_velocity[j],
+            acceleration: [0.0; 3],
+        })
         .collect();
     set_leaders(setup, &mut st, 0);
     compute_accel(setup, &mut st);
@@ -48,7 +52,13 @@ pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
                 }
                 set_leaders(setup, &mut st, k + 1);
                 for j in 1..n - 1 {
-                    let a = follower_accel(setup.gain, st[j - 1].position, st[j].position, st[j + 1].position, setup.forcing[j]);
+                    let a = follower_accel(
+                        setup.gain,
+                        st[j - 1].position,
+                        st[j].position,
+                        st[j + 1].position,
+                        setup.forcing[j],
+                    );
                     st[j].acceleration = a;
                     st[j].velocity = kick(v_half[j], a, setup.dt_secs);
                 }
@@ -74,7 +84,8 @@ fn set_leaders(setup: &Setup, st: &mut [Kinematics], step: u64) {
 
 fn compute_accel(setup: &Setup, st: &mut [Kinematics]) {
     for j in 1..st.len() - 1 {
-        st[j].acceleration = follower_accel(setup.gain, st[j - 1].position, st[j].position, st[j + 1].position, setup.forcing[j]);
+        st[j].acceleration =
+            follower_accel(setup.gain, st[j - 1].position, st[j].position, st[j + 1].position, setup.forcing[j]);
     }
 }
 

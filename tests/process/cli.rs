@@ -25,7 +25,15 @@ fn json(path: &Path) -> serde_json::Value {
 fn simulate_circle_1000_writes_the_run_directory() {
     watchdog(120, "simulate 1000", || {
         let dir = scratch("sim1000").join("out");
-        let out = wavechain(&["simulate", "--preset", "circle", "--agents", "1000", "--out", dir.to_str().unwrap_or_default()]);
+        let out = wavechain(&[
+            "simulate",
+            "--preset",
+            "circle",
+            "--agents",
+            "1000",
+            "--out",
+            dir.to_str().unwrap_or_default(),
+        ]);
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let s = json(&dir.join("summary.json"));
         assert_eq!(s["agents"], 1000);
@@ -40,7 +48,8 @@ fn simulate_circle_1000_writes_the_run_directory() {
         for key in ["wall_secs", "steps_per_sec"] {
             assert!(s["perf"][key].as_f64().is_some_and(|v| v > 0.0), "perf.{key}");
         }
-        let (shape, values) = wavechain::record::Recording::read_npy(&dir.join("trajectory.npy")).unwrap_or_else(|e| panic!("{e}"));
+        let (shape, values) =
+            wavechain::record::Recording::read_npy(&dir.join("trajectory.npy")).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(shape[1..], [1000, 3]);
         assert_eq!(values.len(), shape.iter().product::<usize>());
         let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap_or_default();
@@ -69,7 +78,8 @@ fn bad_scenarios_are_refused_with_key_and_line() {
         std::fs::write(&file, text).unwrap_or_else(|e| panic!("{e}"));
         let out_dir = dir.join(format!("out-{name}"));
         for cmd in ["simulate", "run", "plan"] {
-            let out = wavechain(&[cmd, file.to_str().unwrap_or_default(), "--out", out_dir.to_str().unwrap_or_default()]);
+            let out =
+                wavechain(&[cmd, file.to_str().unwrap_or_default(), "--out", out_dir.to_str().unwrap_or_default()]);
             let err = String::from_utf8_lossy(&out.stderr);
             assert_eq!(out.status.code(), Some(2), "{name} {cmd}: {err}");
             assert!(err.contains(file.to_str().unwrap_or_default()), "{name} {cmd}: file not named: {err}");
@@ -87,9 +97,21 @@ fn bad_scenarios_are_refused_with_key_and_line() {
 }
 
 /// The robots of a `wavechain run` started from outside: (orchestrator, robot pids, domain tag).
+// The child is handed to the caller, which waits for it (or the watchdog kills it).
+#[allow(clippy::zombie_processes)]
 fn start_long_run(dir: &Path, agents: &str) -> (std::process::Child, Vec<u32>, String) {
     let child = Command::new(wavechain_exe())
-        .args(["run", "--preset", "circle", "--agents", agents, "--duration-secs", "600", "--out", dir.to_str().unwrap_or_default()])
+        .args([
+            "run",
+            "--preset",
+            "circle",
+            "--agents",
+            agents,
+            "--duration-secs",
+            "600",
+            "--out",
+            dir.to_str().unwrap_or_default(),
+        ])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -103,8 +125,10 @@ fn start_long_run(dir: &Path, agents: &str) -> (std::process::Child, Vec<u32>, S
             // Let it get past start-up and make some progress.
             std::thread::sleep(Duration::from_millis(1500));
             let cmdline = std::fs::read(format!("/proc/{}/cmdline", robots[0])).unwrap_or_default();
-            let args: Vec<String> = cmdline.split(|b| *b == 0).map(|s| String::from_utf8_lossy(s).into_owned()).collect();
-            let tag = args.iter().position(|a| a == "--domain").and_then(|i| args.get(i + 1)).cloned().unwrap_or_default();
+            let args: Vec<String> =
+                cmdline.split(|b| *b == 0).map(|s| String::from_utf8_lossy(s).into_owned()).collect();
+            let tag =
+                args.iter().position(|a| a == "--domain").and_then(|i| args.get(i + 1)).cloned().unwrap_or_default();
             assert!(!tag.is_empty(), "no --domain in {args:?}");
             return (child, robots, tag);
         }
@@ -160,7 +184,8 @@ fn sigkill_of_the_orchestrator_takes_every_robot_down_and_the_next_run_cleans_up
         let _ = child.wait();
         assert_eq!(all_gone_within(&robots, 5.0), Ok(()), "robots outlived a SIGKILLed orchestrator");
         // The dead run's domain is cleaned by the next launch (here: its cleanup step).
-        let n = wavechain_agent::transport::cleanup_stale_domains(wavechain::runtime::TAG_BASE).unwrap_or_else(|e| panic!("{e}"));
+        let n = wavechain_agent::transport::cleanup_stale_domains(wavechain::runtime::TAG_BASE)
+            .unwrap_or_else(|e| panic!("{e}"));
         assert!(n >= 1, "the dead run's domain was not found");
         assert!(shm_files_with(&tag).is_empty(), "leftovers: {:?}", shm_files_with(&tag));
     });

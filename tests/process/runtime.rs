@@ -31,8 +31,13 @@ fn run_both(setup: &Setup, tag: &str) -> (wavechain::record::Recording, wavechai
 
 #[test]
 fn run_is_bit_identical_to_simulate() {
-    let cases: &[(&str, &str, &str)] =
-        &[("line", "3", "one-sided"), ("circle", "17", "two-sided"), ("knot", "40", "one-sided"), ("circle", "64", "one-sided"), ("knot", "25", "two-sided")];
+    let cases: &[(&str, &str, &str)] = &[
+        ("line", "3", "one-sided"),
+        ("circle", "17", "two-sided"),
+        ("knot", "40", "one-sided"),
+        ("circle", "64", "one-sided"),
+        ("knot", "25", "two-sided"),
+    ];
     watchdog(300, "bit-identity", || {
         for (preset, n, method) in cases {
             let s = setup(preset, &[("agents", n), ("method", method)]);

@@ -113,7 +113,15 @@ pub fn all_gone_within(pids: &[u32], secs: f64) -> Result<(), Vec<u32>> {
 /// Files in /dev/shm (and iceoryx2's root dir) whose name contains `needle`.
 pub fn shm_files_with(needle: &str) -> Vec<String> {
     let mut out = Vec::new();
-    for dir in ["/dev/shm", "/dev/shm/wc-iox2", "/dev/shm/wc-iox2/nodes", "/dev/shm/wc-iox2/services", "/tmp/iceoryx2", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+    for dir in [
+        "/dev/shm",
+        "/dev/shm/wc-iox2",
+        "/dev/shm/wc-iox2/nodes",
+        "/dev/shm/wc-iox2/services",
+        "/tmp/iceoryx2",
+        "/tmp/iceoryx2/nodes",
+        "/tmp/iceoryx2/services",
+    ] {
         if let Ok(rd) = std::fs::read_dir(dir) {
             for e in rd.flatten() {
                 let name = e.file_name().to_string_lossy().into_owned();

@@ -1,6 +1,9 @@
 //! Oracles 1 and 6 of the math note: the plan reproduces the start state at t = 0 and
 //! rest on the target at t = T in the continuum; too-short arrival times are refused.
 
+// Component loops over x, y, z read clearer with an index than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 use wavechain_config::{from_toml_str, Scenario};
 use wavechain_leader::jet::Jet;
 use wavechain_leader::{scenario::plan, End, PlanError};
@@ -14,7 +17,11 @@ fn variants() -> Vec<(String, Scenario)> {
     for target in ["line", "circle", "knot", "sine-series"] {
         for method in ["one-sided", "two-sided"] {
             for step in ["poly7", "gevrey"] {
-                for initial in ["kind = \"origin\"", "kind = \"point\"\nat = [0.3, -0.2, 0.5]", "kind = \"curve\"\ncurve = { kind = \"line\", from = [-1, 0, 0], to = [1, 0.5, 0.2] }"] {
+                for initial in [
+                    "kind = \"origin\"",
+                    "kind = \"point\"\nat = [0.3, -0.2, 0.5]",
+                    "kind = \"curve\"\ncurve = { kind = \"line\", from = [-1, 0, 0], to = [1, 0.5, 0.2] }",
+                ] {
                     let text = format!(
                         "dims = 3\nmethod = \"{method}\"\nsmooth_step = \"{step}\"\nt_arrive_secs = 2.5\n[target]\nkind = \"{target}\"\n[initial]\n{initial}\n"
                     );
@@ -90,7 +97,8 @@ fn leader_derivatives_are_consistent() {
         for k in 0..n {
             let (a0, a1) = (p.leader(end, f64::from(k) * dt), p.leader(end, f64::from(k + 1) * dt));
             for d in 0..3 {
-                pos[d] += dt * (vel[d] + dt / 2.0 * a0.acceleration[d] + dt / 6.0 * (a1.acceleration[d] - a0.acceleration[d]));
+                pos[d] += dt
+                    * (vel[d] + dt / 2.0 * a0.acceleration[d] + dt / 6.0 * (a1.acceleration[d] - a0.acceleration[d]));
                 vel[d] += dt / 2.0 * (a0.acceleration[d] + a1.acceleration[d]);
             }
         }
@@ -114,7 +122,11 @@ fn too_short_arrival_times_are_refused_with_t_min() {
             assert!(msg.contains("t_arrive_secs") && msg.contains("T_min"), "{msg}");
             // The planner refuses too, with a typed error, if handed such a scenario.
             let mut s = scenario("");
-            s.method = if method == "one-sided" { wavechain_config::Method::OneSided } else { wavechain_config::Method::TwoSided };
+            s.method = if method == "one-sided" {
+                wavechain_config::Method::OneSided
+            } else {
+                wavechain_config::Method::TwoSided
+            };
             s.t_arrive_secs = t;
             match plan(&s) {
                 Err(PlanError::TooShort { t_min_secs, .. }) => assert!((t_min_secs - t_min).abs() < 1e-12),

@@ -53,7 +53,9 @@ fn courant_above_one_diverges() {
     let mut s = preset("circle", &[("agents", "60"), ("duration_secs", "8")]);
     s.courant = Some(1.01);
     let bad = run(s);
-    assert!(!(bad.error.late_window_max.unwrap_or(f64::INFINITY) < 1e3), "Courant 1.01 stayed bounded: {:?}", bad.error);
+    // NaN (overflowed) counts as diverged.
+    let late = bad.error.late_window_max.unwrap_or(f64::INFINITY);
+    assert!(late.is_nan() || late >= 1e3, "Courant 1.01 stayed bounded: {:?}", bad.error);
     let good = run(preset("circle", &[("agents", "60"), ("duration_secs", "8"), ("courant", "1")]));
     assert!(good.error.later_window_max.is_some_and(|e| e < 1e-9), "{:?}", good.error);
 }

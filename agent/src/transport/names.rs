@@ -92,10 +92,11 @@ pub(super) fn domain_config(prefix: &str) -> Result<Config, TransportError> {
     // iceoryx2's root holds node and service files, which it fsyncs: on /tmp (a disk
     // here) that cost ~5 ms a robot at start-up. tmpfs makes fsync free.
     if std::path::Path::new(ROOT_DIR_PARENT).is_dir() {
-        let root = iceoryx2_bb_system_types::path::Path::new(ROOT_DIR.as_bytes()).map_err(|_| TransportError::InvalidTag {
-            tag: ROOT_DIR.to_owned(),
-            reason: "the iceoryx2 root directory is not a valid path",
-        })?;
+        let root =
+            iceoryx2_bb_system_types::path::Path::new(ROOT_DIR.as_bytes()).map_err(|_| TransportError::InvalidTag {
+                tag: ROOT_DIR.to_owned(),
+                reason: "the iceoryx2 root directory is not a valid path",
+            })?;
         config.global.set_root_path(&root);
     }
     config.global.node.cleanup_dead_nodes_on_creation = false;
