@@ -18,11 +18,12 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use memmap2::MmapRaw;
 
+use crate::fault::FaultRecord;
 use crate::integrate::Kinematics;
 use crate::metrics::{AgentMetrics, Windows};
 
 const MAGIC: u64 = 0x7761_7665_6368_6169; // "wavechai"
-const VERSION: u64 = 1;
+const VERSION: u64 = 2;
 
 /// Robot status values in [`Slot::status`].
 pub mod status {
@@ -35,6 +36,12 @@ pub mod status {
     pub const STOPPED: u64 = 4;
     /// Ended on an error it could report (see the process's stderr).
     pub const FAILED: u64 = 5;
+}
+
+/// Values of [`Header::on_neighbor_loss`].
+pub mod loss {
+    pub const ABORT: u64 = 0;
+    pub const HOLD: u64 = 1;
 }
 
 /// The run's constants and control words.
@@ -62,6 +69,10 @@ pub struct Header {
     pub wait_slice_ms: u64,
     /// The orchestrator's pid: a robot whose parent is no longer this process exits.
     pub orchestrator_pid: u64,
+    /// What a robot does when a neighbour is lost: [`loss::ABORT`] or [`loss::HOLD`].
+    pub on_neighbor_loss: u64,
+    /// Fault records on the board (see [`crate::fault`]).
+    pub fault_count: u64,
     pub _reserved: [u64; 8],
 }
 
@@ -80,8 +91,19 @@ pub struct Slot {
     pub progress: AtomicU64,
     /// Messages refused at the receive boundary (wrong run, agent or step, not finite).
     pub rejected: AtomicU64,
-    /// Neighbour samples used although older than wanted (paced mode).
+    /// Neighbour samples whose content was unusable (dropped, rejected, or the neighbour
+    /// lost) and replaced by the last valid one.
     pub stale: AtomicU64,
+    /// Incoming messages lost to a drop fault (this robot's or the sender's).
+    pub dropped: AtomicU64,
+    /// Steps published: the message of step `published - 1` is out (0: none yet).
+    pub published: AtomicU64,
+    /// Set by the orchestrator when this robot is lost: `published + 1` (0: not lost).
+    /// Its neighbours apply the loss policy from its first unpublished step on.
+    pub lost_after: AtomicU64,
+    /// This robot's fault records: `fault_count` entries from `fault_first`.
+    pub fault_first: u64,
+    pub fault_count: u64,
     /// Waits that timed out (the robot kept waiting).
     pub wait_timeouts: AtomicU64,
     /// Peak resident set size of the robot process, in KiB (written when it finishes).
@@ -101,6 +123,7 @@ pub struct Board {
     n: usize,
     steps: usize,
     frames: usize,
+    faults: usize,
 }
 
 // Safety: the board is plain shared memory; every field that more than one process
@@ -117,12 +140,13 @@ pub enum BoardError {
 }
 
 /// Sizes of the regions, in bytes.
-fn layout(n: usize, steps: usize, frames: usize) -> [usize; 5] {
+fn layout(n: usize, steps: usize, frames: usize, faults: usize) -> [usize; 6] {
     let header = std::mem::size_of::<Header>();
     let slots = n * std::mem::size_of::<Slot>();
     let replay = 2 * (steps + 1) * std::mem::size_of::<ReplayEntry>();
+    let fault = faults * std::mem::size_of::<FaultRecord>();
     let records = n * frames * std::mem::size_of::<[f64; 3]>();
-    [header, slots, replay, records, header + slots + replay + records]
+    [header, slots, replay, fault, records, header + slots + replay + fault + records]
 }
 
 /// What the orchestrator fills the board with.
@@ -140,19 +164,22 @@ pub struct BoardInit<'a> {
     pub targets: &'a [[f64; 3]],
     /// The two leaders' plans at every step 0..=steps.
     pub replay: [&'a [ReplayEntry]; 2],
+    /// Step-exact fault records, sorted by robot.
+    pub faults: &'a [FaultRecord],
+    pub on_neighbor_loss: u64,
 }
 
 impl Board {
     /// Create (or replace) the board file and fill in everything but the live fields.
     pub fn create(path: &Path, init: &BoardInit) -> Result<Board, BoardError> {
         let n = init.start.len();
-        let (steps, frames) = (init.steps as usize, init.frames as usize);
-        let total = layout(n, steps, frames)[4];
+        let (steps, frames, faults) = (init.steps as usize, init.frames as usize, init.faults.len());
+        let total = layout(n, steps, frames, faults)[5];
         let io = |source| BoardError::Io { path: path.display().to_string(), source };
         let file = OpenOptions::new().read(true).write(true).create(true).truncate(true).open(path).map_err(io)?;
         file.set_len(total as u64).map_err(io)?;
         let map = MmapRaw::map_raw(&file).map_err(io)?;
-        let board = Board { map, n, steps, frames };
+        let board = Board { map, n, steps, frames, faults };
         // Safety: fresh zeroed mapping of the right size; nothing else maps it yet.
         unsafe {
             let h = board.map.as_mut_ptr() as *mut Header;
@@ -171,9 +198,13 @@ impl Board {
                 stop: AtomicU64::new(0),
                 wait_slice_ms: init.wait_slice_ms,
                 orchestrator_pid: u64::from(std::process::id()),
+                on_neighbor_loss: init.on_neighbor_loss,
+                fault_count: faults as u64,
                 _reserved: [0; 8],
             });
             for j in 0..n {
+                let first = init.faults.partition_point(|f| (f.agent as usize) < j);
+                let count = init.faults[first..].iter().take_while(|f| f.agent as usize == j).count();
                 board.slot_ptr(j).write(Slot {
                     start: init.start[j],
                     forcing: init.forcing[j],
@@ -183,6 +214,11 @@ impl Board {
                     progress: AtomicU64::new(0),
                     rejected: AtomicU64::new(0),
                     stale: AtomicU64::new(0),
+                    dropped: AtomicU64::new(0),
+                    published: AtomicU64::new(0),
+                    lost_after: AtomicU64::new(0),
+                    fault_first: first as u64,
+                    fault_count: count as u64,
                     wait_timeouts: AtomicU64::new(0),
                     peak_rss_kib: AtomicU64::new(0),
                     state: init.start[j],
@@ -193,6 +229,7 @@ impl Board {
                 let dst = board.replay_ptr(side);
                 std::ptr::copy_nonoverlapping(table.as_ptr(), dst, table.len().min(steps + 1));
             }
+            std::ptr::copy_nonoverlapping(init.faults.as_ptr(), board.fault_ptr(), faults);
         }
         Ok(board)
     }
@@ -211,11 +248,11 @@ impl Board {
         if h.magic != MAGIC || h.version != VERSION {
             return Err(invalid());
         }
-        let (n, steps, frames) = (h.n_agents as usize, h.steps as usize, h.frames as usize);
-        if map.len() < layout(n, steps, frames)[4] {
+        let (n, steps, frames, faults) = (h.n_agents as usize, h.steps as usize, h.frames as usize, h.fault_count as usize);
+        if map.len() < layout(n, steps, frames, faults)[5] {
             return Err(invalid());
         }
-        Ok(Board { map, n, steps, frames })
+        Ok(Board { map, n, steps, frames, faults })
     }
 
     pub fn header(&self) -> &Header {
@@ -229,22 +266,37 @@ impl Board {
 
     fn slot_ptr(&self, j: usize) -> *mut Slot {
         assert!(j < self.n, "slot {j} out of range ({} agents)", self.n);
-        let [h, ..] = layout(self.n, self.steps, self.frames);
+        let [h, ..] = layout(self.n, self.steps, self.frames, self.faults);
         // Safety: in bounds by the assert and the layout.
         unsafe { (self.map.as_mut_ptr().add(h) as *mut Slot).add(j) }
     }
 
     fn replay_ptr(&self, side: usize) -> *mut ReplayEntry {
         assert!(side < 2);
-        let [h, s, ..] = layout(self.n, self.steps, self.frames);
+        let [h, s, ..] = layout(self.n, self.steps, self.frames, self.faults);
         // Safety: in bounds by the layout.
         unsafe { (self.map.as_mut_ptr().add(h + s) as *mut ReplayEntry).add(side * (self.steps + 1)) }
     }
 
+    fn fault_ptr(&self) -> *mut FaultRecord {
+        let [h, s, r, ..] = layout(self.n, self.steps, self.frames, self.faults);
+        // Safety: in bounds by the layout.
+        unsafe { self.map.as_mut_ptr().add(h + s + r) as *mut FaultRecord }
+    }
+
+    /// Robot j's fault records.
+    pub fn faults_of(&self, j: usize) -> Vec<FaultRecord> {
+        let slot = self.slot(j);
+        let (first, count) = (slot.fault_first as usize, slot.fault_count as usize);
+        assert!(first + count <= self.faults, "fault records of robot {j} out of range");
+        // Safety: in bounds by the assert; written once before spawning.
+        unsafe { std::slice::from_raw_parts(self.fault_ptr().add(first), count).to_vec() }
+    }
+
     fn record_ptr(&self, j: usize) -> *mut [f64; 3] {
-        let [h, s, r, ..] = layout(self.n, self.steps, self.frames);
+        let [h, s, r, f, ..] = layout(self.n, self.steps, self.frames, self.faults);
         // Safety: j < n checked by callers through `slot`; records are agent-major.
-        unsafe { (self.map.as_mut_ptr().add(h + s + r) as *mut [f64; 3]).add(j * self.frames) }
+        unsafe { (self.map.as_mut_ptr().add(h + s + r + f) as *mut [f64; 3]).add(j * self.frames) }
     }
 
     /// Shared view of robot j's slot (atomics and parameters).

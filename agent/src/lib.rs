@@ -3,6 +3,8 @@
 //! boundary, the transport that carries them, and the follower process loop.
 
 pub mod board;
+pub mod fault;
+pub mod feedback;
 pub mod integrate;
 pub mod law;
 pub mod message;

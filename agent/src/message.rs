@@ -14,8 +14,12 @@ pub mod flags {
     /// The sender marks the sample as not trustworthy (e.g. a fault was injected, or its own
     /// inputs were rejected). Receivers reject it like a non-finite sample.
     pub const CORRUPT: u32 = 1;
+    /// A drop fault lost this step's message on the link to the sender's left (right)
+    /// neighbour: that receiver takes the step as arrived but its content as lost.
+    pub const DROP_LEFT: u32 = 2;
+    pub const DROP_RIGHT: u32 = 4;
     /// All bits that have a meaning today; the others are spare and must be zero.
-    pub const KNOWN: u32 = CORRUPT;
+    pub const KNOWN: u32 = CORRUPT | DROP_LEFT | DROP_RIGHT;
 }
 
 /// The state a robot publishes once per step: fixed size, `repr(C)`, no pointers.

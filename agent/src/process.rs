@@ -16,6 +16,8 @@ use crate::board::{status, Board, BoardError};
 use crate::integrate::{drift, kick, Kinematics};
 use crate::law::follower_accel;
 use crate::message::AgentState;
+use crate::fault::{RobotFaults, PLAUSIBLE_ABS};
+use crate::message::flags;
 use crate::metrics::AgentMetrics;
 use crate::transport::{Domain, Port, Side, TransportError};
 
@@ -88,26 +90,33 @@ enum Role {
     Follower,
 }
 
-/// Up to two pending samples per neighbour (it can be one step ahead of us).
+/// Up to two pending step carriers per neighbour (it can be one step ahead of us). A
+/// carrier whose content was lost (dropped, corrupt, implausible) still marks the step
+/// as arrived, so lockstep goes on; the robot then uses the last valid content.
 #[derive(Debug, Default)]
 struct Inbox {
-    slots: [Option<AgentState>; 2],
+    slots: [Option<(u64, Option<AgentState>)>; 2],
 }
 
 impl Inbox {
-    fn put(&mut self, s: AgentState) {
-        let i = (s.step % 2) as usize;
-        self.slots[i] = Some(s);
+    fn put(&mut self, step: u64, content: Option<AgentState>) {
+        self.slots[(step % 2) as usize] = Some((step, content));
     }
-    fn get(&self, step: u64) -> Option<&AgentState> {
-        self.slots[(step % 2) as usize].as_ref().filter(|s| s.step == step)
+    fn get(&self, step: u64) -> Option<&Option<AgentState>> {
+        self.slots[(step % 2) as usize].as_ref().filter(|s| s.0 == step).map(|s| &s.1)
     }
     fn take(&mut self, step: u64) {
         let i = (step % 2) as usize;
-        if self.slots[i].is_some_and(|s| s.step == step) {
+        if self.slots[i].is_some_and(|s| s.0 == step) {
             self.slots[i] = None;
         }
     }
+}
+
+/// Whether a sample's content may reach the law: finite, plausible, not flagged.
+fn usable(s: &AgentState) -> bool {
+    s.flags & crate::message::flags::CORRUPT == 0
+        && s.position.iter().chain(&s.velocity).all(|v| v.is_finite() && v.abs() <= PLAUSIBLE_ABS)
 }
 
 /// Run robot `args.index` to the end of the run. Returns how it ended.
@@ -191,6 +200,16 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
         Ok(None)
     };
 
+    let mut faults = RobotFaults::new(&board.faults_of(j));
+    let hold_lost = h.on_neighbor_loss == crate::board::loss::HOLD;
+    // The last valid neighbour positions (the hold value when content is lost).
+    let mut last_valid: [Option<[f64; 3]>; 2] = [None, None];
+    // A neighbour lost under the hold policy: a fixed point from then on.
+    let mut lost = [false, false];
+    let (mut stale, mut dropped) = (0u64, 0u64);
+    // Which sender flag marks a message as dropped on the link to us.
+    let drop_flag = [flags::DROP_RIGHT, flags::DROP_LEFT];
+
     let mut k: u64 = 0;
     loop {
         // The orchestrator owns time: publish step k only within the budget.
@@ -211,23 +230,61 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
             Role::Leader { .. } => me.velocity,
             Role::Follower => v_half,
         };
-        port.publish(&AgentState::new(run_id, j as u32, k, me.position, velocity))?;
+        let out = faults.outgoing(k, me.position, velocity);
+        let mut msg = AgentState::new(run_id, j as u32, k, out.position, out.velocity);
+        if out.drop_left {
+            msg.flags |= flags::DROP_LEFT;
+        }
+        if out.drop_right {
+            msg.flags |= flags::DROP_RIGHT;
+        }
+        port.publish(&msg)?;
+        slot.published.store(k + 1, Ordering::Release);
+        if out.crash_after {
+            // A real crash at an exact step: no cleanup, no unwinding.
+            // Safety: raise has no preconditions.
+            unsafe { libc::raise(libc::SIGKILL) };
+        }
 
         // Gather both neighbours' step-k states.
         loop {
             let mut complete = true;
             for (s, side) in sides.iter().enumerate() {
                 let Some(nb) = neighbour[s] else { continue };
+                if lost[s] {
+                    continue;
+                }
                 while let Some(sample) = port.receive(*side)? {
                     match sample.validate(run_id, nb as u32, k..=k + 1) {
-                        Ok(()) => inbox[s].put(sample),
+                        Ok(()) | Err(crate::message::Reject::NonFinite) => {
+                            let mut content = (usable(&sample) && sample.flags & drop_flag[s] == 0).then_some(sample);
+                            if sample.flags & drop_flag[s] != 0 || faults.drops_incoming(sample.step, s) {
+                                content = None;
+                                dropped += 1;
+                                slot.dropped.store(dropped, Ordering::Relaxed);
+                            } else if content.is_none() {
+                                rejected += 1;
+                                slot.rejected.store(rejected, Ordering::Relaxed);
+                            }
+                            inbox[s].put(sample.step, content);
+                        }
                         Err(_) => {
                             rejected += 1;
                             slot.rejected.store(rejected, Ordering::Relaxed);
                         }
                     }
                 }
-                complete &= inbox[s].get(k).is_some();
+                if inbox[s].get(k).is_none() {
+                    // Lost neighbour: it published its last step before k.
+                    // `lost_after` is (steps it published) + 1; from its first unpublished
+                    // step on, the neighbour is a fixed point.
+                    let after = board.slot(nb).lost_after.load(Ordering::Acquire);
+                    if hold_lost && after != 0 && k + 1 >= after {
+                        lost[s] = true;
+                        continue;
+                    }
+                    complete = false;
+                }
             }
             if complete {
                 break;
@@ -241,11 +298,34 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
                 }
             }
         }
+        // What the robot measures of each neighbour this step.
+        let mut seen = [me.position; 2];
+        for s in 0..2 {
+            if neighbour[s].is_none() {
+                continue;
+            }
+            match inbox[s].get(k) {
+                Some(Some(sample)) if !lost[s] => {
+                    last_valid[s] = Some(sample.position);
+                    seen[s] = sample.position;
+                }
+                _ => {
+                    // Content lost, or the neighbour is a fixed point now: hold the last
+                    // valid position (before any valid one: zero relative offset).
+                    stale += 1;
+                    slot.stale.store(stale, Ordering::Relaxed);
+                    seen[s] = last_valid[s].unwrap_or(me.position);
+                }
+            }
+        }
 
         if role == Role::Follower {
-            let left = inbox[0].get(k).map_or(me.position, |s| s.position);
-            let right = inbox[1].get(k).map_or(me.position, |s| s.position);
-            let a = follower_accel(gain, left, me.position, right, forcing);
+            let (left, right) = if faults.has_sensor_noise() {
+                (faults.sense(k, me.position, seen[0]), faults.sense(k, me.position, seen[1]))
+            } else {
+                (seen[0], seen[1])
+            };
+            let a = faults.actuate(k, follower_accel(gain, left, me.position, right, forcing));
             if k > 0 {
                 me.velocity = kick(v_half, a, dt);
             }
@@ -274,7 +354,12 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
 
     // Stay until both neighbours hold our last state (their own last step needs it):
     // leaving earlier could take the sample away with our publisher.
-    let finished = |i: Option<usize>| i.is_none_or(|i| board.slot(i).status.load(Ordering::Acquire) >= status::DONE);
+    let finished = |i: Option<usize>| {
+        i.is_none_or(|i| {
+            let s = board.slot(i);
+            s.status.load(Ordering::Acquire) >= status::DONE || s.lost_after.load(Ordering::Acquire) != 0
+        })
+    };
     let linger = Duration::from_millis(20);
     while !(finished(neighbour[0]) && finished(neighbour[1])) {
         if board.stop_requested() {

@@ -116,8 +116,20 @@ fn collect_spans(
         let path = join(prefix, k.get_ref());
         let (line, column) = line_col(text, k.span().start);
         prov.insert(path.clone(), Loc { origin: origin.to_string(), line: Some(line), column: Some(column) });
-        if let toml::de::DeValue::Table(t) = v.get_ref() {
-            collect_spans(t, &path, text, origin, prov);
+        match v.get_ref() {
+            toml::de::DeValue::Table(t) => collect_spans(t, &path, text, origin, prov),
+            // Arrays of tables ([[fault]]): element i is `path[i]`, its keys `path[i].key`.
+            toml::de::DeValue::Array(items) => {
+                for (i, item) in items.iter().enumerate() {
+                    if let toml::de::DeValue::Table(t) = item.get_ref() {
+                        let elem = format!("{path}[{i}]");
+                        let (line, column) = line_col(text, item.span().start);
+                        prov.insert(elem.clone(), Loc { origin: origin.to_string(), line: Some(line), column: Some(column) });
+                        collect_spans(t, &elem, text, origin, prov);
+                    }
+                }
+            }
+            _ => {}
         }
     }
 }
@@ -152,6 +164,22 @@ impl Merged {
         let origin = format!("command line: --{bare}");
         let fail =
             |message: String| Problem { origin: origin.clone(), line: None, column: None, key: key.clone(), message };
+        // `name[]` appends a value to the array `name` (the CLI's repeatable --fault).
+        if let Some(name) = key.strip_suffix("[]") {
+            if name.is_empty() || name.contains('.') {
+                return Err(fail("only top-level arrays can be appended to".to_string()));
+            }
+            let value = parse_value(text);
+            let entry = self.table.entry(name.to_string()).or_insert_with(|| Value::Array(Vec::new()));
+            let Value::Array(items) = entry else {
+                return Err(fail(format!("cannot append: `{name}` is not an array")));
+            };
+            let index = items.len();
+            items.push(value);
+            self.prov.entry(name.to_string()).or_insert_with(|| Loc { origin: origin.clone(), line: None, column: None });
+            self.prov.insert(format!("{name}[{index}]"), Loc { origin, line: None, column: None });
+            return Ok(());
+        }
         let segments: Vec<&str> = key.split('.').collect();
         if segments.iter().any(|s| s.is_empty()) {
             return Err(fail("is not a valid dotted key".to_string()));
@@ -187,6 +215,15 @@ impl Merged {
     /// Provenance of a key: its own location if it was written, else (no line) the
     /// origin of the nearest written ancestor, else `default`.
     fn locate(&self, key: &str, default: &str) -> Loc {
+        // The key itself, then its array element (`fault[2]`), then without the index.
+        if let Some(loc) = self.prov.get(key) {
+            return loc.clone();
+        }
+        if let Some((elem, _)) = key.rsplit_once('.').filter(|(e, _)| e.ends_with(']')) {
+            if let Some(loc) = self.prov.get(elem) {
+                return loc.clone();
+            }
+        }
         let base = key.split('[').next().unwrap_or(key);
         if let Some(loc) = self.prov.get(base) {
             return loc.clone();
@@ -293,7 +330,7 @@ fn locate_in(root: &Table, path: &[&str], found: &mut Vec<(String, String)>) {
         let doc = if path.is_empty() { candidate } else { wrap(root, path, candidate) };
         if let Err(msg) = deserialize(&doc) {
             let key = join(&dotted, k);
-            let nested = v.is_table() && matches!(key.as_str(), "target" | "initial" | "runtime" | "initial.curve");
+            let nested = v.is_table() && matches!(key.as_str(), "target" | "initial" | "runtime" | "initial.curve" | "post_arrival");
             if nested {
                 let before = found.len();
                 let mut sub: Vec<&str> = path.to_vec();
@@ -431,6 +468,9 @@ fn build(
         load_points(&mut s.target, "target", &merged, &ctx, default_origin, &mut problems);
         if let InitialSpec::Curve { curve } = &mut s.initial {
             load_points(curve, "initial.curve", &merged, &ctx, default_origin, &mut problems);
+        }
+        for (i, leg) in s.legs.iter_mut().enumerate() {
+            load_points(&mut leg.target, &format!("legs[{i}].target"), &merged, &ctx, default_origin, &mut problems);
         }
         let file_keys: Vec<String> = problems[before..].iter().map(|p| p.key.clone()).collect();
         for p in s.validate() {

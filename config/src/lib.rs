@@ -18,6 +18,8 @@
 //! ```
 
 mod error;
+mod feedback;
+mod faults;
 mod layer;
 mod points;
 mod presets;
@@ -27,6 +29,10 @@ mod validate;
 use std::path::PathBuf;
 
 pub use error::{ConfigError, Problem};
+pub use feedback::{auto_substeps, first_step_at, max_stable_damping, LegSpec, PostArrivalSpec, MAX_DAMPING_SUBSTEPS};
+pub use faults::{
+    fault_flag_to_toml, AgentSel, CorruptValue, FaultKind, FaultSpec, NeighborLoss, FAULT_KINDS, MAX_DELAY_STEPS,
+};
 pub use points::parse_points;
 pub use presets::{preset_names, preset_toml};
 pub use types::{

@@ -43,6 +43,17 @@ pub struct Scenario {
     pub initial: InitialSpec,
     /// Knobs of the multi-process runtime.
     pub runtime: RuntimeSpec,
+    /// What a robot does when it loses a neighbour (see [`crate::NeighborLoss`]).
+    pub on_neighbor_loss: crate::NeighborLoss,
+    /// Injected faults (`[[fault]]` tables or `--fault` flags), see [`crate::FaultSpec`].
+    pub fault: Vec<crate::FaultSpec>,
+    /// A robot is in a fault's blast radius when its window error exceeds the
+    /// fault-free run's by more than this (length units).
+    pub blast_tolerance: f64,
+    /// Feedback after the last arrival (`[post_arrival]`), see [`crate::PostArrivalSpec`].
+    pub post_arrival: crate::PostArrivalSpec,
+    /// Further manoeuvres after the first target (`[[legs]]`), see [`crate::LegSpec`].
+    pub legs: Vec<crate::LegSpec>,
 }
 
 impl Default for Scenario {
@@ -65,6 +76,11 @@ impl Default for Scenario {
             target: TargetSpec::default(),
             initial: InitialSpec::Origin,
             runtime: RuntimeSpec::default(),
+            on_neighbor_loss: crate::NeighborLoss::Abort,
+            fault: Vec::new(),
+            blast_tolerance: 0.01,
+            post_arrival: crate::PostArrivalSpec::default(),
+            legs: Vec::new(),
         }
     }
 }
@@ -83,7 +99,8 @@ impl Scenario {
                     InitialSpec::Curve { curve } => curve.natural_dims(),
                     _ => 1,
                 };
-                self.target.natural_dims().max(initial)
+                let legs = self.legs.iter().map(|l| l.target.natural_dims()).max().unwrap_or(1);
+                self.target.natural_dims().max(initial).max(legs)
             }
         }
     }
@@ -118,9 +135,14 @@ impl Scenario {
         }
     }
 
-    /// Resolved duration: `duration_secs`, else T + 2/c.
+    /// Resolved duration: `duration_secs`, else T + 2/c (T the last arrival time).
     pub fn duration_secs(&self) -> f64 {
-        self.duration_secs.unwrap_or(self.t_arrive_secs + 2.0 / self.wave_speed)
+        self.duration_secs.unwrap_or(self.t_final_secs() + 2.0 / self.wave_speed)
+    }
+
+    /// The last arrival time: the last leg's, else `t_arrive_secs`.
+    pub fn t_final_secs(&self) -> f64 {
+        self.legs.last().map_or(self.t_arrive_secs, |l| l.t_arrive_secs)
     }
 
     /// Number of steps: ceil(duration/dt - 1e-9), at least 1 (saturating).

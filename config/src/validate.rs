@@ -269,6 +269,10 @@ pub fn validate(s: &Scenario) -> Vec<Problem> {
     }
 
     c.curve("target", &s.target);
+    for (i, leg) in s.legs.iter().enumerate() {
+        c.curve(&format!("legs[{i}].target"), &leg.target);
+    }
+    crate::feedback::validate(s, agents_ok && c_ok && t_ok && dt_ok, &mut c.problems);
     match &s.initial {
         InitialSpec::Origin => {}
         InitialSpec::Point { at } => {
@@ -282,6 +286,13 @@ pub fn validate(s: &Scenario) -> Vec<Problem> {
     c.positive("runtime.startup_deadline_secs", r.startup_deadline_secs);
     c.non_negative("runtime.real_time_factor", r.real_time_factor);
     c.non_negative("runtime.shutdown_grace_secs", r.shutdown_grace_secs);
+
+    if agents_ok && c.problems.is_empty() {
+        // Fault timing needs a sound dt and duration.
+        crate::faults::validate(s, &mut c.problems);
+    } else if !s.fault.is_empty() {
+        crate::faults::validate_shape(s, &mut c.problems);
+    }
 
     c.problems
 }

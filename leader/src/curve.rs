@@ -116,6 +116,8 @@ pub struct Spline {
     /// Second derivatives at the knots.
     m: Vec<[f64; 3]>,
     closed: bool,
+    /// `integral_0^{x_i}` of the spline at the knots (for [`Spline::integral`]).
+    cum: Vec<[f64; 3]>,
 }
 
 impl Spline {
@@ -170,7 +172,72 @@ impl Spline {
                 }
             }
         }
-        Spline { y, m, closed }
+        let mut spline = Spline { y, m, closed, cum: Vec::new() };
+        spline.cum = spline.knot_integrals();
+        spline
+    }
+
+    /// The coefficients `(y0, b, c, d)` of piece i, `S(t) = y0 + b t + c t^2 + d t^3`.
+    fn piece(&self, i: usize, d: usize) -> (f64, f64, f64, f64) {
+        let hs = 1.0 / self.intervals() as f64;
+        let (y0, y1, m0, m1) = (self.y[i][d], self.y[i + 1][d], self.m[i][d], self.m[i + 1][d]);
+        (y0, (y1 - y0) / hs - hs * (2.0 * m0 + m1) / 6.0, m0 / 2.0, (m1 - m0) / (6.0 * hs))
+    }
+
+    fn knot_integrals(&self) -> Vec<[f64; 3]> {
+        let n = self.intervals();
+        let mut cum = vec![[0.0; 3]; n + 1];
+        if n == 0 {
+            return cum;
+        }
+        let hs = 1.0 / n as f64;
+        for i in 0..n {
+            cum[i + 1] = std::array::from_fn(|d| {
+                let (y0, b, c, dd) = self.piece(i, d);
+                cum[i][d] + hs * (y0 + hs * (b / 2.0 + hs * (c / 3.0 + hs * dd / 4.0)))
+            });
+        }
+        cum
+    }
+
+    /// The exact antiderivative `integral_0^x` of the spline as [`Curve::eval`] continues
+    /// it (pieces integrated analytically; past the ends of an open spline, the integral
+    /// of its degree-2 Taylor continuation). Its jet derivative is the spline itself.
+    /// Closed splines are integrated over their periodic continuation.
+    pub fn integral(&self, x: Jet) -> Jet3 {
+        let n = self.intervals();
+        if n == 0 {
+            let y = self.y.first().copied().unwrap_or([0.0; 3]);
+            return std::array::from_fn(|d| x * y[d]);
+        }
+        let total = self.cum[n];
+        if self.closed {
+            let periods = x.v.div_euclid(1.0);
+            let inner = self.integral_inside(x - periods);
+            return std::array::from_fn(|d| inner[d] + periods * total[d]);
+        }
+        let (end, base) = if x.v < 0.0 {
+            (0.0, [0.0; 3])
+        } else if x.v > 1.0 {
+            (1.0, total)
+        } else {
+            return self.integral_inside(x);
+        };
+        let e = self.eval_inside(Jet::variable(end));
+        let dx = x - end;
+        std::array::from_fn(|d| dx * (dx * (dx * (e[d].dd / 6.0) + e[d].d / 2.0) + e[d].v) + base[d])
+    }
+
+    /// The integral for x.v in [0, 1].
+    fn integral_inside(&self, x: Jet) -> Jet3 {
+        let n = self.intervals();
+        let hs = 1.0 / n as f64;
+        let i = ((x.v / hs).floor().max(0.0) as usize).min(n - 1);
+        let t = x - i as f64 * hs;
+        std::array::from_fn(|d| {
+            let (y0, b, c, dd) = self.piece(i, d);
+            t * (t * (t * (t * (dd / 4.0) + c / 3.0) + b / 2.0) + y0) + self.cum[i][d]
+        })
     }
 
     fn intervals(&self) -> usize {
@@ -186,12 +253,9 @@ impl Spline {
         let hs = 1.0 / n as f64;
         let i = ((x.v / hs).floor().max(0.0) as usize).min(n - 1);
         let t = x - i as f64 * hs;
-        let (y0, y1, m0, m1) = (self.y[i], self.y[i + 1], self.m[i], self.m[i + 1]);
         std::array::from_fn(|d| {
-            let b = (y1[d] - y0[d]) / hs - hs * (2.0 * m0[d] + m1[d]) / 6.0;
-            let c = m0[d] / 2.0;
-            let dd = (m1[d] - m0[d]) / (6.0 * hs);
-            ((t * dd + c) * t + b) * t + y0[d]
+            let (y0, b, c, dd) = self.piece(i, d);
+            ((t * dd + c) * t + b) * t + y0
         })
     }
 }

@@ -6,6 +6,7 @@
 //! its one-sided (the paper's, corrected) and two-sided plans for any start formation.
 
 pub mod curve;
+pub mod handover;
 pub mod jet;
 pub mod plan;
 pub mod scenario;

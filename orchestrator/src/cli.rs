@@ -66,6 +66,35 @@ pub enum Command {
     Run(RunArgs),
     /// Benchmark: simulator, runtime and a plain-pipes chain side by side, at each N.
     Bench(BenchArgs),
+    /// Figures (PNG, SVG) and report.md from a run's or an experiment's output directory.
+    Report(ReportArgs),
+    /// Regenerate the paper's evidence: line, circle, knot at N = 100 and 1000, side by side.
+    Paper(PaperArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct ReportArgs {
+    /// Output directory of `simulate`, `run` or `experiment`.
+    pub dir: PathBuf,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct PaperArgs {
+    /// Where the runs, figures and paper.md go.
+    #[arg(long, default_value = "runs/paper")]
+    pub out: PathBuf,
+    /// Use the in-process simulator instead of the multi-process runtime.
+    #[arg(long)]
+    pub in_process: bool,
+    /// Chain lengths.
+    #[arg(long, value_delimiter = ',', default_value = "100,1000")]
+    pub sizes: Vec<usize>,
+    /// Target presets.
+    #[arg(long, value_delimiter = ',', default_value = "line,circle,knot")]
+    pub targets: Vec<String>,
+    /// Robot executable, as for `run --robots`.
+    #[arg(long, default_value = "self")]
+    pub robots: String,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -157,7 +186,19 @@ pub struct ScenarioArgs {
     pub seed: Option<String>,
     #[arg(long, value_name = "coincide|spaced")]
     pub closed_curve: Option<String>,
+    /// What a robot does when it loses a neighbour.
+    #[arg(long, value_name = "abort|hold")]
+    pub on_neighbor_loss: Option<String>,
+    #[arg(long)]
+    pub blast_tolerance: Option<String>,
+    /// Inject a fault: KIND:key=value,... e.g. crash:agent=37,at_secs=1 or
+    /// drop:agent=[10,20],p=0.1 (repeatable; same keys as a [[fault]] table).
+    #[arg(long = "fault", value_name = "KIND:KEY=VALUE,...")]
+    pub fault: Vec<String>,
     /// Overrides gathered from dotted flags (`--target.radius 2`) before clap parsing.
+    /// Write the figures and report.md into the output directory at the end (`report`).
+    #[arg(long)]
+    pub plots: bool,
     #[arg(skip)]
     pub dotted: Vec<(String, String)>,
 }
@@ -180,6 +221,8 @@ impl ScenarioArgs {
             ("record_stride", &self.record_stride),
             ("seed", &self.seed),
             ("closed_curve", &self.closed_curve),
+            ("on_neighbor_loss", &self.on_neighbor_loss),
+            ("blast_tolerance", &self.blast_tolerance),
         ];
         for (key, value) in flags {
             if let Some(v) = value {
@@ -187,6 +230,11 @@ impl ScenarioArgs {
             }
         }
         overrides.extend(self.dotted.iter().cloned());
+        for spec in &self.fault {
+            let table = wavechain_config::fault_flag_to_toml(spec)
+                .map_err(|e| CliError::bad_input(anyhow::anyhow!("--fault {spec}: {e}")))?;
+            overrides.push(("fault[]".to_string(), table));
+        }
         for kv in &self.set {
             let (k, v) = kv
                 .split_once('=')
@@ -274,6 +322,18 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
             a.run.scenario.dotted = dotted;
             cmd_bench(&a)
         }
+        Command::Report(a) => cmd_report(&a.dir),
+        Command::Paper(a) => {
+            let robot_bin = RunArgs { robots: a.robots.clone(), ..RunArgs::default() }.robot_bin()?;
+            let plan = crate::paper::PaperPlan {
+                out: a.out,
+                targets: a.targets,
+                sizes: a.sizes,
+                in_process: a.in_process,
+                robot_bin,
+            };
+            crate::paper::paper(&plan).map(|_| ())
+        }
     }
 }
 
@@ -325,9 +385,15 @@ fn cmd_simulate(args: &ScenarioArgs) -> Result<(), CliError> {
         agent_steps_per_sec: steps * setup.n_agents as f64 / outcome.wall_secs.max(1e-12),
         ..PerfSummary::default()
     };
-    let summary = Summary::new("simulate", &setup, &outcome.metrics, outcome.steps_done, perf);
+    let mut summary = Summary::new("simulate", &setup, &outcome.metrics, outcome.steps_done, perf);
+    if setup.legs.len() > 1 {
+        summary.legs = outcome.legs.clone();
+    }
     write_run_dir(&dir, &setup, &outcome.recording, &summary)?;
     print_summary(&summary, &dir);
+    if args.plots {
+        cmd_report(&dir)?;
+    }
     Ok(())
 }
 
@@ -351,6 +417,7 @@ fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     let (recording, last_step) = swarm.recording(&setup);
     let metrics = swarm.metrics();
     let rss = swarm.peak_rss_bytes_per_agent();
+    let fault_info = FaultInfo::of(&swarm);
     swarm.shutdown();
     let steps_done = if result.is_ok() { setup.steps } else { last_step };
     let perf = PerfSummary {
@@ -360,10 +427,29 @@ fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
         startup_secs: Some(startup),
         peak_rss_bytes_per_agent: rss,
     };
-    let summary = Summary::new("run", &setup, &metrics, steps_done, perf);
+    let mut summary = Summary::new("run", &setup, &metrics, steps_done, perf);
+    let fault_report = (!setup.scenario.fault.is_empty()).then(|| {
+        // The fault-free reference, in-process: what the same chain does without faults.
+        let nominal = simulate(&setup, &mut |_| {});
+        summary.faults = Some(crate::faults::blast(&setup.scenario, &metrics, &nominal.metrics, &fault_info.lost));
+        crate::faults::FaultReport {
+            on_neighbor_loss: format!("{:?}", setup.scenario.on_neighbor_loss).to_lowercase(),
+            faults: crate::faults::entries(&setup.scenario, &fault_info.chaos),
+            counters: fault_info.counters.clone(),
+            detections: fault_info.detections.clone(),
+            per_robot: fault_info.per_robot.clone(),
+        }
+    });
     // What was recorded is kept, whatever ended the run.
     write_run_dir(&dir, &setup, &recording, &summary)?;
+    if let Some(report) = &fault_report {
+        crate::output::write_json(&dir.join("faults.json"), report)?;
+        print_fault_summary(&summary, report);
+    }
     print_summary(&summary, &dir);
+    if args.scenario.plots {
+        cmd_report(&dir)?;
+    }
     match result {
         Ok(()) => Ok(()),
         Err(e) => {
@@ -400,8 +486,78 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
     Ok(())
 }
 
+/// `wavechain report DIR` (and `--plots`): bad or missing files are bad input (exit 2).
+fn cmd_report(dir: &Path) -> Result<(), CliError> {
+    let written = crate::report::report(dir).map_err(|e| {
+        if e.is_bad_input() {
+            CliError::bad_input(e)
+        } else {
+            CliError::from(anyhow::Error::new(e))
+        }
+    })?;
+    println!("report: {} figures (PNG and SVG) in {}", written.figures.len() / 2, dir.display());
+    if let Some(f) = written.report {
+        println!("  wrote {}", f.display());
+    }
+    Ok(())
+}
+
 fn available_cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// What the swarm knows about faults, taken before it shuts down.
+struct FaultInfo {
+    lost: Vec<usize>,
+    chaos: Vec<crate::faults::ChaosEvent>,
+    detections: Vec<crate::faults::Detection>,
+    counters: crate::faults::Counters,
+    per_robot: Vec<crate::faults::RobotCounters>,
+}
+
+impl FaultInfo {
+    fn of(swarm: &Swarm) -> FaultInfo {
+        let per_robot: Vec<crate::faults::RobotCounters> = (0..swarm.n_agents())
+            .map(|j| {
+                let s = swarm.board().slot(j);
+                let load = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
+                crate::faults::RobotCounters { agent: j, dropped: load(&s.dropped), rejected: load(&s.rejected), stale: load(&s.stale) }
+            })
+            .filter(|c| c.dropped + c.rejected + c.stale > 0)
+            .collect();
+        let counters = crate::faults::Counters {
+            dropped: per_robot.iter().map(|c| c.dropped).sum(),
+            rejected: per_robot.iter().map(|c| c.rejected).sum(),
+            stale: per_robot.iter().map(|c| c.stale).sum(),
+        };
+        FaultInfo {
+            lost: swarm.lost_robots(),
+            chaos: swarm.chaos().to_vec(),
+            detections: swarm.detections().to_vec(),
+            counters,
+            per_robot,
+        }
+    }
+}
+
+fn print_fault_summary(s: &Summary, r: &crate::faults::FaultReport) {
+    let Some(f) = &s.faults else { return };
+    println!(
+        "  faults: {} declared; window error faulty {:.3e} vs nominal {:.3e}; blast radius {} robots (extent {}, tolerance {})",
+        r.faults.len(),
+        f.faulty_window_max,
+        f.nominal_window_max,
+        f.blast_radius.robots,
+        f.blast_radius.extent,
+        f.blast_radius.tolerance
+    );
+    println!(
+        "  counters: dropped {}, rejected {}, stale {}; lost robots {:?}",
+        r.counters.dropped, r.counters.rejected, r.counters.stale, f.lost
+    );
+    for e in r.faults.iter().filter(|e| !e.step_exact) {
+        println!("  {} fault #{}: {}", e.spec.kind.name(), e.index, e.takes_effect);
+    }
 }
 
 /// The short human summary printed at the end of a run.

@@ -6,10 +6,13 @@
 
 pub mod bench;
 pub mod cli;
+pub mod faults;
 pub mod output;
+pub mod paper;
 pub mod pipes;
 pub mod progress;
 pub mod record;
+pub mod report;
 pub mod runtime;
 pub mod setup;
 pub mod signals;

@@ -22,13 +22,14 @@ use std::process::{Command, Stdio};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use wavechain_agent::board::{status, Board, BoardError, BoardInit};
+use wavechain_agent::board::{loss, status, Board, BoardError, BoardInit};
 use wavechain_agent::integrate::Kinematics;
 use wavechain_agent::metrics::AgentMetrics;
 use wavechain_agent::process::RobotArgs;
 use wavechain_agent::transport::{cleanup_dead_nodes, cleanup_stale_domains, ChainServices, Domain, TransportError};
 use wavechain_leader::End;
 
+use crate::faults::{ChaosEvent, Detection};
 use crate::record::Recording;
 use crate::setup::Setup;
 use crate::signals;
@@ -111,6 +112,13 @@ pub struct Swarm {
     released_at: Option<Instant>,
     last_progress: (u64, Instant),
     shut_down: bool,
+    /// Lost robots become fixed points (`on_neighbor_loss = "hold"`) instead of ending the run.
+    hold: bool,
+    lost: Vec<bool>,
+    detections: Vec<Detection>,
+    chaos: Vec<ChaosEvent>,
+    /// When the supervisor last looked (a loss seen now happened after it).
+    last_tick: Instant,
 }
 
 impl std::fmt::Debug for Swarm {
@@ -175,6 +183,11 @@ impl Swarm {
                 forcing: &setup.forcing,
                 targets: &setup.targets,
                 replay: [&replay[0], &replay[1]],
+                faults: &crate::faults::records(&setup.scenario),
+                on_neighbor_loss: match setup.scenario.on_neighbor_loss {
+                    wavechain_config::NeighborLoss::Hold => loss::HOLD,
+                    _ => loss::ABORT,
+                },
             },
         )?;
         let mut swarm = Swarm {
@@ -192,6 +205,11 @@ impl Swarm {
             released_at: None,
             last_progress: (0, Instant::now()),
             shut_down: false,
+            hold: setup.scenario.on_neighbor_loss == wavechain_config::NeighborLoss::Hold,
+            lost: vec![false; n],
+            detections: Vec::new(),
+            chaos: crate::faults::chaos_schedule(&setup.scenario),
+            last_tick: Instant::now(),
         };
         // From here on, Drop tears everything down if anything fails.
         for j in 0..n {
@@ -276,7 +294,68 @@ impl Swarm {
 
     /// Steps completed by every robot (the chain's progress).
     pub fn progress(&self) -> u64 {
-        (0..self.n).map(|j| self.board.slot(j).progress.load(Ordering::Acquire)).min().unwrap_or(0)
+        (0..self.n)
+            .filter(|&j| !self.lost[j])
+            .map(|j| self.board.slot(j).progress.load(Ordering::Acquire))
+            .min()
+            .unwrap_or(0)
+    }
+
+    /// Robots lost during the run (crashed, killed, or hung past the deadline) under the
+    /// hold policy, and how each was detected.
+    pub fn detections(&self) -> &[Detection] {
+        &self.detections
+    }
+
+    /// The chaos schedule with what was fired.
+    pub fn chaos(&self) -> &[ChaosEvent] {
+        &self.chaos
+    }
+
+    pub fn lost_robots(&self) -> Vec<usize> {
+        (0..self.n).filter(|&j| self.lost[j]).collect()
+    }
+
+    /// Mark robot j lost: its neighbours hold it fixed from its first unpublished step.
+    fn mark_lost(&mut self, j: usize, how: String, since: Instant) {
+        let slot = self.board.slot(j);
+        let published = slot.published.load(Ordering::Acquire);
+        slot.lost_after.store(published + 1, Ordering::Release);
+        self.lost[j] = true;
+        let now = Instant::now();
+        self.detections.push(Detection {
+            agent: j,
+            pid: self.children[j].pid,
+            how,
+            last_published_step: published.checked_sub(1),
+            detected_at_secs: self.released_at.map_or(0.0, |t| (now - t).as_secs_f64()),
+            latency_secs: (now - since).as_secs_f64(),
+        });
+        tracing::warn!("robot {j} lost after step {:?}; its neighbours hold it fixed", published.checked_sub(1));
+        if let Some(services) = self.services.as_mut() {
+            for nb in [j.checked_sub(1), (j + 1 < self.n).then_some(j + 1)].into_iter().flatten() {
+                let _ = services.notify(nb);
+            }
+        }
+    }
+
+    /// Fire the chaos events that are due.
+    fn fire_chaos(&mut self) {
+        let Some(released) = self.released_at else { return };
+        let now = released.elapsed().as_secs_f64();
+        for i in 0..self.chaos.len() {
+            let e = &self.chaos[i];
+            if e.fired_at_secs.is_some() || e.at_secs > now {
+                continue;
+            }
+            let (agent, signal) = (e.agent, e.signal);
+            let step = self.board.slot(agent).progress.load(Ordering::Acquire);
+            if let Err(err) = self.signal_robot(agent, signal) {
+                tracing::warn!("chaos: signal {signal} to robot {agent}: {err}");
+            }
+            self.chaos[i].fired_at_secs = Some(now);
+            self.chaos[i].step_at_fire = Some(step);
+        }
     }
 
     /// Allow robots to publish states of steps `< budget` and wake the leaders.
@@ -321,11 +400,10 @@ impl Swarm {
             if let Some(signal) = signals::interrupted() {
                 return Err(RuntimeError::Interrupted { signal, step: p.saturating_sub(1) });
             }
+            self.fire_chaos();
             if signals::child_events() != self.child_events_seen {
                 self.reap();
-                if let Some(e) = self.early_exit() {
-                    return Err(e);
-                }
+                self.handle_exits()?;
             }
             let now = Instant::now();
             if p != self.last_progress.0 {
@@ -333,15 +411,25 @@ impl Swarm {
             } else if now - self.last_progress.1 > self.step_deadline {
                 // A stall may be a death whose SIGCHLD we have not seen yet.
                 self.reap();
-                if let Some(e) = self.early_exit() {
-                    return Err(e);
+                self.handle_exits()?;
+                let hung = self.hung_error((now - self.last_progress.1).as_secs_f64());
+                match (&hung, self.hold) {
+                    (RuntimeError::RobotHung { agent, secs, .. }, true) => {
+                        // Loss by deadline: make it a real loss, then hold it fixed.
+                        let (agent, since) = (*agent, self.last_progress.1);
+                        let _ = self.signal_robot(agent, libc::SIGKILL);
+                        self.wait_one(agent, Duration::from_secs(5));
+                        self.mark_lost(agent, format!("hung (no progress for {secs:.1} s), killed"), since);
+                        self.last_progress = (self.progress(), Instant::now());
+                    }
+                    _ => return Err(hung),
                 }
-                return Err(self.hung_error((now - self.last_progress.1).as_secs_f64()));
             }
             if now - last_cb > Duration::from_millis(100) {
                 progress_cb(p.saturating_sub(1));
                 last_cb = now;
             }
+            self.last_tick = Instant::now();
             std::thread::sleep(TICK);
         }
     }
@@ -363,9 +451,34 @@ impl Swarm {
         }
     }
 
+    /// Robots that exited without finishing: under hold they become lost, else the run ends.
+    fn handle_exits(&mut self) -> Result<(), RuntimeError> {
+        while let Some(e) = self.early_exit() {
+            match (&e, self.hold) {
+                (RuntimeError::RobotDied { agent, how, .. }, true) => {
+                    let (agent, how) = (*agent, how.clone());
+                    self.mark_lost(agent, format!("exited ({how})"), self.last_tick);
+                }
+                _ => return Err(e),
+            }
+        }
+        Ok(())
+    }
+
+    fn wait_one(&mut self, j: usize, max: Duration) {
+        let until = Instant::now() + max;
+        while self.children[j].exit.is_none() && Instant::now() < until {
+            self.reap();
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
     /// The first robot that exited without finishing its run, as an error.
     fn early_exit(&self) -> Option<RuntimeError> {
         self.children.iter().enumerate().find_map(|(j, c)| {
+            if self.lost[j] {
+                return None;
+            }
             let st = c.exit?;
             let slot = self.board.slot(j);
             let finished = slot.status.load(Ordering::Acquire) == status::DONE;
@@ -386,7 +499,7 @@ impl Swarm {
         // The robot holding the chain is the least advanced one; among equals prefer a
         // stopped or dead process, then the lowest index.
         let mut best: Option<(u64, bool, usize)> = None;
-        for j in 0..self.n {
+        for j in (0..self.n).filter(|&j| !self.lost[j]) {
             let p = self.board.slot(j).progress.load(Ordering::Acquire);
             let state = proc_state(self.children[j].pid);
             let odd = !matches!(state, Some('S') | Some('R'));
@@ -452,8 +565,21 @@ impl Swarm {
     pub fn recording(&self, setup: &Setup) -> (Recording, u64) {
         let done = self.progress();
         let mut rec = Recording::new(setup);
-        let per_agent: Vec<Vec<[f64; 3]>> = (0..self.n).map(|j| self.board.records(j)).collect();
-        for (f, step) in setup.recorded_steps().into_iter().enumerate() {
+        let mut per_agent: Vec<Vec<[f64; 3]>> = (0..self.n).map(|j| self.board.records(j)).collect();
+        let steps = setup.recorded_steps();
+        // A lost robot is recorded at its last recorded position from then on (where its
+        // neighbours hold it under the hold policy).
+        for (j, r) in per_agent.iter_mut().enumerate().filter(|(j, _)| self.lost[*j]) {
+            let done_j = self.board.slot(j).progress.load(Ordering::Acquire);
+            let have = steps.iter().take_while(|&&k| k < done_j).count();
+            if have > 0 {
+                let last = r[have - 1];
+                for x in r.iter_mut().skip(have) {
+                    *x = last;
+                }
+            }
+        }
+        for (f, step) in steps.into_iter().enumerate() {
             if step >= done {
                 break;
             }

@@ -4,8 +4,9 @@
 
 use wavechain_agent::law;
 use wavechain_agent::metrics::Windows;
-use wavechain_config::Scenario;
-use wavechain_leader::{scenario as plan_of, Plan, PlanError};
+use wavechain_config::{first_step_at, Scenario};
+use wavechain_leader::plan::x_of;
+use wavechain_leader::{handover, scenario as plan_of, Plan, PlanError};
 
 #[derive(Debug)]
 pub struct Setup {
@@ -24,7 +25,43 @@ pub struct Setup {
     pub forcing: Vec<[f64; 3]>,
     pub start_position: Vec<[f64; 3]>,
     pub start_velocity: Vec<[f64; 3]>,
+    /// The error windows, after the last arrival time.
     pub windows: Windows,
+    /// The manoeuvres in order: leg 0 is `target` with `plan`; the others (`[[legs]]`)
+    /// are planned at their hand-over step from the chain's state there.
+    pub legs: Vec<Leg>,
+    /// The post-arrival feedback, as the robots apply it.
+    pub post: PostArrival,
+}
+
+/// One manoeuvre of a scenario.
+#[derive(Debug, Clone)]
+pub struct Leg {
+    /// The step at which this leg takes over (0 for leg 0): from it on the followers use
+    /// this leg's forcing and the leaders this leg's plan, on the clock
+    /// `(k - handover_step) dt`.
+    pub handover_step: u64,
+    /// Absolute arrival time.
+    pub t_arrive_secs: f64,
+    /// `p_j` of this leg's target.
+    pub targets: Vec<[f64; 3]>,
+    /// `f_j` of this leg's target (zero for the leaders).
+    pub forcing: Vec<[f64; 3]>,
+}
+
+/// The post-arrival feedback (`[post_arrival]`), see `wavechain_agent::feedback`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PostArrival {
+    /// First step with `k dt >= T` (T the last arrival): the laws act from this step on.
+    pub from_step: u64,
+    /// The follower damping's weight lambda (0 = off).
+    pub damping_weight: f64,
+    /// Whether the right leader absorbs.
+    pub absorbing: bool,
+    /// `c/h = c (N-1)`, the absorbing leader's gain.
+    pub c_over_h: f64,
+    /// `p_{N-1} - p_{N-2}` of the last target: the absorbing leader's own target offset.
+    pub absorb_offset: [f64; 3],
 }
 
 impl Setup {
@@ -36,6 +73,32 @@ impl Setup {
         let forcing = law::chain_forcing(gain, &targets);
         let (start_position, start_velocity) = plan.start_state(n);
         let dt_secs = scenario.dt_secs();
+        let mut legs = vec![Leg {
+            handover_step: 0,
+            t_arrive_secs: scenario.t_arrive_secs,
+            targets: targets.clone(),
+            forcing: forcing.clone(),
+        }];
+        for leg in &scenario.legs {
+            let curve = plan_of::shaped(&leg.target, &scenario);
+            let p: Vec<[f64; 3]> = (0..n).map(|j| curve.point(x_of(j, n))).collect();
+            let start = leg.t_start_secs.unwrap_or(legs.last().map_or(0.0, |l: &Leg| l.t_arrive_secs));
+            legs.push(Leg {
+                handover_step: first_step_at(start, dt_secs),
+                t_arrive_secs: leg.t_arrive_secs,
+                forcing: law::chain_forcing(gain, &p),
+                targets: p,
+            });
+        }
+        let last = legs.last().map_or(&targets, |l| &l.targets);
+        let pa = &scenario.post_arrival;
+        let post = PostArrival {
+            from_step: first_step_at(scenario.t_final_secs(), dt_secs),
+            damping_weight: wavechain_agent::feedback::damping_weight(pa.damping, n, dt_secs),
+            absorbing: pa.absorbing_leader,
+            c_over_h: scenario.wave_speed * (n as f64 - 1.0),
+            absorb_offset: std::array::from_fn(|i| last[n - 1][i] - last[n - 2][i]),
+        };
         Ok(Setup {
             n_agents: n,
             dims: scenario.dims(),
@@ -47,10 +110,41 @@ impl Setup {
             forcing,
             start_position,
             start_velocity,
-            windows: Windows::new(scenario.t_arrive_secs, scenario.wave_speed, dt_secs),
+            windows: Windows::new(scenario.t_final_secs(), scenario.wave_speed, dt_secs),
+            legs,
+            post,
             plan,
             scenario,
         })
+    }
+
+    /// The leg in charge at `step` (the last one whose hand-over step is at or before it).
+    pub fn leg_at(&self, step: u64) -> usize {
+        self.legs.iter().rposition(|l| l.handover_step <= step).unwrap_or(0)
+    }
+
+    /// The plan of leg `i >= 1`, from the chain's state at its hand-over step (agent
+    /// order: positions, and the full-step velocities `v_k`).
+    pub fn leg_plan(&self, i: usize, positions: &[[f64; 3]], velocities: &[[f64; 3]]) -> Result<Plan, PlanError> {
+        let s = &self.scenario;
+        let leg = &self.legs[i];
+        let duration = leg.t_arrive_secs - self.t_of(leg.handover_step);
+        let target = plan_of::shaped(&s.legs[i - 1].target, s);
+        handover::leg_plan(
+            s.wave_speed,
+            duration,
+            plan_of::method(s),
+            plan_of::step(s),
+            target,
+            positions,
+            velocities,
+        )
+    }
+
+    /// A leg's own clock at `step`: `(step - handover_step) dt`.
+    #[inline]
+    pub fn leg_time(&self, i: usize, step: u64) -> f64 {
+        (step - self.legs[i].handover_step) as f64 * self.dt_secs
     }
 
     /// Time of step k. Every mode uses this one expression, so times agree bit for bit.

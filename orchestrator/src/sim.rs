@@ -6,11 +6,12 @@
 
 use std::time::Instant;
 
+use wavechain_agent::feedback::{absorbing_step, damp_half_step};
 use wavechain_agent::integrate::{drift, kick, Kinematics};
 use wavechain_agent::law::follower_accel;
-use wavechain_agent::metrics::AgentMetrics;
+use wavechain_agent::metrics::{norm, AgentMetrics};
 use wavechain_config::Integrator;
-use wavechain_leader::End;
+use wavechain_leader::{End, Plan};
 
 use crate::record::Recording;
 use crate::setup::Setup;
@@ -23,14 +24,100 @@ pub struct Outcome {
     pub wall_secs: f64,
     /// Steps actually completed (less than `setup.steps` if the run was cut short).
     pub steps_done: u64,
+    /// Each leg's error against its own target (simulator only).
+    pub legs: Vec<LegError>,
+}
+
+/// One leg's error against its own target: at its arrival, and over
+/// `[T_i, T_i + 2/c]` cut at the next hand-over (a single instant if the next leg takes
+/// over at the arrival).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct LegError {
+    pub t_arrive_secs: f64,
+    pub at_arrival_max: f64,
+    pub window_max: f64,
+    pub window_end_secs: f64,
+}
+
+/// Per-leg accounting: steps `[first, last]` of each leg's window, the arrival step.
+struct LegWindows {
+    arrive: Vec<u64>,
+    bounds: Vec<[u64; 2]>,
+    errors: Vec<LegError>,
+}
+
+impl LegWindows {
+    fn new(setup: &Setup) -> LegWindows {
+        let dt = setup.dt_secs;
+        let cross = 2.0 / setup.scenario.wave_speed;
+        let (mut arrive, mut bounds, mut errors) = (Vec::new(), Vec::new(), Vec::new());
+        for (i, leg) in setup.legs.iter().enumerate() {
+            let next = setup.legs.get(i + 1).map_or(u64::MAX, |l| l.handover_step);
+            let lo = wavechain_config::first_step_at(leg.t_arrive_secs, dt);
+            let hi = (((leg.t_arrive_secs + cross) / dt + 1e-9).floor() as u64).min(next).min(setup.steps);
+            arrive.push((leg.t_arrive_secs / dt).round() as u64);
+            bounds.push([lo, hi]);
+            errors.push(LegError {
+                t_arrive_secs: leg.t_arrive_secs,
+                at_arrival_max: f64::NAN,
+                window_max: 0.0,
+                window_end_secs: setup.t_of(hi),
+            });
+        }
+        LegWindows { arrive, bounds, errors }
+    }
+
+    fn observe(&mut self, setup: &Setup, st: &[Kinematics], step: u64) {
+        for (i, leg) in setup.legs.iter().enumerate() {
+            let in_window = step >= self.bounds[i][0] && step <= self.bounds[i][1];
+            if !(in_window || step == self.arrive[i]) {
+                continue;
+            }
+            let e = st
+                .iter()
+                .zip(&leg.targets)
+                .map(|(s, p)| norm(std::array::from_fn(|d| s.position[d] - p[d])))
+                .fold(0.0f64, f64::max);
+            if in_window {
+                self.errors[i].window_max = self.errors[i].window_max.max(e);
+            }
+            if step == self.arrive[i] {
+                self.errors[i].at_arrival_max = e;
+            }
+        }
+    }
+}
+
+/// The leaders' source: leg 0's plan is the setup's; later legs' are made at hand-over.
+struct Leaders<'a> {
+    setup: &'a Setup,
+    leg: usize,
+    plan: Option<Plan>,
+}
+
+impl Leaders<'_> {
+    fn sample(&self, end: End, step: u64) -> Kinematics {
+        let s = match &self.plan {
+            None => self.setup.plan.leader(end, self.setup.t_of(step)),
+            Some(p) => p.leader(end, self.setup.leg_time(self.leg, step)),
+        };
+        Kinematics { position: s.position, velocity: s.velocity, acceleration: s.acceleration }
+    }
 }
 
 /// Run the chain in-process. `progress` is called now and then with the step reached.
+///
+/// Legs: at leg i's hand-over step the step-k state `(x_k, v_k)` is complete with the
+/// old forcing (the half kick into `v_k` used it); the acceleration the next drift uses
+/// is recomputed with the new forcing, and the new plan is made from `(x_k, v_k)`.
+/// Post-arrival feedback: see `wavechain_agent::feedback` for the order of operations.
 pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
     let started = Instant::now();
     let n = setup.n_agents;
     let mut rec = Recording::new(setup);
     let mut metrics = vec![AgentMetrics::new(); n];
+    let mut leg_windows = LegWindows::new(setup);
+    let mut leaders = Leaders { setup, leg: 0, plan: None };
     let mut st: Vec<Kinematics> = (0..n)
         .map(|j| Kinematics {
             position: setup.start_position[j],
@@ -41,36 +128,80 @@ pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
     set_leaders(setup, &mut st, 0);
     compute_accel(setup, &mut st);
     observe(setup, &st, &mut metrics, &mut rec, 0);
+    leg_windows.observe(setup, &st, 0);
     let mut v_half = vec![[0.0; 3]; n];
     let every = (setup.steps / 100).max(1);
+    let post = setup.post;
+    let mut steps_done = setup.steps;
     for k in 0..setup.steps {
         match setup.scenario.integrator {
             Integrator::Verlet => {
+                let feedback_on = k >= post.from_step;
+                // The absorbing leader steps from the step-k positions (before the drift).
+                let absorbed = (feedback_on && post.absorbing).then(|| {
+                    absorbing_step(post.c_over_h, setup.dt_secs, &st[n - 1], st[n - 2].position, post.absorb_offset)
+                });
                 // Drift uses only the agent's own state, so it can update in place.
                 for j in 1..n - 1 {
                     (st[j].position, v_half[j]) = drift(&st[j], setup.dt_secs);
                 }
-                set_leaders(setup, &mut st, k + 1);
+                st[0] = leaders.sample(End::Left, k + 1);
+                st[n - 1] = absorbed.unwrap_or_else(|| leaders.sample(End::Right, k + 1));
+                let leg = setup.leg_at(k);
+                let next_leg = setup.leg_at(k + 1);
+                let lambda = if feedback_on { post.damping_weight } else { 0.0 };
+                // What each robot published with step k+1: followers v_{k+1/2}, leaders v_{k+1}.
+                let (v_first, v_last) = (st[0].velocity, st[n - 1].velocity);
+                let published = |i: usize| {
+                    if i == 0 {
+                        v_first
+                    } else if i + 1 == n {
+                        v_last
+                    } else {
+                        v_half[i]
+                    }
+                };
                 for j in 1..n - 1 {
-                    let a = follower_accel(
-                        setup.gain,
-                        st[j - 1].position,
-                        st[j].position,
-                        st[j + 1].position,
-                        setup.forcing[j],
-                    );
-                    st[j].acceleration = a;
-                    st[j].velocity = kick(v_half[j], a, setup.dt_secs);
+                    let vh = if lambda > 0.0 {
+                        damp_half_step(lambda, published(j - 1), v_half[j], published(j + 1))
+                    } else {
+                        v_half[j]
+                    };
+                    let (l, me, r) = (st[j - 1].position, st[j].position, st[j + 1].position);
+                    let a = follower_accel(setup.gain, l, me, r, setup.legs[leg].forcing[j]);
+                    st[j].velocity = kick(vh, a, setup.dt_secs);
+                    st[j].acceleration =
+                        if next_leg == leg { a } else { follower_accel(setup.gain, l, me, r, setup.legs[next_leg].forcing[j]) };
+                }
+                if next_leg != leg {
+                    let pos: Vec<[f64; 3]> = st.iter().map(|s| s.position).collect();
+                    let vel: Vec<[f64; 3]> = st.iter().map(|s| s.velocity).collect();
+                    match setup.leg_plan(next_leg, &pos, &vel) {
+                        Ok(p) => leaders = Leaders { setup, leg: next_leg, plan: Some(p) },
+                        Err(e) => {
+                            tracing::error!("leg {next_leg}: no plan from the state at step {}: {e}", k + 1);
+                            observe(setup, &st, &mut metrics, &mut rec, k + 1);
+                            steps_done = k + 1;
+                            break;
+                        }
+                    }
                 }
             }
             Integrator::Rk4 => rk4_step(setup, &mut st, k),
         }
         observe(setup, &st, &mut metrics, &mut rec, k + 1);
+        leg_windows.observe(setup, &st, k + 1);
         if (k + 1) % every == 0 {
             progress(k + 1);
         }
     }
-    Outcome { recording: rec, metrics, wall_secs: started.elapsed().as_secs_f64(), steps_done: setup.steps }
+    Outcome {
+        recording: rec,
+        metrics,
+        wall_secs: started.elapsed().as_secs_f64(),
+        steps_done,
+        legs: leg_windows.errors,
+    }
 }
 
 fn set_leaders(setup: &Setup, st: &mut [Kinematics], step: u64) {

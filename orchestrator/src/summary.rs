@@ -26,6 +26,12 @@ pub struct Summary {
     pub error: ErrorSummary,
     pub effort: EffortSummary,
     pub perf: PerfSummary,
+    /// With faults: faulty vs nominal window error, blast radius, lost robots.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub faults: Option<crate::faults::FaultSummary>,
+    /// With `[[legs]]` (simulator): each leg's error against its own target.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub legs: Vec<crate::sim::LegError>,
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -33,7 +39,7 @@ pub struct ErrorSummary {
     /// max / RMS over agents of `|z_j - p_j|` at the step nearest T.
     pub at_arrival_max: f64,
     pub at_arrival_rms: f64,
-    /// Over `[T, T + 2/c]`: max over agents and steps, and RMS.
+    /// Over `[T, T + 2/c]` (T the last arrival time): max over agents and steps, and RMS.
     pub window_max: f64,
     pub window_rms: f64,
     pub window_start_secs: f64,
@@ -92,13 +98,15 @@ impl Summary {
                 at_arrival_rms: m.at_arrival_rms,
                 window_max: m.windows[0].max,
                 window_rms: m.windows[0].rms(),
-                window_start_secs: s.t_arrive_secs,
-                window_end_secs: s.t_arrive_secs + 2.0 / s.wave_speed,
+                window_start_secs: s.t_final_secs(),
+                window_end_secs: s.t_final_secs() + 2.0 / s.wave_speed,
                 late_window_max: covered(1),
                 later_window_max: covered(2),
             },
             effort: EffortSummary { follower_accel_max: m.follower_accel_max, leader_accel_max: m.leader_accel_max },
             perf,
+            faults: None,
+            legs: Vec::new(),
         }
     }
 }

@@ -1,0 +1,115 @@
+//! Feedback after the last arrival (math note, section 8), as pure per-robot functions.
+//! The simulator calls them; the robot loop must call them the same way (same inputs,
+//! same order) to stay bit for bit with it.
+//!
+//! Both laws are on from the **switch step** `k_T`, the first step with `k dt >= T`
+//! (T the last arrival time; `wavechain_config::first_step_at`).
+//!
+//! ## Follower damping: a local split update, one neighbour exchange a step
+//!
+//! The law is `a_j += (beta/h^2) ((v_{j+1} - v_j) - (v_j - v_{j-1}))`. Explicitly it
+//! needs `dt < h^2/(2 beta)`, far below the chain's Courant step at large N, and an
+//! implicit step needs a global tridiagonal solve. Instead the damping is split off the
+//! Verlet step and applied to the **half-step velocity**, between the drift and the kick:
+//!
+//! ```text
+//! drift:    v_{k+1/2} = v_k + dt/2 a_k,  x_{k+1} = x_k + dt v_{k+1/2}    (own state)
+//! publish:  x_{k+1} and the UNDAMPED v_{k+1/2}; receive the neighbours' (the one exchange)
+//! damp:     v' = v_{k+1/2} + lambda ((vL + vR)/2 - v_{k+1/2})            (if k >= k_T)
+//! kick:     a_{k+1} = law(x's) + f_j,  v_{k+1} = v' + dt/2 a_{k+1}
+//! ```
+//!
+//! with `vL`, `vR` the neighbours' published velocities and
+//! `lambda = (1 - exp(-4 beta dt / h^2)) / 2` ([`damping_weight`]). Per Fourier mode
+//! `theta` this multiplies the half-step velocity by `g = 1 - 2 lambda sin^2(theta/2)`:
+//! consistent with the law for small `beta dt/h^2` (`lambda ~ 2 beta dt/h^2`), exact for
+//! the highest mode (`g = exp(-4 beta dt/h^2)`), and never negative. The split step is
+//! stable iff `lambda <= 1 - nu^2` (nu = c dt/h): for every beta when `nu <= 1/sqrt(2)`
+//! (the default nu = 0.5 included); above that the scenario check refuses betas past
+//! `wavechain_config::max_stable_damping`. The price of one exchange a step: for
+//! `beta dt/h^2 >> 1` the low modes are damped as with `beta_eff = lambda h^2/(2 dt) <=
+//! h^2/(4 dt)` ([`effective_damping`]), not beta: information moves one robot a step.
+//!
+//! What the message must carry: a follower publishes, with `x_{k+1}`, its undamped
+//! half-step velocity `v_{k+1/2}` (what `AgentState.velocity` already carries); a leader
+//! its own velocity at step k+1 (the plan's, or the absorbing leader's, below).
+//!
+//! ## Absorbing right leader
+//!
+//! From step `k_T` on, the right leader (agent N-1) moves with
+//! `u_k = -(c/h) ((x_{N-1,k} - x_{N-2,k}) - d)`, `d = p_{N-1} - p_{N-2}` its own target
+//! offset (handed to it by the orchestrator), `x_{k+1} = x_k + dt u_k`. It needs its
+//! neighbour's step-k position only (the exchange it does anyway), and publishes
+//! `u_k` as its velocity at step k+1 ([`absorbing_step`]).
+
+use crate::integrate::Kinematics;
+
+/// The damping's per-step weight `lambda = (1 - exp(-4 beta dt / h^2)) / 2` in `[0, 1/2)`;
+/// 0 when beta is 0. `h = 1/(N-1)`.
+pub fn damping_weight(beta: f64, n_agents: usize, dt_secs: f64) -> f64 {
+    if beta <= 0.0 {
+        return 0.0;
+    }
+    let h = 1.0 / (n_agents as f64 - 1.0);
+    let x = -4.0 * beta * dt_secs / (h * h);
+    // -expm1(x)/2 = (1 - e^x)/2 without cancellation for small beta.
+    -x.exp_m1() / 2.0
+}
+
+/// The damping the low modes actually see, `lambda h^2 / (2 dt)`: beta while
+/// `beta dt/h^2` is small, at most `h^2/(4 dt)`.
+pub fn effective_damping(beta: f64, n_agents: usize, dt_secs: f64) -> f64 {
+    let h = 1.0 / (n_agents as f64 - 1.0);
+    damping_weight(beta, n_agents, dt_secs) * h * h / (2.0 * dt_secs)
+}
+
+/// The damped half-step velocity: `v + lambda ((left + right)/2 - v)`, per dimension.
+/// `left`, `right`: the neighbours' published (undamped) velocities; `me`: the robot's
+/// own undamped half-step velocity.
+#[inline]
+pub fn damp_half_step(lambda: f64, left: [f64; 3], me: [f64; 3], right: [f64; 3]) -> [f64; 3] {
+    std::array::from_fn(|i| me[i] + lambda * (0.5 * (left[i] + right[i]) - me[i]))
+}
+
+/// The absorbing leader's velocity `-(c/h) ((me - left) - offset)`, per dimension.
+/// `c_over_h = c (N-1)`; `offset = p_{N-1} - p_{N-2}`.
+#[inline]
+pub fn absorbing_velocity(c_over_h: f64, left: [f64; 3], me: [f64; 3], offset: [f64; 3]) -> [f64; 3] {
+    std::array::from_fn(|i| -(c_over_h * ((me[i] - left[i]) - offset[i])))
+}
+
+/// One step of the absorbing leader from its step-k state and its neighbour's step-k
+/// position: position `x_k + dt u_k`, velocity `u_k`, acceleration `(u_k - v_k)/dt`.
+#[inline]
+pub fn absorbing_step(c_over_h: f64, dt_secs: f64, me: &Kinematics, left: [f64; 3], offset: [f64; 3]) -> Kinematics {
+    let u = absorbing_velocity(c_over_h, left, me.position, offset);
+    Kinematics {
+        position: std::array::from_fn(|i| me.position[i] + dt_secs * u[i]),
+        velocity: u,
+        acceleration: std::array::from_fn(|i| (u[i] - me.velocity[i]) / dt_secs),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weight_is_consistent_and_bounded() {
+        let (n, dt) = (101, 1e-4);
+        let h2 = 1e-4;
+        let small = damping_weight(1e-6, n, dt);
+        assert!((small - 2.0 * 1e-6 * dt / h2).abs() < 1e-10, "{small}");
+        assert!(damping_weight(1e9, n, dt) <= 0.5);
+        assert_eq!(damping_weight(0.0, n, dt), 0.0);
+        assert!((effective_damping(1e-6, n, dt) - 1e-6).abs() < 1e-10);
+    }
+
+    #[test]
+    fn rigid_motion_is_not_damped() {
+        let v = [0.3, -1.0, 2.0];
+        assert_eq!(damp_half_step(0.4, v, v, v), v);
+        let at_rest = absorbing_velocity(10.0, [1.0, 0.0, 0.0], [1.5, 0.5, 0.0], [0.5, 0.5, 0.0]);
+        assert!(at_rest.iter().all(|u| u.abs() < 1e-12));
+    }
+}

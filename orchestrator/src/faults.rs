@@ -1,0 +1,206 @@
+//! The orchestrator's side of fault injection: expanding `[[fault]]` tables into the
+//! robots' step-exact records, the wall-clock chaos schedule (kill, freeze), and the
+//! report (`faults.json`, blast radius).
+
+use serde::Serialize;
+use wavechain_agent::fault::{corrupt, kind, split_seed, FaultRecord};
+use wavechain_agent::metrics::AgentMetrics;
+use wavechain_config::{CorruptValue, FaultKind, FaultSpec, Scenario};
+
+/// Step-exact fault records for the board, sorted by robot.
+pub fn records(s: &Scenario) -> Vec<FaultRecord> {
+    let dt = s.dt_secs();
+    let steps = s.steps();
+    let mut out = Vec::new();
+    for (i, f) in s.fault.iter().enumerate() {
+        let k = match f.kind {
+            FaultKind::Crash => kind::CRASH,
+            FaultKind::Drop => kind::DROP,
+            FaultKind::Delay => kind::DELAY,
+            FaultKind::SensorNoise => kind::SENSOR_NOISE,
+            FaultKind::ActuatorNoise => kind::ACTUATOR_NOISE,
+            FaultKind::Corrupt => kind::CORRUPT,
+            FaultKind::Kill | FaultKind::Freeze => continue,
+        };
+        for j in f.agent.resolve(s.agents).unwrap_or_default() {
+            out.push(FaultRecord {
+                kind: k,
+                agent: j as u32,
+                fault: i as u32,
+                value: match f.value.unwrap_or_default() {
+                    CorruptValue::Nan => corrupt::NAN,
+                    CorruptValue::Inf => corrupt::INF,
+                    CorruptValue::Absurd => corrupt::ABSURD,
+                },
+                start_step: f.start_step(dt),
+                end_step: f.end_step(dt, steps),
+                seed: split_seed(s.seed, j as u64, i as u64),
+                p: f.p.unwrap_or(0.0),
+                delay_steps: f.steps.unwrap_or(0),
+                sigma: f.sigma.unwrap_or(0.0),
+                bias: f.bias.unwrap_or([0.0; 3]),
+            });
+        }
+    }
+    out.sort_by_key(|r| (r.agent, r.fault));
+    out
+}
+
+/// One orchestrator action at a wall-clock time after release.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChaosEvent {
+    pub at_secs: f64,
+    pub agent: usize,
+    pub signal: i32,
+    pub fault: usize,
+    pub fired_at_secs: Option<f64>,
+    /// The robot's progress when the signal was sent.
+    pub step_at_fire: Option<u64>,
+}
+
+/// The kill / freeze schedule, in time order (a freeze is SIGSTOP then SIGCONT).
+pub fn chaos_schedule(s: &Scenario) -> Vec<ChaosEvent> {
+    let mut out = Vec::new();
+    for (i, f) in s.fault.iter().enumerate() {
+        let at = f.at_secs.unwrap_or(0.0);
+        let agents = f.agent.resolve(s.agents).unwrap_or_default();
+        let ev = |agent, at_secs, signal| ChaosEvent { at_secs, agent, signal, fault: i, fired_at_secs: None, step_at_fire: None };
+        match f.kind {
+            FaultKind::Kill => out.extend(agents.iter().map(|&j| ev(j, at, libc::SIGKILL))),
+            FaultKind::Freeze => {
+                let d = f.duration_secs.unwrap_or(0.0);
+                out.extend(agents.iter().map(|&j| ev(j, at, libc::SIGSTOP)));
+                out.extend(agents.iter().map(|&j| ev(j, at + d, libc::SIGCONT)));
+            }
+            _ => {}
+        }
+    }
+    out.sort_by(|a, b| a.at_secs.total_cmp(&b.at_secs));
+    out
+}
+
+/// A lost robot, as the supervisor saw it.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Detection {
+    pub agent: usize,
+    pub pid: u32,
+    /// "exited (killed by signal 9)" or "hung (no progress for 5.0 s)".
+    pub how: String,
+    /// Its last published step (None: it published none).
+    pub last_published_step: Option<u64>,
+    /// Wall-clock seconds after release when the supervisor detected it.
+    pub detected_at_secs: f64,
+    /// Seconds from the loss (death seen, or last progress) to the detection.
+    pub latency_secs: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct FaultEntry {
+    pub index: usize,
+    pub spec: FaultSpec,
+    pub agents: Vec<usize>,
+    /// step-exact: the step it acts from; wall-clock: when it was sent.
+    pub takes_effect: String,
+    pub step_exact: bool,
+}
+
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct Counters {
+    /// Incoming messages lost to drop faults.
+    pub dropped: u64,
+    /// Messages refused at the receive boundary (wrong run/sender/step, non-finite, implausible, corrupt).
+    pub rejected: u64,
+    /// Steps at which a robot used the last valid content of a neighbour instead of a fresh one.
+    pub stale: u64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct FaultReport {
+    pub on_neighbor_loss: String,
+    pub faults: Vec<FaultEntry>,
+    pub counters: Counters,
+    pub detections: Vec<Detection>,
+    /// Per robot: (dropped, rejected, stale) for robots with any.
+    pub per_robot: Vec<RobotCounters>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RobotCounters {
+    pub agent: usize,
+    pub dropped: u64,
+    pub rejected: u64,
+    pub stale: u64,
+}
+
+/// Faulty vs nominal, and who ended up off target.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct FaultSummary {
+    pub nominal_window_max: f64,
+    pub faulty_window_max: f64,
+    pub blast_radius: BlastRadius,
+    pub lost: Vec<usize>,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct BlastRadius {
+    /// Robots (not lost) whose window error exceeds the nominal one by more than `tolerance`.
+    pub robots: usize,
+    /// How far along the chain from the nearest faulted robot the farthest of them is.
+    pub extent: usize,
+    pub tolerance: f64,
+    pub indices: Vec<usize>,
+}
+
+pub fn entries(s: &Scenario, chaos: &[ChaosEvent]) -> Vec<FaultEntry> {
+    let dt = s.dt_secs();
+    s.fault
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let wall = f.kind.is_wall_clock();
+            let takes_effect = if wall {
+                match chaos.iter().find(|e| e.fault == i && e.fired_at_secs.is_some()) {
+                    Some(e) => format!(
+                        "sent at {:.3} s wall clock (robot at step {}); not step-exact",
+                        e.fired_at_secs.unwrap_or(0.0),
+                        e.step_at_fire.unwrap_or(0)
+                    ),
+                    None => "not sent (the run ended first)".into(),
+                }
+            } else {
+                format!("step {} (t = {} s)", f.start_step(dt), f.start_step(dt) as f64 * dt)
+            };
+            FaultEntry {
+                index: i,
+                spec: f.clone(),
+                agents: f.agent.resolve(s.agents).unwrap_or_default(),
+                takes_effect,
+                step_exact: !wall,
+            }
+        })
+        .collect()
+}
+
+pub fn blast(s: &Scenario, faulty: &[AgentMetrics], nominal: &[AgentMetrics], lost: &[usize]) -> FaultSummary {
+    let faulted: Vec<usize> = s.fault.iter().flat_map(|f| f.agent.resolve(s.agents).unwrap_or_default()).collect();
+    let tol = s.blast_tolerance;
+    let mut indices = Vec::new();
+    for (j, (f, n)) in faulty.iter().zip(nominal).enumerate() {
+        if lost.contains(&j) {
+            continue;
+        }
+        let off = !(f.windows[0].max <= n.windows[0].max + tol);
+        if off {
+            indices.push(j);
+        }
+    }
+    let extent =
+        indices.iter().map(|&j| faulted.iter().map(|&f| j.abs_diff(f)).min().unwrap_or(0)).max().unwrap_or(0);
+    let wmax = |m: &[AgentMetrics]| m.iter().map(|a| a.windows[0].max).fold(0.0f64, |a, b| if b.is_nan() { f64::NAN } else { a.max(b) });
+    FaultSummary {
+        nominal_window_max: wmax(nominal),
+        faulty_window_max: wmax(faulty),
+        blast_radius: BlastRadius { robots: indices.len(), extent, tolerance: tol, indices },
+        lost: lost.to_vec(),
+    }
+}

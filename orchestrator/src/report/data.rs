@@ -1,0 +1,333 @@
+//! Reading a run directory back: every file checked, every problem naming its file.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+use wavechain_config::{InitialSpec, Scenario, TargetSpec};
+
+use super::ReportError;
+use crate::record::Recording;
+use crate::setup::Setup;
+
+/// Samples of the dense target curve drawn under the agents.
+const CURVE_SAMPLES: usize = 600;
+
+/// One run directory, loaded and checked.
+#[derive(Debug)]
+pub struct RunData {
+    pub dir: PathBuf,
+    /// `summary.json` as read (kept generic: it grows new fields over time).
+    pub summary: Value,
+    pub scenario: Scenario,
+    pub n: usize,
+    pub dims: usize,
+    pub t_arrive: f64,
+    pub wave_speed: f64,
+    /// Time of each recorded frame.
+    pub times: Vec<f64>,
+    /// `positions[f * n + j]`.
+    pub positions: Vec<[f64; 3]>,
+    /// `p_j` and the dense target curve, when they could be rebuilt.
+    pub targets: Option<Vec<[f64; 3]>>,
+    pub curve: Option<Vec<[f64; 3]>>,
+    /// `|z_j - p_j|`, frame-major like `positions`.
+    pub errors: Option<Vec<f64>>,
+    pub plan: PlanTable,
+    /// Things the report could not show, said in `report.md`.
+    pub notes: Vec<String>,
+}
+
+/// `plan.csv`: a header and numeric rows.
+#[derive(Debug, Clone)]
+pub struct PlanTable {
+    pub columns: Vec<String>,
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl PlanTable {
+    pub fn column(&self, name: &str) -> Option<Vec<f64>> {
+        let i = self.columns.iter().position(|c| c == name)?;
+        Some(self.rows.iter().map(|r| r[i]).collect())
+    }
+}
+
+impl RunData {
+    pub fn frames(&self) -> usize {
+        self.times.len()
+    }
+
+    pub fn at(&self, frame: usize, agent: usize) -> [f64; 3] {
+        self.positions[frame * self.n + agent]
+    }
+
+    pub fn error(&self, frame: usize, agent: usize) -> Option<f64> {
+        self.errors.as_ref().map(|e| e[frame * self.n + agent])
+    }
+
+    /// Up to `k` evenly spaced agents, both ends included.
+    pub fn sample_agents(&self, k: usize) -> Vec<usize> {
+        sample_indices(self.n, k)
+    }
+
+    /// The frame whose time is nearest `t`.
+    pub fn frame_near(&self, t: f64) -> usize {
+        let mut best = 0;
+        for (f, &tf) in self.times.iter().enumerate() {
+            if (tf - t).abs() < (self.times[best] - t).abs() {
+                best = f;
+            }
+        }
+        best
+    }
+
+    /// Max over agents of the error, per frame.
+    pub fn max_error_per_frame(&self) -> Option<Vec<f64>> {
+        let e = self.errors.as_ref()?;
+        Some(e.chunks(self.n).map(|c| c.iter().fold(0.0f64, |a, &b| a.max(b))).collect())
+    }
+
+    /// A short label: "circle, N = 100".
+    pub fn label(&self) -> String {
+        format!("{}, N = {}", self.scenario.target.kind_name(), self.n)
+    }
+
+    pub fn window_end(&self) -> f64 {
+        self.t_arrive + 2.0 / self.wave_speed
+    }
+
+    /// A number of summary.json by dotted path ("error.window_max").
+    pub fn summary_f64(&self, path: &str) -> Option<f64> {
+        path.split('.').try_fold(&self.summary, |v, k| v.get(k))?.as_f64()
+    }
+}
+
+pub fn sample_indices(n: usize, k: usize) -> Vec<usize> {
+    if n == 0 {
+        return Vec::new();
+    }
+    let k = k.clamp(1, n);
+    if k == 1 {
+        return vec![0];
+    }
+    let mut v: Vec<usize> = (0..k).map(|i| ((i * (n - 1)) as f64 / (k - 1) as f64).round() as usize).collect();
+    v.dedup();
+    v
+}
+
+fn corrupt(file: &Path, reason: impl Into<String>) -> ReportError {
+    ReportError::Corrupt { file: file.to_path_buf(), reason: reason.into() }
+}
+
+fn read_text(file: &Path) -> Result<String, ReportError> {
+    match fs::read(file) {
+        Ok(bytes) => String::from_utf8(bytes).map_err(|_| corrupt(file, "not UTF-8 text")),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(ReportError::Missing { file: file.to_path_buf() }),
+        Err(e) => Err(ReportError::Read { file: file.to_path_buf(), source: e }),
+    }
+}
+
+/// Whether `dir` looks like a run directory (has a summary.json).
+pub fn is_run_dir(dir: &Path) -> bool {
+    dir.join("summary.json").is_file()
+}
+
+/// Load and check a run directory.
+pub fn load_run(dir: &Path) -> Result<RunData, ReportError> {
+    let mut notes = Vec::new();
+
+    let f = dir.join("summary.json");
+    let summary: Value = serde_json::from_str(&read_text(&f)?).map_err(|e| corrupt(&f, e.to_string()))?;
+    let summary_agents = summary
+        .get("agents")
+        .and_then(Value::as_u64)
+        .ok_or_else(|| corrupt(&f, "no `agents` number"))? as usize;
+
+    let f = dir.join("scenario.json");
+    let mut scenario: Scenario = serde_json::from_str(&read_text(&f)?).map_err(|e| corrupt(&f, e.to_string()))?;
+    if scenario.agents != summary_agents {
+        return Err(corrupt(&f, format!("has {} agents, summary.json says {summary_agents}", scenario.agents)));
+    }
+    let points_ok = reload_points(&mut scenario, &mut notes);
+
+    let f = dir.join("trajectory.npy");
+    if !f.exists() {
+        return Err(ReportError::Missing { file: f });
+    }
+    let (shape, values) = Recording::read_npy(&f).map_err(|e| match e.kind() {
+        std::io::ErrorKind::InvalidData => corrupt(&f, strip_prefix(&e.to_string(), &f)),
+        _ => ReportError::Read { file: f.clone(), source: e },
+    })?;
+    if shape.len() != 3 || shape[2] != 3 {
+        return Err(corrupt(&f, format!("shape {shape:?}, expected (frames, N, 3)")));
+    }
+    let (frames, n) = (shape[0], shape[1]);
+    if n != summary_agents {
+        return Err(corrupt(&f, format!("has {n} agents, summary.json says {summary_agents}")));
+    }
+    if frames == 0 {
+        return Err(corrupt(&f, "has no frames"));
+    }
+    if values.iter().any(|v| !v.is_finite()) {
+        return Err(corrupt(&f, "holds non-finite positions"));
+    }
+    let positions: Vec<[f64; 3]> = values.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+
+    // Frame times: the recorded steps of the scenario; a cut-short run recorded fewer
+    // frames (and its last one may be off the stride), so then trajectory.csv says.
+    let dt = scenario.dt_secs();
+    let stride = scenario.record_stride().max(1);
+    let steps = scenario.steps();
+    let recorded: Vec<u64> = (0..=steps).filter(|k| k % stride == 0 || *k == steps).collect();
+    let times: Vec<f64> = if recorded.len() == frames {
+        recorded.iter().map(|&k| k as f64 * dt).collect()
+    } else {
+        csv_times(&dir.join("trajectory.csv"), frames)?
+    };
+
+    let f = dir.join("plan.csv");
+    let plan = read_plan(&f)?;
+
+    let (mut targets, mut curve) = (None, None);
+    if points_ok {
+        match Setup::new(scenario.clone()) {
+            Ok(setup) => {
+                let shaped = wavechain_leader::scenario::shaped(&scenario.target, &scenario);
+                curve = Some(
+                    (0..=CURVE_SAMPLES).map(|i| shaped.point(i as f64 / CURVE_SAMPLES as f64)).collect::<Vec<_>>(),
+                );
+                targets = Some(setup.targets);
+            }
+            Err(e) => notes.push(format!("the target could not be rebuilt from scenario.json ({e}): no error figures")),
+        }
+    }
+    let errors = targets.as_ref().map(|p: &Vec<[f64; 3]>| {
+        positions
+            .iter()
+            .enumerate()
+            .map(|(i, z)| {
+                let p = p[i % n];
+                ((z[0] - p[0]).powi(2) + (z[1] - p[1]).powi(2) + (z[2] - p[2]).powi(2)).sqrt()
+            })
+            .collect()
+    });
+
+    Ok(RunData {
+        dir: dir.to_path_buf(),
+        summary,
+        n,
+        dims: scenario.dims(),
+        t_arrive: scenario.t_arrive_secs,
+        wave_speed: scenario.wave_speed,
+        scenario,
+        times,
+        positions,
+        targets,
+        curve,
+        errors,
+        plan,
+        notes,
+    })
+}
+
+fn strip_prefix(msg: &str, file: &Path) -> String {
+    msg.strip_prefix(&format!("{}: ", file.display())).unwrap_or(msg).to_string()
+}
+
+/// Points targets keep their points out of scenario.json: read them again from the file.
+fn reload_points(scenario: &mut Scenario, notes: &mut Vec<String>) -> bool {
+    let mut ok = true;
+    let mut fill = |spec: &mut TargetSpec, key: &str| {
+        if let TargetSpec::Points { file, points, .. } = spec {
+            let read = fs::read_to_string(&*file)
+                .map_err(|e| e.to_string())
+                .and_then(|t| wavechain_config::parse_points(&t, &file.display().to_string(), key).map_err(|p| {
+                    p.iter().map(|p| p.message.clone()).collect::<Vec<_>>().join("; ")
+                }));
+            match read {
+                Ok((p, _)) => *points = p,
+                Err(e) => {
+                    notes.push(format!(
+                        "the points file {} of `{key}` could not be read again ({e}): no target overlay or error figures",
+                        file.display()
+                    ));
+                    ok = false;
+                }
+            }
+        }
+    };
+    fill(&mut scenario.target, "target");
+    if let InitialSpec::Curve { curve } = &mut scenario.initial {
+        fill(curve, "initial.curve");
+    }
+    ok
+}
+
+/// The distinct frame times of trajectory.csv (`step,t_secs,agent,x,y,z`).
+fn csv_times(f: &Path, frames: usize) -> Result<Vec<f64>, ReportError> {
+    let text = read_text(f)?;
+    let mut times = Vec::with_capacity(frames);
+    for (i, line) in text.lines().enumerate().skip(1) {
+        let mut it = line.split(',');
+        let (_, t, agent) = (it.next(), it.next(), it.next());
+        if agent.map(str::trim) == Some("0") {
+            let t: f64 = t
+                .and_then(|t| t.trim().parse().ok())
+                .ok_or_else(|| corrupt(f, format!("line {}: bad t_secs", i + 1)))?;
+            times.push(t);
+        }
+    }
+    if times.len() != frames {
+        return Err(corrupt(f, format!("has {} frames, trajectory.npy has {frames}", times.len())));
+    }
+    Ok(times)
+}
+
+/// `plan.csv`: a header of names, then rows of numbers, all the same width.
+pub fn read_plan(f: &Path) -> Result<PlanTable, ReportError> {
+    let table = read_numeric_csv(f)?;
+    for need in ["t_secs", "left_x", "left_vx", "left_ax"] {
+        if !table.columns.iter().any(|c| c == need) {
+            return Err(corrupt(f, format!("no `{need}` column")));
+        }
+    }
+    let rows = table
+        .rows
+        .into_iter()
+        .enumerate()
+        .map(|(i, r)| {
+            r.into_iter()
+                .map(|v| v.ok_or_else(|| corrupt(f, format!("line {}: a value is not a number", i + 2))))
+                .collect::<Result<Vec<f64>, _>>()
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    if rows.is_empty() {
+        return Err(corrupt(f, "has no rows"));
+    }
+    Ok(PlanTable { columns: table.columns, rows })
+}
+
+/// A CSV with a header; each cell parsed as a number where it is one.
+#[derive(Debug, Clone)]
+pub struct CsvTable {
+    pub columns: Vec<String>,
+    pub rows: Vec<Vec<Option<f64>>>,
+    pub raw: Vec<Vec<String>>,
+}
+
+pub fn read_numeric_csv(f: &Path) -> Result<CsvTable, ReportError> {
+    let text = read_text(f)?;
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let header = lines.next().ok_or_else(|| corrupt(f, "is empty"))?;
+    let columns: Vec<String> = header.split(',').map(|c| c.trim().trim_matches('"').to_string()).collect();
+    let (mut rows, mut raw) = (Vec::new(), Vec::new());
+    for (i, line) in lines.enumerate() {
+        let cells: Vec<String> = line.split(',').map(|c| c.trim().trim_matches('"').to_string()).collect();
+        if cells.len() != columns.len() {
+            return Err(corrupt(f, format!("line {}: {} fields, the header has {}", i + 2, cells.len(), columns.len())));
+        }
+        rows.push(cells.iter().map(|c| c.parse::<f64>().ok().filter(|v| v.is_finite())).collect());
+        raw.push(cells);
+    }
+    Ok(CsvTable { columns, rows, raw })
+}

@@ -1,0 +1,235 @@
+//! `wavechain report` and `wavechain paper`: every figure is written, decodes as a PNG or
+//! SVG of its size and is not blank; bad run directories fail with exit code 2 and name
+//! the file.
+
+mod support;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+use support::*;
+
+fn wavechain(args: &[&str]) -> Output {
+    Command::new(wavechain_exe())
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap_or_else(|e| panic!("running wavechain: {e}"))
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap_or_default()
+}
+
+fn ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "exit {:?}\nstdout: {}\nstderr: {}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A small knot run directory (fast in debug builds), optionally with `--plots`.
+fn knot_run(name: &str, plots: bool) -> PathBuf {
+    let dir = scratch(name).join("run");
+    let mut args = vec!["simulate", "--preset", "knot", "--agents", "30", "--out", s(&dir)];
+    if plots {
+        args.push("--plots");
+    }
+    ok(&wavechain(&args));
+    dir
+}
+
+/// The run figures and their pixel sizes.
+const RUN_FIGURES: [(&str, u32, u32); 6] = [
+    ("trajectories", 640, 600),
+    ("snapshots", 1500, 540),
+    ("error", 1000, 600),
+    ("error_log", 1000, 600),
+    ("plan", 1000, 1000),
+    ("error_heatmap", 1100, 700),
+];
+
+/// Decode a PNG; check its size and that it is not blank (>= 1% of its pixels differ
+/// from the most common colour, and it has many colours: lines, text, fills).
+fn check_png(path: &Path, width: u32, height: u32) {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap_or_else(|e| panic!("{}: not a PNG: {e}", path.display()));
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap_or_else(|e| panic!("{}: bad PNG data: {e}", path.display()));
+    assert_eq!((info.width, info.height), (width, height), "{}: size", path.display());
+    let channels = info.color_type.samples();
+    assert!(channels >= 3, "{}: colour type {:?}", path.display(), info.color_type);
+    let mut counts: HashMap<&[u8], usize> = HashMap::new();
+    for px in buf[..info.buffer_size()].chunks_exact(channels) {
+        *counts.entry(px).or_default() += 1;
+    }
+    let total = (width * height) as usize;
+    let background = counts.values().copied().max().unwrap_or(0);
+    assert!(total - background >= total / 100, "{}: blank ({} non-background pixels)", path.display(), total - background);
+    assert!(counts.len() >= 16, "{}: only {} colours", path.display(), counts.len());
+}
+
+fn check_svg(path: &Path, width: u32, height: u32) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let start = text.find("<svg").unwrap_or_else(|| panic!("{}: no <svg root", path.display()));
+    let root = &text[start..text[start..].find('>').map_or(text.len(), |e| start + e)];
+    assert!(root.contains(&format!("width=\"{width}\"")), "{}: root {root}", path.display());
+    assert!(root.contains(&format!("height=\"{height}\"")), "{}: root {root}", path.display());
+    assert!(text.trim_end().ends_with("</svg>"), "{}: not closed", path.display());
+    assert!(text.len() > 5_000, "{}: only {} bytes", path.display(), text.len());
+    assert!(text.contains("<text"), "{}: no text (axes, titles)", path.display());
+    assert!(text.matches("<polyline").count() + text.matches("<rect").count() + text.matches("<circle").count() > 10);
+}
+
+#[test]
+fn report_writes_every_figure_and_report_md() {
+    watchdog(120, "report", || {
+        let dir = knot_run("report", false);
+        let out = wavechain(&["report", s(&dir)]);
+        ok(&out);
+        for (stem, w, h) in RUN_FIGURES {
+            check_png(&dir.join(format!("{stem}.png")), w, h);
+            check_svg(&dir.join(format!("{stem}.svg")), w, h);
+        }
+        let md = std::fs::read_to_string(dir.join("report.md")).unwrap_or_default();
+        assert!(md.contains("| `error.window_max` |"), "{md}");
+        assert!(md.contains("| `agents` | 30 |"), "{md}");
+        for (stem, _, _) in RUN_FIGURES {
+            assert!(md.contains(&format!("]({stem}.png)")), "report.md lacks {stem}.png");
+        }
+        let _ = std::fs::remove_dir_all(dir.parent().unwrap_or(&dir));
+    });
+}
+
+#[test]
+fn simulate_with_plots_writes_the_figures() {
+    watchdog(120, "simulate --plots", || {
+        let dir = knot_run("plots", true);
+        for (stem, _, _) in RUN_FIGURES {
+            assert!(dir.join(format!("{stem}.png")).is_file(), "{stem}.png");
+            assert!(dir.join(format!("{stem}.svg")).is_file(), "{stem}.svg");
+        }
+        assert!(dir.join("report.md").is_file());
+        let _ = std::fs::remove_dir_all(dir.parent().unwrap_or(&dir));
+    });
+}
+
+/// `report` on `dir` fails with exit code 2 and an error naming `file`.
+fn fails_naming(dir: &Path, file: &str) {
+    let out = wavechain(&["report", s(dir)]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "stderr: {err}");
+    assert!(err.contains(file), "error does not name {file}: {err}");
+    assert!(!dir.join("report.md").exists(), "report.md written despite the error");
+}
+
+#[test]
+fn missing_or_corrupt_files_fail_naming_the_file() {
+    watchdog(120, "bad run dirs", || {
+        let base = knot_run("bad", false);
+        let copy = |name: &str| {
+            let d = base.with_file_name(name);
+            std::fs::create_dir_all(&d).unwrap_or_else(|e| panic!("{e}"));
+            for f in ["summary.json", "scenario.json", "trajectory.csv", "trajectory.npy", "plan.csv"] {
+                std::fs::copy(base.join(f), d.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+            }
+            d
+        };
+
+        let d = copy("no-summary");
+        std::fs::remove_file(d.join("summary.json")).unwrap_or_default();
+        fails_naming(&d, "summary.json");
+
+        let d = copy("truncated-npy");
+        let bytes = std::fs::read(d.join("trajectory.npy")).unwrap_or_default();
+        std::fs::write(d.join("trajectory.npy"), &bytes[..bytes.len() / 2]).unwrap_or_default();
+        fails_naming(&d, "trajectory.npy");
+
+        let d = copy("no-npy");
+        std::fs::remove_file(d.join("trajectory.npy")).unwrap_or_default();
+        fails_naming(&d, "trajectory.npy");
+
+        let d = copy("bad-scenario");
+        std::fs::write(d.join("scenario.json"), "{ \"agents\": ").unwrap_or_default();
+        fails_naming(&d, "scenario.json");
+
+        let d = copy("bad-plan");
+        let plan = std::fs::read_to_string(d.join("plan.csv")).unwrap_or_default();
+        std::fs::write(d.join("plan.csv"), plan.replacen("\n0,", "\n0,zero,", 1)).unwrap_or_default();
+        fails_naming(&d, "plan.csv");
+
+        let d = copy("no-plan");
+        std::fs::remove_file(d.join("plan.csv")).unwrap_or_default();
+        fails_naming(&d, "plan.csv");
+
+        let d = base.with_file_name("empty");
+        std::fs::create_dir_all(&d).unwrap_or_default();
+        fails_naming(&d, "summary.json");
+
+        fails_naming(&base.with_file_name("does-not-exist"), "does-not-exist");
+        let _ = std::fs::remove_dir_all(base.parent().unwrap_or(&base));
+    });
+}
+
+#[test]
+fn experiment_csv_is_plotted_against_its_first_column() {
+    watchdog(60, "experiment", || {
+        let dir = scratch("experiment");
+        std::fs::write(
+            dir.join("experiment.csv"),
+            "loss_rate,window_error_max,window_error_rms,blast_radius_agents,label\n\
+             0.0,1e-4,2e-5,0,a\n0.01,3e-3,4e-4,12,b\n0.05,2e-2,3e-3,40,c\n0.1,8e-2,1e-2,71,d\n",
+        )
+        .unwrap_or_default();
+        ok(&wavechain(&["report", s(&dir)]));
+        check_png(&dir.join("experiment.png"), 1000, 900);
+        check_svg(&dir.join("experiment.svg"), 1000, 900);
+        let md = std::fs::read_to_string(dir.join("report.md")).unwrap_or_default();
+        assert!(md.contains("| loss_rate | window_error_max |"), "{md}");
+
+        // A non-numeric first column (categories) and errors only: one panel.
+        std::fs::write(dir.join("experiment.csv"), "method,window_error_max\none-sided,1e-3\ntwo-sided,4e-4\n")
+            .unwrap_or_default();
+        ok(&wavechain(&["report", s(&dir)]));
+        check_png(&dir.join("experiment.png"), 1000, 560);
+
+        std::fs::write(dir.join("experiment.csv"), "a,b\n1,2,3\n").unwrap_or_default();
+        fails_naming(&dir, "experiment.csv");
+        let _ = std::fs::remove_dir_all(&dir);
+    });
+}
+
+#[test]
+fn paper_in_process_writes_the_side_by_side_figures_and_table() {
+    watchdog(120, "paper", || {
+        let dir = scratch("paper").join("paper");
+        let out = wavechain(&["paper", "--in-process", "--sizes", "20,40", "--targets", "circle,knot", "--out", s(&dir)]);
+        ok(&out);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("[4/4] knot, N = 40"), "no progress: {err}");
+        for (stem, w, h) in [
+            ("fig1_trajectories", 1280, 600),
+            ("fig2_knot", 1500, 1040),
+            ("fig3_circle_error", 1500, 600),
+            ("fig3_circle_error_log", 1500, 600),
+            ("max_error", 1100, 650),
+        ] {
+            check_png(&dir.join(format!("{stem}.png")), w, h);
+            check_svg(&dir.join(format!("{stem}.svg")), w, h);
+        }
+        let md = std::fs::read_to_string(dir.join("paper.md")).unwrap_or_default();
+        assert!(md.contains("| circle | 40 |"), "{md}");
+        assert!(md.contains("| knot | 20 |"), "{md}");
+        for run in ["circle-20", "circle-40", "knot-20", "knot-40"] {
+            assert!(dir.join(run).join("summary.json").is_file(), "{run}");
+            assert!(dir.join(run).join("error_log.png").is_file(), "{run}");
+        }
+        let _ = std::fs::remove_dir_all(dir.parent().unwrap_or(&dir));
+    });
+}
