@@ -5,7 +5,7 @@
 //! Both laws are on from the **switch step** `k_T`, the first step with `k dt >= T`
 //! (T the last arrival time; `wavechain_config::first_step_at`).
 //!
-//! ## Follower damping: a local split update, one neighbour exchange a step
+//! ## Follower damping: a local split update, sub-stepped
 //!
 //! The law is `a_j += (beta/h^2) ((v_{j+1} - v_j) - (v_j - v_{j-1}))`. Explicitly it
 //! needs `dt < h^2/(2 beta)`, far below the chain's Courant step at large N, and an
@@ -15,20 +15,26 @@
 //! ```text
 //! drift:    v_{k+1/2} = v_k + dt/2 a_k,  x_{k+1} = x_k + dt v_{k+1/2}    (own state)
 //! publish:  x_{k+1} and the UNDAMPED v_{k+1/2}; receive the neighbours' (the one exchange)
-//! damp:     v' = v_{k+1/2} + lambda ((vL + vR)/2 - v_{k+1/2})            (if k >= k_T)
-//! kick:     a_{k+1} = law(x's) + f_j,  v_{k+1} = v' + dt/2 a_{k+1}
+//! damp:     s times (if k >= k_T):  v <- v + lambda ((vL + vR)/2 - v)
+//!           (sub-step 1 with the velocities of the step's message; sub-step m > 1 needs
+//!           the neighbours' velocities after their sub-step m-1: one more exchange each)
+//! kick:     a_{k+1} = law(x's) + f_j,  v_{k+1} = v + dt/2 a_{k+1}
 //! ```
 //!
-//! with `vL`, `vR` the neighbours' published velocities and
-//! `lambda = (1 - exp(-4 beta dt / h^2)) / 2` ([`damping_weight`]). Per Fourier mode
+//! with `vL`, `vR` the neighbours' velocities (leaders: their step-k+1 velocity, fixed
+//! over the sub-steps), `s` = `post_arrival.damping_substeps` (default
+//! `wavechain_config::auto_substeps`) and `lambda = (1 - exp(-4 beta (dt/s) / h^2)) / 2`
+//! ([`damping_weight`] of `dt/s`). What follows is for s = 1; per sub-step likewise,
+//! and the highest mode's factor over the step is `exp(-4 beta dt/h^2)` for every s. Per Fourier mode
 //! `theta` this multiplies the half-step velocity by `g = 1 - 2 lambda sin^2(theta/2)`:
 //! consistent with the law for small `beta dt/h^2` (`lambda ~ 2 beta dt/h^2`), exact for
 //! the highest mode (`g = exp(-4 beta dt/h^2)`), and never negative. The split step is
 //! stable iff `lambda <= 1 - nu^2` (nu = c dt/h): for every beta when `nu <= 1/sqrt(2)`
 //! (the default nu = 0.5 included); above that the scenario check refuses betas past
-//! `wavechain_config::max_stable_damping`. The price of one exchange a step: for
-//! `beta dt/h^2 >> 1` the low modes are damped as with `beta_eff = lambda h^2/(2 dt) <=
-//! h^2/(4 dt)` ([`effective_damping`]), not beta: information moves one robot a step.
+//! `wavechain_config::max_stable_damping` (the same bound for every s). The price of one
+//! exchange a step (s = 1): for `beta dt/h^2 >> 1` the low modes are damped as with
+//! `beta_eff = lambda h^2/(2 dt) <= h^2/(4 dt)` ([`effective_damping`]), not beta:
+//! information moves one robot a sub-step. Sub-steps buy back beta at one exchange each.
 //!
 //! What the message must carry: a follower publishes, with `x_{k+1}`, its undamped
 //! half-step velocity `v_{k+1/2}` (what `AgentState.velocity` already carries); a leader
@@ -56,11 +62,12 @@ pub fn damping_weight(beta: f64, n_agents: usize, dt_secs: f64) -> f64 {
     -x.exp_m1() / 2.0
 }
 
-/// The damping the low modes actually see, `lambda h^2 / (2 dt)`: beta while
-/// `beta dt/h^2` is small, at most `h^2/(4 dt)`.
-pub fn effective_damping(beta: f64, n_agents: usize, dt_secs: f64) -> f64 {
+/// The damping the low modes actually see, `s lambda h^2 / (2 dt)` with s sub-steps:
+/// beta while `beta dt/(s h^2)` is small, at most `s h^2/(4 dt)`.
+pub fn effective_damping(beta: f64, n_agents: usize, dt_secs: f64, substeps: u32) -> f64 {
     let h = 1.0 / (n_agents as f64 - 1.0);
-    damping_weight(beta, n_agents, dt_secs) * h * h / (2.0 * dt_secs)
+    let s = f64::from(substeps.max(1));
+    s * damping_weight(beta, n_agents, dt_secs / s) * h * h / (2.0 * dt_secs)
 }
 
 /// The damped half-step velocity: `v + lambda ((left + right)/2 - v)`, per dimension.
@@ -102,7 +109,8 @@ mod tests {
         assert!((small - 2.0 * 1e-6 * dt / h2).abs() < 1e-10, "{small}");
         assert!(damping_weight(1e9, n, dt) <= 0.5);
         assert_eq!(damping_weight(0.0, n, dt), 0.0);
-        assert!((effective_damping(1e-6, n, dt) - 1e-6).abs() < 1e-10);
+        assert!((effective_damping(1e-6, n, dt, 1) - 1e-6).abs() < 1e-10);
+        assert!(effective_damping(1.0, n, dt, 1) < 0.25 && effective_damping(1.0, n, dt, 64) > 0.96);
     }
 
     #[test]

@@ -31,7 +31,7 @@ pub struct PostArrivalSpec {
     pub damping: f64,
     /// Relaxation sub-steps of the damping per step, 1..=1000; each after the first needs
     /// one more velocity exchange with the neighbours. `None`: [`auto_substeps`], enough
-    /// for the low modes to see about 80 % of beta or more.
+    /// for the low modes to see 97 % of beta or more.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub damping_substeps: Option<u32>,
     /// The right leader moves with `-(c/h) ((z_{N-1} - z_{N-2}) - (p_{N-1} - p_{N-2}))`.
@@ -41,11 +41,13 @@ pub struct PostArrivalSpec {
 /// Most damping sub-steps accepted.
 pub const MAX_DAMPING_SUBSTEPS: u32 = 1000;
 
-/// The default number of damping sub-steps: `ceil(8 beta dt / h^2)`, so that each
-/// sub-step's `x = 4 beta (dt/s) / h^2 <= 1/2` (low modes then see `beta (1 - e^-x)/x
-/// >= 0.79 beta`), at least 1, at most [`MAX_DAMPING_SUBSTEPS`].
+/// The default number of damping sub-steps: `ceil(64 beta dt / h^2)`, so that each
+/// sub-step's `x = 4 beta (dt/s) / h^2 <= 1/16` (low modes then see `beta (1 - e^-x)/x
+/// >= 0.97 beta`), at least 1, at most [`MAX_DAMPING_SUBSTEPS`]. Set
+/// `damping_substeps = 1` for one exchange a step (low modes then see at most
+/// `h^2 / (4 dt)`).
 pub fn auto_substeps(beta: f64, h: f64, dt_secs: f64) -> u32 {
-    let s = (8.0 * beta * dt_secs / (h * h)).ceil();
+    let s = (64.0 * beta * dt_secs / (h * h)).ceil();
     if s.is_finite() {
         (s as u32).clamp(1, MAX_DAMPING_SUBSTEPS)
     } else {

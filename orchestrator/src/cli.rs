@@ -16,7 +16,8 @@ use clap::{Args, Parser, Subcommand};
 use wavechain_config::{Scenario, Source};
 
 use crate::output::write_run_dir;
-use crate::runtime::{LaunchOptions, RobotBin, RuntimeError, Swarm};
+use crate::execute::{run_multiprocess, Executed};
+use crate::runtime::{RobotBin, RuntimeError};
 use crate::setup::Setup;
 use crate::sim::simulate;
 use crate::summary::{PerfSummary, Summary};
@@ -66,6 +67,8 @@ pub enum Command {
     Run(RunArgs),
     /// Benchmark: simulator, runtime and a plain-pipes chain side by side, at each N.
     Bench(BenchArgs),
+    /// Run a sweep over scenario and fault parameters (one multi-process run per row).
+    Experiment(ExperimentArgs),
     /// Figures (PNG, SVG) and report.md from a run's or an experiment's output directory.
     Report(ReportArgs),
     /// Regenerate the paper's evidence: line, circle, knot at N = 100 and 1000, side by side.
@@ -93,6 +96,18 @@ pub struct PaperArgs {
     #[arg(long, value_delimiter = ',', default_value = "line,circle,knot")]
     pub targets: Vec<String>,
     /// Robot executable, as for `run --robots`.
+    #[arg(long, default_value = "self")]
+    pub robots: String,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct ExperimentArgs {
+    /// The sweep file (see `wavechain::experiment` and examples/experiments/).
+    pub sweep: PathBuf,
+    /// Output directory [default: runs/experiment-<sweep name>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Which executable the robots run (as for `run`).
     #[arg(long, default_value = "self")]
     pub robots: String,
 }
@@ -318,6 +333,7 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
             a.scenario.dotted = dotted;
             cmd_run(&a)
         }
+        Command::Experiment(a) => cmd_experiment(&a),
         Command::Bench(mut a) => {
             a.run.scenario.dotted = dotted;
             cmd_bench(&a)
@@ -406,44 +422,8 @@ fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     }
     let robot_bin = args.robot_bin()?;
     let dir = args.scenario.out_dir("run");
-    let opts = LaunchOptions { robot_bin, work_dir: dir.clone(), handle_interrupts: true };
-    let mut swarm = Swarm::launch(&setup, &opts).context("starting the robot processes")?;
-    let startup = swarm.startup_secs();
-    tracing::info!("{} robots connected in {startup:.3} s", setup.n_agents);
-    let bar = crate::progress::bar(&setup, "run");
-    let result = swarm.run_to_end(&mut |k| bar.set_position(k));
-    bar.finish_and_clear();
-    let wall = swarm.running_secs();
-    let (recording, last_step) = swarm.recording(&setup);
-    let metrics = swarm.metrics();
-    let rss = swarm.peak_rss_bytes_per_agent();
-    let fault_info = FaultInfo::of(&swarm);
-    swarm.shutdown();
-    let steps_done = if result.is_ok() { setup.steps } else { last_step };
-    let perf = PerfSummary {
-        wall_secs: wall,
-        steps_per_sec: steps_done as f64 / wall.max(1e-12),
-        agent_steps_per_sec: steps_done as f64 * setup.n_agents as f64 / wall.max(1e-12),
-        startup_secs: Some(startup),
-        peak_rss_bytes_per_agent: rss,
-    };
-    let mut summary = Summary::new("run", &setup, &metrics, steps_done, perf);
-    let fault_report = (!setup.scenario.fault.is_empty()).then(|| {
-        // The fault-free reference, in-process: what the same chain does without faults.
-        let nominal = simulate(&setup, &mut |_| {});
-        summary.faults = Some(crate::faults::blast(&setup.scenario, &metrics, &nominal.metrics, &fault_info.lost));
-        crate::faults::FaultReport {
-            on_neighbor_loss: format!("{:?}", setup.scenario.on_neighbor_loss).to_lowercase(),
-            faults: crate::faults::entries(&setup.scenario, &fault_info.chaos),
-            counters: fault_info.counters.clone(),
-            detections: fault_info.detections.clone(),
-            per_robot: fault_info.per_robot.clone(),
-        }
-    });
-    // What was recorded is kept, whatever ended the run.
-    write_run_dir(&dir, &setup, &recording, &summary)?;
+    let Executed { summary, fault_report, result } = run_multiprocess(&setup, &dir, robot_bin, true)?;
     if let Some(report) = &fault_report {
-        crate::output::write_json(&dir.join("faults.json"), report)?;
         print_fault_summary(&summary, report);
     }
     print_summary(&summary, &dir);
@@ -464,6 +444,16 @@ fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
             })
         }
     }
+}
+
+fn cmd_experiment(args: &ExperimentArgs) -> Result<(), CliError> {
+    let robot_bin = RunArgs { robots: args.robots.clone(), ..RunArgs::default() }.robot_bin()?;
+    // Validate the whole sweep before anything runs or is written.
+    crate::experiment::plan(&args.sweep).map_err(CliError::bad_input)?;
+    let name = args.sweep.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "sweep".into());
+    let out = args.out.clone().unwrap_or_else(|| Path::new("runs").join(format!("experiment-{name}")));
+    crate::experiment::run(&args.sweep, &out, &robot_bin)?;
+    Ok(())
 }
 
 fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
@@ -504,40 +494,6 @@ fn cmd_report(dir: &Path) -> Result<(), CliError> {
 
 fn available_cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
-}
-
-/// What the swarm knows about faults, taken before it shuts down.
-struct FaultInfo {
-    lost: Vec<usize>,
-    chaos: Vec<crate::faults::ChaosEvent>,
-    detections: Vec<crate::faults::Detection>,
-    counters: crate::faults::Counters,
-    per_robot: Vec<crate::faults::RobotCounters>,
-}
-
-impl FaultInfo {
-    fn of(swarm: &Swarm) -> FaultInfo {
-        let per_robot: Vec<crate::faults::RobotCounters> = (0..swarm.n_agents())
-            .map(|j| {
-                let s = swarm.board().slot(j);
-                let load = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
-                crate::faults::RobotCounters { agent: j, dropped: load(&s.dropped), rejected: load(&s.rejected), stale: load(&s.stale) }
-            })
-            .filter(|c| c.dropped + c.rejected + c.stale > 0)
-            .collect();
-        let counters = crate::faults::Counters {
-            dropped: per_robot.iter().map(|c| c.dropped).sum(),
-            rejected: per_robot.iter().map(|c| c.rejected).sum(),
-            stale: per_robot.iter().map(|c| c.stale).sum(),
-        };
-        FaultInfo {
-            lost: swarm.lost_robots(),
-            chaos: swarm.chaos().to_vec(),
-            detections: swarm.detections().to_vec(),
-            counters,
-            per_robot,
-        }
-    }
 }
 
 fn print_fault_summary(s: &Summary, r: &crate::faults::FaultReport) {

@@ -6,6 +6,8 @@
 
 pub mod bench;
 pub mod cli;
+pub mod execute;
+pub mod experiment;
 pub mod faults;
 pub mod output;
 pub mod paper;

@@ -5,6 +5,7 @@
 //! peak accelerations.
 
 use std::fmt::Write as _;
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -109,7 +110,17 @@ pub fn paper(plan: &PaperPlan) -> Result<PathBuf, CliError> {
         );
         let t0 = Instant::now();
         let bar = crate::progress::bar(setup, &format!("{target} {n}"));
-        let mut tick = |k: u64| bar.set_position(k);
+        // Without a terminal (no bar), a line every 20% of a long run.
+        let quiet = std::io::stderr().is_terminal() || setup.n_agents * (setup.steps as usize) < 5_000_000;
+        let mut shown = 0;
+        let mut tick = |k: u64| {
+            bar.set_position(k);
+            let pct = (k * 100 / setup.steps.max(1)) as usize;
+            if !quiet && pct >= shown + 20 && pct < 100 {
+                shown = pct - pct % 20;
+                eprintln!("      {shown}% ({:.0} s)", t0.elapsed().as_secs_f64());
+            }
+        };
         let summary = if plan.in_process {
             run_in_process(setup, &dir, &mut tick)
         } else {

@@ -331,7 +331,7 @@ impl Swarm {
             detected_at_secs: self.released_at.map_or(0.0, |t| (now - t).as_secs_f64()),
             latency_secs: (now - since).as_secs_f64(),
         });
-        tracing::warn!("robot {j} lost after step {:?}; its neighbours hold it fixed", published.checked_sub(1));
+        tracing::info!("robot {j} lost after step {:?}; its neighbours hold it fixed", published.checked_sub(1));
         if let Some(services) = self.services.as_mut() {
             for nb in [j.checked_sub(1), (j + 1 < self.n).then_some(j + 1)].into_iter().flatten() {
                 let _ = services.notify(nb);

@@ -54,8 +54,11 @@ pub struct Leg {
 pub struct PostArrival {
     /// First step with `k dt >= T` (T the last arrival): the laws act from this step on.
     pub from_step: u64,
-    /// The follower damping's weight lambda (0 = off).
+    /// The follower damping's weight lambda per sub-step (0 = off).
     pub damping_weight: f64,
+    /// Relaxation sub-steps per step (the first uses the step's exchange, each further
+    /// one a velocity exchange of its own).
+    pub damping_substeps: u32,
     /// Whether the right leader absorbs.
     pub absorbing: bool,
     /// `c/h = c (N-1)`, the absorbing leader's gain.
@@ -92,9 +95,11 @@ impl Setup {
         }
         let last = legs.last().map_or(&targets, |l| &l.targets);
         let pa = &scenario.post_arrival;
+        let substeps = pa.substeps(scenario.h(), dt_secs);
         let post = PostArrival {
             from_step: first_step_at(scenario.t_final_secs(), dt_secs),
-            damping_weight: wavechain_agent::feedback::damping_weight(pa.damping, n, dt_secs),
+            damping_weight: wavechain_agent::feedback::damping_weight(pa.damping, n, dt_secs / substeps as f64),
+            damping_substeps: substeps,
             absorbing: pa.absorbing_leader,
             c_over_h: scenario.wave_speed * (n as f64 - 1.0),
             absorb_offset: std::array::from_fn(|i| last[n - 1][i] - last[n - 2][i]),

@@ -130,6 +130,7 @@ pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
     observe(setup, &st, &mut metrics, &mut rec, 0);
     leg_windows.observe(setup, &st, 0);
     let mut v_half = vec![[0.0; 3]; n];
+    let (mut damped, mut spare) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
     let every = (setup.steps / 100).max(1);
     let post = setup.post;
     let mut steps_done = setup.steps;
@@ -151,22 +152,21 @@ pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
                 let next_leg = setup.leg_at(k + 1);
                 let lambda = if feedback_on { post.damping_weight } else { 0.0 };
                 // What each robot published with step k+1: followers v_{k+1/2}, leaders v_{k+1}.
-                let (v_first, v_last) = (st[0].velocity, st[n - 1].velocity);
-                let published = |i: usize| {
-                    if i == 0 {
-                        v_first
-                    } else if i + 1 == n {
-                        v_last
-                    } else {
-                        v_half[i]
+                if lambda > 0.0 {
+                    // What each robot published with step k+1: followers v_{k+1/2},
+                    // leaders v_{k+1}; each further sub-step is one more exchange.
+                    damped.copy_from_slice(&v_half);
+                    (damped[0], damped[n - 1]) = (st[0].velocity, st[n - 1].velocity);
+                    spare.copy_from_slice(&damped);
+                    for _ in 0..post.damping_substeps {
+                        for j in 1..n - 1 {
+                            spare[j] = damp_half_step(lambda, damped[j - 1], damped[j], damped[j + 1]);
+                        }
+                        std::mem::swap(&mut damped, &mut spare);
                     }
-                };
+                }
                 for j in 1..n - 1 {
-                    let vh = if lambda > 0.0 {
-                        damp_half_step(lambda, published(j - 1), v_half[j], published(j + 1))
-                    } else {
-                        v_half[j]
-                    };
+                    let vh = if lambda > 0.0 { damped[j] } else { v_half[j] };
                     let (l, me, r) = (st[j - 1].position, st[j].position, st[j + 1].position);
                     let a = follower_accel(setup.gain, l, me, r, setup.legs[leg].forcing[j]);
                     st[j].velocity = kick(vh, a, setup.dt_secs);

@@ -200,6 +200,7 @@ fn experiment_csv_is_plotted_against_its_first_column() {
         check_png(&dir.join("experiment.png"), 1000, 560);
 
         std::fs::write(dir.join("experiment.csv"), "a,b\n1,2,3\n").unwrap_or_default();
+        std::fs::remove_file(dir.join("report.md")).unwrap_or_default();
         fails_naming(&dir, "experiment.csv");
         let _ = std::fs::remove_dir_all(&dir);
     });

@@ -711,7 +711,7 @@ pub fn experiment_groups(t: &CsvTable) -> Vec<(&'static str, Vec<usize>)> {
         (1..t.columns.len()).filter(|&i| f(&t.columns[i].to_lowercase()) && numeric(i)).collect()
     };
     let errors = pick(&|c| c.contains("error"));
-    let blast = pick(&|c| c.starts_with("blast_radius"));
+    let blast = pick(&|c| c.contains("blast_radius"));
     if !errors.is_empty() {
         groups.push(("error [m]", errors));
     }

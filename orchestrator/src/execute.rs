@@ -1,0 +1,104 @@
+//! Running a scenario through the multi-process runtime and recording it: the one path
+//! `run`, `experiment` and `paper` share.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+
+use crate::faults::FaultReport;
+use crate::output::write_run_dir;
+use crate::runtime::{LaunchOptions, RobotBin, RuntimeError, Swarm};
+use crate::setup::Setup;
+use crate::sim::simulate;
+use crate::summary::{PerfSummary, Summary};
+
+/// A finished (or aborted) run: its summary, its fault report, and how it ended.
+#[derive(Debug)]
+pub struct Executed {
+    pub summary: Summary,
+    pub fault_report: Option<FaultReport>,
+    /// `Err` when a robot died or hung (abort policy), or on interruption; the run
+    /// directory was written all the same.
+    pub result: Result<(), RuntimeError>,
+}
+
+/// Launch, run to the end, record, shut down, write `dir` (with `faults.json` and the
+/// fault-free reference when the scenario has faults). Errors only when the run could
+/// not be started or its directory not written.
+pub fn run_multiprocess(setup: &Setup, dir: &Path, robot_bin: RobotBin, handle_interrupts: bool) -> Result<Executed> {
+    let opts = LaunchOptions { robot_bin, work_dir: dir.to_path_buf(), handle_interrupts };
+    let mut swarm = Swarm::launch(setup, &opts).context("starting the robot processes")?;
+    let startup = swarm.startup_secs();
+    tracing::info!("{} robots connected in {startup:.3} s", setup.n_agents);
+    let bar = crate::progress::bar(setup, "run");
+    let result = swarm.run_to_end(&mut |k| bar.set_position(k));
+    bar.finish_and_clear();
+    let wall = swarm.running_secs();
+    let (recording, last_step) = swarm.recording(setup);
+    let metrics = swarm.metrics();
+    let rss = swarm.peak_rss_bytes_per_agent();
+    let fault_info = FaultInfo::of(&swarm);
+    swarm.shutdown();
+    let steps_done = if result.is_ok() { setup.steps } else { last_step };
+    let perf = PerfSummary {
+        wall_secs: wall,
+        steps_per_sec: steps_done as f64 / wall.max(1e-12),
+        agent_steps_per_sec: steps_done as f64 * setup.n_agents as f64 / wall.max(1e-12),
+        startup_secs: Some(startup),
+        peak_rss_bytes_per_agent: rss,
+    };
+    let mut summary = Summary::new("run", setup, &metrics, steps_done, perf);
+    let fault_report = (!setup.scenario.fault.is_empty()).then(|| {
+        // The fault-free reference, in-process: what the same chain does without faults.
+        let nominal = simulate(setup, &mut |_| {});
+        summary.faults = Some(crate::faults::blast(&setup.scenario, &metrics, &nominal.metrics, &fault_info.lost));
+        crate::faults::FaultReport {
+            on_neighbor_loss: format!("{:?}", setup.scenario.on_neighbor_loss).to_lowercase(),
+            faults: crate::faults::entries(&setup.scenario, &fault_info.chaos),
+            counters: fault_info.counters.clone(),
+            detections: fault_info.detections.clone(),
+            per_robot: fault_info.per_robot.clone(),
+        }
+    });
+    // What was recorded is kept, whatever ended the run.
+    write_run_dir(dir, setup, &recording, &summary)?;
+    if let Some(report) = &fault_report {
+        crate::output::write_json(&dir.join("faults.json"), report)?;
+    }
+    Ok(Executed { summary, fault_report, result })
+}
+
+/// What the swarm knows about faults, taken before it shuts down.
+struct FaultInfo {
+    lost: Vec<usize>,
+    chaos: Vec<crate::faults::ChaosEvent>,
+    detections: Vec<crate::faults::Detection>,
+    counters: crate::faults::Counters,
+    per_robot: Vec<crate::faults::RobotCounters>,
+}
+
+impl FaultInfo {
+    fn of(swarm: &Swarm) -> FaultInfo {
+        let per_robot: Vec<crate::faults::RobotCounters> = (0..swarm.n_agents())
+            .map(|j| {
+                let s = swarm.board().slot(j);
+                let load = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
+                crate::faults::RobotCounters { agent: j, dropped: load(&s.dropped), rejected: load(&s.rejected), stale: load(&s.stale) }
+            })
+            .filter(|c| c.dropped + c.rejected + c.stale > 0)
+            .collect();
+        let counters = crate::faults::Counters {
+            dropped: per_robot.iter().map(|c| c.dropped).sum(),
+            rejected: per_robot.iter().map(|c| c.rejected).sum(),
+            stale: per_robot.iter().map(|c| c.stale).sum(),
+        };
+        FaultInfo {
+            lost: swarm.lost_robots(),
+            chaos: swarm.chaos().to_vec(),
+            detections: swarm.detections().to_vec(),
+            counters,
+            per_robot,
+        }
+    }
+}
+
