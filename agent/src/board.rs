@@ -73,6 +73,12 @@ pub struct Header {
     pub on_neighbor_loss: u64,
     /// Fault records on the board (see [`crate::fault`]).
     pub fault_count: u64,
+    /// Paced mode: wall-clock nanoseconds per step (0: lockstep, as fast as possible).
+    /// A robot then waits for a neighbour's step-k state only until step k's wall-clock
+    /// deadline, and otherwise uses the latest sample it has (counted as stale).
+    pub paced_ns_per_step: u64,
+    /// CLOCK_MONOTONIC nanoseconds at release (paced mode's time origin).
+    pub release_mono_ns: AtomicU64,
     pub _reserved: [u64; 8],
 }
 
@@ -167,6 +173,7 @@ pub struct BoardInit<'a> {
     /// Step-exact fault records, sorted by robot.
     pub faults: &'a [FaultRecord],
     pub on_neighbor_loss: u64,
+    pub paced_ns_per_step: u64,
 }
 
 impl Board {
@@ -200,6 +207,8 @@ impl Board {
                 orchestrator_pid: u64::from(std::process::id()),
                 on_neighbor_loss: init.on_neighbor_loss,
                 fault_count: faults as u64,
+                paced_ns_per_step: init.paced_ns_per_step,
+                release_mono_ns: AtomicU64::new(0),
                 _reserved: [0; 8],
             });
             for j in 0..n {
@@ -338,6 +347,15 @@ impl Board {
     }
     pub fn set_budget(&self, b: u64) {
         self.header().budget.store(b, Ordering::Release);
+    }
+    /// CLOCK_MONOTONIC now, in nanoseconds (the same clock in every process of the host).
+    pub fn mono_ns() -> u64 {
+        // Safety: clock_gettime writes into the struct we pass.
+        unsafe {
+            let mut ts: libc::timespec = std::mem::zeroed();
+            libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
+            ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+        }
     }
     pub fn stop_requested(&self) -> bool {
         self.header().stop.load(Ordering::Acquire) != 0

@@ -210,6 +210,10 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
     // Which sender flag marks a message as dropped on the link to us.
     let drop_flag = [flags::DROP_RIGHT, flags::DROP_LEFT];
 
+    let paced = h.paced_ns_per_step;
+    // Paced mode: the most recent valid sample of each neighbour, whatever its step.
+    let mut latest: [Option<AgentState>; 2] = [None, None];
+
     let mut k: u64 = 0;
     loop {
         // The orchestrator owns time: publish step k only within the budget.
@@ -255,6 +259,21 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
                     continue;
                 }
                 while let Some(sample) = port.receive(*side)? {
+                    if paced > 0 {
+                        // Real-time semantics: keep the newest valid state.
+                        match sample.validate(run_id, nb as u32, 0..=u64::MAX) {
+                            Ok(()) if usable(&sample) => {
+                                if latest[s].is_none_or(|l| sample.step >= l.step) {
+                                    latest[s] = Some(sample);
+                                }
+                            }
+                            _ => {
+                                rejected += 1;
+                                slot.rejected.store(rejected, Ordering::Relaxed);
+                            }
+                        }
+                        continue;
+                    }
                     match sample.validate(run_id, nb as u32, k..=k + 1) {
                         Ok(()) | Err(crate::message::Reject::NonFinite) => {
                             let mut content = (usable(&sample) && sample.flags & drop_flag[s] == 0).then_some(sample);
@@ -274,6 +293,12 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
                         }
                     }
                 }
+                if paced > 0 {
+                    if latest[s].is_none_or(|l| l.step < k) {
+                        complete = false;
+                    }
+                    continue;
+                }
                 if inbox[s].get(k).is_none() {
                     // Lost neighbour: it published its last step before k.
                     // `lost_after` is (steps it published) + 1; from its first unpublished
@@ -292,9 +317,34 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
             if board.stop_requested() {
                 return Ok(RobotEnd::Stopped);
             }
-            if !port.wait(slice)? {
+            let mut wait_for = slice;
+            if paced > 0 {
+                // Wait for fresh states only until this step's wall-clock deadline.
+                let deadline = h.release_mono_ns.load(Ordering::Acquire) + (k + 1) * paced;
+                let now = Board::mono_ns();
+                if now >= deadline {
+                    break;
+                }
+                wait_for = wait_for.min(Duration::from_nanos(deadline - now));
+            }
+            if !port.wait(wait_for)? {
+                if paced > 0 {
+                    continue;
+                }
                 if let Some(end) = check_alive(&mut timeouts)? {
                     return Ok(end);
+                }
+            }
+        }
+        if paced > 0 {
+            for s in 0..2 {
+                let fresh = latest[s].is_some_and(|l| l.step == k);
+                if neighbour[s].is_some() && !fresh {
+                    stale += 1;
+                    slot.stale.store(stale, Ordering::Relaxed);
+                }
+                if let Some(l) = latest[s] {
+                    inbox[s].put(k, Some(l));
                 }
             }
         }

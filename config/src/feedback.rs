@@ -134,7 +134,8 @@ pub(crate) fn validate(s: &Scenario, timing_ok: bool, out: &mut Vec<Problem>) {
     if s.integrator == crate::Integrator::Rk4 && (pa.is_active() || !s.legs.is_empty()) {
         out.push(Problem::new(
             "integrator",
-            "post_arrival feedback and legs need integrator = \"verlet\" (the laws are defined on its steps)".to_string(),
+            "post_arrival feedback and legs need integrator = \"verlet\" (the laws are defined on its steps)"
+                .to_string(),
         ));
     }
 

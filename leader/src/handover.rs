@@ -73,7 +73,13 @@ mod tests {
                 let m = 2000;
                 let mut q = [0.0; 3];
                 for j in 0..=m {
-                    let w = if j == 0 || j == m { 1.0 } else if j % 2 == 1 { 4.0 } else { 2.0 };
+                    let w = if j == 0 || j == m {
+                        1.0
+                    } else if j % 2 == 1 {
+                        4.0
+                    } else {
+                        2.0
+                    };
                     let p = s.point(x * j as f64 / m as f64);
                     for d in 0..3 {
                         q[d] += w * p[d] * x / (3.0 * m as f64);

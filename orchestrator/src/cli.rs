@@ -67,6 +67,8 @@ pub enum Command {
     Run(RunArgs),
     /// Benchmark: simulator, runtime and a plain-pipes chain side by side, at each N.
     Bench(BenchArgs),
+    /// Feedback-after-arrival and planning studies on the simulator (markdown tables).
+    Study(crate::study::StudyArgs),
     /// Run a sweep over scenario and fault parameters (one multi-process run per row).
     Experiment(ExperimentArgs),
     /// Figures (PNG, SVG) and report.md from a run's or an experiment's output directory.
@@ -339,6 +341,7 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
             cmd_bench(&a)
         }
         Command::Report(a) => cmd_report(&a.dir),
+        Command::Study(a) => crate::study::cmd_study(&a),
         Command::Paper(a) => {
             let robot_bin = RunArgs { robots: a.robots.clone(), ..RunArgs::default() }.robot_bin()?;
             let plan = crate::paper::PaperPlan {

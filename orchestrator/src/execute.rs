@@ -46,6 +46,8 @@ pub fn run_multiprocess(setup: &Setup, dir: &Path, robot_bin: RobotBin, handle_i
         agent_steps_per_sec: steps_done as f64 * setup.n_agents as f64 / wall.max(1e-12),
         startup_secs: Some(startup),
         peak_rss_bytes_per_agent: rss,
+        stale_samples: Some(fault_info.counters.stale),
+        rejected_samples: Some(fault_info.counters.rejected),
     };
     let mut summary = Summary::new("run", setup, &metrics, steps_done, perf);
     let fault_report = (!setup.scenario.fault.is_empty()).then(|| {

@@ -19,6 +19,7 @@ pub mod runtime;
 pub mod setup;
 pub mod signals;
 pub mod sim;
+pub mod study;
 pub mod summary;
 
 pub use setup::Setup;

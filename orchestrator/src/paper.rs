@@ -5,7 +5,6 @@
 //! peak accelerations.
 
 use std::fmt::Write as _;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -15,7 +14,7 @@ use wavechain_config::Source;
 use crate::cli::CliError;
 use crate::output::write_run_dir;
 use crate::report::{self, Figure, RunData};
-use crate::runtime::{LaunchOptions, RobotBin, RuntimeError, Swarm};
+use crate::runtime::{RobotBin, RuntimeError};
 use crate::setup::Setup;
 use crate::sim::simulate;
 use crate::summary::{PerfSummary, Summary};
@@ -28,38 +27,6 @@ pub struct PaperPlan {
     pub sizes: Vec<usize>,
     pub in_process: bool,
     pub robot_bin: RobotBin,
-}
-
-/// Run the chain of `setup` as one process per robot and write its run directory into
-/// `dir` (as `wavechain run` does). What was recorded is written even if the run failed.
-pub fn run_multiprocess(
-    setup: &Setup,
-    dir: &Path,
-    robot_bin: &RobotBin,
-    progress: &mut dyn FnMut(u64),
-) -> anyhow::Result<Summary> {
-    let opts = LaunchOptions { robot_bin: robot_bin.clone(), work_dir: dir.to_path_buf(), handle_interrupts: true };
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut swarm = Swarm::launch(setup, &opts).context("starting the robot processes")?;
-    let startup = swarm.startup_secs();
-    let result = swarm.run_to_end(progress);
-    let wall = swarm.running_secs();
-    let (recording, last_step) = swarm.recording(setup);
-    let metrics = swarm.metrics();
-    let rss = swarm.peak_rss_bytes_per_agent();
-    swarm.shutdown();
-    let steps_done = if result.is_ok() { setup.steps } else { last_step };
-    let perf = PerfSummary {
-        wall_secs: wall,
-        steps_per_sec: steps_done as f64 / wall.max(1e-12),
-        agent_steps_per_sec: steps_done as f64 * setup.n_agents as f64 / wall.max(1e-12),
-        startup_secs: Some(startup),
-        peak_rss_bytes_per_agent: rss,
-    };
-    let summary = Summary::new("run", setup, &metrics, steps_done, perf);
-    write_run_dir(dir, setup, &recording, &summary)?;
-    result.map_err(|e: RuntimeError| anyhow::Error::new(e).context(format!("run aborted; recorded steps kept in {}", dir.display())))?;
-    Ok(summary)
 }
 
 /// Simulate in-process and write the run directory (as `wavechain simulate` does).
@@ -109,25 +76,25 @@ pub fn paper(plan: &PaperPlan) -> Result<PathBuf, CliError> {
             setup.scenario.duration_secs()
         );
         let t0 = Instant::now();
-        let bar = crate::progress::bar(setup, &format!("{target} {n}"));
-        // Without a terminal (no bar), a line every 20% of a long run.
-        let quiet = std::io::stderr().is_terminal() || setup.n_agents * (setup.steps as usize) < 5_000_000;
-        let mut shown = 0;
-        let mut tick = |k: u64| {
-            bar.set_position(k);
-            let pct = (k * 100 / setup.steps.max(1)) as usize;
-            if !quiet && pct >= shown + 20 && pct < 100 {
-                shown = pct - pct % 20;
-                eprintln!("      {shown}% ({:.0} s)", t0.elapsed().as_secs_f64());
-            }
-        };
         let summary = if plan.in_process {
-            run_in_process(setup, &dir, &mut tick)
+            let bar = crate::progress::bar(setup, &format!("{target} {n}"));
+            let s = run_in_process(setup, &dir, &mut |k| bar.set_position(k));
+            bar.finish_and_clear();
+            s?
         } else {
-            run_multiprocess(setup, &dir, &plan.robot_bin, &mut tick)
+            // The runtime path `run` uses (its own progress bar, on a terminal).
+            let x = crate::execute::run_multiprocess(setup, &dir, plan.robot_bin.clone(), true)?;
+            if let Err(e) = x.result {
+                let code = match &e {
+                    RuntimeError::Interrupted { .. } => crate::cli::EXIT_INTERRUPTED,
+                    e if e.is_robot_failure() => crate::cli::EXIT_ABORTED,
+                    _ => crate::cli::EXIT_FAILURE,
+                };
+                let context = format!("{target}, N = {n}: run aborted; recorded steps kept in {}", dir.display());
+                return Err(CliError { code, error: anyhow::Error::new(e).context(context) });
+            }
+            x.summary
         };
-        bar.finish_and_clear();
-        let summary = summary.map_err(|e| CliError { code: crate::cli::EXIT_FAILURE, error: e })?;
         let data = report::load_run(&dir).map_err(|e| anyhow::Error::new(e).context("reading the run back"))?;
         report::run_figures(&data, &dir).map_err(anyhow::Error::new)?;
         let md = report::run_markdown(&data, "");

@@ -119,6 +119,8 @@ pub struct Swarm {
     chaos: Vec<ChaosEvent>,
     /// When the supervisor last looked (a loss seen now happened after it).
     last_tick: Instant,
+    /// Paced mode: the budget asked for (the wall clock releases it step by step).
+    paced_target: u64,
 }
 
 impl std::fmt::Debug for Swarm {
@@ -128,7 +130,7 @@ impl std::fmt::Debug for Swarm {
 }
 
 /// How often the supervisor looks at the board.
-const TICK: Duration = Duration::from_millis(2);
+const TICK: Duration = Duration::from_millis(1);
 /// How long one robot wait lasts before it re-checks stop word and parent.
 const WAIT_SLICE_MS: u64 = 250;
 
@@ -184,6 +186,7 @@ impl Swarm {
                 targets: &setup.targets,
                 replay: [&replay[0], &replay[1]],
                 faults: &crate::faults::records(&setup.scenario),
+                paced_ns_per_step: paced_ns_per_step(setup),
                 on_neighbor_loss: match setup.scenario.on_neighbor_loss {
                     wavechain_config::NeighborLoss::Hold => loss::HOLD,
                     _ => loss::ABORT,
@@ -210,6 +213,7 @@ impl Swarm {
             detections: Vec::new(),
             chaos: crate::faults::chaos_schedule(&setup.scenario),
             last_tick: Instant::now(),
+            paced_target: 0,
         };
         // From here on, Drop tears everything down if anything fails.
         for j in 0..n {
@@ -339,6 +343,13 @@ impl Swarm {
         }
     }
 
+    /// Paced mode: steps the wall clock allows so far (budget = steps publishable).
+    fn paced_budget(&self) -> u64 {
+        let ns = self.board.header().paced_ns_per_step.max(1);
+        let t0 = self.board.header().release_mono_ns.load(Ordering::Acquire);
+        (Board::mono_ns().saturating_sub(t0) / ns + 1).min(self.paced_target)
+    }
+
     /// Fire the chaos events that are due.
     fn fire_chaos(&mut self) {
         let Some(released) = self.released_at else { return };
@@ -360,9 +371,15 @@ impl Swarm {
 
     /// Allow robots to publish states of steps `< budget` and wake the leaders.
     pub fn grant(&mut self, budget: u64) -> Result<(), RuntimeError> {
-        let budget = budget.min(self.steps + 1);
+        let mut budget = budget.min(self.steps + 1);
         if self.released_at.is_none() {
             self.released_at = Some(Instant::now());
+            self.board.header().release_mono_ns.store(Board::mono_ns(), Ordering::Release);
+        }
+        if self.board.header().paced_ns_per_step > 0 {
+            // Paced: the budget follows the wall clock up to what was asked.
+            self.paced_target = budget;
+            budget = budget.min(self.paced_budget());
         }
         self.board.set_budget(budget);
         let services = self.services.as_mut().ok_or(RuntimeError::Finished)?;
@@ -401,12 +418,24 @@ impl Swarm {
                 return Err(RuntimeError::Interrupted { signal, step: p.saturating_sub(1) });
             }
             self.fire_chaos();
+            if self.board.header().paced_ns_per_step > 0 {
+                let b = self.paced_budget();
+                if b > self.board.budget() {
+                    self.board.set_budget(b);
+                    if let Some(services) = self.services.as_mut() {
+                        services.notify(0)?;
+                        services.notify(self.n - 1)?;
+                    }
+                }
+            }
             if signals::child_events() != self.child_events_seen {
                 self.reap();
                 self.handle_exits()?;
             }
             let now = Instant::now();
-            if p != self.last_progress.0 {
+            // Robots waiting on the budget (paced, or paused) are not stalled.
+            let waiting_on_budget = p >= self.board.budget();
+            if p != self.last_progress.0 || waiting_on_budget {
                 self.last_progress = (p, now);
             } else if now - self.last_progress.1 > self.step_deadline {
                 // A stall may be a death whose SIGCHLD we have not seen yet.
@@ -663,6 +692,16 @@ fn proc_state(pid: u32) -> Option<char> {
     let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // "pid (comm) S ..." — comm may contain spaces, so split after the last ')'.
     text.rsplit_once(')').and_then(|(_, rest)| rest.trim_start().chars().next())
+}
+
+/// Wall-clock nanoseconds per step in paced mode (0: lockstep).
+fn paced_ns_per_step(setup: &Setup) -> u64 {
+    let rtf = setup.scenario.runtime.real_time_factor;
+    if rtf > 0.0 {
+        ((setup.dt_secs / rtf) * 1e9).round().max(1.0) as u64
+    } else {
+        0
+    }
 }
 
 /// A 64-bit run id from the domain tag (FNV-1a): messages of other runs are rejected.

@@ -170,8 +170,11 @@ pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
                     let (l, me, r) = (st[j - 1].position, st[j].position, st[j + 1].position);
                     let a = follower_accel(setup.gain, l, me, r, setup.legs[leg].forcing[j]);
                     st[j].velocity = kick(vh, a, setup.dt_secs);
-                    st[j].acceleration =
-                        if next_leg == leg { a } else { follower_accel(setup.gain, l, me, r, setup.legs[next_leg].forcing[j]) };
+                    st[j].acceleration = if next_leg == leg {
+                        a
+                    } else {
+                        follower_accel(setup.gain, l, me, r, setup.legs[next_leg].forcing[j])
+                    };
                 }
                 if next_leg != leg {
                     let pos: Vec<[f64; 3]> = st.iter().map(|s| s.position).collect();
@@ -221,8 +224,10 @@ fn compute_accel(setup: &Setup, st: &mut [Kinematics]) {
 }
 
 fn observe(setup: &Setup, st: &[Kinematics], metrics: &mut [AgentMetrics], rec: &mut Recording, step: u64) {
+    // Against the target of the leg in charge (the windows follow the last arrival).
+    let targets = &setup.legs[setup.leg_at(step)].targets;
     for (j, (s, m)) in st.iter().zip(metrics.iter_mut()).enumerate() {
-        m.observe(&setup.windows, step, s.position, setup.targets[j], s.acceleration);
+        m.observe(&setup.windows, step, s.position, targets[j], s.acceleration);
     }
     if setup.records(step) {
         rec.push(step, st.iter().map(|s| s.position));

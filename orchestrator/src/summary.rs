@@ -66,6 +66,12 @@ pub struct PerfSummary {
     pub startup_secs: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub peak_rss_bytes_per_agent: Option<u64>,
+    /// Runtime: neighbour samples used although not of the wanted step (paced mode, lost
+    /// content), and samples refused at the receive boundary.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stale_samples: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rejected_samples: Option<u64>,
 }
 
 impl Summary {

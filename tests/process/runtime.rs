@@ -147,3 +147,23 @@ fn a_frozen_robot_is_reported_hung_within_the_deadline() {
         assert!(shm_files_with(&prefix).is_empty(), "leftovers: {:?}", shm_files_with(&prefix));
     });
 }
+
+#[test]
+fn paced_mode_follows_the_wall_clock_and_counts_staleness() {
+    watchdog(120, "paced", || {
+        // Slow pacing: the run cannot end before duration / real-time factor.
+        let s = setup("circle", &[("agents", "10"), ("duration_secs", "0.5"), ("runtime.real_time_factor", "0.5")]);
+        let dir = scratch("paced");
+        let mut swarm = Swarm::launch(&s, &options(&dir)).unwrap_or_else(|e| panic!("{e}"));
+        swarm.run_to_end(&mut |_| {}).unwrap_or_else(|e| panic!("{e}"));
+        let wall = swarm.running_secs();
+        assert!(wall >= 0.95 * 0.5 / 0.5, "paced run took only {wall} s");
+        drop(swarm);
+        // Absurdly fast pacing: every deadline has passed, robots use what they have.
+        let s = setup("circle", &[("agents", "10"), ("runtime.real_time_factor", "1e6")]);
+        let mut swarm = Swarm::launch(&s, &options(&dir)).unwrap_or_else(|e| panic!("{e}"));
+        swarm.run_to_end(&mut |_| {}).unwrap_or_else(|e| panic!("{e}"));
+        let (_, stale, _) = swarm.counters();
+        assert!(stale > 0, "no stale samples at a real-time factor of 1e6");
+    });
+}
