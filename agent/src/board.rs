@@ -38,6 +38,16 @@ pub mod status {
     pub const FAILED: u64 = 5;
 }
 
+/// Bits of [`Slot::wait_mask`].
+pub mod wait {
+    /// Waiting for the left neighbour's sample of the current step.
+    pub const FROM_LEFT: u64 = 1;
+    /// Waiting for the right neighbour's sample.
+    pub const FROM_RIGHT: u64 = 2;
+    /// Waiting for anything (the budget, the stop word): any publish wakes it.
+    pub const ANY: u64 = 4;
+}
+
 /// Values of [`Header::on_neighbor_loss`].
 pub mod loss {
     pub const ABORT: u64 = 0;
@@ -107,6 +117,10 @@ pub struct Slot {
     /// Set by the orchestrator when this robot is lost: `published + 1` (0: not lost).
     /// Its neighbours apply the loss policy from its first unpublished step on.
     pub lost_after: AtomicU64,
+    /// What this robot is blocked on, so that a neighbour wakes it only when its sample
+    /// completes the step ([`wait::FROM_LEFT`] | [`wait::FROM_RIGHT`], or [`wait::ANY`]).
+    /// Set by the robot before it sleeps; its neighbours clear their bit after publishing.
+    pub wait_mask: AtomicU64,
     /// This robot's fault records: `fault_count` entries from `fault_first`.
     pub fault_first: u64,
     pub fault_count: u64,
@@ -226,6 +240,7 @@ impl Board {
                     dropped: AtomicU64::new(0),
                     published: AtomicU64::new(0),
                     lost_after: AtomicU64::new(0),
+                    wait_mask: AtomicU64::new(0),
                     fault_first: first as u64,
                     fault_count: count as u64,
                     wait_timeouts: AtomicU64::new(0),

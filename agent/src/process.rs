@@ -9,10 +9,10 @@
 //! stall is a hang. Every received sample is validated; rejects are counted, never used.
 
 use std::path::PathBuf;
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{fence, Ordering};
 use std::time::Duration;
 
-use crate::board::{status, Board, BoardError};
+use crate::board::{status, wait, Board, BoardError};
 use crate::integrate::{drift, kick, Kinematics};
 use crate::law::follower_accel;
 use crate::message::AgentState;
@@ -221,12 +221,19 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
             if board.stop_requested() {
                 return Ok(RobotEnd::Stopped);
             }
+            // Any neighbour's publish (the release wave) or the orchestrator wakes us.
+            slot.wait_mask.store(wait::ANY, Ordering::SeqCst);
+            fence(Ordering::SeqCst);
+            if board.budget() > k {
+                break;
+            }
             if !port.wait(slice)? {
                 if let Some(end) = check_alive(&mut timeouts)? {
                     return Ok(end);
                 }
             }
         }
+        slot.wait_mask.store(0, Ordering::SeqCst);
         if k == 0 {
             me_w.set_status(status::RUNNING);
         }
@@ -242,8 +249,23 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
         if out.drop_right {
             msg.flags |= flags::DROP_RIGHT;
         }
-        port.publish(&msg)?;
+        port.publish_quiet(&msg)?;
         slot.published.store(k + 1, Ordering::Release);
+        // Wake a neighbour only if this sample completes what it waits for: it clears our
+        // bit of its mask; if that was the last data bit (or it waits for anything), wake.
+        // The fence pairs with the one a waiter puts between setting its mask and its last
+        // look at the subscribers: one of the two always sees the other.
+        fence(Ordering::SeqCst);
+        for (s, side) in sides.iter().enumerate() {
+            let Some(nb) = neighbour[s] else { continue };
+            // We are the right neighbour of our left neighbour, and vice versa.
+            let bit = if s == 0 { wait::FROM_RIGHT } else { wait::FROM_LEFT };
+            let prev = board.slot(nb).wait_mask.fetch_and(!bit, Ordering::SeqCst);
+            let completes = prev & bit != 0 && prev & (wait::FROM_LEFT | wait::FROM_RIGHT) & !bit == 0;
+            if completes || prev & wait::ANY != 0 {
+                port.wake(*side)?;
+            }
+        }
         if out.crash_after {
             // A real crash at an exact step: no cleanup, no unwinding.
             // Safety: raise has no preconditions.
@@ -317,6 +339,22 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
             if board.stop_requested() {
                 return Ok(RobotEnd::Stopped);
             }
+            // Tell the neighbours what we still lack, then look once more before sleeping
+            // (a sample that arrived meanwhile was published before its sender read our mask).
+            let mut missing = 0;
+            for s in 0..2 {
+                let lacks = neighbour[s].is_some()
+                    && !lost[s]
+                    && if paced > 0 { latest[s].is_none_or(|l| l.step < k) } else { inbox[s].get(k).is_none() };
+                if lacks {
+                    missing |= if s == 0 { wait::FROM_LEFT } else { wait::FROM_RIGHT };
+                }
+            }
+            slot.wait_mask.store(missing, Ordering::SeqCst);
+            fence(Ordering::SeqCst);
+            if port.has_pending(Side::Left) || port.has_pending(Side::Right) {
+                continue;
+            }
             let mut wait_for = slice;
             if paced > 0 {
                 // Wait for fresh states only until this step's wall-clock deadline.
@@ -336,6 +374,7 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
                 }
             }
         }
+        slot.wait_mask.store(0, Ordering::SeqCst);
         if paced > 0 {
             for s in 0..2 {
                 let fresh = latest[s].is_some_and(|l| l.step == k);

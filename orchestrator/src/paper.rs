@@ -50,11 +50,8 @@ pub fn paper(plan: &PaperPlan) -> Result<PathBuf, CliError> {
     let mut jobs = Vec::new();
     for target in &plan.targets {
         for &n in &plan.sizes {
-            let source = Source {
-                preset: Some(target.clone()),
-                file: None,
-                overrides: vec![("agents".into(), n.to_string())],
-            };
+            let source =
+                Source { preset: Some(target.clone()), file: None, overrides: vec![("agents".into(), n.to_string())] };
             let scenario = wavechain_config::load(&source).map_err(CliError::bad_input)?;
             let setup = Setup::new(scenario).map_err(CliError::bad_input)?;
             jobs.push((target.clone(), n, setup));
@@ -99,7 +96,8 @@ pub fn paper(plan: &PaperPlan) -> Result<PathBuf, CliError> {
         report::run_figures(&data, &dir).map_err(anyhow::Error::new)?;
         let md = report::run_markdown(&data, "");
         let f = dir.join("report.md");
-        std::fs::write(&f, format!("# Report: {target}-{n}\n\n{md}")).with_context(|| format!("writing {}", f.display()))?;
+        std::fs::write(&f, format!("# Report: {target}-{n}\n\n{md}"))
+            .with_context(|| format!("writing {}", f.display()))?;
         eprintln!(
             "      done in {:.1} s: window error max {:.3e} m, rms {:.3e} m; peak accel followers {:.3} leaders {:.3} m/s^2",
             t0.elapsed().as_secs_f64(),
@@ -152,7 +150,7 @@ fn composite(runs: &[RunData], out: &Path, mode: &str) -> Result<String, report:
             g("error.window_rms"),
             a("effort.follower_accel_max"),
             a("effort.leader_accel_max"),
-            r.summary_f64("perf.wall_secs").map_or("—".to_string(), |v| format!("{v:.1}")),
+            r.summary_f64("perf.wall_secs").map_or("—".to_string(), |v| format!("{v:.2}")),
         );
     }
     md.push('\n');
@@ -186,26 +184,49 @@ fn composite(runs: &[RunData], out: &Path, mode: &str) -> Result<String, report:
     };
     let planar: Vec<&RunData> = ["line", "circle"].iter().flat_map(|t| find(runs, t)).collect();
     if !planar.is_empty() {
-        fig(&mut md, Figure::Trajectories(planar), "fig1_trajectories", "Fig. 1: trajectories of 10 agents to the target line and circle (black), N = 100 and N = 1000.")?;
+        fig(
+            &mut md,
+            Figure::Trajectories(planar),
+            "fig1_trajectories",
+            "Fig. 1: trajectories of 10 agents to the target line and circle (black), N = 100 and N = 1000.",
+        )?;
     }
     let knot = find(runs, "knot");
     if !knot.is_empty() {
-        fig(&mut md, Figure::Snapshots(knot), "fig2_knot", "Fig. 2: all agents at t = 0.1 s, 0.5 s and T converging to the knot (black).")?;
+        fig(
+            &mut md,
+            Figure::Snapshots(knot),
+            "fig2_knot",
+            "Fig. 2: all agents at t = 0.1 s, 0.5 s and T converging to the knot (black).",
+        )?;
     }
     let circle = find(runs, "circle");
     if !circle.is_empty() {
-        fig(&mut md, Figure::Errors { runs: circle.clone(), log: false }, "fig3_circle_error", "Fig. 3: errors of 10 agents to the circle; both panels share the y axis.")?;
+        fig(
+            &mut md,
+            Figure::Errors { runs: circle.clone(), log: false },
+            "fig3_circle_error",
+            "Fig. 3: errors of 10 agents to the circle; both panels share the y axis.",
+        )?;
         fig(&mut md, Figure::Errors { runs: circle, log: true }, "fig3_circle_error_log", "Fig. 3 on a log scale.")?;
     }
     let all: Vec<&RunData> = runs.iter().collect();
-    fig(&mut md, Figure::MaxError(all), "max_error", "Largest error over the chain against time, every run (dashed: the smaller N).")?;
-    let _ = writeln!(md, "Each run's own report: {}.", runs
-        .iter()
-        .map(|r| {
-            let name = r.dir.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-            format!("[{name}]({name}/report.md)")
-        })
-        .collect::<Vec<_>>()
-        .join(", "));
+    fig(
+        &mut md,
+        Figure::MaxError(all),
+        "max_error",
+        "Largest error over the chain against time, every run (dashed: the smaller N).",
+    )?;
+    let _ = writeln!(
+        md,
+        "Each run's own report: {}.",
+        runs.iter()
+            .map(|r| {
+                let name = r.dir.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                format!("[{name}]({name}/report.md)")
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     Ok(md)
 }

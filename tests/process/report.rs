@@ -71,7 +71,12 @@ fn check_png(path: &Path, width: u32, height: u32) {
     }
     let total = (width * height) as usize;
     let background = counts.values().copied().max().unwrap_or(0);
-    assert!(total - background >= total / 100, "{}: blank ({} non-background pixels)", path.display(), total - background);
+    assert!(
+        total - background >= total / 100,
+        "{}: blank ({} non-background pixels)",
+        path.display(),
+        total - background
+    );
     assert!(counts.len() >= 16, "{}: only {} colours", path.display(), counts.len());
 }
 
@@ -210,7 +215,8 @@ fn experiment_csv_is_plotted_against_its_first_column() {
 fn paper_in_process_writes_the_side_by_side_figures_and_table() {
     watchdog(120, "paper", || {
         let dir = scratch("paper").join("paper");
-        let out = wavechain(&["paper", "--in-process", "--sizes", "20,40", "--targets", "circle,knot", "--out", s(&dir)]);
+        let out =
+            wavechain(&["paper", "--in-process", "--sizes", "20,40", "--targets", "circle,knot", "--out", s(&dir)]);
         ok(&out);
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains("[4/4] knot, N = 40"), "no progress: {err}");

@@ -39,6 +39,10 @@ pub(super) trait PortBackend {
     fn send(&mut self, state: &AgentState) -> Result<usize, String>;
     /// Wakes both neighbours.
     fn notify_neighbours(&mut self) -> Result<(), String>;
+    /// Wakes the neighbour on one side (no-op without one).
+    fn notify_side(&mut self, side: Side) -> Result<(), String>;
+    /// Whether the neighbour on `side` has unread samples.
+    fn has_samples(&self, side: Side) -> bool;
     fn receive(&mut self, side: Side) -> Result<Option<AgentState>, String>;
     /// One wait on the listener: `Ok(true)` if any event was consumed.
     fn timed_wait(&mut self, timeout: Duration) -> Result<bool, WaitError>;
@@ -314,6 +318,17 @@ impl<S: Service> PortBackend for IoxPort<S> {
             notifier.notify().map_err(|e| format!("{e:?}"))?;
         }
         Ok(())
+    }
+
+    fn has_samples(&self, side: Side) -> bool {
+        self.subscribers[side.index()].as_ref().is_some_and(|s| s.has_samples().unwrap_or(true))
+    }
+
+    fn notify_side(&mut self, side: Side) -> Result<(), String> {
+        match &self.notifiers[side.index()] {
+            Some(n) => n.notify().map(|_| ()).map_err(|e| format!("{e:?}")),
+            None => Ok(()),
+        }
     }
 
     fn receive(&mut self, side: Side) -> Result<Option<AgentState>, String> {

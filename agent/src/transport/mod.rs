@@ -494,6 +494,32 @@ impl Port {
         self.backend.notify_neighbours().map_err(|detail| TransportError::Notify { agent: self.agent, detail })
     }
 
+    /// Publishes this robot's state without waking anyone: the caller decides which
+    /// neighbour needs a wake (see `agent::process`: a neighbour is woken only when this
+    /// sample completes what it is waiting for).
+    pub fn publish_quiet(&mut self, state: &AgentState) -> Result<(), TransportError> {
+        let delivered = self.backend.send(state).map_err(|detail| TransportError::Send {
+            agent: self.agent,
+            step: state.step,
+            detail,
+        })?;
+        self.stats.published += 1;
+        if delivered < self.neighbours {
+            self.stats.undelivered += 1;
+        }
+        Ok(())
+    }
+
+    /// Whether the neighbour on `side` has unread samples (no syscall).
+    pub fn has_pending(&self, side: Side) -> bool {
+        self.backend.has_samples(side)
+    }
+
+    /// Wakes the neighbour on `side` (no-op if there is none).
+    pub fn wake(&mut self, side: Side) -> Result<(), TransportError> {
+        self.backend.notify_side(side).map_err(|detail| TransportError::Notify { agent: self.agent, detail })
+    }
+
     /// The oldest unread sample from the neighbour on `side`; `Ok(None)` if there is none
     /// or the robot has no neighbour there. Samples are copied out; nothing is borrowed.
     pub fn receive(&mut self, side: Side) -> Result<Option<AgentState>, TransportError> {

@@ -138,10 +138,8 @@ pub fn load_run(dir: &Path) -> Result<RunData, ReportError> {
 
     let f = dir.join("summary.json");
     let summary: Value = serde_json::from_str(&read_text(&f)?).map_err(|e| corrupt(&f, e.to_string()))?;
-    let summary_agents = summary
-        .get("agents")
-        .and_then(Value::as_u64)
-        .ok_or_else(|| corrupt(&f, "no `agents` number"))? as usize;
+    let summary_agents =
+        summary.get("agents").and_then(Value::as_u64).ok_or_else(|| corrupt(&f, "no `agents` number"))? as usize;
 
     let f = dir.join("scenario.json");
     let mut scenario: Scenario = serde_json::from_str(&read_text(&f)?).map_err(|e| corrupt(&f, e.to_string()))?;
@@ -239,11 +237,10 @@ fn reload_points(scenario: &mut Scenario, notes: &mut Vec<String>) -> bool {
     let mut ok = true;
     let mut fill = |spec: &mut TargetSpec, key: &str| {
         if let TargetSpec::Points { file, points, .. } = spec {
-            let read = fs::read_to_string(&*file)
-                .map_err(|e| e.to_string())
-                .and_then(|t| wavechain_config::parse_points(&t, &file.display().to_string(), key).map_err(|p| {
-                    p.iter().map(|p| p.message.clone()).collect::<Vec<_>>().join("; ")
-                }));
+            let read = fs::read_to_string(&*file).map_err(|e| e.to_string()).and_then(|t| {
+                wavechain_config::parse_points(&t, &file.display().to_string(), key)
+                    .map_err(|p| p.iter().map(|p| p.message.clone()).collect::<Vec<_>>().join("; "))
+            });
             match read {
                 Ok((p, _)) => *points = p,
                 Err(e) => {
@@ -324,7 +321,10 @@ pub fn read_numeric_csv(f: &Path) -> Result<CsvTable, ReportError> {
     for (i, line) in lines.enumerate() {
         let cells: Vec<String> = line.split(',').map(|c| c.trim().trim_matches('"').to_string()).collect();
         if cells.len() != columns.len() {
-            return Err(corrupt(f, format!("line {}: {} fields, the header has {}", i + 2, cells.len(), columns.len())));
+            return Err(corrupt(
+                f,
+                format!("line {}: {} fields, the header has {}", i + 2, cells.len(), columns.len()),
+            ));
         }
         rows.push(cells.iter().map(|c| c.parse::<f64>().ok().filter(|v| v.is_finite())).collect());
         raw.push(cells);

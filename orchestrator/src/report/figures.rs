@@ -272,11 +272,21 @@ where
             .x_label_area_size(50)
             .y_label_area_size(70)
             .build_cartesian_2d(0.0..t1, y0..y1)?;
-        chart.configure_mesh().x_desc("t [s]").y_desc("x [m]").x_label_formatter(&tick).y_label_formatter(&tick).label_style(label_font()).draw()?;
+        chart
+            .configure_mesh()
+            .x_desc("t [s]")
+            .y_desc("x [m]")
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
+            .label_style(label_font())
+            .draw()?;
         for (i, &j) in agents.iter().enumerate() {
             let c = agent_color(i, k);
             chart
-                .draw_series(LineSeries::new((0..run.frames()).map(|f| (run.times[f], run.at(f, j)[0])), c.stroke_width(2)))?
+                .draw_series(LineSeries::new(
+                    (0..run.frames()).map(|f| (run.times[f], run.at(f, j)[0])),
+                    c.stroke_width(2),
+                ))?
                 .label(format!("agent {j}"))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
         }
@@ -284,7 +294,12 @@ where
             chart.draw_series(agents.iter().map(|&j| Circle::new((t1, p[j][0]), 4, BLACK.filled())))?;
         }
         time_markers(&mut chart, run, y0, y1)?;
-        chart.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(label_font()).draw()?;
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(label_font())
+            .draw()?;
         return Ok(());
     }
     let all = agents.iter().flat_map(|&j| (0..run.frames()).map(move |f| run.at(f, j)));
@@ -297,7 +312,15 @@ where
         .x_label_area_size(50)
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y0..y1)?;
-    chart.configure_mesh().x_desc("x [m]").y_desc("y [m]").x_label_formatter(&tick).y_label_formatter(&tick).label_style(label_font()).light_line_style(WHITE.mix(0.0)).draw()?;
+    chart
+        .configure_mesh()
+        .x_desc("x [m]")
+        .y_desc("y [m]")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style(label_font())
+        .light_line_style(WHITE.mix(0.0))
+        .draw()?;
     if let Some(curve) = &run.curve {
         chart
             .draw_series(LineSeries::new(curve.iter().map(|p| (p[0], p[1])), BLACK.stroke_width(3)))?
@@ -307,7 +330,10 @@ where
     for (i, &j) in agents.iter().enumerate() {
         let c = agent_color(i, k);
         chart
-            .draw_series(LineSeries::new((0..run.frames()).map(|f| (run.at(f, j)[0], run.at(f, j)[1])), c.stroke_width(2)))?
+            .draw_series(LineSeries::new(
+                (0..run.frames()).map(|f| (run.at(f, j)[0], run.at(f, j)[1])),
+                c.stroke_width(2),
+            ))?
             .label(format!("agent {j}"))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
         let end = run.at(run.frames() - 1, j);
@@ -341,10 +367,11 @@ where
             let (y0, y1) = padded(lo[1], hi[1], 0.05);
             let (z0, z1) = padded(lo[2], hi[2], 0.05);
             // plotters' vertical axis is its y: draw (x, z, y) so the data's z is up.
-            let mut chart = ChartBuilder::on(panel)
-                .caption(caption, title_font())
-                .margin(10)
-                .build_cartesian_3d(x0..x1, z0..z1, y0..y1)?;
+            let mut chart = ChartBuilder::on(panel).caption(caption, title_font()).margin(10).build_cartesian_3d(
+                x0..x1,
+                z0..z1,
+                y0..y1,
+            )?;
             chart.with_projection(|mut p| {
                 p.pitch = 0.45;
                 p.yaw = 0.7;
@@ -386,7 +413,14 @@ where
                 .x_label_area_size(45)
                 .y_label_area_size(60)
                 .build_cartesian_2d(x0..x1, y0..y1)?;
-            chart.configure_mesh().x_desc("x [m]").y_desc("y [m]").x_label_formatter(&tick).y_label_formatter(&tick).label_style(label_font()).draw()?;
+            chart
+                .configure_mesh()
+                .x_desc("x [m]")
+                .y_desc("y [m]")
+                .x_label_formatter(&tick)
+                .y_label_formatter(&tick)
+                .label_style(label_font())
+                .draw()?;
             if let Some(curve) = &run.curve {
                 chart
                     .draw_series(LineSeries::new(curve.iter().map(|p| (p[0], p[1])), BLACK.stroke_width(2)))?
@@ -729,8 +763,11 @@ where
     let xname = t.columns.first().cloned().unwrap_or_default();
     // A numeric first column is the x axis; otherwise the rows are categories.
     let numeric_x = !t.rows.is_empty() && t.rows.iter().all(|r| r[0].is_some());
-    let xs: Vec<f64> =
-        if numeric_x { t.rows.iter().map(|r| r[0].unwrap_or(0.0)).collect() } else { (0..t.rows.len()).map(|i| i as f64).collect() };
+    let xs: Vec<f64> = if numeric_x {
+        t.rows.iter().map(|r| r[0].unwrap_or(0.0)).collect()
+    } else {
+        (0..t.rows.len()).map(|i| i as f64).collect()
+    };
     let labels: Vec<String> = t.raw.iter().map(|r| r[0].clone()).collect();
     let (x0, x1) = if xs.is_empty() {
         (0.0, 1.0)
@@ -740,11 +777,7 @@ where
         padded(lo, hi, 0.05)
     };
     if groups.is_empty() {
-        root.draw(&Text::new(
-            "experiment.csv has no numeric *error* or blast_radius* column",
-            (20, 20),
-            title_font(),
-        ))?;
+        root.draw(&Text::new("experiment.csv has no numeric *error* or blast_radius* column", (20, 20), title_font()))?;
         return Ok(());
     }
     let palette = [
@@ -781,14 +814,19 @@ where
             ($chart:expr) => {{
                 let mut chart = $chart;
                 let mut mesh = chart.configure_mesh();
-                mesh.x_desc(xname.as_str()).y_desc(*desc).x_label_formatter(&xfmt).y_label_formatter(&sci).label_style(label_font());
+                mesh.x_desc(xname.as_str())
+                    .y_desc(*desc)
+                    .x_label_formatter(&xfmt)
+                    .y_label_formatter(&sci)
+                    .label_style(label_font());
                 if !numeric_x {
                     mesh.x_labels(labels.len().max(2));
                 }
                 mesh.draw()?;
                 for (i, &c) in cols.iter().enumerate() {
                     let col = palette[i % palette.len()];
-                    let pts: Vec<(f64, f64)> = xs.iter().copied().zip(t.rows.iter().map(|r| r[c].unwrap_or(0.0))).collect();
+                    let pts: Vec<(f64, f64)> =
+                        xs.iter().copied().zip(t.rows.iter().map(|r| r[c].unwrap_or(0.0))).collect();
                     chart
                         .draw_series(LineSeries::new(pts.clone(), col.stroke_width(2)))?
                         .label(t.columns[c].clone())

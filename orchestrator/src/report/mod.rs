@@ -41,10 +41,7 @@ pub enum ReportError {
 impl ReportError {
     /// Bad input (exit code 2) rather than a failure to write (exit code 1).
     pub fn is_bad_input(&self) -> bool {
-        matches!(
-            self,
-            ReportError::Missing { .. } | ReportError::Corrupt { .. } | ReportError::NotADirectory { .. }
-        )
+        matches!(self, ReportError::Missing { .. } | ReportError::Corrupt { .. } | ReportError::NotADirectory { .. })
     }
 }
 
