@@ -13,6 +13,8 @@ use crate::sim::simulate;
 pub struct BenchRow {
     pub agents: usize,
     pub steps: u64,
+    /// The same Verlet chain as a bare array loop (no plan, accounting or recording).
+    pub plain_steps_per_sec: f64,
     pub sim_steps_per_sec: f64,
     pub run_steps_per_sec: f64,
     pub run_startup_secs: f64,
@@ -22,6 +24,7 @@ pub struct BenchRow {
 
 /// Bench one scenario: the steps come from the scenario (set its duration to taste).
 pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path) -> Result<BenchRow> {
+    let plain = plain_loop(setup);
     let sim = simulate(setup, &mut |_| {});
     let opts =
         LaunchOptions { robot_bin: robot_bin.clone(), work_dir: work_dir.to_path_buf(), handle_interrupts: true };
@@ -36,6 +39,7 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path) -> Result
     Ok(BenchRow {
         agents: setup.n_agents,
         steps: setup.steps,
+        plain_steps_per_sec: plain,
         sim_steps_per_sec: setup.steps as f64 / sim.wall_secs.max(1e-12),
         run_steps_per_sec: setup.steps as f64 / run_secs.max(1e-12),
         run_startup_secs: startup,
@@ -65,8 +69,6 @@ pub fn print_table(rows: &[BenchRow]) {
             "{:>6} {:>7} | {:>12.0} {:>14.3e} | {:>10.0} {:>13.3e} {:>8.0}% {:>10.2} {:>10} | {:>10.0} {:>13.3e}",
             r.agents,
             r.steps,
-            r.sim_steps_per_sec,
-            r.sim_steps_per_sec * n,
             r.run_steps_per_sec,
             r.run_steps_per_sec * n,
             100.0 * r.run_steps_per_sec / r.pipe_steps_per_sec,
