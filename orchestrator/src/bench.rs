@@ -48,27 +48,60 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path) -> Result
     })
 }
 
+/// Steps per second of the bare chain: velocity Verlet over plain arrays, leaders fixed,
+/// the same law function; the floor the simulator is compared with.
+pub fn plain_loop(setup: &Setup) -> f64 {
+    use wavechain_agent::law::follower_accel;
+    let n = setup.n_agents;
+    let dt = setup.dt_secs;
+    let mut x: Vec<[f64; 3]> = setup.start_position.clone();
+    let mut v = vec![[0.0f64; 3]; n];
+    let mut a = vec![[0.0f64; 3]; n];
+    let t0 = std::time::Instant::now();
+    for _ in 0..setup.steps {
+        for j in 1..n - 1 {
+            for i in 0..3 {
+                v[j][i] += 0.5 * dt * a[j][i];
+                x[j][i] += dt * v[j][i];
+            }
+        }
+        for j in 1..n - 1 {
+            a[j] = follower_accel(setup.gain, x[j - 1], x[j], x[j + 1], setup.forcing[j]);
+            for i in 0..3 {
+                v[j][i] += 0.5 * dt * a[j][i];
+            }
+        }
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    std::hint::black_box(&x);
+    setup.steps as f64 / secs.max(1e-12)
+}
+
 pub fn print_table(rows: &[BenchRow]) {
     println!(
-        "{:>6} {:>7} | {:>12} {:>14} | {:>10} {:>13} {:>9} {:>10} {:>10} | {:>10} {:>13}",
+        "{:>6} {:>6} | {:>12} {:>12} {:>6} | {:>9} {:>12} {:>8} {:>9} {:>9} | {:>9} {:>12}",
         "N",
         "steps",
-        "sim steps/s",
-        "sim agent-st/s",
+        "plain ag-st/s",
+        "sim ag-st/s",
+        "plain/sim",
         "run st/s",
-        "run agent-st/s",
+        "run ag-st/s",
         "vs pipes",
         "startup s",
-        "RSS MB/rb",
+        "RSS MB",
         "pipe st/s",
-        "pipe agent-st/s"
+        "pipe ag-st/s"
     );
     for r in rows {
         let n = r.agents as f64;
         println!(
-            "{:>6} {:>7} | {:>12.0} {:>14.3e} | {:>10.0} {:>13.3e} {:>8.0}% {:>10.2} {:>10} | {:>10.0} {:>13.3e}",
+            "{:>6} {:>6} | {:>12.3e} {:>12.3e} {:>8.1}x | {:>9.0} {:>12.3e} {:>7.0}% {:>9.2} {:>9} | {:>9.0} {:>12.3e}",
             r.agents,
             r.steps,
+            r.plain_steps_per_sec * n,
+            r.sim_steps_per_sec * n,
+            r.plain_steps_per_sec / r.sim_steps_per_sec,
             r.run_steps_per_sec,
             r.run_steps_per_sec * n,
             100.0 * r.run_steps_per_sec / r.pipe_steps_per_sec,
