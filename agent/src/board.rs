@@ -23,7 +23,7 @@ use crate::integrate::Kinematics;
 use crate::metrics::{AgentMetrics, Windows};
 
 const MAGIC: u64 = 0x7761_7665_6368_6169; // "wavechai"
-const VERSION: u64 = 2;
+const VERSION: u64 = 3;
 
 /// Robot status values in [`Slot::status`].
 pub mod status {
@@ -89,6 +89,15 @@ pub struct Header {
     pub paced_ns_per_step: u64,
     /// CLOCK_MONOTONIC nanoseconds at release (paced mode's time origin).
     pub release_mono_ns: AtomicU64,
+    /// Post-arrival feedback (see [`crate::feedback`]): from this step on (u64::MAX: never).
+    pub feedback_from_step: u64,
+    /// Follower damping weight lambda (0: off); one sub-step per step in the runtime.
+    pub damping_weight: f64,
+    /// Nonzero: the right leader absorbs from `feedback_from_step` on.
+    pub absorbing: u64,
+    /// The absorbing leader's gain `c/h` and its own target offset `p_{N-1} - p_{N-2}`.
+    pub c_over_h: f64,
+    pub absorb_offset: [f64; 3],
     pub _reserved: [u64; 8],
 }
 
@@ -188,6 +197,29 @@ pub struct BoardInit<'a> {
     pub faults: &'a [FaultRecord],
     pub on_neighbor_loss: u64,
     pub paced_ns_per_step: u64,
+    pub feedback: FeedbackInit,
+}
+
+/// Post-arrival feedback settings for the robots (see [`crate::feedback`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FeedbackInit {
+    pub from_step: u64,
+    pub damping_weight: f64,
+    pub absorbing: bool,
+    pub c_over_h: f64,
+    pub absorb_offset: [f64; 3],
+}
+
+impl Default for FeedbackInit {
+    fn default() -> Self {
+        FeedbackInit {
+            from_step: u64::MAX,
+            damping_weight: 0.0,
+            absorbing: false,
+            c_over_h: 0.0,
+            absorb_offset: [0.0; 3],
+        }
+    }
 }
 
 impl Board {
@@ -223,6 +255,11 @@ impl Board {
                 fault_count: faults as u64,
                 paced_ns_per_step: init.paced_ns_per_step,
                 release_mono_ns: AtomicU64::new(0),
+                feedback_from_step: init.feedback.from_step,
+                damping_weight: init.feedback.damping_weight,
+                absorbing: u64::from(init.feedback.absorbing),
+                c_over_h: init.feedback.c_over_h,
+                absorb_offset: init.feedback.absorb_offset,
                 _reserved: [0; 8],
             });
             for j in 0..n {
@@ -272,7 +309,8 @@ impl Board {
         if h.magic != MAGIC || h.version != VERSION {
             return Err(invalid());
         }
-        let (n, steps, frames, faults) = (h.n_agents as usize, h.steps as usize, h.frames as usize, h.fault_count as usize);
+        let (n, steps, frames, faults) =
+            (h.n_agents as usize, h.steps as usize, h.frames as usize, h.fault_count as usize);
         if map.len() < layout(n, steps, frames, faults)[5] {
             return Err(invalid());
         }

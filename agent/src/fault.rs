@@ -196,7 +196,16 @@ mod tests {
     use super::*;
 
     fn rec(kind: u32) -> FaultRecord {
-        FaultRecord { kind, start_step: 2, end_step: 5, seed: 7, p: 0.5, delay_steps: 2, sigma: 0.1, ..Default::default() }
+        FaultRecord {
+            kind,
+            start_step: 2,
+            end_step: 5,
+            seed: 7,
+            p: 0.5,
+            delay_steps: 2,
+            sigma: 0.1,
+            ..Default::default()
+        }
     }
 
     #[test]

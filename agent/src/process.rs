@@ -13,11 +13,12 @@ use std::sync::atomic::{fence, Ordering};
 use std::time::Duration;
 
 use crate::board::{status, wait, Board, BoardError};
+use crate::fault::{RobotFaults, PLAUSIBLE_ABS};
+use crate::feedback::{absorbing_step, damp_half_step};
 use crate::integrate::{drift, kick, Kinematics};
 use crate::law::follower_accel;
-use crate::message::AgentState;
-use crate::fault::{RobotFaults, PLAUSIBLE_ABS};
 use crate::message::flags;
+use crate::message::AgentState;
 use crate::metrics::AgentMetrics;
 use crate::transport::{Domain, Port, Side, TransportError};
 
@@ -211,6 +212,7 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
     let drop_flag = [flags::DROP_RIGHT, flags::DROP_LEFT];
 
     let paced = h.paced_ns_per_step;
+    let (feedback_from, damping, absorbing) = (h.feedback_from_step, h.damping_weight, h.absorbing != 0);
     // Paced mode: the most recent valid sample of each neighbour, whatever its step.
     let mut latest: [Option<AgentState>; 2] = [None, None];
 
@@ -416,7 +418,19 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
             };
             let a = faults.actuate(k, follower_accel(gain, left, me.position, right, forcing));
             if k > 0 {
-                me.velocity = kick(v_half, a, dt);
+                // Post-arrival damping of the half-step velocity (the step from k-1 to k
+                // is damped when k-1 >= the switch step), from the neighbours' published
+                // velocities; see `feedback` for the order of operations.
+                let vh = if damping > 0.0 && k > feedback_from {
+                    let vel = |s: usize| match inbox[s].get(k) {
+                        Some(Some(m)) if !lost[s] => m.velocity,
+                        _ => v_half,
+                    };
+                    damp_half_step(damping, vel(0), v_half, vel(1))
+                } else {
+                    v_half
+                };
+                me.velocity = kick(vh, a, dt);
             }
             me.acceleration = a;
         }
@@ -433,6 +447,11 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
                 let (x, vh) = drift(&me, dt);
                 me.position = x;
                 v_half = vh;
+            }
+            // The absorbing right leader steps from its own and its neighbour's step-k
+            // positions, its own relative measurement only.
+            Role::Leader { side: 1 } if absorbing && k >= feedback_from => {
+                me = absorbing_step(h.c_over_h, dt, &me, seen[0], h.absorb_offset);
             }
             Role::Leader { side } => me = board.replay(side, k + 1),
         }

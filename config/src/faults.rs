@@ -208,7 +208,11 @@ pub(crate) fn validate(s: &Scenario, out: &mut Vec<Problem>) {
             push(out, key("at_step"), "give at_step or at_secs, not both".into());
         }
         if f.kind.is_wall_clock() && f.at_step.is_some() {
-            push(out, key("at_step"), format!("{kind} is sent at a wall-clock time: give at_secs (seconds after release)"));
+            push(
+                out,
+                key("at_step"),
+                format!("{kind} is sent at a wall-clock time: give at_secs (seconds after release)"),
+            );
         }
         if let Some(t) = f.at_secs {
             if !t.is_finite() || t < 0.0 {
@@ -292,11 +296,7 @@ pub(crate) fn validate(s: &Scenario, out: &mut Vec<Problem>) {
         }
     }
     if s.on_neighbor_loss == NeighborLoss::Bridge {
-        push(
-            out,
-            "on_neighbor_loss".into(),
-            "`bridge` is not available yet: use `abort` or `hold`".into(),
-        );
+        push(out, "on_neighbor_loss".into(), "`bridge` is not available yet: use `abort` or `hold`".into());
     }
     let tol = s.blast_tolerance;
     if !(tol.is_finite() && tol > 0.0) {

@@ -124,7 +124,10 @@ fn collect_spans(
                     if let toml::de::DeValue::Table(t) = item.get_ref() {
                         let elem = format!("{path}[{i}]");
                         let (line, column) = line_col(text, item.span().start);
-                        prov.insert(elem.clone(), Loc { origin: origin.to_string(), line: Some(line), column: Some(column) });
+                        prov.insert(
+                            elem.clone(),
+                            Loc { origin: origin.to_string(), line: Some(line), column: Some(column) },
+                        );
                         collect_spans(t, &elem, text, origin, prov);
                     }
                 }
@@ -176,7 +179,11 @@ impl Merged {
             };
             let index = items.len();
             items.push(value);
-            self.prov.entry(name.to_string()).or_insert_with(|| Loc { origin: origin.clone(), line: None, column: None });
+            self.prov.entry(name.to_string()).or_insert_with(|| Loc {
+                origin: origin.clone(),
+                line: None,
+                column: None,
+            });
             self.prov.insert(format!("{name}[{index}]"), Loc { origin, line: None, column: None });
             return Ok(());
         }
@@ -330,7 +337,8 @@ fn locate_in(root: &Table, path: &[&str], found: &mut Vec<(String, String)>) {
         let doc = if path.is_empty() { candidate } else { wrap(root, path, candidate) };
         if let Err(msg) = deserialize(&doc) {
             let key = join(&dotted, k);
-            let nested = v.is_table() && matches!(key.as_str(), "target" | "initial" | "runtime" | "initial.curve" | "post_arrival");
+            let nested = v.is_table()
+                && matches!(key.as_str(), "target" | "initial" | "runtime" | "initial.curve" | "post_arrival");
             if nested {
                 let before = found.len();
                 let mut sub: Vec<&str> = path.to_vec();

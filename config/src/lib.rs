@@ -18,8 +18,8 @@
 //! ```
 
 mod error;
-mod feedback;
 mod faults;
+mod feedback;
 mod layer;
 mod points;
 mod presets;
@@ -29,10 +29,10 @@ mod validate;
 use std::path::PathBuf;
 
 pub use error::{ConfigError, Problem};
-pub use feedback::{auto_substeps, first_step_at, max_stable_damping, LegSpec, PostArrivalSpec, MAX_DAMPING_SUBSTEPS};
 pub use faults::{
     fault_flag_to_toml, AgentSel, CorruptValue, FaultKind, FaultSpec, NeighborLoss, FAULT_KINDS, MAX_DELAY_STEPS,
 };
+pub use feedback::{auto_substeps, first_step_at, max_stable_damping, LegSpec, PostArrivalSpec, MAX_DAMPING_SUBSTEPS};
 pub use points::parse_points;
 pub use presets::{preset_names, preset_toml};
 pub use types::{

@@ -15,8 +15,8 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use wavechain_config::{Scenario, Source};
 
-use crate::output::write_run_dir;
 use crate::execute::{run_multiprocess, Executed};
+use crate::output::write_run_dir;
 use crate::runtime::{RobotBin, RuntimeError};
 use crate::setup::Setup;
 use crate::sim::simulate;
@@ -418,11 +418,7 @@ fn cmd_simulate(args: &ScenarioArgs) -> Result<(), CliError> {
 
 fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     let setup = setup_of(&args.scenario)?;
-    if setup.scenario.integrator == wavechain_config::Integrator::Rk4 {
-        return Err(CliError::bad_input(anyhow::anyhow!(
-            "integrator = \"rk4\" is available in `simulate` only: each RK4 stage would need its own neighbour exchange"
-        )));
-    }
+    crate::execute::check_runtime_support(&setup).map_err(|e| CliError::bad_input(anyhow::anyhow!(e)))?;
     let robot_bin = args.robot_bin()?;
     let dir = args.scenario.out_dir("run");
     let Executed { summary, fault_report, result } = run_multiprocess(&setup, &dir, robot_bin, true)?;

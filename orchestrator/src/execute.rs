@@ -12,6 +12,24 @@ use crate::setup::Setup;
 use crate::sim::simulate;
 use crate::summary::{PerfSummary, Summary};
 
+/// What the multi-process runtime does not do (yet), as a message for the user; the
+/// simulator does all of it.
+pub fn check_runtime_support(setup: &Setup) -> Result<(), String> {
+    if setup.scenario.integrator == wavechain_config::Integrator::Rk4 {
+        return Err("integrator = \"rk4\" is available in `simulate` only: each RK4 stage would need its own neighbour exchange".into());
+    }
+    if setup.legs.len() > 1 {
+        return Err("`[[legs]]` (re-formation) runs in `simulate` only for now: the runtime would have to re-plan from the chain's state at each hand-over".into());
+    }
+    if setup.post.damping_weight > 0.0 && setup.post.damping_substeps != 1 {
+        return Err(format!(
+            "post_arrival.damping with {} sub-steps runs in `simulate` only: in the runtime each sub-step is a neighbour exchange; set post_arrival.damping_substeps = 1",
+            setup.post.damping_substeps
+        ));
+    }
+    Ok(())
+}
+
 /// A finished (or aborted) run: its summary, its fault report, and how it ended.
 #[derive(Debug)]
 pub struct Executed {
@@ -85,7 +103,12 @@ impl FaultInfo {
             .map(|j| {
                 let s = swarm.board().slot(j);
                 let load = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
-                crate::faults::RobotCounters { agent: j, dropped: load(&s.dropped), rejected: load(&s.rejected), stale: load(&s.stale) }
+                crate::faults::RobotCounters {
+                    agent: j,
+                    dropped: load(&s.dropped),
+                    rejected: load(&s.rejected),
+                    stale: load(&s.stale),
+                }
             })
             .filter(|c| c.dropped + c.rejected + c.stale > 0)
             .collect();
@@ -103,4 +126,3 @@ impl FaultInfo {
         }
     }
 }
-

@@ -71,7 +71,13 @@ pub fn plan(path: &Path) -> Result<(Vec<String>, Vec<PlannedRun>), SweepError> {
     if sweep.preset.is_some() && sweep.scenario.is_some() {
         return Err(bad("give `preset` or `scenario`, not both".into()));
     }
-    let scenario_file = sweep.scenario.as_ref().map(|p| if p.is_relative() { path.parent().unwrap_or(Path::new(".")).join(p) } else { p.clone() });
+    let scenario_file = sweep.scenario.as_ref().map(|p| {
+        if p.is_relative() {
+            path.parent().unwrap_or(Path::new(".")).join(p)
+        } else {
+            p.clone()
+        }
+    });
     let keys: Vec<String> = sweep.vary.keys().cloned().collect();
     for (k, v) in &sweep.vary {
         if v.is_empty() {
@@ -89,7 +95,8 @@ pub fn plan(path: &Path) -> Result<(Vec<String>, Vec<PlannedRun>), SweepError> {
             .flat_map(|c| values.iter().map(move |v| [c.clone(), vec![(k.clone(), v.clone())]].concat()))
             .collect();
     }
-    let seeds: Vec<Option<u64>> = if sweep.seeds.is_empty() { vec![None] } else { sweep.seeds.iter().map(|s| Some(*s)).collect() };
+    let seeds: Vec<Option<u64>> =
+        if sweep.seeds.is_empty() { vec![None] } else { sweep.seeds.iter().map(|s| Some(*s)).collect() };
     const MAX_RUNS: usize = 10_000;
     if combos.len() * seeds.len() > MAX_RUNS {
         return Err(bad(format!("{} runs; at most {MAX_RUNS} per experiment", combos.len() * seeds.len())));
@@ -97,7 +104,8 @@ pub fn plan(path: &Path) -> Result<(Vec<String>, Vec<PlannedRun>), SweepError> {
     let mut runs = Vec::new();
     for combo in &combos {
         for seed in &seeds {
-            let mut overrides: Vec<(String, String)> = sweep.set.iter().map(|(k, v)| (k.clone(), v.to_string())).collect();
+            let mut overrides: Vec<(String, String)> =
+                sweep.set.iter().map(|(k, v)| (k.clone(), v.to_string())).collect();
             let mut fault = sweep.fault.clone();
             for (k, v) in combo {
                 let text = match v {
@@ -129,9 +137,13 @@ pub fn plan(path: &Path) -> Result<(Vec<String>, Vec<PlannedRun>), SweepError> {
     }
     // Validate every run before the first starts.
     for (i, r) in runs.iter().enumerate() {
-        if let Err(e) = wavechain_config::load(&r.source) {
-            let label = r.values.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ");
-            return Err(SweepError::BadRun { file: file.clone(), index: i, label, message: e.to_string() });
+        let label = || r.values.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(", ");
+        let checked = wavechain_config::load(&r.source)
+            .map_err(|e| e.to_string())
+            .and_then(|s| Setup::new(s).map_err(|e| e.to_string()))
+            .and_then(|setup| crate::execute::check_runtime_support(&setup));
+        if let Err(message) = checked {
+            return Err(SweepError::BadRun { file: file.clone(), index: i, label: label(), message });
         }
     }
     Ok((keys, runs))
@@ -146,7 +158,9 @@ pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin) -> anyhow::Result<usiz
     for k in &keys {
         let _ = write!(csv, ",{k}");
     }
-    csv.push_str(",seed,status,window_max,nominal_window_max,blast_radius,blast_extent,lost,dropped,rejected,stale,wall_secs\n");
+    csv.push_str(
+        ",seed,status,window_max,nominal_window_max,blast_radius,blast_extent,lost,dropped,rejected,stale,wall_secs\n",
+    );
     let bar = indicatif::ProgressBar::new(runs.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("experiment [{bar:40}] {pos}/{len} runs ({eta}) {msg}")
@@ -186,7 +200,8 @@ pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin) -> anyhow::Result<usiz
             ),
             None => (s.error.window_max.to_string(), "0".into(), "0".into(), String::new()),
         };
-        let (d, rj, st) = ex.fault_report.as_ref().map_or((0, 0, 0), |f| (f.counters.dropped, f.counters.rejected, f.counters.stale));
+        let (d, rj, st) =
+            ex.fault_report.as_ref().map_or((0, 0, 0), |f| (f.counters.dropped, f.counters.rejected, f.counters.stale));
         let _ = writeln!(
             csv,
             ",{seed},{status},{},{nominal},{radius},{extent},{lost},{d},{rj},{st},{}",

@@ -64,7 +64,14 @@ pub fn chaos_schedule(s: &Scenario) -> Vec<ChaosEvent> {
     for (i, f) in s.fault.iter().enumerate() {
         let at = f.at_secs.unwrap_or(0.0);
         let agents = f.agent.resolve(s.agents).unwrap_or_default();
-        let ev = |agent, at_secs, signal| ChaosEvent { at_secs, agent, signal, fault: i, fired_at_secs: None, step_at_fire: None };
+        let ev = |agent, at_secs, signal| ChaosEvent {
+            at_secs,
+            agent,
+            signal,
+            fault: i,
+            fired_at_secs: None,
+            step_at_fire: None,
+        };
         match f.kind {
             FaultKind::Kill => out.extend(agents.iter().map(|&j| ev(j, at, libc::SIGKILL))),
             FaultKind::Freeze => {
@@ -189,14 +196,17 @@ pub fn blast(s: &Scenario, faulty: &[AgentMetrics], nominal: &[AgentMetrics], lo
         if lost.contains(&j) {
             continue;
         }
-        let off = !(f.windows[0].max <= n.windows[0].max + tol);
+        // NaN (a robot that diverged) counts as off target.
+        let (e, nominal) = (f.windows[0].max, n.windows[0].max);
+        let off = e.is_nan() || e > nominal + tol;
         if off {
             indices.push(j);
         }
     }
-    let extent =
-        indices.iter().map(|&j| faulted.iter().map(|&f| j.abs_diff(f)).min().unwrap_or(0)).max().unwrap_or(0);
-    let wmax = |m: &[AgentMetrics]| m.iter().map(|a| a.windows[0].max).fold(0.0f64, |a, b| if b.is_nan() { f64::NAN } else { a.max(b) });
+    let extent = indices.iter().map(|&j| faulted.iter().map(|&f| j.abs_diff(f)).min().unwrap_or(0)).max().unwrap_or(0);
+    let wmax = |m: &[AgentMetrics]| {
+        m.iter().map(|a| a.windows[0].max).fold(0.0f64, |a, b| if b.is_nan() { f64::NAN } else { a.max(b) })
+    };
     FaultSummary {
         nominal_window_max: wmax(nominal),
         faulty_window_max: wmax(faulty),

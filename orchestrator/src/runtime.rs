@@ -187,6 +187,13 @@ impl Swarm {
                 replay: [&replay[0], &replay[1]],
                 faults: &crate::faults::records(&setup.scenario),
                 paced_ns_per_step: paced_ns_per_step(setup),
+                feedback: wavechain_agent::board::FeedbackInit {
+                    from_step: setup.post.from_step,
+                    damping_weight: setup.post.damping_weight,
+                    absorbing: setup.post.absorbing,
+                    c_over_h: setup.post.c_over_h,
+                    absorb_offset: setup.post.absorb_offset,
+                },
                 on_neighbor_loss: match setup.scenario.on_neighbor_loss {
                     wavechain_config::NeighborLoss::Hold => loss::HOLD,
                     _ => loss::ABORT,

@@ -3,7 +3,7 @@
 
 mod support;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Output, Stdio};
 
 use support::*;
@@ -108,18 +108,30 @@ fn crash_under_abort_ends_the_run_naming_the_robot() {
 #[test]
 fn crash_of_a_leader_and_of_both_neighbours_of_a_robot() {
     watchdog(180, "crash leader and neighbours", || {
-        let r = run("crash-l", &with(&["--on-neighbor-loss", "hold", "--fault", "crash:agent=right-leader,at_step=100"]));
+        let r =
+            run("crash-l", &with(&["--on-neighbor-loss", "hold", "--fault", "crash:agent=right-leader,at_step=100"]));
         assert_eq!(r.code(), Some(0), "{}", r.stderr());
         assert_eq!(r.json("summary.json")["faults"]["lost"], serde_json::json!([29]));
         let r = run(
             "crash-2",
-            &with(&["--on-neighbor-loss", "hold", "--fault", "crash:agent=9,at_step=60", "--fault", "crash:agent=11,at_step=90"]),
+            &with(&[
+                "--on-neighbor-loss",
+                "hold",
+                "--fault",
+                "crash:agent=9,at_step=60",
+                "--fault",
+                "crash:agent=11,at_step=90",
+            ]),
         );
         assert_eq!(r.code(), Some(0), "{}", r.stderr());
         let f = r.json("faults.json");
         let mut lost: Vec<(u64, u64)> = f["detections"]
             .as_array()
-            .map(|a| a.iter().map(|d| (d["agent"].as_u64().unwrap_or(0), d["last_published_step"].as_u64().unwrap_or(0))).collect())
+            .map(|a| {
+                a.iter()
+                    .map(|d| (d["agent"].as_u64().unwrap_or(0), d["last_published_step"].as_u64().unwrap_or(0)))
+                    .collect()
+            })
             .unwrap_or_default();
         lost.sort();
         assert_eq!(lost, vec![(9, 60), (11, 90)]);
@@ -164,7 +176,8 @@ fn a_short_freeze_pauses_the_chain_without_changing_it() {
 #[test]
 fn kill_is_sent_by_the_orchestrator_and_held() {
     watchdog(120, "kill", || {
-        let args = with(&["--duration-secs", "30", "--on-neighbor-loss", "hold", "--fault", "kill:agent=5,at_secs=0.05"]);
+        let args =
+            with(&["--duration-secs", "30", "--on-neighbor-loss", "hold", "--fault", "kill:agent=5,at_secs=0.05"]);
         let r = run("kill", &args);
         assert_eq!(r.code(), Some(0), "{}", r.stderr());
         let f = r.json("faults.json");
@@ -227,7 +240,10 @@ fn noise_and_delay_with_the_same_seed_give_the_same_trajectory() {
         assert!(ta != tc, "a different seed changed nothing");
         let f = a.json("faults.json");
         assert!(f["counters"]["dropped"].as_u64().unwrap_or(0) > 0);
-        assert_ne!(a.json("summary.json")["faults"]["faulty_window_max"], a.json("summary.json")["faults"]["nominal_window_max"]);
+        assert_ne!(
+            a.json("summary.json")["faults"]["faulty_window_max"],
+            a.json("summary.json")["faults"]["nominal_window_max"]
+        );
     });
 }
 
@@ -237,7 +253,11 @@ fn bad_fault_specs_are_refused_with_key_and_line() {
     let dir = scratch("badfault");
     let cases: &[(&str, &str, &[&str])] = &[
         ("kind", "[[fault]]\nkind = \"explode\"\nagent = 3\n", &["fault", ":1", "explode"]),
-        ("range", "agents = 10\n[[fault]]\nkind = \"crash\"\nagent = 10\nat_step = 5\n", &["fault[0].agent", ":4", "out of range"]),
+        (
+            "range",
+            "agents = 10\n[[fault]]\nkind = \"crash\"\nagent = 10\nat_step = 5\n",
+            &["fault[0].agent", ":4", "out of range"],
+        ),
         ("late", "[[fault]]\nkind = \"crash\"\nagent = 3\nat_step = 999999\n", &["fault[0].at_step", ":4", "past"]),
         ("p", "\n[[fault]]\nkind = \"drop\"\nagent = 3\np = 1.5\n", &["fault[0].p", ":5", "[0, 1]"]),
         ("sigma", "[[fault]]\nkind = \"sensor-noise\"\nagent = 3\nsigma = -0.1\n", &["fault[0].sigma", ":4"]),
@@ -260,7 +280,15 @@ fn bad_fault_specs_are_refused_with_key_and_line() {
     }
     // On the command line too.
     let out = Command::new(wavechain_exe())
-        .args(["run", "--preset", "circle", "--fault", "drop:agent=3,p=-1", "--out", dir.join("o").to_str().unwrap_or_default()])
+        .args([
+            "run",
+            "--preset",
+            "circle",
+            "--fault",
+            "drop:agent=3,p=-1",
+            "--out",
+            dir.join("o").to_str().unwrap_or_default(),
+        ])
         .stdin(Stdio::null())
         .output()
         .unwrap_or_else(|e| panic!("{e}"));
@@ -268,4 +296,3 @@ fn bad_fault_specs_are_refused_with_key_and_line() {
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("fault[0].p") && err.contains("command line"), "{err}");
 }
-

@@ -167,3 +167,29 @@ fn paced_mode_follows_the_wall_clock_and_counts_staleness() {
         assert!(stale > 0, "no stale samples at a real-time factor of 1e6");
     });
 }
+
+#[test]
+fn post_arrival_feedback_is_bit_identical_in_the_runtime() {
+    watchdog(240, "feedback bit-identity", || {
+        let cases: &[(&str, &[(&str, &str)])] = &[
+            ("knot", &[("post_arrival.damping", "0.02"), ("post_arrival.damping_substeps", "1")]),
+            ("circle", &[("post_arrival.absorbing_leader", "true")]),
+            (
+                "circle",
+                &[
+                    ("post_arrival.damping", "0.05"),
+                    ("post_arrival.damping_substeps", "1"),
+                    ("post_arrival.absorbing_leader", "true"),
+                ],
+            ),
+        ];
+        for (preset, extra) in cases {
+            let mut o: Vec<(&str, &str)> = vec![("agents", "25"), ("duration_secs", "4")];
+            o.extend_from_slice(extra);
+            let s = setup(preset, &o);
+            let tag = format!("feedback-{preset}-{}", extra.len());
+            let (run, sim) = run_both(&s, &tag);
+            assert_eq!(run, sim, "{tag}: runtime and simulator differ");
+        }
+    });
+}
