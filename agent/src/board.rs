@@ -23,7 +23,7 @@ use crate::integrate::Kinematics;
 use crate::metrics::{AgentMetrics, Windows};
 
 const MAGIC: u64 = 0x7761_7665_6368_6169; // "wavechai"
-const VERSION: u64 = 3;
+const VERSION: u64 = 4;
 
 /// Robot status values in [`Slot::status`].
 pub mod status {
@@ -36,6 +36,17 @@ pub mod status {
     pub const STOPPED: u64 = 4;
     /// Ended on an error it could report (see the process's stderr).
     pub const FAILED: u64 = 5;
+}
+
+/// Most manoeuvres (legs) a run on the board may have.
+pub const MAX_LEGS: usize = 8;
+
+/// One robot's parameters for one leg: its target point and its forcing.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LegParams {
+    pub forcing: [f64; 3],
+    pub target: [f64; 3],
 }
 
 /// Bits of [`Slot::wait_mask`].
@@ -98,6 +109,9 @@ pub struct Header {
     /// The absorbing leader's gain `c/h` and its own target offset `p_{N-1} - p_{N-2}`.
     pub c_over_h: f64,
     pub absorb_offset: [f64; 3],
+    /// Re-formation: manoeuvres (legs) and the step each takes over at (leg 0 at 0).
+    pub n_legs: u64,
+    pub handover_steps: [u64; MAX_LEGS],
     pub _reserved: [u64; 8],
 }
 
@@ -109,6 +123,8 @@ pub struct Slot {
     pub start: Kinematics,
     pub forcing: [f64; 3],
     pub target: [f64; 3],
+    /// Per leg (see [`Header::handover_steps`]); leg 0 equals `forcing` / `target`.
+    pub legs: [LegParams; MAX_LEGS],
     // --- live: written by the robot only ---
     pub status: AtomicU64,
     pub pid: AtomicU64,
@@ -198,6 +214,8 @@ pub struct BoardInit<'a> {
     pub on_neighbor_loss: u64,
     pub paced_ns_per_step: u64,
     pub feedback: FeedbackInit,
+    /// Per leg: hand-over step, then each robot's (forcing, target). At most [`MAX_LEGS`].
+    pub legs: &'a [(u64, Vec<LegParams>)],
 }
 
 /// Post-arrival feedback settings for the robots (see [`crate::feedback`]).
@@ -260,6 +278,8 @@ impl Board {
                 absorbing: u64::from(init.feedback.absorbing),
                 c_over_h: init.feedback.c_over_h,
                 absorb_offset: init.feedback.absorb_offset,
+                n_legs: init.legs.len().min(MAX_LEGS) as u64,
+                handover_steps: std::array::from_fn(|i| init.legs.get(i).map_or(u64::MAX, |l| l.0)),
                 _reserved: [0; 8],
             });
             for j in 0..n {
@@ -269,6 +289,11 @@ impl Board {
                     start: init.start[j],
                     forcing: init.forcing[j],
                     target: init.targets[j],
+                    legs: std::array::from_fn(|i| {
+                        init.legs
+                            .get(i)
+                            .map_or(LegParams { forcing: init.forcing[j], target: init.targets[j] }, |l| l.1[j])
+                    }),
                     status: AtomicU64::new(status::SPAWNED),
                     pid: AtomicU64::new(0),
                     progress: AtomicU64::new(0),
@@ -381,6 +406,15 @@ impl Board {
         assert!(step as usize <= self.steps, "replay step {step} past the run's {} steps", self.steps);
         // Safety: in bounds; written once before spawning.
         unsafe { *self.replay_ptr(side).add(step as usize) }
+    }
+
+    /// Overwrite the leaders' replay from `from_step` on (re-formation: the orchestrator
+    /// does this only while both leaders wait on the budget before `from_step`).
+    pub fn write_replay(&self, side: usize, from_step: u64, entries: &[ReplayEntry]) {
+        let from = from_step as usize;
+        assert!(from + entries.len() <= self.steps + 1, "replay past the run's last step");
+        // Safety: in bounds by the assert; the leaders do not read these entries now.
+        unsafe { std::ptr::copy_nonoverlapping(entries.as_ptr(), self.replay_ptr(side).add(from), entries.len()) }
     }
 
     /// Robot j's recorded positions, one per frame (frames not reached are zero).

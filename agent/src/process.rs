@@ -168,7 +168,6 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
         Role::Follower
     };
     let slot = me_w.slot();
-    let (forcing, target) = (slot.forcing, slot.target);
     let stride = h.record_stride.max(1);
     let frames = board.frames() as u64;
 
@@ -213,6 +212,9 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
 
     let paced = h.paced_ns_per_step;
     let (feedback_from, damping, absorbing) = (h.feedback_from_step, h.damping_weight, h.absorbing != 0);
+    let n_legs = (h.n_legs as usize).clamp(1, crate::board::MAX_LEGS);
+    let handovers = h.handover_steps;
+    let leg_at = |k: u64| (0..n_legs).rev().find(|&i| handovers[i] <= k).unwrap_or(0);
     // Paced mode: the most recent valid sample of each neighbour, whatever its step.
     let mut latest: [Option<AgentState>; 2] = [None, None];
 
@@ -238,6 +240,13 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
         slot.wait_mask.store(0, Ordering::SeqCst);
         if k == 0 {
             me_w.set_status(status::RUNNING);
+        }
+        // A replaying leader reads its plan only now, within the budget: at a re-formation
+        // hand-over the orchestrator rewrites the plan while the leaders wait here.
+        if let Role::Leader { side } = role {
+            if k > 0 && !(absorbing && side == 1 && k > feedback_from) {
+                me = board.replay(side, k);
+            }
         }
         let velocity = match role {
             Role::Leader { .. } => me.velocity,
@@ -416,6 +425,10 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
             } else {
                 (seen[0], seen[1])
             };
+            // The kick into v_k uses the forcing of the leg in charge at k-1; at a hand-over
+            // the acceleration kept for the next drift uses the new leg's.
+            let (leg_prev, leg_now) = (leg_at(k.saturating_sub(1)), leg_at(k));
+            let forcing = slot.legs[leg_prev].forcing;
             let a = faults.actuate(k, follower_accel(gain, left, me.position, right, forcing));
             if k > 0 {
                 // Post-arrival damping of the half-step velocity (the step from k-1 to k
@@ -432,8 +445,13 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
                 };
                 me.velocity = kick(vh, a, dt);
             }
-            me.acceleration = a;
+            me.acceleration = if leg_now == leg_prev {
+                a
+            } else {
+                follower_accel(gain, left, me.position, right, slot.legs[leg_now].forcing)
+            };
         }
+        let target = slot.legs[leg_at(k)].target;
         metrics.observe(&windows, k, me.position, target, me.acceleration);
         let frame = (k.is_multiple_of(stride) || k == steps).then(|| if k == steps { frames - 1 } else { k / stride });
         me_w.complete(k, &me, &metrics, frame.map(|f| f as usize));
@@ -453,7 +471,7 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
             Role::Leader { side: 1 } if absorbing && k >= feedback_from => {
                 me = absorbing_step(h.c_over_h, dt, &me, seen[0], h.absorb_offset);
             }
-            Role::Leader { side } => me = board.replay(side, k + 1),
+            Role::Leader { .. } => {}
         }
         k += 1;
     }

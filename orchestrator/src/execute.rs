@@ -18,8 +18,8 @@ pub fn check_runtime_support(setup: &Setup) -> Result<(), String> {
     if setup.scenario.integrator == wavechain_config::Integrator::Rk4 {
         return Err("integrator = \"rk4\" is available in `simulate` only: each RK4 stage would need its own neighbour exchange".into());
     }
-    if setup.legs.len() > 1 {
-        return Err("`[[legs]]` (re-formation) runs in `simulate` only for now: the runtime would have to re-plan from the chain's state at each hand-over".into());
+    if setup.legs.len() > wavechain_agent::board::MAX_LEGS {
+        return Err(format!("the runtime takes at most {} legs (manoeuvres)", wavechain_agent::board::MAX_LEGS));
     }
     if setup.post.damping_weight > 0.0 && setup.post.damping_substeps != 1 {
         return Err(format!(
@@ -49,7 +49,7 @@ pub fn run_multiprocess(setup: &Setup, dir: &Path, robot_bin: RobotBin, handle_i
     let startup = swarm.startup_secs();
     tracing::info!("{} robots connected in {startup:.3} s", setup.n_agents);
     let bar = crate::progress::bar(setup, "run");
-    let result = swarm.run_to_end(&mut |k| bar.set_position(k));
+    let result = swarm.run_scenario(setup, &mut |k| bar.set_position(k));
     bar.finish_and_clear();
     let wall = swarm.running_secs();
     let (recording, last_step) = swarm.recording(setup);

@@ -80,6 +80,8 @@ pub enum RuntimeError {
     Interrupted { signal: i32, step: u64 },
     #[error("the run's robots are already finished or stopped")]
     Finished,
+    #[error("leg {leg}: no plan from the chain's state at step {step}: {reason}")]
+    Replan { leg: usize, step: u64, reason: String },
 }
 
 impl RuntimeError {
@@ -130,7 +132,7 @@ impl std::fmt::Debug for Swarm {
 }
 
 /// How often the supervisor looks at the board.
-const TICK: Duration = Duration::from_millis(1);
+const TICK: Duration = Duration::from_millis(5);
 /// How long one robot wait lasts before it re-checks stop word and parent.
 const WAIT_SLICE_MS: u64 = 250;
 
@@ -187,6 +189,16 @@ impl Swarm {
                 replay: [&replay[0], &replay[1]],
                 faults: &crate::faults::records(&setup.scenario),
                 paced_ns_per_step: paced_ns_per_step(setup),
+                legs: &setup
+                    .legs
+                    .iter()
+                    .map(|l| {
+                        let params = (0..n)
+                            .map(|j| wavechain_agent::board::LegParams { forcing: l.forcing[j], target: l.targets[j] })
+                            .collect();
+                        (l.handover_step, params)
+                    })
+                    .collect::<Vec<_>>(),
                 feedback: wavechain_agent::board::FeedbackInit {
                     from_step: setup.post.from_step,
                     damping_weight: setup.post.damping_weight,
@@ -406,6 +418,39 @@ impl Swarm {
     pub fn run_to_end(&mut self, progress: &mut dyn FnMut(u64)) -> Result<(), RuntimeError> {
         self.grant(self.steps + 1)?;
         self.supervise(self.steps + 1, progress)
+    }
+
+    /// Run a scenario to its end, re-planning at each re-formation hand-over: the chain
+    /// pauses at the hand-over step, the next leg's plan is made from the robots' states
+    /// there (as the simulator does), the leaders' replay is rewritten, and the run goes on.
+    pub fn run_scenario(&mut self, setup: &Setup, progress: &mut dyn FnMut(u64)) -> Result<(), RuntimeError> {
+        for i in 1..setup.legs.len() {
+            let k = setup.legs[i].handover_step;
+            if k > self.steps {
+                break;
+            }
+            self.grant(k + 1)?;
+            self.supervise(k + 1, progress)?;
+            let states = self.states();
+            let pos: Vec<[f64; 3]> = states.iter().map(|s| s.position).collect();
+            let vel: Vec<[f64; 3]> = states.iter().map(|s| s.velocity).collect();
+            let plan = setup.leg_plan(i, &pos, &vel).map_err(|e| RuntimeError::Replan {
+                leg: i,
+                step: k,
+                reason: e.to_string(),
+            })?;
+            for (side, end) in [(0, End::Left), (1, End::Right)] {
+                let entries: Vec<Kinematics> = (k + 1..=self.steps)
+                    .map(|step| {
+                        let s = plan.leader(end, setup.leg_time(i, step));
+                        Kinematics { position: s.position, velocity: s.velocity, acceleration: s.acceleration }
+                    })
+                    .collect();
+                self.board.write_replay(side, k + 1, &entries);
+            }
+            tracing::info!("leg {i}: re-planned from the chain's state at step {k}");
+        }
+        self.run_to_end(progress)
     }
 
     /// Wall-clock seconds since step 0 was released.

@@ -193,3 +193,27 @@ fn post_arrival_feedback_is_bit_identical_in_the_runtime() {
         }
     });
 }
+
+#[test]
+fn reformation_legs_are_bit_identical_in_the_runtime() {
+    watchdog(240, "re-formation bit-identity", || {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/reformation.toml");
+        let source = wavechain_config::Source {
+            preset: None,
+            file: Some(path),
+            overrides: vec![("agents".into(), "20".into())],
+        };
+        let s = Setup::new(wavechain_config::load(&source).unwrap_or_else(|e| panic!("{e}")))
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(s.legs.len(), 3);
+        let dir = scratch("legs");
+        let mut swarm = Swarm::launch(&s, &options(&dir)).unwrap_or_else(|e| panic!("{e}"));
+        swarm.run_scenario(&s, &mut |_| {}).unwrap_or_else(|e| panic!("{e}"));
+        let (run, _) = swarm.recording(&s);
+        let metrics = swarm.metrics();
+        drop(swarm);
+        let sim = simulate(&s, &mut |_| {});
+        assert_eq!(run, sim.recording, "re-formation: runtime and simulator differ");
+        assert_eq!(metrics, sim.metrics);
+    });
+}
