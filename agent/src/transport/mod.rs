@@ -482,15 +482,7 @@ impl Port {
     /// finished its run is gone by design); it is counted in [`PortStats::undelivered`],
     /// and the robot that misses it fails its own bounded wait.
     pub fn publish(&mut self, state: &AgentState) -> Result<(), TransportError> {
-        let delivered = self.backend.send(state).map_err(|detail| TransportError::Send {
-            agent: self.agent,
-            step: state.step,
-            detail,
-        })?;
-        self.stats.published += 1;
-        if delivered < self.neighbours {
-            self.stats.undelivered += 1;
-        }
+        self.publish_quiet(state)?;
         self.backend.notify_neighbours().map_err(|detail| TransportError::Notify { agent: self.agent, detail })
     }
 
