@@ -38,6 +38,14 @@ pub mod status {
     pub const FAILED: u64 = 5;
 }
 
+/// The fingerprint of this build's robot code (see `agent/build.rs`).
+pub const BUILD_ID: &str = env!("WAVECHAIN_ROBOT_BUILD");
+
+/// [`BUILD_ID`] as a number.
+pub fn build_id() -> u64 {
+    u64::from_str_radix(BUILD_ID, 16).unwrap_or(0)
+}
+
 /// Most manoeuvres (legs) a run on the board may have.
 pub const MAX_LEGS: usize = 8;
 
@@ -109,6 +117,8 @@ pub struct Header {
     /// The absorbing leader's gain `c/h` and its own target offset `p_{N-1} - p_{N-2}`.
     pub c_over_h: f64,
     pub absorb_offset: [f64; 3],
+    /// The orchestrator's robot-code fingerprint ([`BUILD_ID`]); robots of another build refuse.
+    pub build_id: u64,
     /// Re-formation: manoeuvres (legs) and the step each takes over at (leg 0 at 0).
     pub n_legs: u64,
     pub handover_steps: [u64; MAX_LEGS],
@@ -182,6 +192,8 @@ pub enum BoardError {
     Io { path: String, source: std::io::Error },
     #[error("run board {path} is not a wavechain board of this version (or is truncated)")]
     Invalid { path: String },
+    #[error("this robot binary is from another build ({mine}) than the orchestrator ({theirs:016x}): rebuild with `cargo build --release --workspace`")]
+    OtherBuild { mine: &'static str, theirs: u64 },
 }
 
 /// Sizes of the regions, in bytes.
@@ -278,6 +290,7 @@ impl Board {
                 absorbing: u64::from(init.feedback.absorbing),
                 c_over_h: init.feedback.c_over_h,
                 absorb_offset: init.feedback.absorb_offset,
+                build_id: build_id(),
                 n_legs: init.legs.len().min(MAX_LEGS) as u64,
                 handover_steps: std::array::from_fn(|i| init.legs.get(i).map_or(u64::MAX, |l| l.0)),
                 _reserved: [0; 8],
@@ -338,6 +351,9 @@ impl Board {
             (h.n_agents as usize, h.steps as usize, h.frames as usize, h.fault_count as usize);
         if map.len() < layout(n, steps, frames, faults)[5] {
             return Err(invalid());
+        }
+        if h.build_id != build_id() {
+            return Err(BoardError::OtherBuild { mine: BUILD_ID, theirs: h.build_id });
         }
         Ok(Board { map, n, steps, frames, faults })
     }
@@ -483,5 +499,55 @@ impl SlotWriter<'_> {
     pub fn write_metrics(&self, metrics: &AgentMetrics) {
         // Safety: single writer per slot.
         unsafe { std::ptr::addr_of_mut!((*self.board.slot_ptr(self.j)).metrics).write(*metrics) }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn init<'a>(start: &'a [Kinematics], f: &'a [[f64; 3]], replay: &'a [ReplayEntry]) -> BoardInit<'a> {
+        BoardInit {
+            run_id: 1,
+            steps: 3,
+            record_stride: 1,
+            frames: 4,
+            dt_secs: 0.1,
+            gain: 1.0,
+            windows: Windows::new(0.2, 2.0, 0.1),
+            wait_slice_ms: 10,
+            start,
+            forcing: f,
+            targets: f,
+            replay: [replay, replay],
+            faults: &[],
+            on_neighbor_loss: loss::ABORT,
+            paced_ns_per_step: 0,
+            feedback: FeedbackInit::default(),
+            legs: &[],
+        }
+    }
+
+    #[test]
+    fn a_board_of_another_build_is_refused() {
+        let dir = std::env::temp_dir().join(format!("wc-board-test-{}", std::process::id()));
+        let _ = std::fs::create_dir_all(&dir);
+        let path = dir.join("b.board");
+        let start = vec![Kinematics::default(); 3];
+        let f = vec![[0.0; 3]; 3];
+        let replay = vec![Kinematics::default(); 4];
+        let board = Board::create(&path, &init(&start, &f, &replay)).unwrap_or_else(|e| panic!("{e}"));
+        assert!(Board::open(&path).is_ok());
+        // Patch the fingerprint as another build would have written it.
+        let mut bytes = std::fs::read(&path).unwrap_or_default();
+        let off = std::mem::offset_of!(Header, build_id);
+        bytes[off..off + 8].copy_from_slice(&(build_id() ^ 1).to_ne_bytes());
+        drop(board);
+        std::fs::write(&path, &bytes).unwrap_or_else(|e| panic!("{e}"));
+        match Board::open(&path) {
+            Err(BoardError::OtherBuild { .. }) => {}
+            other => panic!("expected OtherBuild, got {:?}", other.err()),
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

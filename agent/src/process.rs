@@ -515,6 +515,10 @@ fn peak_rss_kib() -> u64 {
 /// The `main` of a robot process: parse, run, map the outcome to an exit code
 /// (0: done or stopped on request; 1: error, reported on stderr; 2: bad arguments).
 pub fn main_with_args(kind: &str, args: &[String]) -> i32 {
+    if args.first().map(String::as_str) == Some("--build-id") {
+        println!("{}", crate::board::BUILD_ID);
+        return 0;
+    }
     crate::transport::silence_iceoryx2_logs();
     let parsed = match RobotArgs::parse(args) {
         Ok(a) => a,

@@ -98,7 +98,7 @@ pub struct PaperArgs {
     #[arg(long, value_delimiter = ',', default_value = "line,circle,knot")]
     pub targets: Vec<String>,
     /// Robot executable, as for `run --robots`.
-    #[arg(long, default_value = "self")]
+    #[arg(long, default_value = "auto")]
     pub robots: String,
 }
 
@@ -110,7 +110,7 @@ pub struct ExperimentArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Which executable the robots run (as for `run`).
-    #[arg(long, default_value = "self")]
+    #[arg(long, default_value = "auto")]
     pub robots: String,
 }
 
@@ -130,10 +130,10 @@ pub struct BenchArgs {
 pub struct RunArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    /// Which executable the robots run: `self` (this binary, the default), `dedicated`
-    /// (the lean wavechain-agent / wavechain-leader next to this binary), or a path to a
-    /// directory holding those two.
-    #[arg(long, default_value = "self")]
+    /// Which executable the robots run: `auto` (the lean wavechain-agent /
+    /// wavechain-leader next to this binary if they are of this same build, else this
+    /// binary), `self`, `dedicated`, or a directory holding those two.
+    #[arg(long, default_value = "auto")]
     pub robots: String,
 }
 
@@ -145,6 +145,14 @@ impl RunArgs {
             .unwrap_or_else(|| PathBuf::from("."));
         let dir = match self.robots.as_str() {
             "self" => return Ok(RobotBin::SelfExe),
+            // The lean binaries when they are there and of this very build, else this one.
+            "auto" => {
+                return Ok(if crate::runtime::dedicated_matches(&here) {
+                    RobotBin::Dedicated(here)
+                } else {
+                    RobotBin::SelfExe
+                })
+            }
             "dedicated" => here,
             other => PathBuf::from(other),
         };
@@ -157,6 +165,13 @@ impl RunArgs {
                     dir.display()
                 )));
             }
+        }
+        if !crate::runtime::dedicated_matches(&dir) {
+            return Err(CliError::bad_input(anyhow::anyhow!(
+                "--robots {}: the robot binaries in {} are from another build; rebuild with `cargo build --release --workspace`",
+                self.robots,
+                dir.display()
+            )));
         }
         Ok(RobotBin::Dedicated(dir))
     }
@@ -321,7 +336,7 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
         Err(e) => return Err(CliError::bad_input(anyhow::anyhow!("{e}"))),
     };
     // No subcommand: the main job, the default scenario through the multi-process runtime.
-    let command = cli.command.unwrap_or(Command::Run(RunArgs { robots: "self".into(), ..RunArgs::default() }));
+    let command = cli.command.unwrap_or(Command::Run(RunArgs { robots: "auto".into(), ..RunArgs::default() }));
     match command {
         Command::Plan(mut a) => {
             a.dotted = dotted;

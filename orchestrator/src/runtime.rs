@@ -774,6 +774,18 @@ fn raise_fd_limit() {
     }
 }
 
+/// Whether `dir` holds `wavechain-agent` and `wavechain-leader` of this very build
+/// (each asked for its `--build-id`).
+pub fn dedicated_matches(dir: &Path) -> bool {
+    ["wavechain-agent", "wavechain-leader"].iter().all(|name| {
+        let exe = dir.join(name);
+        exe.is_file()
+            && Command::new(&exe).arg("--build-id").stdin(Stdio::null()).stderr(Stdio::null()).output().is_ok_and(|o| {
+                o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == wavechain_agent::board::BUILD_ID
+            })
+    })
+}
+
 /// Where the board of a run in `dir` would be (for tests checking cleanup).
 pub fn board_files(dir: &Path) -> Vec<PathBuf> {
     std::fs::read_dir(dir)
