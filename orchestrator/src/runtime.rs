@@ -602,7 +602,10 @@ impl Swarm {
 
     /// Send a signal to robot j (crash simulation in tests and fault experiments).
     pub fn signal_robot(&self, j: usize, signal: i32) -> std::io::Result<()> {
-        let c = &self.children[j];
+        // A launch that failed part-way has fewer children than robots.
+        let Some(c) = self.children.get(j) else {
+            return Ok(());
+        };
         if c.exit.is_some() {
             return Ok(());
         }

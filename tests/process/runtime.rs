@@ -217,3 +217,17 @@ fn reformation_legs_are_bit_identical_in_the_runtime() {
         assert_eq!(metrics, sim.metrics);
     });
 }
+
+#[test]
+fn a_launch_that_cannot_spawn_fails_cleanly() {
+    watchdog(60, "bad robot binary", || {
+        let s = setup("circle", &[("agents", "8")]);
+        let dir = scratch("nobin");
+        let mut opts = options(&dir);
+        opts.robot_bin = wavechain::runtime::RobotBin::Exe(dir.join("no-such-wavechain"));
+        let err = Swarm::launch(&s, &opts).expect_err("a missing robot binary must fail the launch");
+        let msg = err.to_string();
+        assert!(msg.contains("no-such-wavechain") && msg.contains("robot 0"), "{msg}");
+        assert!(wavechain::runtime::board_files(&dir).is_empty(), "the board was left behind");
+    });
+}
