@@ -4,12 +4,16 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::setup::Setup;
 
-/// Work (agent-steps) below which a run is too short to deserve a bar.
-const LONG_RUN_AGENT_STEPS: f64 = 5e7;
+/// Work (agent-steps) below which a run is too short to deserve a bar: the simulator
+/// does ~1e8 agent-steps a second, the multi-process runtime ~1e5.
+const LONG_SIMULATION_AGENT_STEPS: f64 = 5e7;
+const LONG_RUN_AGENT_STEPS: f64 = 5e5;
 
+/// A bar over the run's steps; `what` is "run" for the multi-process runtime.
 pub fn bar(setup: &Setup, what: &str) -> ProgressBar {
     let work = setup.n_agents as f64 * setup.steps as f64;
-    if work < LONG_RUN_AGENT_STEPS {
+    let long = if what == "run" { LONG_RUN_AGENT_STEPS } else { LONG_SIMULATION_AGENT_STEPS };
+    if work < long {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::new(setup.steps);
