@@ -23,7 +23,7 @@ use crate::integrate::Kinematics;
 use crate::metrics::{AgentMetrics, Windows};
 
 const MAGIC: u64 = 0x7761_7665_6368_6169; // "wavechai"
-const VERSION: u64 = 4;
+const VERSION: u64 = 5;
 
 /// Robot status values in [`Slot::status`].
 pub mod status {
@@ -71,6 +71,7 @@ pub mod wait {
 pub mod loss {
     pub const ABORT: u64 = 0;
     pub const HOLD: u64 = 1;
+    pub const BRIDGE: u64 = 2;
 }
 
 /// The run's constants and control words.
@@ -156,6 +157,13 @@ pub struct Slot {
     /// completes the step ([`wait::FROM_LEFT`] | [`wait::FROM_RIGHT`], or [`wait::ANY`]).
     /// Set by the robot before it sleeps; its neighbours clear their bit after publishing.
     pub wait_mask: AtomicU64,
+    /// Bridge loss policy: `other + 1` when the orchestrator links this robot's left / right
+    /// side to robot `other` over a lost neighbour (0: not bridged).
+    pub bridge_to: [AtomicU64; 2],
+    /// Set by the robot once its bridged ports exist: the step it bridged at, plus one.
+    pub bridged_at: [AtomicU64; 2],
+    /// Forcing for bridged links (spacing 2 on the left, on the right, on both), leg 0.
+    pub bridge_forcing: [[f64; 3]; 3],
     /// This robot's fault records: `fault_count` entries from `fault_first`.
     pub fault_first: u64,
     pub fault_count: u64,
@@ -228,6 +236,8 @@ pub struct BoardInit<'a> {
     pub feedback: FeedbackInit,
     /// Per leg: hand-over step, then each robot's (forcing, target). At most [`MAX_LEGS`].
     pub legs: &'a [(u64, Vec<LegParams>)],
+    /// Per robot: forcing with a spacing-2 link on the left, right, both (bridge policy).
+    pub bridge_forcing: &'a [[[f64; 3]; 3]],
 }
 
 /// Post-arrival feedback settings for the robots (see [`crate::feedback`]).
@@ -316,6 +326,9 @@ impl Board {
                     published: AtomicU64::new(0),
                     lost_after: AtomicU64::new(0),
                     wait_mask: AtomicU64::new(0),
+                    bridge_to: [AtomicU64::new(0), AtomicU64::new(0)],
+                    bridged_at: [AtomicU64::new(0), AtomicU64::new(0)],
+                    bridge_forcing: init.bridge_forcing.get(j).copied().unwrap_or([[0.0; 3]; 3]),
                     fault_first: first as u64,
                     fault_count: count as u64,
                     wait_timeouts: AtomicU64::new(0),
@@ -525,6 +538,7 @@ mod tests {
             paced_ns_per_step: 0,
             feedback: FeedbackInit::default(),
             legs: &[],
+            bridge_forcing: &[],
         }
     }
 

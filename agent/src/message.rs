@@ -18,8 +18,11 @@ pub mod flags {
     /// neighbour: that receiver takes the step as arrived but its content as lost.
     pub const DROP_LEFT: u32 = 2;
     pub const DROP_RIGHT: u32 = 4;
+    /// A step sent again after a bridge handshake: its earlier copy went to a robot that
+    /// is gone; a receiver that already has the step keeps it.
+    pub const REPUBLISHED: u32 = 8;
     /// All bits that have a meaning today; the others are spare and must be zero.
-    pub const KNOWN: u32 = CORRUPT | DROP_LEFT | DROP_RIGHT;
+    pub const KNOWN: u32 = CORRUPT | DROP_LEFT | DROP_RIGHT | REPUBLISHED;
 }
 
 /// The state a robot publishes once per step: fixed size, `repr(C)`, no pointers.

@@ -16,7 +16,7 @@ use crate::board::{status, wait, Board, BoardError};
 use crate::fault::{RobotFaults, PLAUSIBLE_ABS};
 use crate::feedback::{absorbing_step, damp_half_step};
 use crate::integrate::{drift, kick, Kinematics};
-use crate::law::follower_accel;
+use crate::law::{follower_accel, follower_accel_spaced};
 use crate::message::flags;
 use crate::message::AgentState;
 use crate::metrics::AgentMetrics;
@@ -183,7 +183,7 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
     let mut metrics = AgentMetrics::new();
     let mut inbox = [Inbox::default(), Inbox::default()];
     let sides = [Side::Left, Side::Right];
-    let neighbour = [j.checked_sub(1), (j + 1 < n).then_some(j + 1)];
+    let mut neighbour = [j.checked_sub(1), (j + 1 < n).then_some(j + 1)];
     let mut rejected = 0u64;
     let mut timeouts = 0u64;
 
@@ -201,7 +201,9 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
     };
 
     let mut faults = RobotFaults::new(&board.faults_of(j));
-    let hold_lost = h.on_neighbor_loss == crate::board::loss::HOLD;
+    let policy = h.on_neighbor_loss;
+    // Link spacings in units of h (2 on a side bridged over a lost robot).
+    let mut spacing = [1.0f64, 1.0];
     // The last valid neighbour positions (the hold value when content is lost).
     let mut last_valid: [Option<[f64; 3]>; 2] = [None, None];
     // A neighbour lost under the hold policy: a fixed point from then on.
@@ -320,6 +322,8 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
                             }
                             inbox[s].put(sample.step, content);
                         }
+                        // A re-sent step we already have is no fault of the sender.
+                        Err(_) if sample.flags & flags::REPUBLISHED != 0 => {}
                         Err(_) => {
                             rejected += 1;
                             slot.rejected.store(rejected, Ordering::Relaxed);
@@ -335,9 +339,38 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
                 if inbox[s].get(k).is_none() {
                     // Lost neighbour: it published its last step before k.
                     // `lost_after` is (steps it published) + 1; from its first unpublished
-                    // step on, the neighbour is a fixed point.
+                    // step on the policy applies.
                     let after = board.slot(nb).lost_after.load(Ordering::Acquire);
-                    if hold_lost && after != 0 && k + 1 >= after {
+                    if policy != crate::board::loss::ABORT && after != 0 && k + 1 >= after {
+                        let to = slot.bridge_to[s].load(Ordering::Acquire);
+                        if policy == crate::board::loss::BRIDGE && to != 0 {
+                            // Link to the robot beyond the gap: new ports, a handshake
+                            // (each side must be subscribed before the other re-sends),
+                            // then this step's state again.
+                            let other = (to - 1) as usize;
+                            port.rebind(*side, other)?;
+                            neighbour[s] = Some(other);
+                            spacing[s] = other.abs_diff(j) as f64;
+                            inbox[s] = Inbox::default();
+                            slot.bridged_at[s].store(k + 1, Ordering::SeqCst);
+                            port.wake(*side)?;
+                            while board.slot(other).bridged_at[1 - s].load(Ordering::SeqCst) != k + 1 {
+                                if board.stop_requested() {
+                                    return Ok(RobotEnd::Stopped);
+                                }
+                                if !port.wait(slice)? {
+                                    if let Some(end) = check_alive(&mut timeouts)? {
+                                        return Ok(end);
+                                    }
+                                }
+                            }
+                            let mut again = msg;
+                            again.flags |= flags::REPUBLISHED;
+                            port.publish_quiet(&again)?;
+                            port.wake(*side)?;
+                            complete = false;
+                            continue;
+                        }
                         lost[s] = true;
                         continue;
                     }
@@ -429,7 +462,17 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
             // the acceleration kept for the next drift uses the new leg's.
             let (leg_prev, leg_now) = (leg_at(k.saturating_sub(1)), leg_at(k));
             let forcing = slot.legs[leg_prev].forcing;
-            let a = faults.actuate(k, follower_accel(gain, left, me.position, right, forcing));
+            let a = if spacing == [1.0, 1.0] {
+                faults.actuate(k, follower_accel(gain, left, me.position, right, forcing))
+            } else {
+                // Bridged over a lost neighbour (the bridge policy refuses legs).
+                let f = match (spacing[0] > 1.0, spacing[1] > 1.0) {
+                    (true, false) => slot.bridge_forcing[0],
+                    (false, true) => slot.bridge_forcing[1],
+                    _ => slot.bridge_forcing[2],
+                };
+                faults.actuate(k, follower_accel_spaced(gain, spacing[0], spacing[1], left, me.position, right, f))
+            };
             if k > 0 {
                 // Post-arrival damping of the half-step velocity (the step from k-1 to k
                 // is damped when k-1 >= the switch step), from the neighbours' published

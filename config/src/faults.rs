@@ -2,7 +2,7 @@
 //! what a robot does when it loses a neighbour (`on_neighbor_loss`).
 //!
 //! ```toml
-//! on_neighbor_loss = "hold"      # abort (default) | hold
+//! on_neighbor_loss = "hold"      # abort (default) | hold | bridge
 //! [[fault]]
 //! kind = "crash"                 # the robot SIGKILLs itself right after publishing this step
 //! agent = 37
@@ -295,8 +295,12 @@ pub(crate) fn validate(s: &Scenario, out: &mut Vec<Problem>) {
             _ => {}
         }
     }
-    if s.on_neighbor_loss == NeighborLoss::Bridge {
-        push(out, "on_neighbor_loss".into(), "`bridge` is not available yet: use `abort` or `hold`".into());
+    if s.on_neighbor_loss == NeighborLoss::Bridge && !s.legs.is_empty() {
+        push(
+            out,
+            "on_neighbor_loss".into(),
+            "`bridge` does not combine with [[legs]] (the bridged forcing is for one target): use `hold`".into(),
+        );
     }
     let tol = s.blast_tolerance;
     if !(tol.is_finite() && tol > 0.0) {

@@ -114,8 +114,10 @@ pub struct Swarm {
     released_at: Option<Instant>,
     last_progress: (u64, Instant),
     shut_down: bool,
-    /// Lost robots become fixed points (`on_neighbor_loss = "hold"`) instead of ending the run.
+    /// Lost robots become fixed points (`on_neighbor_loss = "hold"`) or are bridged over
+    /// (`"bridge"`) instead of ending the run.
     hold: bool,
+    bridge: bool,
     lost: Vec<bool>,
     detections: Vec<Detection>,
     chaos: Vec<ChaosEvent>,
@@ -208,8 +210,10 @@ impl Swarm {
                 },
                 on_neighbor_loss: match setup.scenario.on_neighbor_loss {
                     wavechain_config::NeighborLoss::Hold => loss::HOLD,
-                    _ => loss::ABORT,
+                    wavechain_config::NeighborLoss::Bridge => loss::BRIDGE,
+                    wavechain_config::NeighborLoss::Abort => loss::ABORT,
                 },
+                bridge_forcing: &wavechain_agent::law::bridge_forcings(setup.gain, &setup.targets),
             },
         )?;
         let mut swarm = Swarm {
@@ -227,7 +231,8 @@ impl Swarm {
             released_at: None,
             last_progress: (0, Instant::now()),
             shut_down: false,
-            hold: setup.scenario.on_neighbor_loss == wavechain_config::NeighborLoss::Hold,
+            hold: setup.scenario.on_neighbor_loss != wavechain_config::NeighborLoss::Abort,
+            bridge: setup.scenario.on_neighbor_loss == wavechain_config::NeighborLoss::Bridge,
             lost: vec![false; n],
             detections: Vec::new(),
             chaos: crate::faults::chaos_schedule(&setup.scenario),
@@ -341,6 +346,20 @@ impl Swarm {
 
     /// Mark robot j lost: its neighbours hold it fixed from its first unpublished step.
     fn mark_lost(&mut self, j: usize, how: String, since: Instant) {
+        // Bridge: link the two robots around a single lost follower (written before the
+        // loss is published, so they see it together with it). A lost leader, or a gap of
+        // two or more, is held instead.
+        let mut how = how;
+        if self.bridge && j > 0 && j + 1 < self.n && !self.lost[j - 1] && !self.lost[j + 1] {
+            let (l, r) = (j - 1, j + 1);
+            let left_bridged = self.board.slot(l).bridge_to[1].load(Ordering::Acquire) != 0;
+            let right_bridged = self.board.slot(r).bridge_to[0].load(Ordering::Acquire) != 0;
+            if !left_bridged && !right_bridged {
+                self.board.slot(l).bridge_to[1].store(r as u64 + 1, Ordering::Release);
+                self.board.slot(r).bridge_to[0].store(l as u64 + 1, Ordering::Release);
+                how.push_str(&format!("; bridged {l} <-> {r}"));
+            }
+        }
         let slot = self.board.slot(j);
         let published = slot.published.load(Ordering::Acquire);
         slot.lost_after.store(published + 1, Ordering::Release);

@@ -296,3 +296,36 @@ fn bad_fault_specs_are_refused_with_key_and_line() {
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("fault[0].p") && err.contains("command line"), "{err}");
 }
+
+#[test]
+fn bridge_links_the_robots_around_a_lost_one() {
+    watchdog(180, "bridge", || {
+        let args = with(&["--on-neighbor-loss", "bridge", "--fault", "crash:agent=12,at_step=150"]);
+        let a = run("bridge-a", &args);
+        assert_eq!(a.code(), Some(0), "{}", a.stderr());
+        let f = a.json("faults.json");
+        assert!(f["detections"][0]["how"].as_str().unwrap_or("").contains("bridged 11 <-> 13"), "{f}");
+        // The bridge keeps the continuum model: the chain still reaches the target, far
+        // closer than when the lost robot is held as a fixed point.
+        let bridged = a.json("summary.json")["faults"].clone();
+        let h = run("bridge-h", &with(&["--on-neighbor-loss", "hold", "--fault", "crash:agent=12,at_step=150"]));
+        let held = h.json("summary.json")["faults"].clone();
+        let (b, hw) = (
+            bridged["faulty_window_max"].as_f64().unwrap_or(f64::NAN),
+            held["faulty_window_max"].as_f64().unwrap_or(0.0),
+        );
+        assert!(b < hw / 3.0, "bridge {b} vs hold {hw}");
+        assert!(
+            bridged["blast_radius"]["robots"].as_u64() < held["blast_radius"]["robots"].as_u64(),
+            "{bridged} vs {held}"
+        );
+        // Deterministic: the handshake happens at the step the robot was lost.
+        let b2 = run("bridge-b", &args);
+        let (t1, t2) = (a.trajectory(), b2.trajectory());
+        assert!(t1.iter().zip(&t2).all(|(x, y)| x.to_bits() == y.to_bits()), "bridge runs differ");
+        // A lost leader cannot be bridged: its neighbour holds it.
+        let l =
+            run("bridge-l", &with(&["--on-neighbor-loss", "bridge", "--fault", "crash:agent=left-leader,at_step=80"]));
+        assert_eq!(l.code(), Some(0), "{}", l.stderr());
+    });
+}

@@ -43,6 +43,8 @@ pub(super) trait PortBackend {
     fn notify_side(&mut self, side: Side) -> Result<(), String>;
     /// Whether the neighbour on `side` has unread samples.
     fn has_samples(&self, side: Side) -> bool;
+    /// Re-point the `side` ports at robot `other` (bridging over a lost neighbour).
+    fn rebind(&mut self, side: Side, other: usize) -> Result<(), TransportError>;
     fn receive(&mut self, side: Side) -> Result<Option<AgentState>, String>;
     /// One wait on the listener: `Ok(true)` if any event was consumed.
     fn timed_wait(&mut self, timeout: Duration) -> Result<bool, WaitError>;
@@ -217,6 +219,8 @@ pub(super) struct IoxPort<S: Service> {
     subscribers: [Option<Subscriber<S, AgentState, ()>>; 2],
     listener: Listener<S>,
     notifiers: [Option<Notifier<S>>; 2],
+    agent: usize,
+    events: super::EventMechanism,
     _node: Node<S>,
 }
 
@@ -286,7 +290,7 @@ impl<S: Service> IoxPort<S> {
         // A robot spawns nothing today, but must not leak the run's descriptors if it does.
         fs::set_cloexec_on_domain_fds(&domain.prefix);
 
-        Ok(IoxPort { publisher, subscribers, listener, notifiers, _node: node })
+        Ok(IoxPort { publisher, subscribers, listener, notifiers, agent, events, _node: node })
     }
 }
 
@@ -317,6 +321,28 @@ impl<S: Service> PortBackend for IoxPort<S> {
         for notifier in self.notifiers.iter().flatten() {
             notifier.notify().map_err(|e| format!("{e:?}"))?;
         }
+        Ok(())
+    }
+
+    fn rebind(&mut self, side: Side, other: usize) -> Result<(), TransportError> {
+        let agent = self.agent;
+        let subscriber = open_state(&self._node, other, agent)?
+            .subscriber_builder()
+            .buffer_size(limits::STATE_BUFFER)
+            .create()
+            .map_err(|e| port_err("subscriber", &names::state_service(other), Some(agent))(format!("{e:?}")))?;
+        let id = match side {
+            Side::Left => WAKE_FROM_RIGHT,
+            Side::Right => WAKE_FROM_LEFT,
+        };
+        let wake_name = names::wake_service(other, self.events);
+        let notifier = open_event(&self._node, &wake_name, agent)?
+            .notifier_builder()
+            .default_event_id(id)
+            .create()
+            .map_err(|e| port_err("notifier", &wake_name, Some(agent))(format!("{e:?}")))?;
+        self.subscribers[side.index()] = Some(subscriber);
+        self.notifiers[side.index()] = Some(notifier);
         Ok(())
     }
 

@@ -116,7 +116,7 @@ pub mod limits {
     /// Publishers per state service: the robot itself.
     pub const STATE_MAX_PUBLISHERS: usize = 1;
     /// Subscribers per state service: two neighbours and one spare (recorder).
-    pub const STATE_MAX_SUBSCRIBERS: usize = 3;
+    pub const STATE_MAX_SUBSCRIBERS: usize = 4;
     /// Samples a subscriber can hold unread. Lockstep keeps neighbours at most one step
     /// apart, so at most two samples are ever unread per link; four leaves margin. The
     /// buffer never overflows silently: safe overflow is off and the publisher discards the
@@ -129,13 +129,13 @@ pub mod limits {
     /// [`super::Port::receive`] copies the payload out and releases the sample at once.
     pub const STATE_MAX_BORROWED: usize = 2;
     /// Nodes per state service: orchestrator, robot, two neighbours, one spare.
-    pub const STATE_MAX_NODES: usize = 5;
+    pub const STATE_MAX_NODES: usize = 6;
     /// Listeners per wake service: the robot itself.
     pub const WAKE_MAX_LISTENERS: usize = 1;
     /// Notifiers per wake service: two neighbours, the orchestrator, one spare.
-    pub const WAKE_MAX_NOTIFIERS: usize = 4;
+    pub const WAKE_MAX_NOTIFIERS: usize = 5;
     /// Nodes per wake service: orchestrator, robot, two neighbours, one spare.
-    pub const WAKE_MAX_NODES: usize = 5;
+    pub const WAKE_MAX_NODES: usize = 6;
     /// Event ids on a wake service: 0 orchestrator, 1 from the left, 2 from the right.
     pub const WAKE_MAX_EVENT_ID: usize = 2;
 }
@@ -505,6 +505,16 @@ impl Port {
     /// Whether the neighbour on `side` has unread samples (no syscall).
     pub fn has_pending(&self, side: Side) -> bool {
         self.backend.has_samples(side)
+    }
+
+    /// Re-point this robot's `side` ports (subscriber and notifier) at robot `other`: the
+    /// `bridge` loss policy links the two robots around a lost one. Samples `other`
+    /// published before this call are not received (the caller re-synchronises).
+    pub fn rebind(&mut self, side: Side, other: usize) -> Result<(), TransportError> {
+        if other >= self.n_agents {
+            return Err(TransportError::NoSuchAgent { agent: other, n_agents: self.n_agents });
+        }
+        self.backend.rebind(side, other)
     }
 
     /// Wakes the neighbour on `side` (no-op if there is none).
