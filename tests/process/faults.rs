@@ -329,3 +329,59 @@ fn bridge_links_the_robots_around_a_lost_one() {
         assert_eq!(l.code(), Some(0), "{}", l.stderr());
     });
 }
+
+#[test]
+fn an_experiment_sweeps_and_writes_one_row_per_run() {
+    watchdog(180, "experiment", || {
+        let dir = scratch("exp");
+        let sweep = dir.join("sweep.toml");
+        std::fs::write(
+            &sweep,
+            "preset = \"circle\"\nset = { agents = 12, on_neighbor_loss = \"hold\" }\nfault = \"crash:at_step=40\"\nseeds = [1, 2]\n[vary]\n\"fault.agent\" = [3, 6]\n",
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        let out = dir.join("out");
+        let child = Command::new(wavechain_exe())
+            .args(["experiment", sweep.to_str().unwrap_or_default(), "--out", out.to_str().unwrap_or_default()])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("{e}"));
+        let tag = format!("wcrun-{}-", child.id());
+        let o = child.wait_with_output().unwrap_or_else(|e| panic!("{e}"));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let csv = std::fs::read_to_string(out.join("experiment.csv")).unwrap_or_default();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 1 + 4, "{csv}");
+        assert!(lines[0].starts_with("run,fault.agent,seed,status,window_max"), "{}", lines[0]);
+        for (row, agent) in lines[1..].iter().zip(["3", "3", "6", "6"]) {
+            let cols: Vec<&str> = row.split(',').collect();
+            assert_eq!(cols[1], agent, "{row}");
+            assert_eq!(cols[3], "ok", "{row}");
+            assert_eq!(cols[8], agent, "the crashed robot is the lost one: {row}");
+        }
+        for i in 0..4 {
+            assert!(out.join(format!("runs/{i:03}/summary.json")).is_file());
+        }
+        // Nothing of any of the runs is left behind.
+        assert!(processes_with(&tag).is_empty());
+        assert!(shm_files_with(&tag).is_empty(), "{:?}", shm_files_with(&tag));
+        // A bad sweep is refused before anything runs, naming the file.
+        std::fs::write(&sweep, "preset = \"circle\"\n[vary]\nagents = [2]\n").unwrap_or_else(|e| panic!("{e}"));
+        let bad = Command::new(wavechain_exe())
+            .args([
+                "experiment",
+                sweep.to_str().unwrap_or_default(),
+                "--out",
+                dir.join("bad").to_str().unwrap_or_default(),
+            ])
+            .stdin(Stdio::null())
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        let err = String::from_utf8_lossy(&bad.stderr);
+        assert_eq!(bad.status.code(), Some(2), "{err}");
+        assert!(err.contains("sweep.toml") && err.contains("agents"), "{err}");
+        assert!(!dir.join("bad").exists());
+    });
+}
