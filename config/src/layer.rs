@@ -477,6 +477,26 @@ fn build(
         if let InitialSpec::Curve { curve } = &mut s.initial {
             load_points(curve, "initial.curve", &merged, &ctx, default_origin, &mut problems);
         }
+        if let InitialSpec::State { file, state } = &mut s.initial {
+            let loc = merged.locate("initial.file", default_origin);
+            if file.is_relative() {
+                if let (Some(fo), Some(dir)) = (ctx.file_origin, ctx.file_dir) {
+                    if loc.origin == fo {
+                        *file = dir.join(&*file);
+                    }
+                }
+            }
+            match crate::state_file::read(file) {
+                Ok(st) => *state = st,
+                Err(message) => problems.push(Problem {
+                    origin: loc.origin,
+                    line: loc.line,
+                    column: loc.column,
+                    key: "initial.file".into(),
+                    message: format!("{}: {message}", file.display()),
+                }),
+            }
+        }
         for (i, leg) in s.legs.iter_mut().enumerate() {
             load_points(&mut leg.target, &format!("legs[{i}].target"), &merged, &ctx, default_origin, &mut problems);
         }

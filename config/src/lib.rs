@@ -23,6 +23,7 @@ mod feedback;
 mod layer;
 mod points;
 mod presets;
+mod state_file;
 mod types;
 mod validate;
 
@@ -35,6 +36,7 @@ pub use faults::{
 pub use feedback::{auto_substeps, first_step_at, max_stable_damping, LegSpec, PostArrivalSpec, MAX_DAMPING_SUBSTEPS};
 pub use points::parse_points;
 pub use presets::{preset_names, preset_toml};
+pub use state_file::{read as read_state, write as write_state, ChainState};
 pub use types::{
     ClosedCurve, InitialSpec, Integrator, Method, Plane, RuntimeSpec, Scenario, SmoothStep, TargetSpec,
     DEFAULT_COURANT, INITIAL_KINDS, TARGET_KINDS,

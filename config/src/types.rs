@@ -97,6 +97,10 @@ impl Scenario {
             None => {
                 let initial = match &self.initial {
                     InitialSpec::Curve { curve } => curve.natural_dims(),
+                    InitialSpec::State { state, .. } => (0..3)
+                        .rev()
+                        .find(|&d| state.positions.iter().chain(&state.velocities).any(|p| p[d] != 0.0))
+                        .map_or(1, |d| d + 1),
                     _ => 1,
                 };
                 let legs = self.legs.iter().map(|l| l.target.natural_dims()).max().unwrap_or(1);
@@ -370,10 +374,19 @@ pub enum InitialSpec {
         /// The curve.
         curve: TargetSpec,
     },
+    /// Where a previous run ended: its `final_state.bin` (positions and velocities of
+    /// every robot; the chain must have the same number of robots). Not at rest in
+    /// general: the plan takes the velocities into account.
+    State {
+        file: std::path::PathBuf,
+        /// Read from `file` when the scenario is loaded.
+        #[serde(skip)]
+        state: crate::ChainState,
+    },
 }
 
 /// Names of the initial kinds, as written in TOML.
-pub const INITIAL_KINDS: &[&str] = &["origin", "point", "curve"];
+pub const INITIAL_KINDS: &[&str] = &["origin", "point", "curve", "state"];
 
 /// Knobs of the multi-process runtime.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -503,6 +516,12 @@ struct PointDe {
     at: [f64; 3],
 }
 
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StateDe {
+    file: std::path::PathBuf,
+}
+
 #[derive(Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
 struct CurveDe {
@@ -594,6 +613,10 @@ impl<'de> Deserialize<'de> for InitialSpec {
             "curve" => {
                 let c: CurveDe = sub(rest)?;
                 InitialSpec::Curve { curve: c.curve }
+            }
+            "state" => {
+                let st: StateDe = sub(rest)?;
+                InitialSpec::State { file: st.file, state: crate::ChainState::default() }
             }
             other => {
                 return Err(D::Error::custom(format!(

@@ -279,6 +279,18 @@ pub fn validate(s: &Scenario) -> Vec<Problem> {
             c.finite3("initial.at", at);
         }
         InitialSpec::Curve { curve } => c.curve("initial.curve", curve),
+        InitialSpec::State { state, .. } => {
+            if !state.positions.is_empty() && state.positions.len() != s.agents {
+                c.push(
+                    "initial.file",
+                    format!(
+                        "the state file holds {} robots but the scenario has agents = {}",
+                        state.positions.len(),
+                        s.agents
+                    ),
+                );
+            }
+        }
     }
 
     let r = &s.runtime;

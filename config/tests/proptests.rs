@@ -147,6 +147,10 @@ fn check_invariants(s: &Scenario) -> Result<(), TestCaseError> {
         InitialSpec::Origin => {}
         InitialSpec::Point { at } => prop_assert!(finite3(at)),
         InitialSpec::Curve { curve } => prop_assert!(curve_finite(curve)),
+        InitialSpec::State { state, .. } => {
+            prop_assert!(state.positions.len() == s.agents);
+            prop_assert!(state.positions.iter().chain(&state.velocities).all(finite3));
+        }
     }
     let r = &s.runtime;
     prop_assert!(r.step_deadline_secs.is_finite() && r.step_deadline_secs > 0.0);

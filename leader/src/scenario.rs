@@ -2,7 +2,9 @@
 
 use wavechain_config::{ClosedCurve, InitialSpec, Scenario, SmoothStep, TargetSpec};
 
-use crate::curve::{from_spec, Curve, Fixed, Shaped};
+use crate::curve::{from_spec, Curve, Fixed, Shaped, Spline};
+use crate::handover::SplineVelocity;
+use crate::plan::VelocityProfile;
 use crate::plan::{Method, Plan, PlanError, PlanSpec};
 use crate::step::Step;
 
@@ -42,6 +44,22 @@ pub fn start_position(scenario: &Scenario) -> Box<dyn Curve> {
         InitialSpec::Origin => Box::new(Fixed([0.0; 3])),
         InitialSpec::Point { at } => Box::new(Fixed(project(*at))),
         InitialSpec::Curve { curve } => shaped(curve, scenario),
+        InitialSpec::State { state, .. } => {
+            Box::new(Shaped { inner: Box::new(Spline::new(&state.positions, false)), x_scale: 1.0, dims })
+        }
+    }
+}
+
+/// The start velocities: none (at rest) unless the chain starts from a saved state.
+pub fn start_velocity(scenario: &Scenario) -> Option<Box<dyn VelocityProfile>> {
+    match &scenario.initial {
+        InitialSpec::State { state, .. } => {
+            let dims = scenario.dims();
+            let v: Vec<[f64; 3]> =
+                state.velocities.iter().map(|v| std::array::from_fn(|i| if i < dims { v[i] } else { 0.0 })).collect();
+            Some(Box::new(SplineVelocity(Spline::new(&v, false))))
+        }
+        _ => None,
     }
 }
 
@@ -54,6 +72,6 @@ pub fn plan(scenario: &Scenario) -> Result<Plan, PlanError> {
         step: step(scenario),
         target: shaped(&scenario.target, scenario),
         start_position: start_position(scenario),
-        start_velocity: None,
+        start_velocity: start_velocity(scenario),
     })
 }

@@ -424,6 +424,7 @@ fn cmd_simulate(args: &ScenarioArgs) -> Result<(), CliError> {
         summary.legs = outcome.legs.clone();
     }
     write_run_dir(&dir, &setup, &outcome.recording, &summary)?;
+    crate::output::write_final_state(&dir, outcome.steps_done, setup.t_of(outcome.steps_done), &outcome.final_state)?;
     print_summary(&summary, &dir);
     if args.plots {
         cmd_report(&dir)?;

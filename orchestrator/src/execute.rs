@@ -56,6 +56,8 @@ pub fn run_multiprocess(setup: &Setup, dir: &Path, robot_bin: RobotBin, handle_i
     let metrics = swarm.metrics();
     let rss = swarm.peak_rss_bytes_per_agent();
     let fault_info = FaultInfo::of(&swarm);
+    // Only a completed run has one consistent final step.
+    let final_state = result.is_ok().then(|| swarm.states());
     swarm.shutdown();
     let steps_done = if result.is_ok() { setup.steps } else { last_step };
     let perf = PerfSummary {
@@ -84,6 +86,9 @@ pub fn run_multiprocess(setup: &Setup, dir: &Path, robot_bin: RobotBin, handle_i
     write_run_dir(dir, setup, &recording, &summary)?;
     if let Some(report) = &fault_report {
         crate::output::write_json(&dir.join("faults.json"), report)?;
+    }
+    if let Some(states) = &final_state {
+        crate::output::write_final_state(dir, setup.steps, setup.t_of(setup.steps), states)?;
     }
     Ok(Executed { summary, fault_report, result })
 }

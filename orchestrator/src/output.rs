@@ -28,3 +28,21 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     let text = serde_json::to_string_pretty(value).context("serialising JSON")?;
     fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
 }
+
+/// `final_state.bin`: every robot's position and velocity at the last step, readable as
+/// a start formation (`[initial] kind = "state"`).
+pub fn write_final_state(
+    dir: &Path,
+    step: u64,
+    t_secs: f64,
+    states: &[wavechain_agent::integrate::Kinematics],
+) -> Result<()> {
+    let state = wavechain_config::ChainState {
+        step,
+        t_secs,
+        positions: states.iter().map(|s| s.position).collect(),
+        velocities: states.iter().map(|s| s.velocity).collect(),
+    };
+    let f = dir.join("final_state.bin");
+    wavechain_config::write_state(&f, &state).with_context(|| format!("writing {}", f.display()))
+}

@@ -26,6 +26,8 @@ pub struct Outcome {
     pub steps_done: u64,
     /// Each leg's error against its own target (simulator only).
     pub legs: Vec<LegError>,
+    /// Every robot's state at the last step done.
+    pub final_state: Vec<Kinematics>,
 }
 
 /// One leg's error against its own target: at its arrival, and over
@@ -204,6 +206,7 @@ pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
         wall_secs: started.elapsed().as_secs_f64(),
         steps_done,
         legs: leg_windows.errors,
+        final_state: st,
     }
 }
 

@@ -190,3 +190,65 @@ fn sigkill_of_the_orchestrator_takes_every_robot_down_and_the_next_run_cleans_up
         assert!(shm_files_with(&tag).is_empty(), "leftovers: {:?}", shm_files_with(&tag));
     });
 }
+
+/// A run ends with `final_state.bin`; a scenario can start from it (`[initial] kind =
+/// "state"`), in `simulate` and `run` alike, bit for bit; a mismatched chain is refused.
+#[test]
+fn a_manoeuvre_starts_where_the_previous_one_ended() {
+    watchdog(120, "start from state", || {
+        let dir = scratch("state");
+        let first = dir.join("first");
+        let out = wavechain(&[
+            "simulate",
+            "--preset",
+            "circle",
+            "--agents",
+            "20",
+            "--out",
+            first.to_str().unwrap_or_default(),
+        ]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let state = first.join("final_state.bin");
+        let saved = wavechain_config::read_state(&state).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(saved.positions.len(), 20);
+        let scenario = dir.join("next.toml");
+        let text = format!(
+            "agents = 20\ndims = 3\n[target]\nkind = \"knot\"\n[initial]\nkind = \"state\"\nfile = \"{}\"\n",
+            state.display()
+        );
+        std::fs::write(&scenario, text).unwrap_or_else(|e| panic!("{e}"));
+        let (sim, run) = (dir.join("sim"), dir.join("run"));
+        for (cmd, d) in [("simulate", &sim), ("run", &run)] {
+            let o = wavechain(&[cmd, scenario.to_str().unwrap_or_default(), "--out", d.to_str().unwrap_or_default()]);
+            assert!(o.status.success(), "{cmd}: {}", String::from_utf8_lossy(&o.stderr));
+        }
+        let a = std::fs::read(sim.join("trajectory.npy")).unwrap_or_default();
+        let b = std::fs::read(run.join("trajectory.npy")).unwrap_or_default();
+        assert!(!a.is_empty() && a == b, "run and simulate differ from a saved state");
+        // The second manoeuvre starts exactly from the first one's last state.
+        let (shape, values) =
+            wavechain::record::Recording::read_npy(&sim.join("trajectory.npy")).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(shape[1], 20);
+        for j in 0..20 {
+            for d in 0..3 {
+                let v = values[j * 3 + d];
+                assert!(
+                    (v - saved.positions[j][d]).abs() < 1e-12,
+                    "robot {j} starts at {v}, saved {}",
+                    saved.positions[j][d]
+                );
+            }
+        }
+        let o = wavechain(&[
+            "simulate",
+            scenario.to_str().unwrap_or_default(),
+            "--agents",
+            "21",
+            "--out",
+            dir.join("x").to_str().unwrap_or_default(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains("initial.file") && err.contains("20 robots"), "{err}");
+    });
+}
