@@ -16,11 +16,9 @@ use clap::{Args, Parser, Subcommand};
 use wavechain_config::{Scenario, Source};
 
 use crate::execute::{run_multiprocess, Executed};
-use crate::output::write_run_dir;
 use crate::runtime::{RobotBin, RuntimeError};
 use crate::setup::Setup;
-use crate::sim::simulate;
-use crate::summary::{PerfSummary, Summary};
+use crate::summary::Summary;
 
 pub const EXIT_FAILURE: i32 = 1;
 pub const EXIT_BAD_INPUT: i32 = 2;
@@ -410,21 +408,8 @@ fn cmd_simulate(args: &ScenarioArgs) -> Result<(), CliError> {
     let setup = setup_of(args)?;
     let dir = args.out_dir("simulate");
     let bar = crate::progress::bar(&setup, "simulate");
-    let outcome = simulate(&setup, &mut |k| bar.set_position(k));
+    let summary = crate::execute::run_in_process(&setup, &dir, &mut |k| bar.set_position(k))?;
     bar.finish_and_clear();
-    let steps = outcome.steps_done as f64;
-    let perf = PerfSummary {
-        wall_secs: outcome.wall_secs,
-        steps_per_sec: steps / outcome.wall_secs.max(1e-12),
-        agent_steps_per_sec: steps * setup.n_agents as f64 / outcome.wall_secs.max(1e-12),
-        ..PerfSummary::default()
-    };
-    let mut summary = Summary::new("simulate", &setup, &outcome.metrics, outcome.steps_done, perf);
-    if setup.legs.len() > 1 {
-        summary.legs = outcome.legs.clone();
-    }
-    write_run_dir(&dir, &setup, &outcome.recording, &summary)?;
-    crate::output::write_final_state(&dir, outcome.steps_done, setup.t_of(outcome.steps_done), &outcome.final_state)?;
     print_summary(&summary, &dir);
     if args.plots {
         cmd_report(&dir)?;

@@ -30,6 +30,25 @@ pub fn check_runtime_support(setup: &Setup) -> Result<(), String> {
     Ok(())
 }
 
+/// Simulate in-process and write the run directory (`simulate`, `paper --in-process`).
+pub fn run_in_process(setup: &Setup, dir: &Path, progress: &mut dyn FnMut(u64)) -> Result<Summary> {
+    let outcome = simulate(setup, progress);
+    let steps = outcome.steps_done as f64;
+    let perf = PerfSummary {
+        wall_secs: outcome.wall_secs,
+        steps_per_sec: steps / outcome.wall_secs.max(1e-12),
+        agent_steps_per_sec: steps * setup.n_agents as f64 / outcome.wall_secs.max(1e-12),
+        ..PerfSummary::default()
+    };
+    let mut summary = Summary::new("simulate", setup, &outcome.metrics, outcome.steps_done, perf);
+    if setup.legs.len() > 1 {
+        summary.legs = outcome.legs.clone();
+    }
+    write_run_dir(dir, setup, &outcome.recording, &summary)?;
+    crate::output::write_final_state(dir, outcome.steps_done, setup.t_of(outcome.steps_done), &outcome.final_state)?;
+    Ok(summary)
+}
+
 /// A finished (or aborted) run: its summary, its fault report, and how it ended.
 #[derive(Debug)]
 pub struct Executed {

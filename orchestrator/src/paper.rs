@@ -12,12 +12,9 @@ use anyhow::Context;
 use wavechain_config::Source;
 
 use crate::cli::CliError;
-use crate::output::write_run_dir;
 use crate::report::{self, Figure, RunData};
 use crate::runtime::{RobotBin, RuntimeError};
 use crate::setup::Setup;
-use crate::sim::simulate;
-use crate::summary::{PerfSummary, Summary};
 
 /// What to run: every target at every size.
 #[derive(Debug, Clone)]
@@ -27,21 +24,6 @@ pub struct PaperPlan {
     pub sizes: Vec<usize>,
     pub in_process: bool,
     pub robot_bin: RobotBin,
-}
-
-/// Simulate in-process and write the run directory (as `wavechain simulate` does).
-pub fn run_in_process(setup: &Setup, dir: &Path, progress: &mut dyn FnMut(u64)) -> anyhow::Result<Summary> {
-    let outcome = simulate(setup, progress);
-    let steps = outcome.steps_done as f64;
-    let perf = PerfSummary {
-        wall_secs: outcome.wall_secs,
-        steps_per_sec: steps / outcome.wall_secs.max(1e-12),
-        agent_steps_per_sec: steps * setup.n_agents as f64 / outcome.wall_secs.max(1e-12),
-        ..PerfSummary::default()
-    };
-    let summary = Summary::new("simulate", setup, &outcome.metrics, outcome.steps_done, perf);
-    write_run_dir(dir, setup, &outcome.recording, &summary)?;
-    Ok(summary)
 }
 
 /// Run everything, write the figures and paper.md; returns paper.md's path.
@@ -75,7 +57,7 @@ pub fn paper(plan: &PaperPlan) -> Result<PathBuf, CliError> {
         let t0 = Instant::now();
         let summary = if plan.in_process {
             let bar = crate::progress::bar(setup, &format!("{target} {n}"));
-            let s = run_in_process(setup, &dir, &mut |k| bar.set_position(k));
+            let s = crate::execute::run_in_process(setup, &dir, &mut |k| bar.set_position(k));
             bar.finish_and_clear();
             s?
         } else {
