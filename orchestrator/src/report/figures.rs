@@ -224,6 +224,31 @@ fn label_font() -> TextStyle<'static> {
     (SANS, 17).into_font().into()
 }
 
+/// One labelled curve, solid or dashed, with a matching legend swatch.
+fn labelled_line<DB, X, Y>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
+    pts: Vec<(f64, f64)>,
+    color: RGBColor,
+    dashed: Option<(u32, u32)>,
+    width: u32,
+    label: String,
+) -> DrawResult
+where
+    DB: DrawingBackend,
+    DB::ErrorType: 'static,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let style = color.stroke_width(width);
+    let anno = match dashed {
+        Some((dash, gap)) => chart.draw_series(DashedLineSeries::new(pts, dash, gap, style))?,
+        None => chart.draw_series(LineSeries::new(pts, style))?,
+    };
+    let swatch = if dashed.is_some() { 8 } else { 20 };
+    anno.label(label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + swatch, y)], style));
+    Ok(())
+}
+
 /// Vertical dashed markers at T and T + 2/c.
 fn time_markers<DB, X, Y>(
     chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
@@ -550,18 +575,7 @@ where
         for (label, d, dashed, col) in series {
             let c = colors[d];
             let pts: Vec<(f64, f64)> = t.iter().copied().zip(col).collect();
-            let anno = if dashed {
-                chart.draw_series(DashedLineSeries::new(pts, 10, 6, c.stroke_width(2)))?
-            } else {
-                chart.draw_series(LineSeries::new(pts, c.stroke_width(2)))?
-            };
-            anno.label(label).legend(move |(x, y)| {
-                if dashed {
-                    PathElement::new(vec![(x, y), (x + 8, y)], c.stroke_width(2))
-                } else {
-                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                }
-            });
+            labelled_line(&mut chart, pts, c, dashed.then_some((10, 6)), 2, label.to_string())?;
         }
         time_markers(&mut chart, run, y0, y1)?;
         chart
@@ -707,19 +721,7 @@ where
         let c = palette[kinds.iter().position(|k| *k == kind).unwrap_or(0) % palette.len()];
         let thin = sizes.first() == Some(&run.n) && sizes.len() > 1;
         let pts: Vec<(f64, f64)> = run.times.iter().copied().zip(maxes.iter().map(|e| e.max(floor))).collect();
-        let label = run.label();
-        let anno = if thin {
-            chart.draw_series(DashedLineSeries::new(pts, 9, 5, c.stroke_width(2)))?
-        } else {
-            chart.draw_series(LineSeries::new(pts, c.stroke_width(3)))?
-        };
-        anno.label(label).legend(move |(x, y)| {
-            if thin {
-                PathElement::new(vec![(x, y), (x + 8, y)], c.stroke_width(2))
-            } else {
-                PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3))
-            }
-        });
+        labelled_line(&mut chart, pts, c, thin.then_some((9, 5)), if thin { 2 } else { 3 }, run.label())?;
     }
     if let Some(run) = runs.first() {
         time_markers(&mut chart, run, floor, top * 2.0)?;
