@@ -1,0 +1,121 @@
+//! The robot processes as the orchestrator's children: spawn one, reap them by pid,
+//! signal one, wait for exits, and how an exit status reads.
+
+use std::os::unix::process::CommandExt as _;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use wavechain_agent::process::RobotArgs;
+
+use super::{RobotBin, RuntimeError, Swarm};
+use crate::signals;
+
+/// One robot process.
+pub(super) struct Child {
+    pub(super) pid: u32,
+    /// Set once reaped: the wait status.
+    pub(super) exit: Option<i32>,
+}
+
+impl Swarm {
+    pub(super) fn spawn_robot(&self, j: usize, bin: &RobotBin) -> Result<u32, RuntimeError> {
+        let leader = j == 0 || j + 1 == self.n;
+        let name = if leader { "wavechain-leader" } else { "wavechain-agent" };
+        let args = RobotArgs { board: self.board_path.clone(), index: j, domain: self.domain.tag().to_string() };
+        let (exe, hidden) = match bin {
+            RobotBin::SelfExe => (std::env::current_exe().unwrap_or_else(|_| PathBuf::from("wavechain")), true),
+            RobotBin::Exe(p) => (p.clone(), true),
+            RobotBin::Dedicated(dir) => (dir.join(name), false),
+        };
+        let mut cmd = Command::new(&exe);
+        cmd.arg0(name);
+        if hidden {
+            cmd.arg("__robot").arg(name);
+        }
+        cmd.args(args.to_args()).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::inherit());
+        // No pre_exec hook: without one, std spawns with posix_spawn (vfork-like), which
+        // stays cheap however many mappings and descriptors the orchestrator holds. The
+        // robot sets its own parent-death signal first thing (see agent::process).
+        let child =
+            cmd.spawn().map_err(|source| RuntimeError::Spawn { agent: j, exe: exe.display().to_string(), source })?;
+        // We reap by pid ourselves (waitpid); the std handle is not needed.
+        Ok(child.id())
+    }
+
+    /// Reap every child that changed state (non-blocking, by pid: other swarms in the
+    /// same process keep their own children).
+    pub(super) fn reap(&mut self) {
+        self.child_events_seen = signals::child_events();
+        for c in self.children.iter_mut().filter(|c| c.exit.is_none()) {
+            let mut st: libc::c_int = 0;
+            // Safety: waitpid on our own child's pid.
+            let r = unsafe { libc::waitpid(c.pid as libc::pid_t, &mut st, libc::WNOHANG) };
+            if r == c.pid as libc::pid_t {
+                c.exit = Some(st);
+            } else if r < 0 {
+                // ECHILD: somebody else reaped it; treat as gone.
+                c.exit = Some(-1);
+            }
+        }
+    }
+
+    /// Reap until robot j is gone or `max` passes.
+    pub(super) fn wait_one(&mut self, j: usize, max: Duration) {
+        let until = Instant::now() + max;
+        while self.children[j].exit.is_none() && Instant::now() < until {
+            self.reap();
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Reap until every child is gone or `max` passes.
+    pub(super) fn wait_exit(&mut self, max: Duration) {
+        let until = Instant::now() + max;
+        loop {
+            self.reap();
+            if self.children.iter().all(|c| c.exit.is_some()) || Instant::now() >= until {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Send a signal to robot j (crash simulation in tests and fault experiments).
+    pub fn signal_robot(&self, j: usize, signal: i32) -> std::io::Result<()> {
+        // A launch that failed part-way has fewer children than robots.
+        let Some(c) = self.children.get(j) else {
+            return Ok(());
+        };
+        if c.exit.is_some() {
+            return Ok(());
+        }
+        // Safety: kill on our own child's pid, not yet reaped (so not reused).
+        if unsafe { libc::kill(c.pid as libc::pid_t, signal) } != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok(())
+    }
+}
+
+pub(super) fn describe_exit(st: Option<i32>) -> String {
+    match st {
+        None => "still running".into(),
+        Some(-1) => "reaped elsewhere".into(),
+        Some(st) if libc::WIFSIGNALED(st) => format!("killed by signal {}", libc::WTERMSIG(st)),
+        Some(st) if libc::WIFEXITED(st) => format!("exit code {}", libc::WEXITSTATUS(st)),
+        Some(st) => format!("wait status {st}"),
+    }
+}
+
+/// Whether a wait status is a clean exit (code 0).
+pub(super) fn exited_cleanly(st: i32) -> bool {
+    libc::WIFEXITED(st) && libc::WEXITSTATUS(st) == 0
+}
+
+/// The process state letter from /proc (R, S, T, Z, ...), None if it is gone.
+pub(super) fn proc_state(pid: u32) -> Option<char> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // "pid (comm) S ..." — comm may contain spaces, so split after the last ')'.
+    text.rsplit_once(')').and_then(|(_, rest)| rest.trim_start().chars().next())
+}

@@ -1,0 +1,240 @@
+//! Bringing a run up and down: the domain's services, the run board, spawning every
+//! robot, the bounded wait for their ready reports; and the teardown that releases all
+//! of it (stop word, SIGTERM, SIGKILL, reap, dead-node cleanup, services, board file).
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use wavechain_agent::board::{loss, Board, BoardError, BoardInit, FeedbackInit, LegParams};
+use wavechain_agent::integrate::Kinematics;
+use wavechain_agent::transport::{cleanup_dead_nodes, cleanup_stale_domains, ChainServices, Domain, TransportError};
+use wavechain_config::NeighborLoss;
+use wavechain_leader::End;
+
+use super::children::{describe_exit, Child};
+use super::{legs, LaunchOptions, RuntimeError, Swarm, TAG_BASE};
+use crate::setup::Setup;
+use crate::signals;
+
+/// How long one robot wait lasts before it re-checks stop word and parent.
+const WAIT_SLICE_MS: u64 = 250;
+
+impl Swarm {
+    /// Spawn the chain and wait until every robot is connected. Step 0 is not released.
+    pub fn launch(setup: &Setup, opts: &LaunchOptions) -> Result<Swarm, RuntimeError> {
+        let t0 = Instant::now();
+        signals::install_handlers(opts.handle_interrupts);
+        raise_fd_limit();
+        // Resources of earlier runs whose orchestrator died (e.g. SIGKILL).
+        match cleanup_stale_domains(TAG_BASE) {
+            Ok(0) => {}
+            Ok(k) => tracing::info!("cleaned up {k} stale run domain(s)"),
+            Err(e) => tracing::warn!("stale domain cleanup: {e}"),
+        }
+        let n = setup.n_agents;
+        let rt = &setup.scenario.runtime;
+        let domain = Domain::new(&Domain::unique_tag(TAG_BASE))?;
+        let services = ChainServices::create(&domain, n)?;
+        tracing::info!("{n} robots' services created in {:.3} s", t0.elapsed().as_secs_f64());
+        std::fs::create_dir_all(&opts.work_dir)
+            .map_err(|source| BoardError::Io { path: opts.work_dir.display().to_string(), source })?;
+        let board_path = opts.work_dir.join(format!("{}.board", domain.tag()));
+        let replay: [Vec<Kinematics>; 2] =
+            [End::Left, End::Right].map(|end| legs::replay(&setup.plan, end, 0..=setup.steps, |k| setup.t_of(k)));
+        let start: Vec<Kinematics> = (0..n)
+            .map(|j| Kinematics {
+                position: setup.start_position[j],
+                velocity: setup.start_velocity[j],
+                acceleration: [0.0; 3],
+            })
+            .collect();
+        let run_id = run_id_of(domain.tag());
+        let board = Board::create(
+            &board_path,
+            &BoardInit {
+                run_id,
+                steps: setup.steps,
+                record_stride: setup.record_stride,
+                frames: setup.recorded_steps().len() as u64,
+                dt_secs: setup.dt_secs,
+                gain: setup.gain,
+                windows: setup.windows,
+                wait_slice_ms: WAIT_SLICE_MS,
+                start: &start,
+                forcing: &setup.forcing,
+                targets: &setup.targets,
+                replay: [&replay[0], &replay[1]],
+                faults: &crate::faults::records(&setup.scenario),
+                paced_ns_per_step: paced_ns_per_step(setup),
+                legs: &setup
+                    .legs
+                    .iter()
+                    .map(|l| {
+                        let params =
+                            (0..n).map(|j| LegParams { forcing: l.forcing[j], target: l.targets[j] }).collect();
+                        (l.handover_step, params)
+                    })
+                    .collect::<Vec<_>>(),
+                feedback: FeedbackInit {
+                    from_step: setup.post.from_step,
+                    damping_weight: setup.post.damping_weight,
+                    absorbing: setup.post.absorbing,
+                    c_over_h: setup.post.c_over_h,
+                    absorb_offset: setup.post.absorb_offset,
+                },
+                on_neighbor_loss: match setup.scenario.on_neighbor_loss {
+                    NeighborLoss::Hold => loss::HOLD,
+                    NeighborLoss::Bridge => loss::BRIDGE,
+                    NeighborLoss::Abort => loss::ABORT,
+                },
+                bridge_forcing: &wavechain_agent::law::bridge_forcings(setup.gain, &setup.targets),
+            },
+        )?;
+        let mut swarm = Swarm {
+            n,
+            steps: setup.steps,
+            step_deadline: Duration::from_secs_f64(rt.step_deadline_secs),
+            grace: Duration::from_secs_f64(rt.shutdown_grace_secs),
+            domain,
+            services: Some(services),
+            board,
+            board_path,
+            children: Vec::with_capacity(n),
+            child_events_seen: signals::child_events(),
+            startup_secs: 0.0,
+            released_at: None,
+            last_progress: (0, Instant::now()),
+            shut_down: false,
+            hold: setup.scenario.on_neighbor_loss != NeighborLoss::Abort,
+            bridge: setup.scenario.on_neighbor_loss == NeighborLoss::Bridge,
+            lost: vec![false; n],
+            detections: Vec::new(),
+            chaos: crate::faults::chaos_schedule(&setup.scenario),
+            last_tick: Instant::now(),
+            paced_target: 0,
+        };
+        // From here on, Drop tears everything down if anything fails.
+        for j in 0..n {
+            let pid = swarm.spawn_robot(j, &opts.robot_bin)?;
+            swarm.children.push(Child { pid, exit: None });
+        }
+        tracing::info!("{n} robots spawned at {:.3} s", t0.elapsed().as_secs_f64());
+        swarm.wait_all_ready(Duration::from_secs_f64(rt.startup_deadline_secs))?;
+        swarm.startup_secs = t0.elapsed().as_secs_f64();
+        swarm.last_progress = (0, Instant::now());
+        Ok(swarm)
+    }
+
+    fn wait_all_ready(&mut self, deadline: Duration) -> Result<(), RuntimeError> {
+        let until = Instant::now() + deadline;
+        loop {
+            let services = self.services.as_mut().ok_or(RuntimeError::Finished)?;
+            match services.wait_ready(Duration::from_millis(50)) {
+                Ok(()) => return Ok(()),
+                Err(TransportError::NotReady { missing, n_agents }) => {
+                    self.reap();
+                    if let Some((j, c)) = self.children.iter().enumerate().find(|(_, c)| c.exit.is_some()) {
+                        return Err(RuntimeError::StartupExit { agent: j, pid: c.pid, how: describe_exit(c.exit) });
+                    }
+                    if Instant::now() >= until {
+                        return Err(RuntimeError::StartupTimeout {
+                            secs: deadline.as_secs_f64(),
+                            missing: missing.len(),
+                            n: n_agents,
+                            first: missing.first().copied().unwrap_or(0),
+                        });
+                    }
+                }
+                Err(e) => return Err(e.into()),
+            }
+        }
+    }
+
+    /// Stop every robot and release every resource of the run. Idempotent.
+    pub fn shutdown(&mut self) {
+        if self.shut_down {
+            return;
+        }
+        self.shut_down = true;
+        let t0 = Instant::now();
+        self.reap();
+        tracing::info!(
+            "shutdown: {} of {} robots already exited",
+            self.children.iter().filter(|c| c.exit.is_some()).count(),
+            self.n
+        );
+        self.board.request_stop();
+        // Wake the robots still running so they see the stop word at once (a notifier is
+        // created per robot on first use, so robots that are gone cost nothing).
+        if let Some(s) = self.services.as_mut() {
+            for (j, c) in self.children.iter().enumerate() {
+                if c.exit.is_none() {
+                    let _ = s.notify(j);
+                }
+            }
+        }
+        self.wait_exit(self.grace / 2);
+        for j in 0..self.n {
+            let _ = self.signal_robot(j, libc::SIGTERM);
+        }
+        self.wait_exit(self.grace / 2);
+        for j in 0..self.n {
+            let _ = self.signal_robot(j, libc::SIGKILL);
+        }
+        self.wait_exit(Duration::from_secs(10));
+        tracing::info!("robots gone {:.3} s after stop", t0.elapsed().as_secs_f64());
+        if let Err(e) = cleanup_dead_nodes(&self.domain) {
+            tracing::warn!("cleaning up dead robots of {}: {e}", self.domain.tag());
+        }
+        self.services = None; // removes the services (and the domain's last files)
+        let _ = std::fs::remove_file(&self.board_path);
+        tracing::info!("run resources released {:.3} s after stop", t0.elapsed().as_secs_f64());
+    }
+}
+
+impl Drop for Swarm {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+/// Wall-clock nanoseconds per step in paced mode (0: lockstep).
+fn paced_ns_per_step(setup: &Setup) -> u64 {
+    let rtf = setup.scenario.runtime.real_time_factor;
+    if rtf > 0.0 {
+        ((setup.dt_secs / rtf) * 1e9).round().max(1.0) as u64
+    } else {
+        0
+    }
+}
+
+/// A 64-bit run id from the domain tag (FNV-1a): messages of other runs are rejected.
+fn run_id_of(tag: &str) -> u64 {
+    tag.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+}
+
+/// Each robot costs the orchestrator a few descriptors (its service handles): lift the
+/// soft limit to the hard one.
+fn raise_fd_limit() {
+    // Safety: plain getrlimit/setrlimit on our own process.
+    unsafe {
+        let mut r: libc::rlimit = std::mem::zeroed();
+        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut r) == 0 && r.rlim_cur < r.rlim_max {
+            r.rlim_cur = r.rlim_max;
+            libc::setrlimit(libc::RLIMIT_NOFILE, &r);
+        }
+    }
+}
+
+/// Whether `dir` holds `wavechain-agent` and `wavechain-leader` of this very build
+/// (each asked for its `--build-id`).
+pub fn dedicated_matches(dir: &Path) -> bool {
+    ["wavechain-agent", "wavechain-leader"].iter().all(|name| {
+        let exe = dir.join(name);
+        exe.is_file()
+            && Command::new(&exe).arg("--build-id").stdin(Stdio::null()).stderr(Stdio::null()).output().is_ok_and(|o| {
+                o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == wavechain_agent::board::BUILD_ID
+            })
+    })
+}

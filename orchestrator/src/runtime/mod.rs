@@ -1,0 +1,239 @@
+//! The multi-process runtime: one OS process per robot, iceoryx2 between neighbours.
+//!
+//! [`Swarm`] is the library face of it: launch a chain, step it, read its states,
+//! tear it down. The orchestrator is the only component that spawns or signals
+//! processes; robots only talk to their neighbours (transport) and write their own slot
+//! of the run board.
+//!
+//! One module per job (no cycles: the submodules only add `impl Swarm` blocks and free
+//! functions over the types defined here):
+//! - [`launch`]: services, board, spawn, the ready wait; and the teardown (`shutdown`).
+//!   Start-up creates the domain's services, fills the board, spawns every robot, waits
+//!   for all ready reports (event-driven, bounded); step 0 is released by [`Swarm::grant`].
+//! - [`children`]: the robot processes as children: spawn one, reap, signal, wait, and
+//!   how an exit reads.
+//! - [`supervise`]: the step budget (lockstep or paced), the supervisor tick, chaos
+//!   events, early exits and hangs. A robot that exits before finishing ends the run
+//!   with an error naming it, its pid and its step; a chain whose slowest robot makes no
+//!   progress for `runtime.step_deadline_secs` is hung, and the error names the robot
+//!   that holds it.
+//! - [`loss`]: the neighbour-loss policy (abort, hold, bridge): marking a robot lost and
+//!   linking the two robots around it.
+//! - [`legs`]: re-formation: pause at each hand-over, re-plan from the chain's state,
+//!   rewrite the leaders' replay.
+//!
+//! On any end, robots get the stop word, then SIGTERM, then SIGKILL after the grace;
+//! all are reaped, dead nodes are cleaned up, and the services are removed.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use wavechain_agent::board::{Board, BoardError};
+use wavechain_agent::integrate::Kinematics;
+use wavechain_agent::metrics::AgentMetrics;
+use wavechain_agent::transport::{ChainServices, Domain, TransportError};
+
+use crate::faults::{ChaosEvent, Detection};
+use crate::record::Recording;
+use crate::setup::Setup;
+
+mod children;
+mod launch;
+mod legs;
+mod loss;
+mod supervise;
+
+pub use launch::dedicated_matches;
+
+/// Domain tags of wavechain runs start with this (stale ones are cleaned at launch).
+pub const TAG_BASE: &str = "wcrun-";
+
+/// Which executable the robot processes run.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum RobotBin {
+    /// The running `wavechain` binary itself, through its hidden `__robot` subcommand,
+    /// with argv[0] set to `wavechain-agent` / `wavechain-leader` (so `ps` tells them
+    /// apart). Always the same build as the orchestrator: no stale binary, no layout skew.
+    #[default]
+    SelfExe,
+    /// Dedicated lean binaries `wavechain-agent` and `wavechain-leader` in this directory.
+    Dedicated(PathBuf),
+    /// The `wavechain` binary at this path (tests use the one cargo built).
+    Exe(PathBuf),
+}
+
+#[derive(Debug, Clone)]
+pub struct LaunchOptions {
+    pub robot_bin: RobotBin,
+    /// Directory for the run board (the run's output directory).
+    pub work_dir: PathBuf,
+    /// Install SIGINT/SIGTERM handlers that stop the run (the CLI does; tests need not).
+    pub handle_interrupts: bool,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RuntimeError {
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    #[error(transparent)]
+    Board(#[from] BoardError),
+    #[error("could not start robot {agent} ({exe}): {source}")]
+    Spawn { agent: usize, exe: String, source: std::io::Error },
+    #[error("robot {agent} (pid {pid}) exited during start-up ({how}) before reporting ready")]
+    StartupExit { agent: usize, pid: u32, how: String },
+    #[error("start-up timed out after {secs} s: {missing} of {n} robots never reported ready (first: robot {first})")]
+    StartupTimeout { secs: f64, missing: usize, n: usize, first: usize },
+    #[error("robot {agent} (pid {pid}) died at step {step} ({how})")]
+    RobotDied { agent: usize, pid: u32, step: u64, how: String },
+    #[error("robot {agent} (pid {pid}) is hung: no progress past step {step} for {secs:.1} s{state}")]
+    RobotHung { agent: usize, pid: u32, step: u64, secs: f64, state: String },
+    #[error("interrupted by signal {signal} at step {step}")]
+    Interrupted { signal: i32, step: u64 },
+    #[error("the run's robots are already finished or stopped")]
+    Finished,
+    #[error("leg {leg}: no plan from the chain's state at step {step}: {reason}")]
+    Replan { leg: usize, step: u64, reason: String },
+}
+
+impl RuntimeError {
+    /// Whether the run was aborted by a robot's failure (exit code 3) rather than by
+    /// the orchestrator's own trouble.
+    pub fn is_robot_failure(&self) -> bool {
+        matches!(self, RuntimeError::RobotDied { .. } | RuntimeError::RobotHung { .. })
+    }
+}
+
+/// A running chain of robot processes.
+pub struct Swarm {
+    n: usize,
+    steps: u64,
+    step_deadline: Duration,
+    grace: Duration,
+    domain: Domain,
+    services: Option<ChainServices>,
+    board: Board,
+    board_path: PathBuf,
+    children: Vec<children::Child>,
+    child_events_seen: u64,
+    startup_secs: f64,
+    released_at: Option<Instant>,
+    last_progress: (u64, Instant),
+    shut_down: bool,
+    /// Lost robots become fixed points (`on_neighbor_loss = "hold"`) or are bridged over
+    /// (`"bridge"`) instead of ending the run.
+    hold: bool,
+    bridge: bool,
+    lost: Vec<bool>,
+    detections: Vec<Detection>,
+    chaos: Vec<ChaosEvent>,
+    /// When the supervisor last looked (a loss seen now happened after it).
+    last_tick: Instant,
+    /// Paced mode: the budget asked for (the wall clock releases it step by step).
+    paced_target: u64,
+}
+
+impl std::fmt::Debug for Swarm {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Swarm").field("domain", &self.domain.tag()).field("n", &self.n).finish()
+    }
+}
+
+impl Swarm {
+    /// Seconds from launch to all robots connected.
+    pub fn startup_secs(&self) -> f64 {
+        self.startup_secs
+    }
+    pub fn n_agents(&self) -> usize {
+        self.n
+    }
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+    pub fn domain(&self) -> &Domain {
+        &self.domain
+    }
+    pub fn pids(&self) -> Vec<u32> {
+        self.children.iter().map(|c| c.pid).collect()
+    }
+    pub fn board(&self) -> &Board {
+        &self.board
+    }
+
+    /// Steps completed by every robot (the chain's progress).
+    pub fn progress(&self) -> u64 {
+        (0..self.n)
+            .filter(|&j| !self.lost[j])
+            .map(|j| self.board.slot(j).progress.load(Ordering::Acquire))
+            .min()
+            .unwrap_or(0)
+    }
+
+    /// Wall-clock seconds since step 0 was released.
+    pub fn running_secs(&self) -> f64 {
+        self.released_at.map_or(0.0, |t| t.elapsed().as_secs_f64())
+    }
+
+    /// The latest completed state of every robot (consistent while paused by `step_to`).
+    pub fn states(&self) -> Vec<Kinematics> {
+        (0..self.n).map(|j| self.board.slot(j).state).collect()
+    }
+
+    /// Per-robot accounting as written so far.
+    pub fn metrics(&self) -> Vec<AgentMetrics> {
+        (0..self.n).map(|j| self.board.slot(j).metrics).collect()
+    }
+
+    /// Peak resident memory over the robot processes that reported it, in bytes.
+    pub fn peak_rss_bytes_per_agent(&self) -> Option<u64> {
+        let v: Vec<u64> =
+            (0..self.n).map(|j| self.board.slot(j).peak_rss_kib.load(Ordering::Relaxed)).filter(|v| *v > 0).collect();
+        v.iter().max().map(|m| m * 1024)
+    }
+
+    /// Counters summed over robots: (rejected, stale, wait timeouts).
+    pub fn counters(&self) -> (u64, u64, u64) {
+        let mut c = (0, 0, 0);
+        for j in 0..self.n {
+            let s = self.board.slot(j);
+            c.0 += s.rejected.load(Ordering::Relaxed);
+            c.1 += s.stale.load(Ordering::Relaxed);
+            c.2 += s.wait_timeouts.load(Ordering::Relaxed);
+        }
+        c
+    }
+
+    /// The recording: every frame that all robots completed.
+    pub fn recording(&self, setup: &Setup) -> (Recording, u64) {
+        let done = self.progress();
+        let mut rec = Recording::new(setup);
+        let mut per_agent: Vec<Vec<[f64; 3]>> = (0..self.n).map(|j| self.board.records(j)).collect();
+        let steps = setup.recorded_steps();
+        // A lost robot is recorded at its last recorded position from then on (where its
+        // neighbours hold it under the hold policy).
+        for (j, r) in per_agent.iter_mut().enumerate().filter(|(j, _)| self.lost[*j]) {
+            let done_j = self.board.slot(j).progress.load(Ordering::Acquire);
+            let have = steps.iter().take_while(|&&k| k < done_j).count();
+            if have > 0 {
+                let last = r[have - 1];
+                for x in r.iter_mut().skip(have) {
+                    *x = last;
+                }
+            }
+        }
+        for (f, step) in steps.into_iter().enumerate() {
+            if step >= done {
+                break;
+            }
+            rec.push(step, per_agent.iter().map(|r| r[f]));
+        }
+        (rec, done.saturating_sub(1))
+    }
+}
+
+/// Where the board of a run in `dir` would be (for tests checking cleanup).
+pub fn board_files(dir: &Path) -> Vec<PathBuf> {
+    std::fs::read_dir(dir)
+        .map(|rd| rd.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "board")).collect())
+        .unwrap_or_default()
+}

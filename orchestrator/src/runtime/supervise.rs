@@ -1,0 +1,203 @@
+//! Stepping and watching a running chain: the step budget (lockstep, or paced by the
+//! wall clock), the supervisor tick (a look at the board every few ms), chaos events,
+//! robots that exit before finishing and chains that stop making progress.
+
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use wavechain_agent::board::{status, Board};
+
+use super::children::{describe_exit, exited_cleanly, proc_state};
+use super::{RuntimeError, Swarm};
+use crate::faults::ChaosEvent;
+use crate::signals;
+
+/// How often the supervisor looks at the board.
+const TICK: Duration = Duration::from_millis(5);
+
+impl Swarm {
+    /// The chaos schedule with what was fired.
+    pub fn chaos(&self) -> &[ChaosEvent] {
+        &self.chaos
+    }
+
+    /// Allow robots to publish states of steps `< budget` and wake the leaders.
+    pub fn grant(&mut self, budget: u64) -> Result<(), RuntimeError> {
+        let mut budget = budget.min(self.steps + 1);
+        if self.released_at.is_none() {
+            self.released_at = Some(Instant::now());
+            self.board.header().release_mono_ns.store(Board::mono_ns(), Ordering::Release);
+        }
+        if self.board.header().paced_ns_per_step > 0 {
+            // Paced: the budget follows the wall clock up to what was asked.
+            self.paced_target = budget;
+            budget = budget.min(self.paced_budget());
+        }
+        self.board.set_budget(budget);
+        let services = self.services.as_mut().ok_or(RuntimeError::Finished)?;
+        services.notify(0)?;
+        services.notify(self.n - 1)?;
+        self.last_progress = (self.progress(), Instant::now());
+        Ok(())
+    }
+
+    /// Run until every robot has completed step `k` (then they pause there).
+    pub fn step_to(&mut self, k: u64) -> Result<(), RuntimeError> {
+        self.grant(k + 1)?;
+        self.supervise(k.min(self.steps) + 1, &mut |_| {})
+    }
+
+    /// Run to the end of the scenario; `progress` gets the chain's step now and then.
+    pub fn run_to_end(&mut self, progress: &mut dyn FnMut(u64)) -> Result<(), RuntimeError> {
+        self.grant(self.steps + 1)?;
+        self.supervise(self.steps + 1, progress)
+    }
+
+    /// Paced mode: steps the wall clock allows so far (budget = steps publishable).
+    fn paced_budget(&self) -> u64 {
+        let ns = self.board.header().paced_ns_per_step.max(1);
+        let t0 = self.board.header().release_mono_ns.load(Ordering::Acquire);
+        (Board::mono_ns().saturating_sub(t0) / ns + 1).min(self.paced_target)
+    }
+
+    /// Fire the chaos events that are due.
+    fn fire_chaos(&mut self) {
+        let Some(released) = self.released_at else { return };
+        let now = released.elapsed().as_secs_f64();
+        for i in 0..self.chaos.len() {
+            let e = &self.chaos[i];
+            if e.fired_at_secs.is_some() || e.at_secs > now {
+                continue;
+            }
+            let (agent, signal) = (e.agent, e.signal);
+            let step = self.board.slot(agent).progress.load(Ordering::Acquire);
+            if let Err(err) = self.signal_robot(agent, signal) {
+                tracing::warn!("chaos: signal {signal} to robot {agent}: {err}");
+            }
+            self.chaos[i].fired_at_secs = Some(now);
+            self.chaos[i].step_at_fire = Some(step);
+        }
+    }
+
+    /// Watch the chain until its progress reaches `target_progress` (bounded by the step
+    /// deadline: a chain that stops making progress is hung).
+    pub(super) fn supervise(
+        &mut self,
+        target_progress: u64,
+        progress_cb: &mut dyn FnMut(u64),
+    ) -> Result<(), RuntimeError> {
+        let mut last_cb = Instant::now();
+        loop {
+            let p = self.progress();
+            if p >= target_progress {
+                progress_cb(p.saturating_sub(1));
+                return Ok(());
+            }
+            if let Some(signal) = signals::interrupted() {
+                return Err(RuntimeError::Interrupted { signal, step: p.saturating_sub(1) });
+            }
+            self.fire_chaos();
+            if self.board.header().paced_ns_per_step > 0 {
+                let b = self.paced_budget();
+                if b > self.board.budget() {
+                    self.board.set_budget(b);
+                    if let Some(services) = self.services.as_mut() {
+                        services.notify(0)?;
+                        services.notify(self.n - 1)?;
+                    }
+                }
+            }
+            if signals::child_events() != self.child_events_seen {
+                self.reap();
+                self.handle_exits()?;
+            }
+            let now = Instant::now();
+            // Robots waiting on the budget (paced, or paused) are not stalled.
+            let waiting_on_budget = p >= self.board.budget();
+            if p != self.last_progress.0 || waiting_on_budget {
+                self.last_progress = (p, now);
+            } else if now - self.last_progress.1 > self.step_deadline {
+                // A stall may be a death whose SIGCHLD we have not seen yet.
+                self.reap();
+                self.handle_exits()?;
+                let hung = self.hung_error((now - self.last_progress.1).as_secs_f64());
+                match (&hung, self.hold) {
+                    (RuntimeError::RobotHung { agent, secs, .. }, true) => {
+                        // Loss by deadline: make it a real loss, then hold it fixed.
+                        let (agent, since) = (*agent, self.last_progress.1);
+                        let _ = self.signal_robot(agent, libc::SIGKILL);
+                        self.wait_one(agent, Duration::from_secs(5));
+                        self.mark_lost(agent, format!("hung (no progress for {secs:.1} s), killed"), since);
+                        self.last_progress = (self.progress(), Instant::now());
+                    }
+                    _ => return Err(hung),
+                }
+            }
+            if now - last_cb > Duration::from_millis(100) {
+                progress_cb(p.saturating_sub(1));
+                last_cb = now;
+            }
+            self.last_tick = Instant::now();
+            std::thread::sleep(TICK);
+        }
+    }
+
+    /// Robots that exited without finishing: under hold they become lost, else the run ends.
+    fn handle_exits(&mut self) -> Result<(), RuntimeError> {
+        while let Some(e) = self.early_exit() {
+            match (&e, self.hold) {
+                (RuntimeError::RobotDied { agent, how, .. }, true) => {
+                    let (agent, how) = (*agent, how.clone());
+                    self.mark_lost(agent, format!("exited ({how})"), self.last_tick);
+                }
+                _ => return Err(e),
+            }
+        }
+        Ok(())
+    }
+
+    /// The first robot that exited without finishing its run, as an error.
+    fn early_exit(&self) -> Option<RuntimeError> {
+        self.children.iter().enumerate().find_map(|(j, c)| {
+            if self.lost[j] {
+                return None;
+            }
+            let st = c.exit?;
+            let slot = self.board.slot(j);
+            let finished = slot.status.load(Ordering::Acquire) == status::DONE;
+            if finished && exited_cleanly(st) {
+                return None;
+            }
+            Some(RuntimeError::RobotDied {
+                agent: j,
+                pid: c.pid,
+                step: slot.progress.load(Ordering::Acquire).saturating_sub(1),
+                how: describe_exit(Some(st)),
+            })
+        })
+    }
+
+    fn hung_error(&self, secs: f64) -> RuntimeError {
+        // The robot holding the chain is the least advanced one; among equals prefer a
+        // stopped or dead process, then the lowest index.
+        let mut best: Option<(u64, bool, usize)> = None;
+        for j in (0..self.n).filter(|&j| !self.lost[j]) {
+            let p = self.board.slot(j).progress.load(Ordering::Acquire);
+            let state = proc_state(self.children[j].pid);
+            let odd = !matches!(state, Some('S') | Some('R'));
+            let key = (p, !odd, j);
+            if best.is_none_or(|b| key < b) {
+                best = Some(key);
+            }
+        }
+        let (p, _, j) = best.unwrap_or((0, true, 0));
+        let pid = self.children[j].pid;
+        let state = match proc_state(pid) {
+            Some('T') | Some('t') => " (process is stopped)".to_string(),
+            Some('Z') => " (process is a zombie)".to_string(),
+            Some(c) => format!(" (process state {c})"),
+            None => " (process is gone)".to_string(),
+        };
+        RuntimeError::RobotHung { agent: j, pid, step: p.saturating_sub(1), secs, state }
+    }
+}
