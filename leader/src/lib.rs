@@ -1,6 +1,8 @@
 //! The leaders of a wavechain: flatness-based planning of their boundary trajectories on
-//! the wave-equation limit of the chain (pure math: no IO, no clock, no transport), and
-//! the leader robot process that replays a plan.
+//! the wave-equation limit of the chain (pure math: no IO, no clock, no transport).
+//! The leader robot *process* that replays a plan lives with the robot code
+//! (`wavechain-agent`'s `wavechain-leader` binary): this crate depends on the scenario
+//! schema only.
 //!
 //! The planning contract is `shared/design/planning-math.md`; [`plan::Plan`] implements
 //! its one-sided (the paper's, corrected) and two-sided plans for any start formation.
