@@ -9,5 +9,6 @@ pub mod integrate;
 pub mod law;
 pub mod message;
 pub mod metrics;
+pub mod orphan;
 pub mod process;
 pub mod transport;

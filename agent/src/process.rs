@@ -122,15 +122,21 @@ fn usable(s: &AgentState) -> bool {
 
 /// Run robot `args.index` to the end of the run. Returns how it ended.
 pub fn run(args: &RobotArgs) -> Result<RobotEnd, RobotError> {
-    // Die with the orchestrator, whatever kills it. Set here rather than between fork and
-    // exec so the orchestrator can spawn with posix_spawn; the parent check below closes
-    // the window in which the orchestrator could have died before this line.
-    // Safety: prctl with constant arguments.
-    unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) };
+    // Stop with the orchestrator, whatever kills it, and clean up after it (see `orphan`).
+    // Set here rather than between fork and exec so the orchestrator can spawn with
+    // posix_spawn; the parent check below closes the window in which the orchestrator
+    // could have died before this line.
+    crate::orphan::arm();
     let board = Board::open(&args.board)?;
     let parent = board.header().orchestrator_pid;
-    // Safety: getppid has no preconditions.
-    if u64::from(unsafe { libc::getppid() } as u32) != parent {
+    let result = crate::orphan::watched(&board, parent, || run_on_board(&board, args));
+    crate::orphan::leave_if_orphaned(parent, &args.domain, &args.board);
+    result
+}
+
+fn run_on_board(board: &Board, args: &RobotArgs) -> Result<RobotEnd, RobotError> {
+    let parent = board.header().orchestrator_pid;
+    if crate::orphan::orphaned(parent) {
         return Err(RobotError::Orphaned(parent));
     }
     let n = board.n_agents();
@@ -142,7 +148,7 @@ pub fn run(args: &RobotArgs) -> Result<RobotEnd, RobotError> {
     let me_w = unsafe { board.writer(j) };
     let slot = me_w.slot();
     slot.pid.store(u64::from(std::process::id()), Ordering::Relaxed);
-    let result = run_inner(&board, &me_w, args);
+    let result = run_inner(board, &me_w, args);
     match &result {
         Ok(RobotEnd::Done) => me_w.set_status(status::DONE),
         Ok(RobotEnd::Stopped) => me_w.set_status(status::STOPPED),
@@ -193,8 +199,7 @@ fn run_inner(board: &Board, me_w: &crate::board::SlotWriter<'_>, args: &RobotArg
         if board.stop_requested() {
             return Ok(Some(RobotEnd::Stopped));
         }
-        // Safety: getppid has no preconditions.
-        if u64::from(unsafe { libc::getppid() } as u32) != parent {
+        if crate::orphan::orphaned(parent) {
             return Err(RobotError::Orphaned(parent));
         }
         Ok(None)

@@ -1,7 +1,8 @@
 //! Multi-process tests of the iceoryx2 transport.
 //!
-//! The parent tests re-execute this test binary (`--exact child_process_entry`) once per
-//! robot; environment variables tell a child what to be. Every process has a deadline:
+//! The parent tests start the helper binary `wavechain-transport-child`
+//! (`helpers/transport_child.rs`) once per robot; environment variables tell a child what
+//! to be. Every process has a deadline:
 //! children run a watchdog thread that aborts them, and the parent SIGKILLs children that
 //! outlive theirs. After each test no file of the test's domain may remain.
 
@@ -17,230 +18,9 @@ use wavechain_agent::transport::{
     cleanup_dead_nodes, cleanup_stale_domains, ChainServices, Domain, EventMechanism, Port, Side, TransportError,
 };
 
-const CHILD_TEST: &str = "child_process_entry";
-const ENV_MODE: &str = "WC_TRANSPORT_TEST_MODE";
-const ENV_TAG: &str = "WC_TRANSPORT_TEST_TAG";
-const ENV_AGENT: &str = "WC_TRANSPORT_TEST_AGENT";
-const ENV_N: &str = "WC_TRANSPORT_TEST_N";
-const ENV_STEPS: &str = "WC_TRANSPORT_TEST_STEPS";
-const ENV_OUT: &str = "WC_TRANSPORT_TEST_OUT";
-const ENV_WAIT_MS: &str = "WC_TRANSPORT_TEST_WAIT_MS";
-const ENV_EVENTS: &str = "WC_TRANSPORT_TEST_EVENTS";
-
-fn events_name(e: EventMechanism) -> &'static str {
-    match e {
-        EventMechanism::UnixDatagram => "socket",
-        EventMechanism::Semaphore => "semaphore",
-    }
-}
-
-fn events_from_env() -> EventMechanism {
-    match std::env::var(ENV_EVENTS).as_deref() {
-        Ok("semaphore") => EventMechanism::Semaphore,
-        _ => EventMechanism::UnixDatagram,
-    }
-}
-
-const RUN_ID: u64 = 0x5eed;
-/// Exit code of a child whose bounded wait for a neighbour expired.
-const EXIT_NEIGHBOUR_TIMEOUT: i32 = 3;
-/// Exit code of a child that hit its watchdog deadline.
-const EXIT_WATCHDOG: i32 = 4;
-/// Exit code of a child that failed otherwise.
-const EXIT_ERROR: i32 = 5;
-
-// ---------------------------------------------------------------------------------------
-// The law and its in-process reference
-// ---------------------------------------------------------------------------------------
-
-fn initial_state(agent: usize) -> AgentState {
-    let x = agent as f64 * 0.5;
-    AgentState::new(RUN_ID, agent as u32, 0, [x, -x, 1.0], [0.0; 3])
-}
-
-/// Trivial law: position = mean of the neighbours' positions + (1, 2, 3) * 1/8.
-fn law(own: &AgentState, left: Option<&AgentState>, right: Option<&AgentState>) -> AgentState {
-    let mut sum = [0.0f64; 3];
-    let mut n = 0.0;
-    for s in [left, right].into_iter().flatten() {
-        for (acc, v) in sum.iter_mut().zip(s.position) {
-            *acc += v;
-        }
-        n += 1.0;
-    }
-    let mut next = *own;
-    next.step += 1;
-    for (d, total) in sum.iter().enumerate() {
-        let p = total / n + (d as f64 + 1.0) * 0.125;
-        next.velocity[d] = p - own.position[d];
-        next.position[d] = p;
-    }
-    next
-}
-
-fn reference(n: usize, steps: u64) -> Vec<AgentState> {
-    let mut states: Vec<AgentState> = (0..n).map(initial_state).collect();
-    for _ in 0..steps {
-        states = (0..n)
-            .map(|j| {
-                let left = j.checked_sub(1).map(|l| &states[l]);
-                let right = states.get(j + 1);
-                law(&states[j], left, right)
-            })
-            .collect();
-    }
-    states
-}
-
-// ---------------------------------------------------------------------------------------
-// Child side
-// ---------------------------------------------------------------------------------------
-
-/// Entry point of the child processes, not a test of its own: when this binary is run
-/// without the child environment (a normal `cargo test`), it says so and returns.
-#[test]
-fn child_process_entry() {
-    let Ok(mode) = std::env::var(ENV_MODE) else {
-        println!("{CHILD_TEST}: not spawned by a transport test, nothing to do");
-        return;
-    };
-    let env = |k: &str| std::env::var(k).unwrap_or_else(|_| panic!("{k} missing"));
-    let tag = env(ENV_TAG);
-    let deadline = Duration::from_secs(60);
-    std::thread::spawn(move || {
-        std::thread::sleep(deadline);
-        eprintln!("child watchdog: deadline {deadline:?} exceeded");
-        std::process::exit(EXIT_WATCHDOG);
-    });
-    let code = match mode.as_str() {
-        "chain" => {
-            let agent: usize = env(ENV_AGENT).parse().unwrap();
-            let n: usize = env(ENV_N).parse().unwrap();
-            let steps: u64 = env(ENV_STEPS).parse().unwrap();
-            let wait = Duration::from_millis(env(ENV_WAIT_MS).parse().unwrap());
-            let out = PathBuf::from(env(ENV_OUT));
-            match run_chain_agent(&tag, agent, n, steps, wait, &out) {
-                Ok(()) => 0,
-                Err(ChildError::NeighbourTimeout(msg)) => {
-                    eprintln!("agent {agent}: {msg}");
-                    EXIT_NEIGHBOUR_TIMEOUT
-                }
-                Err(ChildError::Other(msg)) => {
-                    eprintln!("agent {agent}: {msg}");
-                    EXIT_ERROR
-                }
-            }
-        }
-        "orphan-owner" => run_orphan_owner(&tag, events_from_env()),
-        other => panic!("unknown child mode {other}"),
-    };
-    std::process::exit(code);
-}
-
-enum ChildError {
-    NeighbourTimeout(String),
-    Other(String),
-}
-
-impl From<TransportError> for ChildError {
-    fn from(e: TransportError) -> Self {
-        ChildError::Other(e.to_string())
-    }
-}
-
-/// One robot of the lockstep protocol: wait for the release (orchestrator or first
-/// neighbour sample), publish step 0, then for every step wait for both neighbours'
-/// samples of that step, compute the next state and publish it.
-fn run_chain_agent(
-    tag: &str,
-    agent: usize,
-    n: usize,
-    steps: u64,
-    wait: Duration,
-    out: &Path,
-) -> Result<(), ChildError> {
-    let domain = Domain::with_events(tag, events_from_env())?;
-    let mut port = Port::open(&domain, agent, n)?;
-
-    // Released by the orchestrator (ends) or by a neighbour's step-0 sample (interior).
-    if !port.wait(Duration::from_secs(30))? {
-        return Err(ChildError::NeighbourTimeout("never released".into()));
-    }
-    let mut state = initial_state(agent);
-    port.publish(&state)?;
-    let mut rejects = 0u64;
-    for k in 0..steps {
-        let mut got: [Option<AgentState>; 2] = [None, None];
-        let need = |side: Side, got: &[Option<AgentState>; 2], port: &Port| {
-            port.has_neighbour(side) && got[side as usize].is_none()
-        };
-        let deadline = Instant::now() + wait;
-        loop {
-            for side in [Side::Left, Side::Right] {
-                if need(side, &got, &port) {
-                    if let Some(s) = port.receive(side)? {
-                        let from = match side {
-                            Side::Left => agent - 1,
-                            Side::Right => agent + 1,
-                        };
-                        match s.validate(RUN_ID, from as u32, k..=k) {
-                            Ok(()) => got[side as usize] = Some(s),
-                            Err(_) => rejects += 1,
-                        }
-                    }
-                }
-            }
-            if !need(Side::Left, &got, &port) && !need(Side::Right, &got, &port) {
-                break;
-            }
-            let now = Instant::now();
-            if now >= deadline || !port.wait(deadline - now)? {
-                // one last look: a sample may have arrived with the timeout
-                if (need(Side::Left, &got, &port) && port.receive(Side::Left)?.is_none())
-                    || (need(Side::Right, &got, &port) && port.receive(Side::Right)?.is_none())
-                {
-                    return Err(ChildError::NeighbourTimeout(format!(
-                        "timed out after {wait:?} waiting for the neighbours' step {k} \
-                         (have left: {}, right: {})",
-                        got[0].is_some(),
-                        got[1].is_some()
-                    )));
-                }
-            }
-        }
-        state = law(&state, got[0].as_ref(), got[1].as_ref());
-        port.publish(&state)?;
-    }
-    if rejects != 0 {
-        return Err(ChildError::Other(format!("{rejects} samples rejected")));
-    }
-    let stats = port.stats();
-    let bits: Vec<String> =
-        state.position.iter().chain(&state.velocity).map(|v| format!("{:016x}", v.to_bits())).collect();
-    let line = format!(
-        "{} {} {} wakes={} timeouts={} undelivered={}\n",
-        agent,
-        state.step,
-        bits.join(" "),
-        stats.wakes,
-        stats.timeouts,
-        stats.undelivered
-    );
-    std::fs::write(out, line).map_err(|e| ChildError::Other(e.to_string()))?;
-    Ok(())
-}
-
-/// An orchestrator stand-in that dies with its services alive (the parent SIGKILLs it).
-fn run_orphan_owner(tag: &str, events: EventMechanism) -> i32 {
-    let domain = Domain::with_events(tag, events).unwrap();
-    let mut services = ChainServices::create(&domain, 2).unwrap();
-    let port = Port::open(&domain, 0, 2).unwrap();
-    services.wait_ready(Duration::from_secs(1)).unwrap_err();
-    println!("READY");
-    std::thread::sleep(Duration::from_secs(60));
-    drop((port, services));
-    0
-}
+#[path = "helpers/transport.rs"]
+mod common;
+use common::*;
 
 // ---------------------------------------------------------------------------------------
 // Parent side
@@ -337,9 +117,8 @@ impl Drop for Children {
 }
 
 fn child_command(mode: &str, domain: &Domain) -> Command {
-    let mut cmd = Command::new(std::env::current_exe().unwrap());
-    cmd.args(["--exact", CHILD_TEST, "--nocapture", "--test-threads=1"])
-        .env(ENV_MODE, mode)
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_wavechain-transport-child"));
+    cmd.env(ENV_MODE, mode)
         .env(ENV_TAG, domain.tag())
         .env(ENV_EVENTS, events_name(domain.events()))
         .stdin(Stdio::null());

@@ -99,6 +99,7 @@ pub fn run_multiprocess(setup: &Setup, dir: &Path, robot_bin: RobotBin, handle_i
             counters: fault_info.counters.clone(),
             detections: fault_info.detections.clone(),
             per_robot: fault_info.per_robot.clone(),
+            signals: crate::faults::signals_sent(&fault_info.chaos),
         }
     });
     // What was recorded is kept, whatever ended the run.

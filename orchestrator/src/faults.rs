@@ -54,7 +54,7 @@ pub struct ChaosEvent {
     pub signal: i32,
     pub fault: usize,
     pub fired_at_secs: Option<f64>,
-    /// The robot's progress when the signal was sent.
+    /// The robot's progress (steps completed) when the signal was sent.
     pub step_at_fire: Option<u64>,
 }
 
@@ -129,6 +129,44 @@ pub struct FaultReport {
     pub detections: Vec<Detection>,
     /// Per robot: (dropped, rejected, stale) for robots with any.
     pub per_robot: Vec<RobotCounters>,
+    /// The wall-clock faults' signals (kill; freeze: stop, then continue), as sent.
+    pub signals: Vec<SignalSent>,
+}
+
+/// One signal of the chaos schedule, and whether and when it was sent.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SignalSent {
+    pub fault: usize,
+    pub agent: usize,
+    /// `SIGKILL`, `SIGSTOP` or `SIGCONT`.
+    pub signal: String,
+    /// When it was due, seconds of wall clock after release.
+    pub due_secs: f64,
+    /// When it was sent (None: the run ended first).
+    pub sent_at_secs: Option<f64>,
+    /// The robot's progress (steps completed) when it was sent: a frozen robot's is the
+    /// same at its SIGSTOP and its SIGCONT.
+    pub robot_progress: Option<u64>,
+}
+
+/// The chaos schedule as `faults.json` reports it.
+pub fn signals_sent(chaos: &[ChaosEvent]) -> Vec<SignalSent> {
+    chaos
+        .iter()
+        .map(|e| SignalSent {
+            fault: e.fault,
+            agent: e.agent,
+            signal: match e.signal {
+                libc::SIGKILL => "SIGKILL".into(),
+                libc::SIGSTOP => "SIGSTOP".into(),
+                libc::SIGCONT => "SIGCONT".into(),
+                s => format!("signal {s}"),
+            },
+            due_secs: e.at_secs,
+            sent_at_secs: e.fired_at_secs,
+            robot_progress: e.step_at_fire,
+        })
+        .collect()
 }
 
 #[derive(Debug, Clone, Serialize)]

@@ -1,56 +1,88 @@
 //! Process-wide signal flags for the orchestrator: SIGINT/SIGTERM ask the run to stop;
-//! SIGCHLD tells supervisors to reap (so 1000 children are not polled every tick).
+//! SIGCHLD tells a supervisor to reap (so 1000 children are not polled every tick).
 //!
-//! Handlers only store to atomics (async-signal-safe); supervisors read the flags.
+//! The handlers (installed through `signal-hook`) only store to atomics; supervisors read
+//! the flags. Each [`ChildEvents`] has its own SIGCHLD flag, so that several swarms in one
+//! process (tests) do not take each other's events.
 
-use std::sync::atomic::{AtomicI32, AtomicU64, Ordering};
-use std::sync::Once;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, OnceLock};
 
-static INTERRUPT: AtomicI32 = AtomicI32::new(0);
-static CHILD_EVENTS: AtomicU64 = AtomicU64::new(0);
+use signal_hook::consts::{SIGCHLD, SIGINT, SIGTERM};
+use signal_hook::SigId;
 
-extern "C" fn on_interrupt(sig: libc::c_int) {
-    INTERRUPT.store(sig, Ordering::SeqCst);
-}
+static INTERRUPT: OnceLock<Arc<AtomicUsize>> = OnceLock::new();
 
-extern "C" fn on_child(_sig: libc::c_int) {
-    CHILD_EVENTS.fetch_add(1, Ordering::SeqCst);
-}
-
-fn install(sig: libc::c_int, handler: extern "C" fn(libc::c_int)) {
-    // Safety: sigaction with a handler that only touches atomics.
-    unsafe {
-        let mut sa: libc::sigaction = std::mem::zeroed();
-        sa.sa_sigaction = handler as usize;
-        sa.sa_flags = libc::SA_RESTART;
-        libc::sigemptyset(&mut sa.sa_mask);
-        libc::sigaction(sig, &sa, std::ptr::null_mut());
-    }
-}
-
-/// Install the SIGCHLD counter (always) and, if `interrupts`, the SIGINT/SIGTERM flag.
-/// A library user (a test harness) may keep its own SIGINT handling by passing false.
+/// If `interrupts`, install the SIGINT/SIGTERM flag (once per process). A library user (a
+/// test harness) may keep its own SIGINT handling by passing false.
 pub fn install_handlers(interrupts: bool) {
-    static CHILD: Once = Once::new();
-    static INT: Once = Once::new();
-    CHILD.call_once(|| install(libc::SIGCHLD, on_child));
     if interrupts {
-        INT.call_once(|| {
-            install(libc::SIGINT, on_interrupt);
-            install(libc::SIGTERM, on_interrupt);
+        INTERRUPT.get_or_init(|| {
+            let flag = Arc::new(AtomicUsize::new(0));
+            for sig in [SIGINT, SIGTERM] {
+                if let Err(e) = signal_hook::flag::register_usize(sig, flag.clone(), sig as usize) {
+                    tracing::warn!("cannot handle signal {sig}: {e}");
+                }
+            }
+            flag
         });
     }
 }
 
 /// The signal that asked to stop, if any.
 pub fn interrupted() -> Option<i32> {
-    match INTERRUPT.load(Ordering::SeqCst) {
+    match INTERRUPT.get().map_or(0, |f| f.load(Ordering::SeqCst)) {
         0 => None,
-        s => Some(s),
+        s => i32::try_from(s).ok(),
     }
 }
 
-/// A counter that changes whenever a child changed state.
-pub fn child_events() -> u64 {
-    CHILD_EVENTS.load(Ordering::SeqCst)
+/// A SIGCHLD flag of one supervisor: set by every SIGCHLD after it was created.
+#[derive(Debug)]
+pub struct ChildEvents {
+    flag: Arc<AtomicBool>,
+    id: Option<SigId>,
+}
+
+impl ChildEvents {
+    /// Registers the flag. If that fails the flag stays set, so the supervisor reaps at
+    /// every tick instead (slower, still correct).
+    pub fn new() -> ChildEvents {
+        let flag = Arc::new(AtomicBool::new(false));
+        let id = match signal_hook::flag::register(SIGCHLD, flag.clone()) {
+            Ok(id) => Some(id),
+            Err(e) => {
+                tracing::warn!("cannot handle SIGCHLD ({e}): reaping at every tick");
+                flag.store(true, Ordering::SeqCst);
+                None
+            }
+        };
+        ChildEvents { flag, id }
+    }
+
+    /// Whether a child changed state since the last [`ChildEvents::take`].
+    pub fn pending(&self) -> bool {
+        self.flag.load(Ordering::SeqCst)
+    }
+
+    /// Clears the flag (before reaping: a change after this sets it again).
+    pub fn take(&self) {
+        if self.id.is_some() {
+            self.flag.store(false, Ordering::SeqCst);
+        }
+    }
+}
+
+impl Default for ChildEvents {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Drop for ChildEvents {
+    fn drop(&mut self) {
+        if let Some(id) = self.id.take() {
+            signal_hook::low_level::unregister(id);
+        }
+    }
 }

@@ -4,6 +4,7 @@ mod support;
 
 use std::path::Path;
 use std::process::{Command, Stdio};
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use support::*;
@@ -175,19 +176,47 @@ fn sigint_stops_the_run_keeps_the_recording_and_exits_130() {
     });
 }
 
+/// The chain cleans up after a SIGKILLed orchestrator by itself: its robots stop, and the
+/// last one out removes the run's shared memory and its board. No later launch (nor any
+/// cleanup call) runs here; the poll below only bounds the wait.
 #[test]
-fn sigkill_of_the_orchestrator_takes_every_robot_down_and_the_next_run_cleans_up() {
-    watchdog(120, "sigkill orchestrator", || {
+fn sigkill_of_the_orchestrator_leaves_no_process_no_shared_memory_and_no_board() {
+    watchdog(240, "sigkill orchestrator", || {
         let dir = scratch("sigkill").join("out");
-        let (mut child, robots, tag) = start_long_run(&dir, "20");
+        let (mut child, robots, tag) = start_long_run(&dir, "200");
+        // Mid-run: every robot has completed some steps (read on the run board).
+        let boards = wavechain::runtime::board_files(&dir);
+        assert_eq!(boards.len(), 1, "{boards:?}");
+        let until = Instant::now() + Duration::from_secs(60);
+        loop {
+            let board = wavechain_agent::board::Board::open(&boards[0]).unwrap_or_else(|e| panic!("{e}"));
+            let done = (0..board.n_agents()).map(|j| board.slot(j).progress.load(Ordering::Acquire)).min();
+            if done.is_some_and(|d| d >= 10) {
+                break;
+            }
+            assert!(Instant::now() < until, "the chain never got going (progress {done:?})");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        assert!(!shm_files_with(&tag).is_empty(), "the run has no shared memory to leave behind");
         let _ = child.kill(); // SIGKILL
         let _ = child.wait();
-        assert_eq!(all_gone_within(&robots, 5.0), Ok(()), "robots outlived a SIGKILLed orchestrator");
-        // The dead run's domain is cleaned by the next launch (here: its cleanup step).
-        let n = wavechain_agent::transport::cleanup_stale_domains(wavechain::runtime::TAG_BASE)
-            .unwrap_or_else(|e| panic!("{e}"));
-        assert!(n >= 1, "the dead run's domain was not found");
-        assert!(shm_files_with(&tag).is_empty(), "leftovers: {:?}", shm_files_with(&tag));
+        let until = Instant::now() + Duration::from_secs(60);
+        loop {
+            let procs: Vec<u32> = robots.iter().copied().filter(|p| alive(*p)).collect();
+            let files = shm_files_with(&tag);
+            let boards = wavechain::runtime::board_files(&dir);
+            if procs.is_empty() && files.is_empty() && boards.is_empty() {
+                break;
+            }
+            assert!(
+                Instant::now() < until,
+                "after the orchestrator's SIGKILL: {} robots alive, {} files of the domain ({:?} ...), boards {boards:?}",
+                procs.len(),
+                files.len(),
+                files.iter().take(5).collect::<Vec<_>>()
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
     });
 }
 

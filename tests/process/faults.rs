@@ -167,8 +167,40 @@ fn a_short_freeze_pauses_the_chain_without_changing_it() {
         let args = with(&["--duration-secs", "30", "--fault", "freeze:agent=3,at_secs=0.05,duration_secs=0.3"]);
         let r = run("freeze-s", &args);
         assert_eq!(r.code(), Some(0), "{}", r.stderr());
-        // Lockstep: a pause is not a perturbation, the trajectory equals the nominal one.
+        // The freeze happened, mid-run: robot 3 was stopped and then continued, and it
+        // made no progress in between (at most the step it was finishing when stopped).
+        let f = r.json("faults.json");
+        let sent = |signal: &str| {
+            let list = f["signals"].as_array().cloned().unwrap_or_default();
+            let e = list.into_iter().find(|e| e["signal"] == signal).unwrap_or_else(|| panic!("no {signal}: {f}"));
+            assert_eq!(e["agent"], 3, "{e}");
+            assert!(e["sent_at_secs"].is_f64(), "{signal} was not sent: {e}");
+            e["robot_progress"].as_u64().unwrap_or_else(|| panic!("{e}"))
+        };
+        let (stopped_at, continued_at) = (sent("SIGSTOP"), sent("SIGCONT"));
         let s = r.json("summary.json");
+        let steps = s["steps"].as_u64().unwrap_or(0);
+        assert!(stopped_at < steps, "frozen only after the run ({stopped_at} of {steps} steps): {f}");
+        assert!(continued_at <= stopped_at + 1, "robot 3 ran on while stopped ({stopped_at} -> {continued_at}): {f}");
+        assert_eq!(f["detections"].as_array().map(Vec::len), Some(0), "a short freeze is no loss: {f}");
+        assert_eq!(s["steps_done"], s["steps"], "{s}");
+        // Lockstep: a pause is not a perturbation, the trajectory equals the fault-free one,
+        // bit for bit.
+        let sim_dir = scratch("freeze-s-sim").join("out");
+        let mut sim_args: Vec<&str> = with(&["--duration-secs", "30"]);
+        sim_args.extend(["--out", sim_dir.to_str().unwrap_or_default()]);
+        let sim = Command::new(wavechain_exe())
+            .arg("simulate")
+            .args(&sim_args)
+            .stdin(Stdio::null())
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
+        let nominal =
+            wavechain::record::Recording::read_npy(&sim_dir.join("trajectory.npy")).unwrap_or_else(|e| panic!("{e}")).1;
+        let (a, b) = (r.trajectory(), nominal);
+        assert_eq!(a.len(), b.len());
+        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "the freeze changed the trajectory");
         assert_eq!(s["faults"]["faulty_window_max"], s["faults"]["nominal_window_max"], "{s}");
     });
 }

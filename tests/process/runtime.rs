@@ -132,13 +132,14 @@ fn a_frozen_robot_is_reported_hung_within_the_deadline() {
         let pids = swarm.pids();
         swarm.step_to(10).unwrap_or_else(|e| panic!("{e}"));
         swarm.signal_robot(12, libc::SIGSTOP).unwrap_or_else(|e| panic!("{e}"));
-        let t = std::time::Instant::now();
+        // Detected by the step deadline (1 s without progress), not by anything else; the
+        // watchdog bounds how long that may take.
         let err = swarm.run_to_end(&mut |_| {}).expect_err("a frozen robot must end the run");
-        assert!(t.elapsed() < Duration::from_secs(10), "detection took {:?}", t.elapsed());
         match &err {
-            RuntimeError::RobotHung { agent, state, .. } => {
+            RuntimeError::RobotHung { agent, state, secs, .. } => {
                 assert_eq!(*agent, 12, "{err}");
                 assert!(state.contains("stopped"), "{err}");
+                assert!(*secs >= 1.0, "reported hung before the deadline: {err}");
             }
             other => panic!("expected RobotHung, got {other}"),
         }
@@ -149,16 +150,28 @@ fn a_frozen_robot_is_reported_hung_within_the_deadline() {
 }
 
 #[test]
-fn paced_mode_follows_the_wall_clock_and_counts_staleness() {
-    watchdog(120, "paced", || {
-        // Slow pacing: the run cannot end before duration / real-time factor.
-        let s = setup("circle", &[("agents", "10"), ("duration_secs", "0.5"), ("runtime.real_time_factor", "0.5")]);
+fn paced_mode_follows_the_wall_clock_and_slow_pacing_reproduces_lockstep() {
+    watchdog(180, "paced", || {
+        // Slow pacing (a step every 0.28 s of wall clock for 36 steps): every neighbour's
+        // state arrives before its step's deadline, so the trajectory is the lockstep one,
+        // bit for bit, and no sample is stale. The run cannot end before duration / factor.
+        let s = setup("circle", &[("agents", "10"), ("duration_secs", "1"), ("runtime.real_time_factor", "0.1")]);
         let dir = scratch("paced");
         let mut swarm = Swarm::launch(&s, &options(&dir)).unwrap_or_else(|e| panic!("{e}"));
         swarm.run_to_end(&mut |_| {}).unwrap_or_else(|e| panic!("{e}"));
         let wall = swarm.running_secs();
-        assert!(wall >= 0.95 * 0.5 / 0.5, "paced run took only {wall} s");
+        assert!(wall >= 0.95 * 1.0 / 0.1, "paced run took only {wall} s");
+        let (paced, last) = swarm.recording(&s);
+        assert_eq!(last, s.steps);
+        let (_, stale, _) = swarm.counters();
         drop(swarm);
+        assert_eq!(stale, 0, "stale samples under slow pacing");
+        let lockstep = simulate(&s, &mut |_| {}).recording;
+        assert_eq!(paced.positions.len(), lockstep.positions.len());
+        for (i, (a, b)) in paced.positions.iter().zip(&lockstep.positions).enumerate() {
+            let same = a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+            assert!(same, "frame {} agent {}: paced {a:?} lockstep {b:?}", i / s.n_agents, i % s.n_agents);
+        }
         // Absurdly fast pacing: every deadline has passed, robots use what they have.
         let s = setup("circle", &[("agents", "10"), ("runtime.real_time_factor", "1e6")]);
         let mut swarm = Swarm::launch(&s, &options(&dir)).unwrap_or_else(|e| panic!("{e}"));

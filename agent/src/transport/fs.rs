@@ -2,9 +2,13 @@
 //! removal always goes through iceoryx2.
 
 use std::collections::BTreeSet;
+use std::os::fd::BorrowedFd;
 use std::path::{Path, PathBuf};
 
 use iceoryx2::config::Config;
+use rustix::io::{fcntl_getfd, fcntl_setfd, FdFlags};
+use rustix::net::{getpeername, getsockname, SocketAddrUnix};
+use rustix::process::{getrlimit, setrlimit, Resource, Rlimit};
 
 use super::names;
 
@@ -65,56 +69,38 @@ pub(super) fn domain_tags(tag_prefix: &str) -> BTreeSet<String> {
 /// (open descriptors, soft limit) of this process.
 pub(super) fn fd_usage() -> Option<(u64, u64)> {
     let open = std::fs::read_dir("/proc/self/fd").ok()?.count() as u64;
-    let mut lim = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
-    // SAFETY: getrlimit writes into the struct we pass.
-    if unsafe { libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) } != 0 {
-        return None;
-    }
-    Some((open, lim.rlim_cur))
+    Some((open, getrlimit(Resource::Nofile).current.unwrap_or(u64::MAX)))
 }
 
 /// Raises the soft descriptor limit to the hard limit (best effort).
 pub(super) fn raise_fd_limit() {
-    let mut lim = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
-    // SAFETY: plain libc calls on a local struct.
-    unsafe {
-        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) == 0 && lim.rlim_cur < lim.rlim_max {
-            lim.rlim_cur = lim.rlim_max;
-            let _ = libc::setrlimit(libc::RLIMIT_NOFILE, &lim);
-        }
+    let lim = getrlimit(Resource::Nofile);
+    // `None` is unlimited.
+    let below = match (lim.current, lim.maximum) {
+        (Some(cur), Some(max)) => cur < max,
+        (Some(_), None) => true,
+        (None, _) => false,
+    };
+    if below {
+        let _ = setrlimit(Resource::Nofile, Rlimit { current: lim.maximum, maximum: lim.maximum });
     }
 }
 
 /// Free bytes in /dev/shm.
 pub(super) fn shm_free_bytes() -> Option<u64> {
-    let path = std::ffi::CString::new(SHM_DIR).ok()?;
-    // SAFETY: statvfs writes into the zeroed struct we pass.
-    unsafe {
-        let mut st: libc::statvfs = std::mem::zeroed();
-        if libc::statvfs(path.as_ptr(), &mut st) != 0 {
-            return None;
-        }
-        Some(st.f_bavail as u64 * st.f_frsize as u64)
-    }
+    let st = rustix::fs::statvfs(SHM_DIR).ok()?;
+    Some(st.f_bavail.saturating_mul(st.f_frsize))
 }
 
 /// Whether the unix socket `fd` is bound or connected to a path containing `prefix`.
-fn unix_socket_has_prefix(fd: i32, prefix: &[u8]) -> bool {
-    type NameFn = unsafe extern "C" fn(i32, *mut libc::sockaddr, *mut libc::socklen_t) -> i32;
-    let names: [NameFn; 2] = [libc::getsockname, libc::getpeername];
-    names.iter().any(|f| {
-        // SAFETY: a zeroed sockaddr_un and its size are passed to getsockname/getpeername.
-        unsafe {
-            let mut addr: libc::sockaddr_un = std::mem::zeroed();
-            let mut len = std::mem::size_of::<libc::sockaddr_un>() as libc::socklen_t;
-            if f(fd, &mut addr as *mut _ as *mut libc::sockaddr, &mut len) != 0
-                || addr.sun_family as i32 != libc::AF_UNIX
-            {
-                return false;
-            }
-            let path: Vec<u8> = addr.sun_path.iter().take_while(|&&c| c != 0).map(|&c| c as u8).collect();
-            path.windows(prefix.len()).any(|w| w == prefix)
-        }
+fn unix_socket_has_prefix(fd: BorrowedFd<'_>, prefix: &[u8]) -> bool {
+    let local = getsockname(fd).ok();
+    let peer = getpeername(fd).ok().flatten();
+    [local, peer].into_iter().flatten().any(|addr| {
+        SocketAddrUnix::try_from(addr)
+            .ok()
+            .and_then(|u| u.path_bytes().map(|p| p.windows(prefix.len()).any(|w| w == prefix)))
+            .unwrap_or(false)
     })
 }
 
@@ -136,6 +122,9 @@ pub(super) fn set_cloexec_on_domain_fds(prefix: &str) -> usize {
         let Ok(target) = std::fs::read_link(format!("/proc/self/fd/{fd}")) else {
             continue;
         };
+        // SAFETY: `fd` is open in this process (just listed in /proc/self/fd, and this
+        // runs while the domain's objects that own it are alive); the borrow ends here.
+        let fd = unsafe { BorrowedFd::borrow_raw(fd) };
         let target = target.to_string_lossy();
         let ours = if target.starts_with("socket:") {
             unix_socket_has_prefix(fd, prefix.as_bytes())
@@ -145,11 +134,8 @@ pub(super) fn set_cloexec_on_domain_fds(prefix: &str) -> usize {
         if !ours {
             continue;
         }
-        // SAFETY: fcntl on a descriptor of this process; only the FD_CLOEXEC bit changes.
-        unsafe {
-            let flags = libc::fcntl(fd, libc::F_GETFD);
-            if flags >= 0 && flags & libc::FD_CLOEXEC == 0 {
-                libc::fcntl(fd, libc::F_SETFD, flags | libc::FD_CLOEXEC);
+        if let Ok(flags) = fcntl_getfd(fd) {
+            if !flags.contains(FdFlags::CLOEXEC) && fcntl_setfd(fd, flags | FdFlags::CLOEXEC).is_ok() {
                 changed += 1;
             }
         }

@@ -9,8 +9,9 @@
 //!   ([`ChainServices::wait_ready`]) and wakes robots ([`ChainServices::notify`]).
 //! * [`Port`]: one robot's ports: its state publisher, subscribers to both neighbours'
 //!   states, a listener on its own wake event and notifiers to its neighbours' wake events.
-//! * [`cleanup_dead_nodes`] / [`cleanup_stale_domains`]: removal of what dead processes
-//!   left, through iceoryx2's own dead-node cleanup (never by deleting files by hand).
+//! * [`cleanup_dead_nodes`] / [`cleanup_stale_domains`] / [`remove_domain_if_last`]:
+//!   removal of what dead processes left, through iceoryx2's own dead-node cleanup (never
+//!   by deleting files by hand); the last one for the last robot out of an orphaned run.
 //!
 //! # Services of a run with `n` robots
 //!
@@ -627,40 +628,73 @@ fn cleanup_dead_nodes_as<S: Service>(domain: &Domain) -> Result<usize, Transport
 pub fn cleanup_stale_domains(tag_prefix: &str) -> Result<usize, TransportError> {
     let mut cleaned = 0;
     for tag in fs::domain_tags(tag_prefix) {
-        let Ok(probe) = Domain::new(&tag) else {
-            continue;
-        };
-        let mut alive = 0usize;
-        let mut dead = 0usize;
-        let _ = Node::<Svc>::list(&probe.config, |state| {
-            match state {
-                NodeState::Alive(_) => alive += 1,
-                NodeState::Dead(_) => dead += 1,
-                _ => {}
-            }
-            CallbackProgression::Continue
-        });
-        if alive > 0 {
-            continue;
+        if clean_unused_domain(&tag)? {
+            cleaned += 1;
         }
-        let services = list_services(&probe);
-        let events = if services.iter().any(|(name, _)| names::is_semaphore_service(name)) {
-            EventMechanism::Semaphore
-        } else {
-            EventMechanism::UnixDatagram
-        };
-        let domain = Domain::with_events(&tag, events)?;
-        if dead > 0 {
-            cleanup_dead_nodes(&domain)?;
-        }
-        match events {
-            EventMechanism::UnixDatagram => remove_orphan_services::<Svc>(&domain)?,
-            EventMechanism::Semaphore => remove_orphan_services::<SemaphoreService>(&domain)?,
-        }
-        remove_domain_if_unused(&domain);
-        cleaned += 1;
     }
     Ok(cleaned)
+}
+
+/// For the last process out of a domain whose owner died (an orphaned robot, after
+/// dropping its [`Port`]): if no node of the domain is alive any more, clean it up as
+/// [`cleanup_stale_domains`] does, retrying (bounded by `within`) while files of nodes
+/// that are just leaving remain. Returns whether the domain is gone (its last files
+/// removed); `Ok(false)` when a live node remains: that process will do it.
+pub fn remove_domain_if_last(domain: &Domain, within: Duration) -> Result<bool, TransportError> {
+    let until = Instant::now() + within;
+    loop {
+        if !clean_unused_domain(&domain.tag)? {
+            return Ok(false);
+        }
+        if domain.leftover_files().is_empty() {
+            return Ok(true);
+        }
+        if Instant::now() >= until {
+            return Ok(false);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Cleans up domain `tag` if none of its nodes is alive: its dead nodes, then any service
+/// left without users (through iceoryx2), then the domain's management segment. Returns
+/// false (and touches nothing) if a node is alive.
+fn clean_unused_domain(tag: &str) -> Result<bool, TransportError> {
+    let Ok(probe) = Domain::new(tag) else {
+        return Ok(false);
+    };
+    let mut alive = 0usize;
+    let mut dead = 0usize;
+    let _ = Node::<Svc>::list(&probe.config, |state| {
+        match state {
+            NodeState::Alive(_) => {
+                alive += 1;
+                return CallbackProgression::Stop;
+            }
+            NodeState::Dead(_) => dead += 1,
+            _ => {}
+        }
+        CallbackProgression::Continue
+    });
+    if alive > 0 {
+        return Ok(false);
+    }
+    let services = list_services(&probe);
+    let events = if services.iter().any(|(name, _)| names::is_semaphore_service(name)) {
+        EventMechanism::Semaphore
+    } else {
+        EventMechanism::UnixDatagram
+    };
+    let domain = Domain::with_events(tag, events)?;
+    if dead > 0 {
+        cleanup_dead_nodes(&domain)?;
+    }
+    match events {
+        EventMechanism::UnixDatagram => remove_orphan_services::<Svc>(&domain)?,
+        EventMechanism::Semaphore => remove_orphan_services::<SemaphoreService>(&domain)?,
+    }
+    remove_domain_if_unused(&domain);
+    Ok(true)
 }
 
 /// Removes the domain's global management segment (`/dev/shm/<prefix><hash>_node.<version>.global_mgmt`,

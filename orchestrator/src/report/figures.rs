@@ -136,15 +136,16 @@ pub fn save(fig: &Figure<'_>, dir: &Path, stem: &str) -> Result<Vec<PathBuf>, Re
 
 /// RGB pixels to PNG, with the best compression and adaptive filtering.
 fn write_png(path: &Path, (w, h): (u32, u32), rgb: &[u8]) -> Result<(), DrawError> {
-    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
-    use image::ImageEncoder;
     let file = std::io::BufWriter::new(std::fs::File::create(path)?);
-    PngEncoder::new_with_quality(file, CompressionType::Best, FilterType::Adaptive).write_image(
-        rgb,
-        w,
-        h,
-        image::ColorType::Rgb8,
-    )?;
+    let mut enc = png::Encoder::new(file, w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::Best);
+    enc.set_filter(png::FilterType::Sub);
+    enc.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    let mut writer = enc.write_header()?;
+    writer.write_image_data(rgb)?;
+    writer.finish()?;
     Ok(())
 }
 

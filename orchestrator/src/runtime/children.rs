@@ -6,16 +6,31 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use rustix::process::{kill_process, waitpid, Pid, Signal, WaitOptions, WaitStatus};
 use wavechain_agent::process::RobotArgs;
 
 use super::{RobotBin, RuntimeError, Swarm};
-use crate::signals;
 
 /// One robot process.
 pub(super) struct Child {
     pub(super) pid: u32,
-    /// Set once reaped: the wait status.
-    pub(super) exit: Option<i32>,
+    /// Set once reaped.
+    pub(super) exit: Option<Exit>,
+}
+
+/// How a reaped child ended.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum Exit {
+    Status(WaitStatus),
+    /// Somebody else reaped it (waitpid said ECHILD).
+    ReapedElsewhere,
+}
+
+impl Exit {
+    /// A clean exit (code 0).
+    pub(super) fn is_clean(self) -> bool {
+        matches!(self, Exit::Status(st) if st.exit_status() == Some(0))
+    }
 }
 
 impl Swarm {
@@ -46,16 +61,14 @@ impl Swarm {
     /// Reap every child that changed state (non-blocking, by pid: other swarms in the
     /// same process keep their own children).
     pub(super) fn reap(&mut self) {
-        self.child_events_seen = signals::child_events();
+        self.child_events.take();
         for c in self.children.iter_mut().filter(|c| c.exit.is_none()) {
-            let mut st: libc::c_int = 0;
-            // Safety: waitpid on our own child's pid.
-            let r = unsafe { libc::waitpid(c.pid as libc::pid_t, &mut st, libc::WNOHANG) };
-            if r == c.pid as libc::pid_t {
-                c.exit = Some(st);
-            } else if r < 0 {
+            let Some(pid) = Pid::from_raw(c.pid as i32) else { continue };
+            match waitpid(Some(pid), WaitOptions::NOHANG) {
+                Ok(Some((_, st))) => c.exit = Some(Exit::Status(st)),
+                Ok(None) => {}
                 // ECHILD: somebody else reaped it; treat as gone.
-                c.exit = Some(-1);
+                Err(_) => c.exit = Some(Exit::ReapedElsewhere),
             }
         }
     }
@@ -90,27 +103,24 @@ impl Swarm {
         if c.exit.is_some() {
             return Ok(());
         }
-        // Safety: kill on our own child's pid, not yet reaped (so not reused).
-        if unsafe { libc::kill(c.pid as libc::pid_t, signal) } != 0 {
-            return Err(std::io::Error::last_os_error());
-        }
-        Ok(())
+        let bad = || std::io::Error::new(std::io::ErrorKind::InvalidInput, format!("signal {signal} to pid {}", c.pid));
+        let sig = Signal::from_named_raw(signal).ok_or_else(bad)?;
+        let pid = Pid::from_raw(c.pid as i32).ok_or_else(bad)?;
+        // Our own child, not yet reaped: the pid cannot have been reused.
+        kill_process(pid, sig).map_err(std::io::Error::from)
     }
 }
 
-pub(super) fn describe_exit(st: Option<i32>) -> String {
+pub(super) fn describe_exit(st: Option<Exit>) -> String {
     match st {
         None => "still running".into(),
-        Some(-1) => "reaped elsewhere".into(),
-        Some(st) if libc::WIFSIGNALED(st) => format!("killed by signal {}", libc::WTERMSIG(st)),
-        Some(st) if libc::WIFEXITED(st) => format!("exit code {}", libc::WEXITSTATUS(st)),
-        Some(st) => format!("wait status {st}"),
+        Some(Exit::ReapedElsewhere) => "reaped elsewhere".into(),
+        Some(Exit::Status(st)) => match (st.terminating_signal(), st.exit_status()) {
+            (Some(sig), _) => format!("killed by signal {sig}"),
+            (None, Some(code)) => format!("exit code {code}"),
+            _ => format!("wait status {}", st.as_raw()),
+        },
     }
-}
-
-/// Whether a wait status is a clean exit (code 0).
-pub(super) fn exited_cleanly(st: i32) -> bool {
-    libc::WIFEXITED(st) && libc::WEXITSTATUS(st) == 0
 }
 
 /// The process state letter from /proc (R, S, T, Z, ...), None if it is gone.

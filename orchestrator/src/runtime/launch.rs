@@ -6,6 +6,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use rustix::process::Signal;
 use wavechain_agent::board::{loss, Board, BoardError, BoardInit, FeedbackInit, LegParams};
 use wavechain_agent::integrate::Kinematics;
 use wavechain_agent::transport::{cleanup_dead_nodes, cleanup_stale_domains, ChainServices, Domain, TransportError};
@@ -25,7 +26,6 @@ impl Swarm {
     pub fn launch(setup: &Setup, opts: &LaunchOptions) -> Result<Swarm, RuntimeError> {
         let t0 = Instant::now();
         signals::install_handlers(opts.handle_interrupts);
-        raise_fd_limit();
         // Resources of earlier runs whose orchestrator died (e.g. SIGKILL).
         match cleanup_stale_domains(TAG_BASE) {
             Ok(0) => {}
@@ -101,7 +101,7 @@ impl Swarm {
             board,
             board_path,
             children: Vec::with_capacity(n),
-            child_events_seen: signals::child_events(),
+            child_events: signals::ChildEvents::new(),
             startup_secs: 0.0,
             released_at: None,
             last_progress: (0, Instant::now()),
@@ -176,11 +176,11 @@ impl Swarm {
         }
         self.wait_exit(self.grace / 2);
         for j in 0..self.n {
-            let _ = self.signal_robot(j, libc::SIGTERM);
+            let _ = self.signal_robot(j, Signal::TERM.as_raw());
         }
         self.wait_exit(self.grace / 2);
         for j in 0..self.n {
-            let _ = self.signal_robot(j, libc::SIGKILL);
+            let _ = self.signal_robot(j, Signal::KILL.as_raw());
         }
         self.wait_exit(Duration::from_secs(10));
         tracing::info!("robots gone {:.3} s after stop", t0.elapsed().as_secs_f64());
@@ -212,19 +212,6 @@ fn paced_ns_per_step(setup: &Setup) -> u64 {
 /// A 64-bit run id from the domain tag (FNV-1a): messages of other runs are rejected.
 fn run_id_of(tag: &str) -> u64 {
     tag.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
-}
-
-/// Each robot costs the orchestrator a few descriptors (its service handles): lift the
-/// soft limit to the hard one.
-fn raise_fd_limit() {
-    // Safety: plain getrlimit/setrlimit on our own process.
-    unsafe {
-        let mut r: libc::rlimit = std::mem::zeroed();
-        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut r) == 0 && r.rlim_cur < r.rlim_max {
-            r.rlim_cur = r.rlim_max;
-            libc::setrlimit(libc::RLIMIT_NOFILE, &r);
-        }
-    }
 }
 
 /// Whether `dir` holds `wavechain-agent` and `wavechain-leader` of this very build

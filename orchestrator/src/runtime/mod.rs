@@ -115,7 +115,8 @@ pub struct Swarm {
     board: Board,
     board_path: PathBuf,
     children: Vec<children::Child>,
-    child_events_seen: u64,
+    /// Set by SIGCHLD: some child changed state.
+    child_events: crate::signals::ChildEvents,
     startup_secs: f64,
     released_at: Option<Instant>,
     last_progress: (u64, Instant),

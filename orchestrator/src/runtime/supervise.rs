@@ -5,9 +5,10 @@
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
+use rustix::process::Signal;
 use wavechain_agent::board::{status, Board};
 
-use super::children::{describe_exit, exited_cleanly, proc_state};
+use super::children::{describe_exit, proc_state};
 use super::{RuntimeError, Swarm};
 use crate::faults::ChaosEvent;
 use crate::signals;
@@ -107,7 +108,7 @@ impl Swarm {
                     }
                 }
             }
-            if signals::child_events() != self.child_events_seen {
+            if self.child_events.pending() {
                 self.reap();
                 self.handle_exits()?;
             }
@@ -125,7 +126,7 @@ impl Swarm {
                     (RuntimeError::RobotHung { agent, secs, .. }, true) => {
                         // Loss by deadline: make it a real loss, then hold it fixed.
                         let (agent, since) = (*agent, self.last_progress.1);
-                        let _ = self.signal_robot(agent, libc::SIGKILL);
+                        let _ = self.signal_robot(agent, Signal::KILL.as_raw());
                         self.wait_one(agent, Duration::from_secs(5));
                         self.mark_lost(agent, format!("hung (no progress for {secs:.1} s), killed"), since);
                         self.last_progress = (self.progress(), Instant::now());
@@ -165,7 +166,7 @@ impl Swarm {
             let st = c.exit?;
             let slot = self.board.slot(j);
             let finished = slot.status.load(Ordering::Acquire) == status::DONE;
-            if finished && exited_cleanly(st) {
+            if finished && st.is_clean() {
                 return None;
             }
             Some(RuntimeError::RobotDied {
