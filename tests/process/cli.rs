@@ -119,7 +119,8 @@ fn start_long_run(dir: &Path, agents: &str) -> (std::process::Child, Vec<u32>, S
         .spawn()
         .unwrap_or_else(|e| panic!("{e}"));
     let want: usize = agents.parse().unwrap_or(0);
-    let until = Instant::now() + Duration::from_secs(60);
+    let until = Instant::now() + Duration::from_secs(120);
+    let mut child = child;
     loop {
         let robots = children_of(child.id());
         if robots.len() == want {
@@ -133,7 +134,12 @@ fn start_long_run(dir: &Path, agents: &str) -> (std::process::Child, Vec<u32>, S
             assert!(!tag.is_empty(), "no --domain in {args:?}");
             return (child, robots, tag);
         }
-        assert!(Instant::now() < until, "robots never all started ({} of {want})", robots.len());
+        if Instant::now() >= until {
+            // Kill it (its robots clean up after it) rather than leave it running.
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("robots never all started ({} of {want})", robots.len());
+        }
         std::thread::sleep(Duration::from_millis(20));
     }
 }
@@ -181,26 +187,32 @@ fn sigint_stops_the_run_keeps_the_recording_and_exits_130() {
 /// cleanup call) runs here; the poll below only bounds the wait.
 #[test]
 fn sigkill_of_the_orchestrator_leaves_no_process_no_shared_memory_and_no_board() {
-    watchdog(240, "sigkill orchestrator", || {
+    watchdog(480, "sigkill orchestrator", || {
         let dir = scratch("sigkill").join("out");
         let (mut child, robots, tag) = start_long_run(&dir, "200");
         // Mid-run: every robot has completed some steps (read on the run board).
         let boards = wavechain::runtime::board_files(&dir);
         assert_eq!(boards.len(), 1, "{boards:?}");
-        let until = Instant::now() + Duration::from_secs(60);
+        let until = Instant::now() + Duration::from_secs(120);
         loop {
             let board = wavechain_agent::board::Board::open(&boards[0]).unwrap_or_else(|e| panic!("{e}"));
             let done = (0..board.n_agents()).map(|j| board.slot(j).progress.load(Ordering::Acquire)).min();
             if done.is_some_and(|d| d >= 10) {
                 break;
             }
-            assert!(Instant::now() < until, "the chain never got going (progress {done:?})");
+            if Instant::now() >= until {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("the chain never got going (progress {done:?})");
+            }
             std::thread::sleep(Duration::from_millis(50));
         }
         assert!(!shm_files_with(&tag).is_empty(), "the run has no shared memory to leave behind");
         let _ = child.kill(); // SIGKILL
         let _ = child.wait();
-        let until = Instant::now() + Duration::from_secs(60);
+        // A bound, not a speed requirement: on an idle machine this takes a second or
+        // two; a loaded one (shared CI cores) can take far longer to schedule 200 robots.
+        let until = Instant::now() + Duration::from_secs(180);
         loop {
             let procs: Vec<u32> = robots.iter().copied().filter(|p| alive(*p)).collect();
             let files = shm_files_with(&tag);
