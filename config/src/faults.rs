@@ -13,13 +13,22 @@
 //! p = 0.1
 //! ```
 //!
+//! A table is parsed into a [`Fault`]: the robots it hits ([`AgentSel`]) and a
+//! [`FaultKind`] variant holding exactly that kind's keys, already checked on their own
+//! (a probability in [0, 1], a finite time >= 0, `at_step` or `at_secs` but not both, ...).
+//! What needs the rest of the scenario (a robot index within N, a step within the run) is
+//! checked by [`validate`]. Parsing reports every problem of a table, each at its own key.
+//!
 //! Step-exact kinds (`crash`, `drop`, `delay`, `sensor-noise`, `actuator-noise`,
 //! `corrupt`) act inside the robot at a step, with randomness from the scenario seed split
 //! per robot and per fault, so the same scenario and seed give the same trajectory bit for
 //! bit. Wall-clock kinds (`kill`, `freeze`) are sent by the orchestrator at a time after
 //! step 0 is released: chaos mode, not step-exact.
 
-use serde::{Deserialize, Serialize};
+use serde::de::Error as _;
+use serde::ser::SerializeMap as _;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use toml::{Table, Value};
 
 use crate::{Problem, Scenario};
 
@@ -36,83 +45,189 @@ pub enum NeighborLoss {
     Bridge,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum FaultKind {
-    Crash,
-    Kill,
-    Freeze,
-    Drop,
-    Delay,
-    SensorNoise,
-    ActuatorNoise,
-    Corrupt,
+impl NeighborLoss {
+    /// The TOML name, e.g. `hold`.
+    pub fn name(self) -> &'static str {
+        match self {
+            NeighborLoss::Abort => "abort",
+            NeighborLoss::Hold => "hold",
+            NeighborLoss::Bridge => "bridge",
+        }
+    }
 }
 
+/// Names of the fault kinds, as written in TOML.
 pub const FAULT_KINDS: &[&str] =
     &["crash", "kill", "freeze", "drop", "delay", "sensor-noise", "actuator-noise", "corrupt"];
 
-impl FaultKind {
-    pub fn name(self) -> &'static str {
+/// Longest `delay` accepted, in steps.
+pub const MAX_DELAY_STEPS: u64 = 10_000;
+/// Most faults one scenario may declare.
+pub const MAX_FAULTS: usize = 10_000;
+
+/// One `[[fault]]` table: which robots, and what happens to them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fault {
+    /// The robots it hits.
+    pub agent: AgentSel,
+    /// What happens, with exactly the keys of that kind.
+    pub kind: FaultKind,
+}
+
+/// A moment of a run: a step, or a time (seconds of simulated time for step-exact kinds).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum At {
+    /// `at_step` / `until_step`.
+    Step(u64),
+    /// `at_secs` / `until_secs` (finite, >= 0).
+    Secs(f64),
+}
+
+impl At {
+    /// The first step at or after this moment (`ceil(t/dt - 1e-9)`).
+    pub fn first_step(self, dt_secs: f64) -> u64 {
         match self {
-            FaultKind::Crash => "crash",
-            FaultKind::Kill => "kill",
-            FaultKind::Freeze => "freeze",
-            FaultKind::Drop => "drop",
-            FaultKind::Delay => "delay",
-            FaultKind::SensorNoise => "sensor-noise",
-            FaultKind::ActuatorNoise => "actuator-noise",
-            FaultKind::Corrupt => "corrupt",
+            At::Step(k) => k,
+            At::Secs(t) => (t / dt_secs - 1e-9).ceil().max(0.0) as u64,
+        }
+    }
+    /// The last step at or before this moment (`floor(t/dt + 1e-9)`).
+    pub fn last_step(self, dt_secs: f64) -> u64 {
+        match self {
+            At::Step(k) => k,
+            At::Secs(t) => (t / dt_secs + 1e-9).floor().max(0.0) as u64,
+        }
+    }
+}
+
+/// When a lasting fault acts: from `at_step` / `at_secs` (default step 0) to
+/// `until_step` / `until_secs` (inclusive; default the end of the run).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Window {
+    pub from: Option<At>,
+    pub until: Option<At>,
+}
+
+/// Gaussian noise and a constant bias (at least one of them given).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Noise {
+    /// Standard deviation (finite, >= 0; 0 if not given).
+    pub sigma: f64,
+    /// Added to each component (finite; 0 if not given).
+    pub bias: [f64; 3],
+}
+
+/// What a fault does; one variant per kind, holding exactly its keys.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FaultKind {
+    /// The robot SIGKILLs itself right after publishing step `at`.
+    Crash { at: At },
+    /// The orchestrator SIGKILLs the robot `at_secs` of wall clock after release.
+    Kill { at_secs: f64 },
+    /// SIGSTOP at `at_secs` of wall clock after release, SIGCONT `duration_secs` later.
+    Freeze { at_secs: f64, duration_secs: f64 },
+    /// Each message to and from the robot is lost with probability `p` (in [0, 1]).
+    Drop { p: f64, window: Window },
+    /// Neighbours see the robot's state `steps` (1..=[`MAX_DELAY_STEPS`]) late.
+    Delay { steps: u64, window: Window },
+    /// Noise on the robot's relative measurements.
+    SensorNoise { noise: Noise, window: Window },
+    /// Noise on its applied acceleration.
+    ActuatorNoise { noise: Noise, window: Window },
+    /// It publishes `value` once, at step `at`.
+    Corrupt { at: At, value: CorruptValue },
+}
+
+impl FaultKind {
+    /// The TOML name, e.g. `sensor-noise`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            FaultKind::Crash { .. } => "crash",
+            FaultKind::Kill { .. } => "kill",
+            FaultKind::Freeze { .. } => "freeze",
+            FaultKind::Drop { .. } => "drop",
+            FaultKind::Delay { .. } => "delay",
+            FaultKind::SensorNoise { .. } => "sensor-noise",
+            FaultKind::ActuatorNoise { .. } => "actuator-noise",
+            FaultKind::Corrupt { .. } => "corrupt",
         }
     }
     /// Sent by the orchestrator at a wall-clock time (not step-exact).
-    pub fn is_wall_clock(self) -> bool {
-        matches!(self, FaultKind::Kill | FaultKind::Freeze)
+    pub fn is_wall_clock(&self) -> bool {
+        matches!(self, FaultKind::Kill { .. } | FaultKind::Freeze { .. })
     }
-    /// Happens once at a step (vs. lasting over a window of steps).
-    pub fn is_instant(self) -> bool {
-        matches!(self, FaultKind::Crash | FaultKind::Kill | FaultKind::Freeze | FaultKind::Corrupt)
+    /// The window of a lasting kind (drop, delay, noise).
+    pub fn window(&self) -> Option<&Window> {
+        match self {
+            FaultKind::Drop { window, .. }
+            | FaultKind::Delay { window, .. }
+            | FaultKind::SensorNoise { window, .. }
+            | FaultKind::ActuatorNoise { window, .. } => Some(window),
+            _ => None,
+        }
+    }
+    /// When a step-exact fault starts: its instant, or its window's start.
+    fn start(&self) -> Option<At> {
+        match self {
+            FaultKind::Crash { at } | FaultKind::Corrupt { at, .. } => Some(*at),
+            other => other.window().and_then(|w| w.from),
+        }
+    }
+}
+
+impl Fault {
+    /// First step a step-exact fault acts on (0 for wall-clock kinds).
+    pub fn start_step(&self, dt_secs: f64) -> u64 {
+        self.kind.start().map_or(0, |a| a.first_step(dt_secs))
+    }
+    /// Last step (inclusive) a step-exact fault acts on: its window's end, else `steps`.
+    pub fn end_step(&self, dt_secs: f64, steps: u64) -> u64 {
+        match self.kind.window().and_then(|w| w.until) {
+            Some(a) => a.last_step(dt_secs).min(steps),
+            None => steps,
+        }
     }
 }
 
 /// Which robots a fault hits.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(untagged)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum AgentSel {
+    /// One robot, by index.
     One(usize),
-    /// Inclusive range `[first, last]`.
-    Range([usize; 2]),
-    /// `leaders`, `left-leader`, `right-leader`.
-    Named(String),
+    /// An inclusive range `[first, last]`, `first <= last`.
+    Range { first: usize, last: usize },
+    /// `leaders`: both ends.
+    Leaders,
+    /// `left-leader`: robot 0.
+    LeftLeader,
+    /// `right-leader`: robot N-1.
+    RightLeader,
 }
 
 impl AgentSel {
-    /// The robot indices, or an error message.
-    pub fn resolve(&self, n: usize) -> Result<Vec<usize>, String> {
-        let check = |j: usize| {
-            if j < n {
-                Ok(j)
-            } else {
-                Err(format!("robot {j} is out of range: the chain has robots 0..={}", n.saturating_sub(1)))
-            }
+    /// Whether every robot it names exists in a chain of `n`; else why not.
+    pub fn check(&self, n: usize) -> Result<(), String> {
+        let last = match self {
+            AgentSel::One(j) => *j,
+            AgentSel::Range { last, .. } => *last,
+            AgentSel::Leaders | AgentSel::LeftLeader | AgentSel::RightLeader => return Ok(()),
         };
-        match self {
-            AgentSel::One(j) => Ok(vec![check(*j)?]),
-            AgentSel::Range([a, b]) => {
-                if a > b {
-                    return Err(format!("range [{a}, {b}] is empty (first > last)"));
-                }
-                check(*b)?;
-                Ok((*a..=*b).collect())
-            }
-            AgentSel::Named(s) => match s.as_str() {
-                "leaders" => Ok(vec![0, n.saturating_sub(1)]),
-                "left-leader" => Ok(vec![0]),
-                "right-leader" => Ok(vec![n.saturating_sub(1)]),
-                other => Err(format!(
-                    "`{other}` is not a robot: give an index, a range [first, last], or leaders / left-leader / right-leader"
-                )),
-            },
+        if last < n {
+            Ok(())
+        } else {
+            Err(format!("robot {last} is out of range: the chain has robots 0..={}", n.saturating_sub(1)))
+        }
+    }
+
+    /// The robot indices in a chain of `n` (of a validated scenario: all exist).
+    pub fn indices(&self, n: usize) -> Vec<usize> {
+        let right = n.saturating_sub(1);
+        match *self {
+            AgentSel::One(j) => vec![j],
+            AgentSel::Range { first, last } => (first..=last).collect(),
+            AgentSel::Leaders => vec![0, right],
+            AgentSel::LeftLeader => vec![0],
+            AgentSel::RightLeader => vec![right],
         }
     }
 }
@@ -128,191 +243,414 @@ pub enum CorruptValue {
     Absurd,
 }
 
-/// One `[[fault]]` table.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FaultSpec {
-    pub kind: FaultKind,
-    pub agent: AgentSel,
-    /// When it starts, as a step or a time (one of them; default: step 0). Wall-clock
-    /// kinds take `at_secs` only: seconds of wall time after step 0 is released.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub at_step: Option<u64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub at_secs: Option<f64>,
-    /// When a lasting fault (drop, delay, noise) ends (default: the end of the run).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub until_step: Option<u64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub until_secs: Option<f64>,
-    /// freeze: how long the robot stays stopped (wall clock).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub duration_secs: Option<f64>,
-    /// drop: loss probability per message, in [0, 1].
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub p: Option<f64>,
-    /// delay: how many steps late the neighbours see the robot's state.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub steps: Option<u64>,
-    /// sensor-noise / actuator-noise: standard deviation of the Gaussian noise (>= 0).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sigma: Option<f64>,
-    /// sensor-noise / actuator-noise: a constant bias added to each component.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub bias: Option<[f64; 3]>,
-    /// corrupt: what is published.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub value: Option<CorruptValue>,
-}
-
-/// Longest `delay` accepted, in steps.
-pub const MAX_DELAY_STEPS: u64 = 10_000;
-/// Most faults one scenario may declare.
-pub const MAX_FAULTS: usize = 10_000;
-
-impl FaultSpec {
-    /// First step the fault acts on (step-exact kinds).
-    pub fn start_step(&self, dt_secs: f64) -> u64 {
-        match (self.at_step, self.at_secs) {
-            (Some(k), _) => k,
-            (None, Some(t)) => (t / dt_secs - 1e-9).ceil().max(0.0) as u64,
-            (None, None) => 0,
-        }
-    }
-    /// Last step (inclusive) a lasting fault acts on.
-    pub fn end_step(&self, dt_secs: f64, steps: u64) -> u64 {
-        match (self.until_step, self.until_secs) {
-            (Some(k), _) => k.min(steps),
-            (None, Some(t)) => ((t / dt_secs + 1e-9).floor().max(0.0) as u64).min(steps),
-            (None, None) => steps,
+impl CorruptValue {
+    fn name(self) -> &'static str {
+        match self {
+            CorruptValue::Nan => "nan",
+            CorruptValue::Inf => "inf",
+            CorruptValue::Absurd => "absurd",
         }
     }
 }
 
-/// Problems of the faults and the loss policy; keys `fault[i].field`.
-pub(crate) fn validate(s: &Scenario, out: &mut Vec<Problem>) {
-    let push = |out: &mut Vec<Problem>, key: String, msg: String| out.push(Problem::new(key, msg));
-    if s.fault.len() > MAX_FAULTS {
-        push(out, "fault".into(), format!("{} faults; at most {MAX_FAULTS} are accepted", s.fault.len()));
-        return;
+// ---------------------------------------------------------------------------
+// Parsing: a table into a `Fault`, every problem at its own key.
+
+/// The keys each kind takes besides `kind` and `agent`.
+fn kind_keys(kind: &str) -> Option<&'static [&'static str]> {
+    const LASTING: [&str; 4] = ["at_step", "at_secs", "until_step", "until_secs"];
+    Some(match kind {
+        "crash" => &["at_step", "at_secs"],
+        "kill" => &["at_secs"],
+        "freeze" => &["at_secs", "duration_secs"],
+        "drop" => &["p", LASTING[0], LASTING[1], LASTING[2], LASTING[3]],
+        "delay" => &["steps", LASTING[0], LASTING[1], LASTING[2], LASTING[3]],
+        "sensor-noise" | "actuator-noise" => &["sigma", "bias", LASTING[0], LASTING[1], LASTING[2], LASTING[3]],
+        "corrupt" => &["at_step", "at_secs", "value"],
+        _ => return None,
+    })
+}
+
+/// Typed reads of a table's keys; a wrong value is recorded as a problem at its key.
+struct Fields<'a> {
+    table: &'a Table,
+    problems: Vec<(String, String)>,
+}
+
+impl Fields<'_> {
+    fn bad(&mut self, key: &str, message: String) {
+        self.problems.push((key.to_string(), message));
     }
-    let steps = s.steps();
-    let duration = s.duration_secs();
-    for (i, f) in s.fault.iter().enumerate() {
-        let key = |field: &str| format!("fault[{i}].{field}");
-        let kind = f.kind.name();
-        if let Err(m) = f.agent.resolve(s.agents) {
-            push(out, key("agent"), m);
-        }
-        if f.at_step.is_some() && f.at_secs.is_some() {
-            push(out, key("at_step"), "give at_step or at_secs, not both".into());
-        }
-        if f.kind.is_wall_clock() && f.at_step.is_some() {
-            push(
-                out,
-                key("at_step"),
-                format!("{kind} is sent at a wall-clock time: give at_secs (seconds after release)"),
-            );
-        }
-        if let Some(t) = f.at_secs {
-            if !t.is_finite() || t < 0.0 {
-                push(out, key("at_secs"), format!("must be a finite time >= 0, got {t}"));
-            } else if !f.kind.is_wall_clock() && t > duration {
-                push(out, key("at_secs"), format!("{t} s is past the run's duration of {duration} s"));
+
+    fn f64(&mut self, key: &str) -> Option<f64> {
+        match self.table.get(key)? {
+            Value::Float(x) => Some(*x),
+            Value::Integer(i) => Some(*i as f64),
+            other => {
+                self.bad(key, format!("must be a number, got a {}", other.type_str()));
+                None
             }
         }
-        if let Some(k) = f.at_step {
-            if k > steps {
-                push(out, key("at_step"), format!("step {k} is past the run's last step {steps}"));
+    }
+
+    fn u64(&mut self, key: &str) -> Option<u64> {
+        match self.table.get(key)? {
+            Value::Integer(i) if *i >= 0 => Some(*i as u64),
+            other => {
+                self.bad(key, format!("must be an integer >= 0, got {other}"));
+                None
             }
         }
-        if f.kind.is_instant() && f.kind != FaultKind::Freeze && f.at_step.is_none() && f.at_secs.is_none() {
-            push(out, key("at_step"), format!("{kind} needs a time: at_step or at_secs"));
+    }
+
+    /// A finite time >= 0.
+    fn secs(&mut self, key: &str) -> Option<f64> {
+        let t = self.f64(key)?;
+        if t.is_finite() && t >= 0.0 {
+            Some(t)
+        } else {
+            self.bad(key, format!("must be a finite time >= 0, got {t}"));
+            None
         }
-        if f.kind == FaultKind::Freeze && f.at_secs.is_none() {
-            push(out, key("at_secs"), "freeze needs at_secs (wall-clock seconds after release)".into());
+    }
+
+    /// `{prefix}_step` or `{prefix}_secs`, not both.
+    fn at(&mut self, prefix: &str) -> Option<At> {
+        let (sk, tk) = (format!("{prefix}_step"), format!("{prefix}_secs"));
+        let step = self.u64(&sk).map(At::Step);
+        let secs = self.secs(&tk).map(At::Secs);
+        if step.is_some() && secs.is_some() {
+            self.bad(&sk, format!("give {sk} or {tk}, not both"));
+            return None;
         }
-        if let Some(t) = f.until_secs {
-            if !t.is_finite() || t < 0.0 {
-                push(out, key("until_secs"), format!("must be a finite time >= 0, got {t}"));
+        step.or(secs)
+    }
+
+    fn window(&mut self) -> Window {
+        Window { from: self.at("at"), until: self.at("until") }
+    }
+
+    /// A required instant: `at_step` or `at_secs`.
+    fn instant(&mut self, kind: &str) -> Option<At> {
+        let present = self.table.contains_key("at_step") || self.table.contains_key("at_secs");
+        let at = self.at("at");
+        if !present {
+            self.bad("at_step", format!("{kind} needs a time: at_step or at_secs"));
+        }
+        at
+    }
+
+    /// A required wall-clock `at_secs` (seconds after release).
+    fn wall_clock(&mut self, kind: &str) -> Option<f64> {
+        // A given at_step is refused on its own key (see `parse`).
+        if !self.table.contains_key("at_secs") && !self.table.contains_key("at_step") {
+            self.bad("at_secs", format!("{kind} needs at_secs (wall-clock seconds after release)"));
+        }
+        self.secs("at_secs")
+    }
+
+    fn required<T>(&mut self, key: &str, value: Option<T>, what: &str) -> Option<T> {
+        if value.is_none() && !self.table.contains_key(key) {
+            self.bad(key, what.to_string());
+        }
+        value
+    }
+
+    /// `sigma` and/or `bias`; the result only counts when no problem was recorded.
+    fn noise(&mut self, kind: &str) -> Option<Noise> {
+        let sigma = self.f64("sigma");
+        if let Some(s) = sigma.filter(|s| !(s.is_finite() && *s >= 0.0)) {
+            self.bad("sigma", format!("must be finite and >= 0, got {s}"));
+        }
+        let bias = self.bias();
+        if !self.table.contains_key("sigma") && !self.table.contains_key("bias") {
+            self.bad("sigma", format!("{kind} needs sigma and/or bias"));
+        }
+        Some(Noise { sigma: sigma.unwrap_or(0.0), bias: bias.unwrap_or([0.0; 3]) })
+    }
+
+    /// 1 to 3 finite numbers (missing components are 0).
+    fn bias(&mut self) -> Option<[f64; 3]> {
+        let v = self.table.get("bias")?;
+        let items = match v {
+            Value::Array(items) if (1..=3).contains(&items.len()) => items,
+            other => {
+                self.bad("bias", format!("must be an array of 1 to 3 numbers, got {other}"));
+                return None;
             }
-        }
-        let allowed: &[&str] = match f.kind {
-            FaultKind::Crash | FaultKind::Kill => &[],
-            FaultKind::Freeze => &["duration_secs"],
-            FaultKind::Drop => &["p", "until"],
-            FaultKind::Delay => &["steps", "until"],
-            FaultKind::SensorNoise | FaultKind::ActuatorNoise => &["sigma", "bias", "until"],
-            FaultKind::Corrupt => &["value"],
         };
-        let present = [
-            ("duration_secs", f.duration_secs.is_some()),
-            ("p", f.p.is_some()),
-            ("steps", f.steps.is_some()),
-            ("sigma", f.sigma.is_some()),
-            ("bias", f.bias.is_some()),
-            ("value", f.value.is_some()),
-            ("until_step", f.until_step.is_some()),
-            ("until_secs", f.until_secs.is_some()),
-        ];
-        for (name, is) in present {
-            let ok = allowed.contains(&name) || (name.starts_with("until") && allowed.contains(&"until"));
-            if is && !ok {
-                push(out, key(name), format!("`{name}` does not apply to a {kind} fault"));
+        let mut out = [0.0; 3];
+        for (o, item) in out.iter_mut().zip(items) {
+            *o = match item {
+                Value::Float(x) if x.is_finite() => *x,
+                Value::Integer(i) => *i as f64,
+                other => {
+                    self.bad("bias", format!("must be finite numbers, got {other}"));
+                    return None;
+                }
+            };
+        }
+        Some(out)
+    }
+
+    fn agent(&mut self) -> Option<AgentSel> {
+        const HOW: &str = "give an index, a range [first, last], or leaders / left-leader / right-leader";
+        let index = |v: &Value| match v {
+            Value::Integer(i) if *i >= 0 => Some(*i as usize),
+            _ => None,
+        };
+        let Some(v) = self.table.get("agent") else {
+            self.bad("agent", format!("a fault needs `agent`: {HOW}"));
+            return None;
+        };
+        let sel = match v {
+            Value::Integer(_) => index(v).map(AgentSel::One),
+            Value::Array(items) if items.len() == 2 => match (index(&items[0]), index(&items[1])) {
+                (Some(first), Some(last)) if first <= last => Some(AgentSel::Range { first, last }),
+                (Some(first), Some(last)) => {
+                    self.bad("agent", format!("range [{first}, {last}] is empty (first > last)"));
+                    return None;
+                }
+                _ => None,
+            },
+            Value::String(s) => match s.as_str() {
+                "leaders" => Some(AgentSel::Leaders),
+                "left-leader" => Some(AgentSel::LeftLeader),
+                "right-leader" => Some(AgentSel::RightLeader),
+                _ => None,
+            },
+            _ => None,
+        };
+        if sel.is_none() {
+            self.bad("agent", format!("`{v}` is not a robot: {HOW}"));
+        }
+        sel
+    }
+
+    fn corrupt_value(&mut self) -> Option<CorruptValue> {
+        match self.table.get("value") {
+            None => Some(CorruptValue::default()),
+            Some(Value::String(s)) if s == "nan" => Some(CorruptValue::Nan),
+            Some(Value::String(s)) if s == "inf" => Some(CorruptValue::Inf),
+            Some(Value::String(s)) if s == "absurd" => Some(CorruptValue::Absurd),
+            Some(other) => {
+                self.bad("value", format!("must be \"nan\", \"inf\" or \"absurd\", got {other}"));
+                None
             }
         }
-        match f.kind {
-            FaultKind::Freeze => match f.duration_secs {
-                Some(d) if d.is_finite() && d > 0.0 => {}
-                Some(d) => push(out, key("duration_secs"), format!("must be > 0, got {d}")),
-                None => push(out, key("duration_secs"), "freeze needs duration_secs".into()),
-            },
-            FaultKind::Drop => match f.p {
-                Some(p) if (0.0..=1.0).contains(&p) => {}
-                Some(p) => push(out, key("p"), format!("a probability must be in [0, 1], got {p}")),
-                None => push(out, key("p"), "drop needs p, the loss probability".into()),
-            },
-            FaultKind::Delay => match f.steps {
-                Some(d) if (1..=MAX_DELAY_STEPS).contains(&d) => {}
-                Some(d) => push(out, key("steps"), format!("must be 1..={MAX_DELAY_STEPS}, got {d}")),
-                None => push(out, key("steps"), "delay needs steps, how many steps late".into()),
-            },
-            FaultKind::SensorNoise | FaultKind::ActuatorNoise => {
-                match f.sigma {
-                    Some(sg) if sg.is_finite() && sg >= 0.0 => {}
-                    Some(sg) => push(out, key("sigma"), format!("must be finite and >= 0, got {sg}")),
-                    None if f.bias.is_none() => {
-                        push(out, key("sigma"), format!("{kind} needs sigma and/or bias"));
-                    }
-                    None => {}
-                }
-                if let Some(b) = f.bias {
-                    if !b.iter().all(|v| v.is_finite()) {
-                        push(out, key("bias"), format!("must be finite, got {b:?}"));
-                    }
-                }
-            }
-            _ => {}
-        }
-    }
-    if s.on_neighbor_loss == NeighborLoss::Bridge && !s.legs.is_empty() {
-        push(
-            out,
-            "on_neighbor_loss".into(),
-            "`bridge` does not combine with [[legs]] (the bridged forcing is for one target): use `hold`".into(),
-        );
-    }
-    let tol = s.blast_tolerance;
-    if !(tol.is_finite() && tol > 0.0) {
-        push(out, "blast_tolerance".into(), format!("must be finite and > 0, got {tol}"));
     }
 }
 
-/// The checks that need no resolved timing (used when the rest of the scenario is bad).
-pub(crate) fn validate_shape(s: &Scenario, out: &mut Vec<Problem>) {
-    for (i, f) in s.fault.iter().enumerate() {
-        if let Err(m) = f.agent.resolve(s.agents.max(1)) {
-            out.push(Problem::new(format!("fault[{i}].agent"), m));
+/// Parse one fault table. Problems are `(key within the table, message)`, all at once.
+pub(crate) fn parse(table: &Table) -> Result<Fault, Vec<(String, String)>> {
+    let mut f = Fields { table, problems: Vec::new() };
+    let agent = f.agent();
+    let kind = match table.get("kind") {
+        Some(Value::String(k)) if kind_keys(k).is_some() => Some(k.as_str()),
+        Some(Value::String(k)) => {
+            f.bad("kind", format!("unknown fault kind `{k}`, expected one of {}", FAULT_KINDS.join(", ")));
+            None
+        }
+        Some(other) => {
+            f.bad("kind", format!("must be a string, one of {}; got {other}", FAULT_KINDS.join(", ")));
+            None
+        }
+        None => {
+            f.bad("kind", format!("a fault needs `kind`, one of {}", FAULT_KINDS.join(", ")));
+            None
+        }
+    };
+    let Some(kind) = kind else {
+        return Err(f.problems);
+    };
+    let keys = kind_keys(kind).unwrap_or_default();
+    for key in table.keys().filter(|k| !matches!(k.as_str(), "kind" | "agent")) {
+        if keys.contains(&key.as_str()) {
+            continue;
+        }
+        let message = if key == "at_step" && keys.contains(&"at_secs") {
+            format!("{kind} is sent at a wall-clock time: give at_secs (seconds after release)")
+        } else {
+            format!("`{key}` does not apply to a {kind} fault (its keys: agent, {})", keys.join(", "))
+        };
+        f.bad(key, message);
+    }
+    let parsed = match kind {
+        "crash" => f.instant(kind).map(|at| FaultKind::Crash { at }),
+        "kill" => f.wall_clock(kind).map(|at_secs| FaultKind::Kill { at_secs }),
+        "freeze" => {
+            let at_secs = f.wall_clock(kind);
+            let d = f.f64("duration_secs");
+            let d = match d {
+                Some(d) if !(d.is_finite() && d > 0.0) => {
+                    f.bad("duration_secs", format!("must be > 0, got {d}"));
+                    None
+                }
+                d => f.required("duration_secs", d, "freeze needs duration_secs"),
+            };
+            at_secs.zip(d).map(|(at_secs, duration_secs)| FaultKind::Freeze { at_secs, duration_secs })
+        }
+        "drop" => {
+            let p = match f.f64("p") {
+                Some(p) if !(0.0..=1.0).contains(&p) => {
+                    f.bad("p", format!("a probability must be in [0, 1], got {p}"));
+                    None
+                }
+                p => f.required("p", p, "drop needs p, the loss probability"),
+            };
+            let window = f.window();
+            p.map(|p| FaultKind::Drop { p, window })
+        }
+        "delay" => {
+            let steps = match f.u64("steps") {
+                Some(d) if !(1..=MAX_DELAY_STEPS).contains(&d) => {
+                    f.bad("steps", format!("must be 1..={MAX_DELAY_STEPS}, got {d}"));
+                    None
+                }
+                d => f.required("steps", d, "delay needs steps, how many steps late"),
+            };
+            let window = f.window();
+            steps.map(|steps| FaultKind::Delay { steps, window })
+        }
+        "sensor-noise" | "actuator-noise" => {
+            let noise = f.noise(kind);
+            let window = f.window();
+            noise.map(|noise| {
+                if kind == "sensor-noise" {
+                    FaultKind::SensorNoise { noise, window }
+                } else {
+                    FaultKind::ActuatorNoise { noise, window }
+                }
+            })
+        }
+        _ => {
+            let at = f.instant(kind);
+            let value = f.corrupt_value();
+            at.zip(value).map(|(at, value)| FaultKind::Corrupt { at, value })
+        }
+    };
+    match (agent, parsed) {
+        (Some(agent), Some(kind)) if f.problems.is_empty() => Ok(Fault { agent, kind }),
+        _ => Err(f.problems),
+    }
+}
+
+impl<'de> Deserialize<'de> for Fault {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let table = Table::deserialize(d)?;
+        parse(&table).map_err(|problems| {
+            let text: Vec<String> = problems.iter().map(|(k, m)| format!("key `{k}`: {m}")).collect();
+            D::Error::custom(text.join("; "))
+        })
+    }
+}
+
+// Serialized as it is written: `kind`, `agent` and the kind's keys (scenario.json,
+// faults.json), so a serialized fault parses back to itself.
+impl Serialize for Fault {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut m = s.serialize_map(None)?;
+        m.serialize_entry("kind", self.kind.name())?;
+        m.serialize_entry("agent", &self.agent)?;
+        let at = |m: &mut S::SerializeMap, prefix: &str, a: Option<At>| match a {
+            Some(At::Step(k)) => m.serialize_entry(&format!("{prefix}_step"), &k),
+            Some(At::Secs(t)) => m.serialize_entry(&format!("{prefix}_secs"), &t),
+            None => Ok(()),
+        };
+        match &self.kind {
+            FaultKind::Crash { at: a } => at(&mut m, "at", Some(*a))?,
+            FaultKind::Kill { at_secs } => m.serialize_entry("at_secs", at_secs)?,
+            FaultKind::Freeze { at_secs, duration_secs } => {
+                m.serialize_entry("at_secs", at_secs)?;
+                m.serialize_entry("duration_secs", duration_secs)?;
+            }
+            FaultKind::Drop { p, .. } => m.serialize_entry("p", p)?,
+            FaultKind::Delay { steps, .. } => m.serialize_entry("steps", steps)?,
+            FaultKind::SensorNoise { noise, .. } | FaultKind::ActuatorNoise { noise, .. } => {
+                m.serialize_entry("sigma", &noise.sigma)?;
+                m.serialize_entry("bias", &noise.bias)?;
+            }
+            FaultKind::Corrupt { at: a, value } => {
+                at(&mut m, "at", Some(*a))?;
+                m.serialize_entry("value", value.name())?;
+            }
+        }
+        if let Some(w) = self.kind.window() {
+            at(&mut m, "at", w.from)?;
+            at(&mut m, "until", w.until)?;
+        }
+        m.end()
+    }
+}
+
+impl Serialize for AgentSel {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            AgentSel::One(j) => s.serialize_u64(*j as u64),
+            AgentSel::Range { first, last } => [*first as u64, *last as u64].serialize(s),
+            AgentSel::Leaders => s.serialize_str("leaders"),
+            AgentSel::LeftLeader => s.serialize_str("left-leader"),
+            AgentSel::RightLeader => s.serialize_str("right-leader"),
+        }
+    }
+}
+
+/// Parse a scenario's `fault` array (as merged from the layers). Returns the faults that
+/// parsed, each with its index, and the problems as `(dotted key, message)`.
+pub(crate) fn parse_all(value: &Value) -> (Vec<(usize, Fault)>, Vec<(String, String)>) {
+    let Value::Array(items) = value else {
+        return (Vec::new(), vec![("fault".into(), "must be an array of [[fault]] tables".into())]);
+    };
+    if items.len() > MAX_FAULTS {
+        return (Vec::new(), vec![("fault".into(), format!("{} faults; at most {MAX_FAULTS} are accepted", items.len()))]);
+    }
+    let mut faults = Vec::new();
+    let mut problems = Vec::new();
+    for (i, item) in items.iter().enumerate() {
+        let Value::Table(t) = item else {
+            problems.push((format!("fault[{i}]"), format!("must be a table, got {item}")));
+            continue;
+        };
+        match parse(t) {
+            Ok(f) => faults.push((i, f)),
+            Err(e) => problems.extend(e.into_iter().map(|(k, m)| (format!("fault[{i}].{k}"), m))),
+        }
+    }
+    (faults, problems)
+}
+
+/// What the fault checks may rely on: the chain length and the run's timing, when those
+/// are sound themselves (else the checks that need them are skipped, not guessed).
+pub(crate) struct Context {
+    pub agents: Option<usize>,
+    /// `(dt_secs, steps, duration_secs)`.
+    pub timing: Option<(f64, u64, f64)>,
+}
+
+/// Problems of parsed faults against the rest of the scenario; keys `fault[i].field`,
+/// `i` the fault's index as written.
+pub(crate) fn validate(faults: &[(usize, &Fault)], cx: &Context, out: &mut Vec<Problem>) {
+    for (i, f) in faults {
+        let key = |field: &str| format!("fault[{i}].{field}");
+        if let Some(n) = cx.agents {
+            if let Err(m) = f.agent.check(n) {
+                out.push(Problem::new(key("agent"), m));
+            }
+        }
+        let Some((_, steps, duration)) = cx.timing else { continue };
+        if f.kind.is_wall_clock() {
+            continue;
+        }
+        if let Some(at) = f.kind.start() {
+            match at {
+                At::Step(k) if k > steps => {
+                    out.push(Problem::new(key("at_step"), format!("step {k} is past the run's last step {steps}")))
+                }
+                At::Secs(t) if t > duration => {
+                    out.push(Problem::new(key("at_secs"), format!("{t} s is past the run's duration of {duration} s")))
+                }
+                _ => {}
+            }
         }
     }
 }
@@ -357,4 +695,9 @@ pub fn fault_flag_to_toml(spec: &str) -> Result<String, String> {
 
 fn quote(s: &str) -> String {
     format!("\"{}\"", s.replace('\\', "\\\\").replace('"', "\\\""))
+}
+
+/// The scenario's faults with their indices, as [`validate`] takes them.
+pub(crate) fn indexed(s: &Scenario) -> Vec<(usize, &Fault)> {
+    s.fault.iter().enumerate().collect()
 }

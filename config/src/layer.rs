@@ -447,6 +447,16 @@ fn build(
         }
     }
 
+    // The faults are parsed on their own, table by table, so that each problem names
+    // its own key (`fault[2].p`) and the good faults are still checked against the rest.
+    let mut faults = Vec::new();
+    let mut fault_problems = Vec::new();
+    if let Some(items) = merged.table.remove("fault") {
+        let (parsed, bad) = crate::faults::parse_all(&items);
+        faults = parsed;
+        fault_problems = bad.into_iter().map(|(key, msg)| merged.place(Problem::new(key, msg), default_origin)).collect();
+    }
+
     let mut scenario = match deserialize(&merged.table) {
         Ok(s) => Some(s),
         Err(whole) => {
@@ -461,6 +471,7 @@ fn build(
                     remove_key(&mut rest, &key);
                     type_problems.push(merged.place(Problem::new(key, msg), default_origin));
                 }
+                type_problems.append(&mut fault_problems);
                 // Report in reading order (the table itself is sorted by key).
                 type_problems.sort_by_key(|p| (p.line.is_none(), p.line, p.column));
                 problems.append(&mut type_problems);
@@ -471,7 +482,13 @@ fn build(
         }
     };
 
+    if !fault_problems.is_empty() {
+        fault_problems.sort_by_key(|p| (p.line.is_none(), p.line, p.column));
+        problems.append(&mut fault_problems);
+    }
+
     if let Some(s) = scenario.as_mut() {
+        s.fault = faults.iter().map(|(_, f)| f.clone()).collect();
         let before = problems.len();
         load_points(&mut s.target, "target", &merged, &ctx, default_origin, &mut problems);
         if let InitialSpec::Curve { curve } = &mut s.initial {
@@ -501,7 +518,8 @@ fn build(
             load_points(&mut leg.target, &format!("legs[{i}].target"), &merged, &ctx, default_origin, &mut problems);
         }
         let file_keys: Vec<String> = problems[before..].iter().map(|p| p.key.clone()).collect();
-        for p in s.validate() {
+        let indexed: Vec<(usize, &crate::Fault)> = faults.iter().map(|(i, f)| (*i, f)).collect();
+        for p in crate::validate::validate_with(s, &indexed) {
             if file_keys.contains(&p.key) {
                 continue; // already reported with the points file's own location
             }

@@ -23,6 +23,7 @@ mod feedback;
 mod layer;
 mod points;
 mod presets;
+mod schema;
 mod state_file;
 mod types;
 mod validate;
@@ -31,11 +32,13 @@ use std::path::PathBuf;
 
 pub use error::{ConfigError, Problem};
 pub use faults::{
-    fault_flag_to_toml, AgentSel, CorruptValue, FaultKind, FaultSpec, NeighborLoss, FAULT_KINDS, MAX_DELAY_STEPS,
+    fault_flag_to_toml, AgentSel, At, CorruptValue, Fault, FaultKind, NeighborLoss, Noise, Window, FAULT_KINDS,
+    MAX_DELAY_STEPS, MAX_FAULTS,
 };
 pub use feedback::{auto_substeps, first_step_at, max_stable_damping, LegSpec, PostArrivalSpec, MAX_DAMPING_SUBSTEPS};
 pub use points::parse_points;
 pub use presets::{preset_names, preset_toml};
+pub use schema::{Field, FIELDS};
 pub use state_file::{read as read_state, write as write_state, ChainState};
 pub use types::{
     ClosedCurve, InitialSpec, Integrator, Method, Plane, RuntimeSpec, Scenario, SmoothStep, TargetSpec,

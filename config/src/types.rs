@@ -45,8 +45,8 @@ pub struct Scenario {
     pub runtime: RuntimeSpec,
     /// What a robot does when it loses a neighbour (see [`crate::NeighborLoss`]).
     pub on_neighbor_loss: crate::NeighborLoss,
-    /// Injected faults (`[[fault]]` tables or `--fault` flags), see [`crate::FaultSpec`].
-    pub fault: Vec<crate::FaultSpec>,
+    /// Injected faults (`[[fault]]` tables or `--fault` flags), see [`crate::Fault`].
+    pub fault: Vec<crate::Fault>,
     /// A robot is in a fault's blast radius when its window error exceeds the
     /// fault-free run's by more than this (length units).
     pub blast_tolerance: f64,

@@ -1,4 +1,6 @@
-//! Semantic checks on a deserialized scenario. All problems are collected.
+//! Semantic checks on a deserialized scenario, in one pass: every problem is collected,
+//! and a check that needs a sound value of another field (N, the timing) is skipped only
+//! when that field is itself reported.
 
 use crate::types::{InitialSpec, Scenario, TargetSpec};
 use crate::Problem;
@@ -127,6 +129,12 @@ impl Checker {
 
 /// Validate a scenario; see [`Scenario::validate`].
 pub fn validate(s: &Scenario) -> Vec<Problem> {
+    validate_with(s, &crate::faults::indexed(s))
+}
+
+/// Validate a scenario whose faults are `faults` (each with its index as written: the
+/// loader passes the ones that parsed when others did not).
+pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> Vec<Problem> {
     let mut c = Checker { problems: Vec::new() };
 
     let agents_ok = (AGENTS_RANGE.0..=AGENTS_RANGE.1).contains(&s.agents);
@@ -299,12 +307,25 @@ pub fn validate(s: &Scenario) -> Vec<Problem> {
     c.non_negative("runtime.real_time_factor", r.real_time_factor);
     c.non_negative("runtime.shutdown_grace_secs", r.shutdown_grace_secs);
 
-    if agents_ok && c.problems.is_empty() {
-        // Fault timing needs a sound dt and duration.
-        crate::faults::validate(s, &mut c.problems);
-    } else if !s.fault.is_empty() {
-        crate::faults::validate_shape(s, &mut c.problems);
+    if s.on_neighbor_loss == crate::NeighborLoss::Bridge && !s.legs.is_empty() {
+        c.push(
+            "on_neighbor_loss",
+            "`bridge` does not combine with [[legs]] (the bridged forcing is for one target): use `hold`".into(),
+        );
     }
+    let tol = s.blast_tolerance;
+    if !(tol.is_finite() && tol > 0.0) {
+        c.push("blast_tolerance", format!("must be finite and > 0, got {tol}"));
+    }
+
+    // The faults are checked whatever else is wrong; what they need of N and of the
+    // timing only when that is sound itself.
+    let timing_ok = agents_ok && c_ok && t_ok && dt_ok && dur_ok && s.duration_secs().is_finite();
+    let cx = crate::faults::Context {
+        agents: agents_ok.then_some(s.agents),
+        timing: timing_ok.then(|| (s.dt_secs(), s.steps(), s.duration_secs())),
+    };
+    crate::faults::validate(faults, &cx, &mut c.problems);
 
     c.problems
 }

@@ -95,9 +95,9 @@ pub struct PaperArgs {
     /// Target presets.
     #[arg(long, value_delimiter = ',', default_value = "line,circle,knot")]
     pub targets: Vec<String>,
-    /// Robot executable, as for `run --robots`.
-    #[arg(long, default_value = "auto")]
-    pub robots: String,
+    /// Which executable the robots run (as for `run`).
+    #[arg(long, value_enum, default_value_t = Robots::Auto)]
+    pub robots: Robots,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -108,8 +108,8 @@ pub struct ExperimentArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Which executable the robots run (as for `run`).
-    #[arg(long, default_value = "auto")]
-    pub robots: String,
+    #[arg(long, value_enum, default_value_t = Robots::Auto)]
+    pub robots: Robots,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -128,58 +128,71 @@ pub struct BenchArgs {
 pub struct RunArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    /// Which executable the robots run: `auto` (the lean wavechain-agent /
-    /// wavechain-leader next to this binary if they are of this same build, else this
-    /// binary), `self`, `dedicated`, or a directory holding those two.
-    #[arg(long, default_value = "auto")]
-    pub robots: String,
+    /// Which executable the robots run.
+    #[arg(long, value_enum, default_value_t = Robots::Auto)]
+    pub robots: Robots,
 }
 
-impl RunArgs {
-    pub fn robot_bin(&self) -> Result<RobotBin, CliError> {
+/// `--robots`: which executable the robot processes run.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Robots {
+    /// The lean wavechain-agent / wavechain-leader next to this binary if they are of this
+    /// same build, else this binary.
+    #[default]
+    Auto,
+    /// This binary (its hidden robot subcommand).
+    #[value(name = "self")]
+    SelfExe,
+    /// The lean binaries next to this one (an error if missing or of another build).
+    Dedicated,
+}
+
+impl Robots {
+    /// The executable, resolved once: `auto` looks at the binaries next to this one.
+    pub fn robot_bin(self) -> Result<RobotBin, CliError> {
         let here = std::env::current_exe()
             .ok()
             .and_then(|p| p.parent().map(Path::to_path_buf))
             .unwrap_or_else(|| PathBuf::from("."));
-        let dir = match self.robots.as_str() {
-            "self" => return Ok(RobotBin::SelfExe),
+        match self {
+            Robots::SelfExe => Ok(RobotBin::SelfExe),
             // The lean binaries when they are there and of this very build, else this one.
-            "auto" => {
-                return Ok(if crate::runtime::dedicated_matches(&here) {
-                    RobotBin::Dedicated(here)
-                } else {
-                    RobotBin::SelfExe
-                })
+            Robots::Auto => {
+                Ok(if crate::runtime::dedicated_matches(&here) { RobotBin::Dedicated(here) } else { RobotBin::SelfExe })
             }
-            "dedicated" => here,
-            other => PathBuf::from(other),
-        };
-        for name in ["wavechain-agent", "wavechain-leader"] {
-            if !dir.join(name).is_file() {
-                return Err(CliError::bad_input(anyhow::anyhow!(
-                    "--robots {}: {} not found in {} (build it with `cargo build --release --workspace`)",
-                    self.robots,
-                    name,
-                    dir.display()
-                )));
+            Robots::Dedicated => {
+                for name in ["wavechain-agent", "wavechain-leader"] {
+                    if !here.join(name).is_file() {
+                        return Err(CliError::bad_input(anyhow::anyhow!(
+                            "--robots dedicated: {name} not found in {} (build it with `cargo build --release --workspace`)",
+                            here.display()
+                        )));
+                    }
+                }
+                if !crate::runtime::dedicated_matches(&here) {
+                    return Err(CliError::bad_input(anyhow::anyhow!(
+                        "--robots dedicated: the robot binaries in {} are from another build; rebuild with `cargo build --release --workspace`",
+                        here.display()
+                    )));
+                }
+                Ok(RobotBin::Dedicated(here))
             }
         }
-        if !crate::runtime::dedicated_matches(&dir) {
-            return Err(CliError::bad_input(anyhow::anyhow!(
-                "--robots {}: the robot binaries in {} are from another build; rebuild with `cargo build --release --workspace`",
-                self.robots,
-                dir.display()
-            )));
-        }
-        Ok(RobotBin::Dedicated(dir))
+    }
+}
+
+impl RunArgs {
+    pub fn robot_bin(&self) -> Result<RobotBin, CliError> {
+        self.robots.robot_bin()
     }
 }
 
 #[derive(Args, Debug, Clone, Default)]
+#[command(after_help = nested_fields_help())]
 pub struct ScenarioArgs {
     /// Scenario TOML file (an empty file is a valid scenario; see config/examples/full.toml).
     pub scenario: Option<PathBuf>,
-    /// Built-in scenario to start from: line, circle, knot (the paper's settings).
+    /// Built-in scenario to start from: line, circle, knot (the paper's settings), sine.
     #[arg(long)]
     pub preset: Option<String>,
     /// Output directory [default: runs/<command>-<scenario name>].
@@ -188,77 +201,88 @@ pub struct ScenarioArgs {
     /// Set any scenario key, nested ones too: --set target.radius=2 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    #[arg(long, value_name = "N")]
-    pub agents: Option<String>,
-    #[arg(long)]
-    pub dims: Option<String>,
-    #[arg(long, value_name = "C")]
-    pub wave_speed: Option<String>,
-    #[arg(long, value_name = "T")]
-    pub t_arrive_secs: Option<String>,
-    #[arg(long, value_name = "one-sided|two-sided")]
-    pub method: Option<String>,
-    #[arg(long, value_name = "poly7|gevrey")]
-    pub smooth_step: Option<String>,
-    #[arg(long)]
-    pub gevrey_sigma: Option<String>,
-    #[arg(long, value_name = "NU")]
-    pub courant: Option<String>,
-    #[arg(long)]
-    pub dt_secs: Option<String>,
-    #[arg(long)]
-    pub duration_secs: Option<String>,
-    #[arg(long, value_name = "verlet|rk4")]
-    pub integrator: Option<String>,
-    #[arg(long)]
-    pub record_stride: Option<String>,
-    #[arg(long)]
-    pub seed: Option<String>,
-    #[arg(long, value_name = "coincide|spaced")]
-    pub closed_curve: Option<String>,
-    /// What a robot does when it loses a neighbour.
-    #[arg(long, value_name = "abort|hold")]
-    pub on_neighbor_loss: Option<String>,
-    #[arg(long)]
-    pub blast_tolerance: Option<String>,
+    /// One flag per top-level scenario field (`--agents`, `--on-neighbor-loss`, ...).
+    #[command(flatten)]
+    pub fields: FieldFlags,
     /// Inject a fault: KIND:key=value,... e.g. crash:agent=37,at_secs=1 or
     /// drop:agent=[10,20],p=0.1 (repeatable; same keys as a [[fault]] table).
     #[arg(long = "fault", value_name = "KIND:KEY=VALUE,...")]
     pub fault: Vec<String>,
-    /// Overrides gathered from dotted flags (`--target.radius 2`) before clap parsing.
     /// Write the figures and report.md into the output directory at the end (`report`).
     #[arg(long)]
     pub plots: bool,
+    /// Overrides gathered from dotted flags (`--target.radius 2`) before clap parsing.
     #[arg(skip)]
     pub dotted: Vec<(String, String)>,
 }
 
-impl ScenarioArgs {
-    pub fn source(&self) -> Result<Source, CliError> {
-        let mut overrides = Vec::new();
-        let flags = [
-            ("agents", &self.agents),
-            ("dims", &self.dims),
-            ("wave_speed", &self.wave_speed),
-            ("t_arrive_secs", &self.t_arrive_secs),
-            ("method", &self.method),
-            ("smooth_step", &self.smooth_step),
-            ("gevrey_sigma", &self.gevrey_sigma),
-            ("courant", &self.courant),
-            ("dt_secs", &self.dt_secs),
-            ("duration_secs", &self.duration_secs),
-            ("integrator", &self.integrator),
-            ("record_stride", &self.record_stride),
-            ("seed", &self.seed),
-            ("closed_curve", &self.closed_curve),
-            ("on_neighbor_loss", &self.on_neighbor_loss),
-            ("blast_tolerance", &self.blast_tolerance),
-        ];
-        for (key, value) in flags {
-            if let Some(v) = value {
-                overrides.push((key.to_string(), v.clone()));
+/// The flags of the top-level scenario fields, made from the schema's own table
+/// ([`wavechain_config::FIELDS`]): name, value, one-line description with unit and default.
+/// Each value is handed to the scenario loader as text, which checks it with the rest.
+#[derive(Debug, Clone, Default)]
+pub struct FieldFlags {
+    /// `(snake_case key, value)` in the schema's order.
+    pub values: Vec<(String, String)>,
+}
+
+impl FieldFlags {
+    /// Set (or replace) a field's value.
+    pub fn set(&mut self, key: &str, value: String) {
+        self.values.retain(|(k, _)| k != key);
+        self.values.push((key.to_string(), value));
+    }
+}
+
+fn top_level_fields() -> impl Iterator<Item = &'static wavechain_config::Field> {
+    wavechain_config::FIELDS.iter().filter(|f| f.is_top_level())
+}
+
+impl clap::FromArgMatches for FieldFlags {
+    fn from_arg_matches(m: &clap::ArgMatches) -> Result<Self, clap::Error> {
+        let mut flags = FieldFlags::default();
+        flags.update_from_arg_matches(m)?;
+        Ok(flags)
+    }
+    fn update_from_arg_matches(&mut self, m: &clap::ArgMatches) -> Result<(), clap::Error> {
+        for f in top_level_fields() {
+            if let Some(v) = m.get_one::<String>(f.key) {
+                self.set(f.key, v.clone());
             }
         }
+        Ok(())
+    }
+}
+
+impl Args for FieldFlags {
+    fn augment_args(cmd: clap::Command) -> clap::Command {
+        top_level_fields().fold(cmd, |cmd, f| {
+            cmd.arg(
+                clap::Arg::new(f.key)
+                    .long(f.key.replace('_', "-"))
+                    .value_name(f.value)
+                    .help(f.help())
+                    .action(clap::ArgAction::Set),
+            )
+        })
+    }
+    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
+        Self::augment_args(cmd)
+    }
+}
+
+/// The nested fields, listed under the flags (clap knows no dotted flags).
+fn nested_fields_help() -> String {
+    let mut out = String::from("Nested fields take a dotted flag (or --set KEY=VALUE):\n");
+    for f in wavechain_config::FIELDS.iter().filter(|f| !f.is_top_level()) {
+        out.push_str(&format!("  {} <{}>\n          {}\n", f.flag(), f.value, f.help()));
+    }
+    out.push_str("  --target.KEY, --initial.KEY <VALUE>\n          The target and start formation's keys, by kind: see config/examples/full.toml");
+    out
+}
+
+impl ScenarioArgs {
+    pub fn source(&self) -> Result<Source, CliError> {
+        let mut overrides = self.fields.values.clone();
         overrides.extend(self.dotted.iter().cloned());
         for spec in &self.fault {
             let table = wavechain_config::fault_flag_to_toml(spec)
@@ -334,7 +358,7 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
         Err(e) => return Err(CliError::bad_input(anyhow::anyhow!("{e}"))),
     };
     // No subcommand: the main job, the default scenario through the multi-process runtime.
-    let command = cli.command.unwrap_or(Command::Run(RunArgs { robots: "auto".into(), ..RunArgs::default() }));
+    let command = cli.command.unwrap_or(Command::Run(RunArgs::default()));
     match command {
         Command::Plan(mut a) => {
             a.dotted = dotted;
@@ -356,7 +380,7 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
         Command::Report(a) => cmd_report(&a.dir),
         Command::Study(a) => crate::study::cmd_study(&a),
         Command::Paper(a) => {
-            let robot_bin = RunArgs { robots: a.robots.clone(), ..RunArgs::default() }.robot_bin()?;
+            let robot_bin = a.robots.robot_bin()?;
             let plan = crate::paper::PaperPlan {
                 out: a.out,
                 targets: a.targets,
@@ -447,7 +471,7 @@ fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
 }
 
 fn cmd_experiment(args: &ExperimentArgs) -> Result<(), CliError> {
-    let robot_bin = RunArgs { robots: args.robots.clone(), ..RunArgs::default() }.robot_bin()?;
+    let robot_bin = args.robots.robot_bin()?;
     // Validate the whole sweep before anything runs or is written.
     crate::experiment::plan(&args.sweep).map_err(CliError::bad_input)?;
     let name = args.sweep.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "sweep".into());
@@ -463,10 +487,10 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
     println!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
     for &n in &args.sizes {
         let mut a = args.run.scenario.clone();
-        a.agents = Some(n.to_string());
+        a.fields.set("agents", n.to_string());
         // Duration for the asked number of steps at this N (dt shrinks with N).
         let probe = setup_of(&a)?;
-        a.duration_secs = Some(format!("{}", probe.dt_secs * args.bench_steps as f64));
+        a.fields.set("duration_secs", format!("{}", probe.dt_secs * args.bench_steps as f64));
         let setup = setup_of(&a)?;
         eprintln!("bench: N = {n}, {} steps ...", setup.steps);
         rows.push(crate::bench::bench_one(&setup, &robot_bin, &dir)?);

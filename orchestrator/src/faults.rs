@@ -5,43 +5,53 @@
 use serde::Serialize;
 use wavechain_agent::fault::{corrupt, kind, split_seed, FaultRecord};
 use wavechain_agent::metrics::AgentMetrics;
-use wavechain_config::{CorruptValue, FaultKind, FaultSpec, Scenario};
+use wavechain_config::{CorruptValue, Fault, FaultKind, Noise, Scenario};
+
+/// The board's record of a step-exact fault for robot `agent` (the encoding is the
+/// board's, `wavechain_agent::fault`); `None` for the wall-clock kinds.
+fn record(f: &Fault, index: usize, agent: usize, s: &Scenario) -> Option<FaultRecord> {
+    let (dt, steps) = (s.dt_secs(), s.steps());
+    let base = FaultRecord {
+        kind: 0,
+        agent: agent as u32,
+        fault: index as u32,
+        value: corrupt::NAN,
+        start_step: f.start_step(dt),
+        end_step: f.end_step(dt, steps),
+        seed: split_seed(s.seed, agent as u64, index as u64),
+        p: 0.0,
+        delay_steps: 0,
+        sigma: 0.0,
+        bias: [0.0; 3],
+    };
+    let noisy = |k: u32, n: &Noise| FaultRecord { kind: k, sigma: n.sigma, bias: n.bias, ..base };
+    Some(match &f.kind {
+        FaultKind::Crash { .. } => FaultRecord { kind: kind::CRASH, ..base },
+        FaultKind::Drop { p, .. } => FaultRecord { kind: kind::DROP, p: *p, ..base },
+        FaultKind::Delay { steps, .. } => FaultRecord { kind: kind::DELAY, delay_steps: *steps, ..base },
+        FaultKind::SensorNoise { noise, .. } => noisy(kind::SENSOR_NOISE, noise),
+        FaultKind::ActuatorNoise { noise, .. } => noisy(kind::ACTUATOR_NOISE, noise),
+        FaultKind::Corrupt { value, .. } => FaultRecord {
+            kind: kind::CORRUPT,
+            value: match value {
+                CorruptValue::Nan => corrupt::NAN,
+                CorruptValue::Inf => corrupt::INF,
+                CorruptValue::Absurd => corrupt::ABSURD,
+            },
+            ..base
+        },
+        FaultKind::Kill { .. } | FaultKind::Freeze { .. } => return None,
+    })
+}
 
 /// Step-exact fault records for the board, sorted by robot.
 pub fn records(s: &Scenario) -> Vec<FaultRecord> {
-    let dt = s.dt_secs();
-    let steps = s.steps();
-    let mut out = Vec::new();
-    for (i, f) in s.fault.iter().enumerate() {
-        let k = match f.kind {
-            FaultKind::Crash => kind::CRASH,
-            FaultKind::Drop => kind::DROP,
-            FaultKind::Delay => kind::DELAY,
-            FaultKind::SensorNoise => kind::SENSOR_NOISE,
-            FaultKind::ActuatorNoise => kind::ACTUATOR_NOISE,
-            FaultKind::Corrupt => kind::CORRUPT,
-            FaultKind::Kill | FaultKind::Freeze => continue,
-        };
-        for j in f.agent.resolve(s.agents).unwrap_or_default() {
-            out.push(FaultRecord {
-                kind: k,
-                agent: j as u32,
-                fault: i as u32,
-                value: match f.value.unwrap_or_default() {
-                    CorruptValue::Nan => corrupt::NAN,
-                    CorruptValue::Inf => corrupt::INF,
-                    CorruptValue::Absurd => corrupt::ABSURD,
-                },
-                start_step: f.start_step(dt),
-                end_step: f.end_step(dt, steps),
-                seed: split_seed(s.seed, j as u64, i as u64),
-                p: f.p.unwrap_or(0.0),
-                delay_steps: f.steps.unwrap_or(0),
-                sigma: f.sigma.unwrap_or(0.0),
-                bias: f.bias.unwrap_or([0.0; 3]),
-            });
-        }
-    }
+    let mut out: Vec<FaultRecord> = s
+        .fault
+        .iter()
+        .enumerate()
+        .flat_map(|(i, f)| f.agent.indices(s.agents).into_iter().filter_map(move |j| record(f, i, j, s)))
+        .collect();
     out.sort_by_key(|r| (r.agent, r.fault));
     out
 }
@@ -62,8 +72,7 @@ pub struct ChaosEvent {
 pub fn chaos_schedule(s: &Scenario) -> Vec<ChaosEvent> {
     let mut out = Vec::new();
     for (i, f) in s.fault.iter().enumerate() {
-        let at = f.at_secs.unwrap_or(0.0);
-        let agents = f.agent.resolve(s.agents).unwrap_or_default();
+        let agents = f.agent.indices(s.agents);
         let ev = |agent, at_secs, signal| ChaosEvent {
             at_secs,
             agent,
@@ -73,11 +82,10 @@ pub fn chaos_schedule(s: &Scenario) -> Vec<ChaosEvent> {
             step_at_fire: None,
         };
         match f.kind {
-            FaultKind::Kill => out.extend(agents.iter().map(|&j| ev(j, at, libc::SIGKILL))),
-            FaultKind::Freeze => {
-                let d = f.duration_secs.unwrap_or(0.0);
-                out.extend(agents.iter().map(|&j| ev(j, at, libc::SIGSTOP)));
-                out.extend(agents.iter().map(|&j| ev(j, at + d, libc::SIGCONT)));
+            FaultKind::Kill { at_secs } => out.extend(agents.iter().map(|&j| ev(j, at_secs, libc::SIGKILL))),
+            FaultKind::Freeze { at_secs, duration_secs } => {
+                out.extend(agents.iter().map(|&j| ev(j, at_secs, libc::SIGSTOP)));
+                out.extend(agents.iter().map(|&j| ev(j, at_secs + duration_secs, libc::SIGCONT)));
             }
             _ => {}
         }
@@ -104,7 +112,7 @@ pub struct Detection {
 #[derive(Debug, Clone, Serialize)]
 pub struct FaultEntry {
     pub index: usize,
-    pub spec: FaultSpec,
+    pub spec: Fault,
     pub agents: Vec<usize>,
     /// step-exact: the step it acts from; wall-clock: when it was sent.
     pub takes_effect: String,
@@ -180,7 +188,7 @@ pub fn entries(s: &Scenario, chaos: &[ChaosEvent]) -> Vec<FaultEntry> {
             FaultEntry {
                 index: i,
                 spec: f.clone(),
-                agents: f.agent.resolve(s.agents).unwrap_or_default(),
+                agents: f.agent.indices(s.agents),
                 takes_effect,
                 step_exact: !wall,
             }
@@ -189,7 +197,7 @@ pub fn entries(s: &Scenario, chaos: &[ChaosEvent]) -> Vec<FaultEntry> {
 }
 
 pub fn blast(s: &Scenario, faulty: &[AgentMetrics], nominal: &[AgentMetrics], lost: &[usize]) -> FaultSummary {
-    let faulted: Vec<usize> = s.fault.iter().flat_map(|f| f.agent.resolve(s.agents).unwrap_or_default()).collect();
+    let faulted: Vec<usize> = s.fault.iter().flat_map(|f| f.agent.indices(s.agents)).collect();
     let tol = s.blast_tolerance;
     let mut indices = Vec::new();
     for (j, (f, n)) in faulty.iter().zip(nominal).enumerate() {
