@@ -602,7 +602,10 @@ pub(crate) fn parse_all(value: &Value) -> (Vec<(usize, Fault)>, Vec<(String, Str
         return (Vec::new(), vec![("fault".into(), "must be an array of [[fault]] tables".into())]);
     };
     if items.len() > MAX_FAULTS {
-        return (Vec::new(), vec![("fault".into(), format!("{} faults; at most {MAX_FAULTS} are accepted", items.len()))]);
+        return (
+            Vec::new(),
+            vec![("fault".into(), format!("{} faults; at most {MAX_FAULTS} are accepted", items.len()))],
+        );
     }
     let mut faults = Vec::new();
     let mut problems = Vec::new();

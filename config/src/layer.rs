@@ -454,7 +454,8 @@ fn build(
     if let Some(items) = merged.table.remove("fault") {
         let (parsed, bad) = crate::faults::parse_all(&items);
         faults = parsed;
-        fault_problems = bad.into_iter().map(|(key, msg)| merged.place(Problem::new(key, msg), default_origin)).collect();
+        fault_problems =
+            bad.into_iter().map(|(key, msg)| merged.place(Problem::new(key, msg), default_origin)).collect();
     }
 
     let mut scenario = match deserialize(&merged.table) {

@@ -185,13 +185,7 @@ pub fn entries(s: &Scenario, chaos: &[ChaosEvent]) -> Vec<FaultEntry> {
             } else {
                 format!("step {} (t = {} s)", f.start_step(dt), f.start_step(dt) as f64 * dt)
             };
-            FaultEntry {
-                index: i,
-                spec: f.clone(),
-                agents: f.agent.indices(s.agents),
-                takes_effect,
-                step_exact: !wall,
-            }
+            FaultEntry { index: i, spec: f.clone(), agents: f.agent.indices(s.agents), takes_effect, step_exact: !wall }
         })
         .collect()
 }
