@@ -252,3 +252,34 @@ fn a_manoeuvre_starts_where_the_previous_one_ended() {
         assert!(err.contains("initial.file") && err.contains("20 robots"), "{err}");
     });
 }
+
+/// `--help` as a user reads it: every flag of every command has a description, and
+/// `wavechain run --help` prints each scenario field's flag with its description, unit
+/// and default from the schema's table, the loss policy with all three choices.
+#[test]
+fn help_describes_every_flag() {
+    use clap::CommandFactory as _;
+    let mut cli = wavechain::cli::Cli::command();
+    cli.build();
+    for sub in cli.get_subcommands().filter(|s| !s.is_hide_set()) {
+        for arg in sub.get_arguments().filter(|a| !a.is_hide_set()) {
+            let help = arg.get_help().map(|h| h.to_string()).unwrap_or_default();
+            assert!(!help.trim().is_empty(), "`wavechain {}`: --{} has no description", sub.get_name(), arg.get_id());
+        }
+    }
+    let out = wavechain(&["run", "--help"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    for f in wavechain_config::FIELDS {
+        assert!(text.contains(&format!("{} <{}>", f.flag(), f.value)), "{} missing from run --help:\n{text}", f.flag());
+        assert!(text.contains(&f.help()), "{}: description missing:\n{text}", f.flag());
+        assert!(f.help().contains("[default: "), "{}", f.key);
+    }
+    assert!(text.contains("--on-neighbor-loss <abort|hold|bridge>"), "{text}");
+    // Each flag's description is its own (not the next field's doc comment).
+    let plots = text.split("--plots").nth(1).unwrap_or("");
+    assert!(plots.trim_start().starts_with("Write the figures"), "{text}");
+    for choice in ["auto", "self", "dedicated"] {
+        assert!(text.contains(&format!("- {choice}:")), "--robots {choice}:\n{text}");
+    }
+}

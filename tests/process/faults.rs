@@ -252,7 +252,7 @@ fn noise_and_delay_with_the_same_seed_give_the_same_trajectory() {
 fn bad_fault_specs_are_refused_with_key_and_line() {
     let dir = scratch("badfault");
     let cases: &[(&str, &str, &[&str])] = &[
-        ("kind", "[[fault]]\nkind = \"explode\"\nagent = 3\n", &["fault", ":1", "explode"]),
+        ("kind", "[[fault]]\nkind = \"explode\"\nagent = 3\n", &["fault[0].kind", ":2:", "explode"]),
         (
             "range",
             "agents = 10\n[[fault]]\nkind = \"crash\"\nagent = 10\nat_step = 5\n",
