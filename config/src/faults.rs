@@ -256,6 +256,9 @@ impl CorruptValue {
 // ---------------------------------------------------------------------------
 // Parsing: a table into a `Fault`, every problem at its own key.
 
+/// A problem found while parsing: `(key, message)`.
+pub(crate) type Complaint = (String, String);
+
 /// The keys each kind takes besides `kind` and `agent`.
 fn kind_keys(kind: &str) -> Option<&'static [&'static str]> {
     const LASTING: [&str; 4] = ["at_step", "at_secs", "until_step", "until_secs"];
@@ -274,7 +277,7 @@ fn kind_keys(kind: &str) -> Option<&'static [&'static str]> {
 /// Typed reads of a table's keys; a wrong value is recorded as a problem at its key.
 struct Fields<'a> {
     table: &'a Table,
-    problems: Vec<(String, String)>,
+    problems: Vec<Complaint>,
 }
 
 impl Fields<'_> {
@@ -442,7 +445,7 @@ impl Fields<'_> {
 }
 
 /// Parse one fault table. Problems are `(key within the table, message)`, all at once.
-pub(crate) fn parse(table: &Table) -> Result<Fault, Vec<(String, String)>> {
+pub(crate) fn parse(table: &Table) -> Result<Fault, Vec<Complaint>> {
     let mut f = Fields { table, problems: Vec::new() };
     let agent = f.agent();
     let kind = match table.get("kind") {
@@ -597,7 +600,7 @@ impl Serialize for AgentSel {
 
 /// Parse a scenario's `fault` array (as merged from the layers). Returns the faults that
 /// parsed, each with its index, and the problems as `(dotted key, message)`.
-pub(crate) fn parse_all(value: &Value) -> (Vec<(usize, Fault)>, Vec<(String, String)>) {
+pub(crate) fn parse_all(value: &Value) -> (Vec<(usize, Fault)>, Vec<Complaint>) {
     let Value::Array(items) = value else {
         return (Vec::new(), vec![("fault".into(), "must be an array of [[fault]] tables".into())]);
     };
