@@ -164,7 +164,8 @@ impl Merged {
     fn apply_override(&mut self, typed: &str, text: &str) -> Result<(), Problem> {
         let bare = typed.trim().trim_start_matches('-');
         let key = bare.replace('-', "_");
-        let origin = format!("command line: --{bare}");
+        // `--fault` is appended as `fault[]`; the user typed `--fault`.
+        let origin = format!("command line: --{}", bare.strip_suffix("[]").unwrap_or(bare));
         let fail =
             |message: String| Problem { origin: origin.clone(), line: None, column: None, key: key.clone(), message };
         // `name[]` appends a value to the array `name` (the CLI's repeatable --fault).

@@ -143,7 +143,7 @@ fn the_flag_syntax_gives_the_same_fault_as_the_table() {
     let table = fault_flag_to_toml("drop:agent=3,p=-1").unwrap_or_default();
     let e = load(&Source { overrides: vec![("fault[]".into(), table)], ..Source::default() }).unwrap_err();
     let p = find(&e, "fault[0].p");
-    assert!(p.origin.starts_with("command line"), "{p}");
+    assert_eq!(p.origin, "command line: --fault", "{p}");
 }
 
 #[test]
