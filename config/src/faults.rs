@@ -643,9 +643,16 @@ pub(crate) fn validate(faults: &[(usize, &Fault)], cx: &Context, out: &mut Vec<P
                 out.push(Problem::new(key("agent"), m));
             }
         }
-        let Some((_, steps, duration)) = cx.timing else { continue };
+        let Some((dt, steps, duration)) = cx.timing else { continue };
         if f.kind.is_wall_clock() {
             continue;
+        }
+        if let Some(Window { from, until: Some(until) }) = f.kind.window() {
+            let (first, last) = (from.map_or(0, |a| a.first_step(dt)), until.last_step(dt));
+            if last < first {
+                let field = if matches!(until, At::Step(_)) { "until_step" } else { "until_secs" };
+                out.push(Problem::new(key(field), format!("ends at step {last}, before it starts at step {first}")));
+            }
         }
         if let Some(at) = f.kind.start() {
             match at {

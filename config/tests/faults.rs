@@ -198,6 +198,9 @@ fn faults_that_parse_are_checked_against_the_chain_when_others_do_not() {
     assert_eq!(p.line, Some(12), "{p}");
     assert!(p.message.contains("past"), "{p}");
     assert_eq!(e.problems.len(), 3, "{e}");
+    // A window that ends before it starts.
+    let e = err("[[fault]]\nkind = \"drop\"\nagent = 1\np = 0.1\nat_step = 50\nuntil_step = 40\n");
+    assert_eq!(find(&e, "fault[0].until_step").line, Some(6), "{e}");
     // With N itself bad, a robot index is not judged against it.
     let e = err("agents = 1\n[[fault]]\nkind = \"crash\"\nagent = 5\nat_step = 1\n");
     assert_eq!(e.problems.len(), 1, "{e}");

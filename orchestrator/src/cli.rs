@@ -192,8 +192,8 @@ impl RunArgs {
 pub struct ScenarioArgs {
     /// Scenario TOML file (an empty file is a valid scenario; see config/examples/full.toml).
     pub scenario: Option<PathBuf>,
-    /// Built-in scenario to start from: line, circle, knot (the paper's settings), sine.
-    #[arg(long)]
+    /// Built-in scenario to start from.
+    #[arg(long, help = preset_help())]
     pub preset: Option<String>,
     /// Output directory [default: runs/<command>-<scenario name>].
     #[arg(long)]
@@ -268,6 +268,13 @@ impl Args for FieldFlags {
     fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
         Self::augment_args(cmd)
     }
+}
+
+fn preset_help() -> String {
+    format!(
+        "Built-in scenario to start from: {} (line, circle, knot: the paper's settings)",
+        wavechain_config::preset_names().join(", ")
+    )
 }
 
 /// The nested fields, listed under the flags (clap knows no dotted flags).
