@@ -221,15 +221,17 @@ pub struct ScenarioArgs {
 /// Each value is handed to the scenario loader as text, which checks it with the rest.
 #[derive(Debug, Clone, Default)]
 pub struct FieldFlags {
-    /// `(snake_case key, value)` in the schema's order.
+    /// `(flag name, value)`: the key as the user typed it (`on-neighbor-loss`), so that a
+    /// problem with it names the flag.
     pub values: Vec<(String, String)>,
 }
 
 impl FieldFlags {
-    /// Set (or replace) a field's value.
+    /// Set (or replace) a field's value; `key` in snake_case, as in the scenario.
     pub fn set(&mut self, key: &str, value: String) {
-        self.values.retain(|(k, _)| k != key);
-        self.values.push((key.to_string(), value));
+        let flag = key.replace('_', "-");
+        self.values.retain(|(k, _)| *k != flag);
+        self.values.push((flag, value));
     }
 }
 
