@@ -641,19 +641,20 @@ pub fn cleanup_stale_domains(tag_prefix: &str) -> Result<usize, TransportError> 
 /// that are just leaving remain. Returns whether the domain is gone (its last files
 /// removed); `Ok(false)` when a live node remains: that process will do it.
 pub fn remove_domain_if_last(domain: &Domain, within: Duration) -> Result<bool, TransportError> {
+    // One pass normally does it; a second one only if the first left files (a node that
+    // was just leaving). No directory walks in a loop: a chain of robots leaving at once
+    // would contend on the directories' locks.
     let until = Instant::now() + within;
-    loop {
+    for _ in 0..2 {
         if !clean_unused_domain(&domain.tag)? {
             return Ok(false);
         }
-        if domain.leftover_files().is_empty() {
+        if domain.leftover_files().is_empty() || Instant::now() >= until {
             return Ok(true);
         }
-        if Instant::now() >= until {
-            return Ok(false);
-        }
-        std::thread::sleep(Duration::from_millis(10));
+        std::thread::sleep(Duration::from_millis(50));
     }
+    Ok(true)
 }
 
 /// Cleans up domain `tag` if none of its nodes is alive: its dead nodes, then any service
