@@ -38,7 +38,7 @@ pub use points::parse_points;
 pub use presets::{preset_names, preset_toml};
 pub use state_file::{read as read_state, write as write_state, ChainState};
 pub use types::{
-    ClosedCurve, InitialSpec, Integrator, Method, Plane, RuntimeSpec, Scenario, SmoothStep, TargetSpec,
+    ClosedCurve, InitialSpec, Integrator, Method, Plane, Refine, RuntimeSpec, Scenario, SmoothStep, TargetSpec,
     DEFAULT_COURANT, INITIAL_KINDS, TARGET_KINDS,
 };
 pub use validate::{

@@ -37,6 +37,8 @@ pub struct Scenario {
     pub seed: u64,
     /// How a closed target curve is sampled.
     pub closed_curve: ClosedCurve,
+    /// Whether the leaders' plans are corrected for the discrete chain (see [`Refine`]).
+    pub refine: Refine,
     /// The formation to reach.
     pub target: TargetSpec,
     /// Where the robots start (at rest).
@@ -73,6 +75,7 @@ impl Default for Scenario {
             record_stride: None,
             seed: 0,
             closed_curve: ClosedCurve::Coincide,
+            refine: Refine::None,
             target: TargetSpec::default(),
             initial: InitialSpec::Origin,
             runtime: RuntimeSpec::default(),
@@ -219,6 +222,28 @@ pub enum ClosedCurve {
     Coincide,
     /// Sample on x_j*(N-1)/N so the leaders end one spacing apart.
     Spaced,
+}
+
+/// Which chain the leaders' plans are made for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Refine {
+    /// The paper's plan on the wave-equation limit (an O(h^2) residual at arrival).
+    #[default]
+    None,
+    /// The continuum plan plus a smooth correction of each steering leader's path that
+    /// zeroes the discrete chain's state at arrival under the Verlet steps (`leader::refine`).
+    Discrete,
+}
+
+impl Refine {
+    /// The TOML name, e.g. `discrete`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Refine::None => "none",
+            Refine::Discrete => "discrete",
+        }
+    }
 }
 
 /// Plane of a circle.

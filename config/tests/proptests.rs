@@ -19,6 +19,7 @@ const KEYS: &[&str] = &[
     "record_stride",
     "seed",
     "closed_curve",
+    "refine",
     "kind",
     "from",
     "to",

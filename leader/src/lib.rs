@@ -9,6 +9,7 @@ pub mod curve;
 pub mod handover;
 pub mod jet;
 pub mod plan;
+pub mod refine;
 pub mod scenario;
 pub mod step;
 

@@ -7,6 +7,7 @@
 //! acceleration are exact derivatives of its position.
 
 use crate::curve::Curve;
+use crate::refine::{Correction, RefineReport};
 use crate::jet::{add3, const3, mul3, scale3, sub3, value3, Jet, Jet3};
 use crate::step::Step;
 
@@ -39,8 +40,8 @@ impl Method {
 /// The two ends of the chain: agent 0 (`x = 0`) and agent N-1 (`x = 1`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum End {
-    Left,
-    Right,
+    Left = 0,
+    Right = 1,
 }
 
 /// A velocity profile of the start formation, with its antiderivative.
@@ -89,6 +90,10 @@ pub struct Plan {
     /// Target end points `a = p(0)`, `b = p(1)`.
     a: [f64; 3],
     b: [f64; 3],
+    /// The discrete-chain corrections of the left and right leader (`crate::refine`).
+    corrections: [Option<Correction>; 2],
+    /// How the corrections were made, if they were.
+    refinement: Option<RefineReport>,
 }
 
 impl Plan {
@@ -109,7 +114,7 @@ impl Plan {
         }
         let a = spec.target.point(0.0);
         let b = spec.target.point(1.0);
-        let plan = Plan { spec, a, b };
+        let plan = Plan { spec, a, b, corrections: [None, None], refinement: None };
         for t in [0.0, plan.spec.t_arrive_secs * 0.5, plan.spec.t_arrive_secs] {
             for end in [End::Left, End::Right] {
                 let s = plan.leader(end, t);
@@ -133,6 +138,34 @@ impl Plan {
     }
     pub fn t_arrive_secs(&self) -> f64 {
         self.spec.t_arrive_secs
+    }
+    /// The time from which a leader's plan is at rest on its target end: T for a
+    /// steering leader, `T - 1/c` for the one-sided plan's left leader.
+    pub fn settle_secs(&self, end: End) -> f64 {
+        match (end, self.spec.method) {
+            (End::Left, Method::OneSided) => self.spec.t_arrive_secs - 1.0 / self.spec.wave_speed,
+            _ => self.spec.t_arrive_secs,
+        }
+    }
+    /// The report of the discrete-chain refinement, if the plan was refined.
+    pub fn refinement(&self) -> Option<&RefineReport> {
+        self.refinement.as_ref()
+    }
+    /// A leader's correction, if the plan was refined.
+    pub fn correction(&self, end: End) -> Option<&Correction> {
+        self.corrections[end as usize].as_ref()
+    }
+    /// This plan with the leaders' paths corrected (the continuum solution is unchanged).
+    pub(crate) fn with_corrections(mut self, corrections: [Option<Correction>; 2], report: RefineReport) -> Plan {
+        self.corrections = corrections;
+        self.refinement = Some(report);
+        self
+    }
+    /// The plan without its corrections (the continuum plan).
+    pub(crate) fn without_corrections(mut self) -> Plan {
+        self.corrections = [None, None];
+        self.refinement = None;
+        self
     }
 
     // --- the d'Alembert branches ---------------------------------------------------
@@ -216,9 +249,13 @@ impl Plan {
         }
     }
 
-    /// The planned state of one leader at time `t_secs` (holds the target end for t >= T).
+    /// The planned state of one leader at time `t_secs` (holds the target end for t >= T):
+    /// the continuum plan plus the leader's discrete-chain correction, if any.
     pub fn leader(&self, end: End, t_secs: f64) -> LeaderSample {
-        let dev = self.boundary(end, Jet::variable(t_secs));
+        let mut dev = self.boundary(end, Jet::variable(t_secs));
+        if let Some(c) = &self.corrections[end as usize] {
+            dev = add3(dev, c.eval(t_secs));
+        }
         let base = match end {
             End::Left => self.a,
             End::Right => self.b,
@@ -230,7 +267,8 @@ impl Plan {
         }
     }
 
-    /// The continuum solution's deviation from the target at `(x, t)`: `(w, w_t)`.
+    /// The continuum solution's deviation from the target at `(x, t)`: `(w, w_t)` (of
+    /// the continuum plan: the discrete-chain corrections are not part of it).
     pub fn continuum(&self, x: f64, t_secs: f64) -> ([f64; 3], [f64; 3]) {
         let c = self.spec.wave_speed;
         let t = Jet::variable(t_secs);

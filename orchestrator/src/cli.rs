@@ -216,6 +216,9 @@ pub struct ScenarioArgs {
     pub seed: Option<String>,
     #[arg(long, value_name = "coincide|spaced")]
     pub closed_curve: Option<String>,
+    /// Correct the leaders' plans for the discrete chain (`discrete`) or not (`none`).
+    #[arg(long, value_name = "none|discrete")]
+    pub refine: Option<String>,
     /// What a robot does when it loses a neighbour.
     #[arg(long, value_name = "abort|hold")]
     pub on_neighbor_loss: Option<String>,
@@ -251,6 +254,7 @@ impl ScenarioArgs {
             ("record_stride", &self.record_stride),
             ("seed", &self.seed),
             ("closed_curve", &self.closed_curve),
+            ("refine", &self.refine),
             ("on_neighbor_loss", &self.on_neighbor_loss),
             ("blast_tolerance", &self.blast_tolerance),
         ];

@@ -4,9 +4,19 @@
 
 use wavechain_agent::law;
 use wavechain_agent::metrics::Windows;
-use wavechain_config::{first_step_at, Scenario};
+use wavechain_config::{first_step_at, Refine, Scenario};
 use wavechain_leader::plan::x_of;
+use wavechain_leader::refine::{self, RefineError};
 use wavechain_leader::{handover, scenario as plan_of, Plan, PlanError};
+
+/// Why no plan could be made.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    #[error("refine = \"discrete\": {0}")]
+    Refine(#[from] RefineError),
+}
 
 #[derive(Debug)]
 pub struct Setup {
@@ -68,7 +78,7 @@ pub struct PostArrival {
 }
 
 impl Setup {
-    pub fn new(scenario: Scenario) -> Result<Setup, PlanError> {
+    pub fn new(scenario: Scenario) -> Result<Setup, SetupError> {
         let plan = plan_of::plan(&scenario)?;
         let n = scenario.agents;
         let gain = law::gain(scenario.wave_speed, n);
@@ -76,6 +86,7 @@ impl Setup {
         let forcing = law::chain_forcing(gain, &targets);
         let (start_position, start_velocity) = plan.start_state(n);
         let dt_secs = scenario.dt_secs();
+        let plan = refined(&scenario, plan, &start_position, &start_velocity)?;
         let mut legs = vec![Leg {
             handover_step: 0,
             t_arrive_secs: scenario.t_arrive_secs,
@@ -130,12 +141,15 @@ impl Setup {
 
     /// The plan of leg `i >= 1`, from the chain's state at its hand-over step (agent
     /// order: positions, and the full-step velocities `v_k`).
-    pub fn leg_plan(&self, i: usize, positions: &[[f64; 3]], velocities: &[[f64; 3]]) -> Result<Plan, PlanError> {
+    /// With `refine = "discrete"` the leg's plan is refined from that state.
+    pub fn leg_plan(&self, i: usize, positions: &[[f64; 3]], velocities: &[[f64; 3]]) -> Result<Plan, SetupError> {
         let s = &self.scenario;
         let leg = &self.legs[i];
         let duration = leg.t_arrive_secs - self.t_of(leg.handover_step);
         let target = plan_of::shaped(&s.legs[i - 1].target, s);
-        handover::leg_plan(s.wave_speed, duration, plan_of::method(s), plan_of::step(s), target, positions, velocities)
+        let plan =
+            handover::leg_plan(s.wave_speed, duration, plan_of::method(s), plan_of::step(s), target, positions, velocities)?;
+        refined(s, plan, positions, velocities)
     }
 
     /// A leg's own clock at `step`: `(step - handover_step) dt`.
@@ -159,5 +173,17 @@ impl Setup {
     /// The recorded steps, in order.
     pub fn recorded_steps(&self) -> Vec<u64> {
         (0..=self.steps).filter(|k| self.records(*k)).collect()
+    }
+}
+
+/// The plan as the scenario's `refine` wants it, for a chain starting from `(positions,
+/// velocities)`.
+fn refined(s: &Scenario, plan: Plan, positions: &[[f64; 3]], velocities: &[[f64; 3]]) -> Result<Plan, SetupError> {
+    match s.refine {
+        Refine::None => Ok(plan),
+        Refine::Discrete => {
+            let chain = refine::Chain { n_agents: s.agents, dt_secs: s.dt_secs() };
+            Ok(refine::refine(plan, chain, positions, velocities, &refine::Options::default())?)
+        }
     }
 }
