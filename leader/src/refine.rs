@@ -194,10 +194,15 @@ pub fn refine(
 
     // The basis of each leader that can move before arrival.
     let omega_max = modes.theta[modes.m - 1] / dt;
-    let bases: Vec<Basis> = [End::Left, End::Right]
+    let mut bases: Vec<Basis> = [End::Left, End::Right]
         .into_iter()
         .filter_map(|end| Basis::new(end, plan.settle_secs(end), dt, omega_max, opts.max_basis))
         .collect();
+    let mut offset = 0;
+    for b in &mut bases {
+        b.offset = offset;
+        offset += b.len;
+    }
     if bases.is_empty() {
         return Ok(plan.with_corrections([None, None], report));
     }
@@ -532,21 +537,13 @@ fn geometric(alpha: f64, terms: usize) -> Complex<f64> {
 /// `xi_n = dt^2 beta_k / sin(theta_k) Im S_n` and `v_n dt/sin(theta_k) = dt^2 beta_k /
 /// sin(theta_k) Re S_n`, with `S_n = sum_j u_j e^{i (n-j) theta_k}`.
 fn response_matrix(modes: &Modes, bases: &[Basis], n_a: usize, gain: f64, dt: f64) -> DMatrix<f64> {
-    let mut offset = 0;
-    let bases: Vec<Basis> = bases
-        .iter()
-        .map(|b| {
-            let out = Basis { offset, ..*b };
-            offset += b.len;
-            out
-        })
-        .collect();
     let m = modes.m;
-    let mut a = DMatrix::zeros(2 * m, offset);
+    let cols = bases.iter().map(|b| b.offset + b.len).max().unwrap_or(0);
+    let mut a = DMatrix::zeros(2 * m, cols);
     for k in 1..=m {
         let theta = modes.theta[k - 1];
         let turn = Complex::from_polar(1.0, n_a as f64 * theta);
-        for b in &bases {
+        for b in bases {
             let j_in = if b.end == End::Left { 1 } else { m };
             let coef = dt * dt * gain * modes.phi(k, j_in) / theta.sin();
             let gamma = b.g() * dt;

@@ -4,6 +4,8 @@
 //! 1. Error after arrival vs N, open loop and with each post-arrival feedback.
 //! 2. Window error vs T for the one-sided and two-sided plans ("refused" at T <= T_min).
 //! 3. Peak accelerations vs N.
+//! 4. The continuum plan against the plan refined for the discrete chain
+//!    (`refine = "discrete"`): window error, late window, effort and planning time vs N.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -127,12 +129,65 @@ pub fn cmd_study(a: &StudyArgs) -> Result<(), CliError> {
         writeln!(md, "| {n} | {w:.2e} | {f:.3} | {l:.3} |").ok();
     }
 
+    refine_table(&mut md, a)?;
+
     print!("{md}");
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let f = dir.join("study.md");
         std::fs::write(&f, &md).with_context(|| format!("writing {}", f.display()))?;
         eprintln!("wrote {}", f.display());
+    }
+    Ok(())
+}
+
+/// Study 4: `refine = "none"` vs `"discrete"`, both methods, at every size.
+fn refine_table(md: &mut String, a: &StudyArgs) -> Result<(), CliError> {
+    let p = &a.preset;
+    let s0 = scenario(p, &[])?;
+    let (c, t) = (s0.wave_speed, s0.t_arrive_secs);
+    let dur = format!("{}", t + 4.0 / c);
+    writeln!(md, "\n### Continuum plan vs plan refined for the discrete chain ({p}, T = {t} s, c = {c}, Courant {})\n", s0.courant()).ok();
+    writeln!(
+        md,
+        "Max error over [T, T+2/c] (and [T+2/c, T+4/c]), no feedback; peak follower / leader acceleration; \
+         plan time: making the plan (the refinement is nearly all of it for `discrete`).\n"
+    )
+    .ok();
+    writeln!(
+        md,
+        "| N | method | none: window / late | discrete: window / late | gain | peak follower none / discrete | peak leader none / discrete | plan time none / discrete (s) |\n|---|---|---|---|---|---|---|---|"
+    )
+    .ok();
+    for &n in &a.sizes {
+        for m in ["one-sided", "two-sided"] {
+            eprintln!("study: refine, N = {n}, {m} ...");
+            let mut cells = Vec::new();
+            for r in ["none", "discrete"] {
+                let sc = scenario(p, &[("agents", n.to_string()), ("method", m.into()), ("duration_secs", dur.clone()), ("refine", r.into())])?;
+                let t0 = std::time::Instant::now();
+                let setup = Setup::new(sc).map_err(CliError::bad_input)?;
+                let plan_secs = t0.elapsed().as_secs_f64();
+                let out = simulate(&setup, &mut |_| {});
+                cells.push((Summary::new("simulate", &setup, &out.metrics, out.steps_done, PerfSummary::default()), plan_secs));
+            }
+            let (none, disc) = (&cells[0], &cells[1]);
+            let w = |s: &Summary| format!("{} / {}", e(Some(s.error.window_max)), e(s.error.late_window_max));
+            writeln!(
+                md,
+                "| {n} | {m} | {} | {} | {:.0}x | {:.3} / {:.3} | {:.3} / {:.3} | {:.3} / {:.3} |",
+                w(&none.0),
+                w(&disc.0),
+                none.0.error.window_max / disc.0.error.window_max,
+                none.0.effort.follower_accel_max,
+                disc.0.effort.follower_accel_max,
+                none.0.effort.leader_accel_max,
+                disc.0.effort.leader_accel_max,
+                none.1,
+                disc.1
+            )
+            .ok();
+        }
     }
     Ok(())
 }

@@ -23,6 +23,8 @@ pub struct Summary {
     pub target: String,
     pub seed: u64,
     pub record_stride: u64,
+    /// How the leaders' plan was made (`refine`) and, if refined, what that did.
+    pub plan: PlanSummary,
     pub error: ErrorSummary,
     pub effort: EffortSummary,
     pub perf: PerfSummary,
@@ -47,6 +49,45 @@ pub struct ErrorSummary {
     /// Over `[T + 2/c, T + 4/c]` and `[T + 4/c, T + 6/c]`, when the run lasts that long.
     pub late_window_max: Option<f64>,
     pub later_window_max: Option<f64>,
+}
+
+/// The plan of leg 0 (legs refine theirs at their hand-over, the same way).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PlanSummary {
+    /// "none" (the continuum plan) or "discrete" (refined for the discrete chain).
+    pub refine: String,
+    /// On the planner's chain model: a bound on any robot's distance from its target
+    /// after arrival, of the continuum plan and of the plan used (`predicted_residual`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub continuum_residual: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub predicted_residual: Option<f64>,
+    /// The correction's size: largest leader displacement and acceleration it adds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub correction_max: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub correction_accel_max: Option<f64>,
+    /// Basis functions of the left and right leader's correction (0: not corrected).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub basis: Option<[usize; 2]>,
+    /// The ridge weight chosen (relative to the normal matrix's largest eigenvalue).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ridge: Option<f64>,
+}
+
+impl PlanSummary {
+    pub fn of(setup: &Setup) -> PlanSummary {
+        let r = setup.plan.refinement();
+        PlanSummary {
+            refine: setup.scenario.refine.name().to_string(),
+            continuum_residual: r.map(|r| r.residual_before),
+            predicted_residual: r.map(|r| r.residual_after),
+            correction_max: r.map(|r| r.correction_max),
+            correction_accel_max: r.map(|r| r.correction_accel_max),
+            basis: r.map(|r| r.basis),
+            ridge: r.map(|r| r.ridge).filter(|v| v.is_finite()),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -99,6 +140,7 @@ impl Summary {
             target: s.target.kind_name().to_string(),
             seed: s.seed,
             record_stride: setup.record_stride,
+            plan: PlanSummary::of(setup),
             error: ErrorSummary {
                 at_arrival_max: m.at_arrival_max,
                 at_arrival_rms: m.at_arrival_rms,
