@@ -219,6 +219,36 @@ fn reformation_legs_are_bit_identical_in_the_runtime() {
 }
 
 #[test]
+fn refined_plans_run_bit_identical_to_simulate() {
+    watchdog(300, "refine bit-identity", || {
+        for (preset, n, method) in [("knot", "40", "one-sided"), ("circle", "30", "two-sided")] {
+            let s = setup(preset, &[("agents", n), ("method", method), ("refine", "discrete")]);
+            assert!(s.plan.refinement().is_some_and(|r| r.basis[1] > 0), "{preset}: the plan was not refined");
+            let tag = format!("refine-{preset}-{n}-{method}");
+            let (run, sim) = run_both(&s, &tag);
+            assert_eq!(run, sim, "{tag}: runtime and simulator differ");
+        }
+        // Re-formation: every leg's plan is refined at its hand-over from the robots' states.
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/reformation.toml");
+        let source = wavechain_config::Source {
+            preset: None,
+            file: Some(path),
+            overrides: vec![("agents".into(), "20".into()), ("refine".into(), "discrete".into())],
+        };
+        let s = Setup::new(wavechain_config::load(&source).unwrap_or_else(|e| panic!("{e}")))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let dir = scratch("refine-legs");
+        let mut swarm = Swarm::launch(&s, &options(&dir)).unwrap_or_else(|e| panic!("{e}"));
+        swarm.run_scenario(&s, &mut |_| {}).unwrap_or_else(|e| panic!("{e}"));
+        let (run, _) = swarm.recording(&s);
+        drop(swarm);
+        let sim = simulate(&s, &mut |_| {});
+        assert_eq!(run, sim.recording, "refined re-formation: runtime and simulator differ");
+        let _ = std::fs::remove_dir_all(&dir);
+    });
+}
+
+#[test]
 fn a_launch_that_cannot_spawn_fails_cleanly() {
     watchdog(60, "bad robot binary", || {
         let s = setup("circle", &[("agents", "8")]);
