@@ -37,8 +37,10 @@ pub struct Scenario {
     pub seed: u64,
     /// How a closed target curve is sampled.
     pub closed_curve: ClosedCurve,
-    /// Whether the leaders' plans are corrected for the discrete chain (see [`Refine`]).
-    pub refine: Refine,
+    /// Whether the leaders' plans are corrected for the discrete chain (see [`Refine`]);
+    /// `None` -> `discrete` with the Verlet integrator, `none` with RK4 (see
+    /// [`Scenario::refine`]). The paper's presets set `none`.
+    pub refine: Option<Refine>,
     /// The formation to reach.
     pub target: TargetSpec,
     /// Where the robots start (at rest).
@@ -75,7 +77,7 @@ impl Default for Scenario {
             record_stride: None,
             seed: 0,
             closed_curve: ClosedCurve::Coincide,
-            refine: Refine::None,
+            refine: None,
             target: TargetSpec::default(),
             initial: InitialSpec::Origin,
             runtime: RuntimeSpec::default(),
@@ -110,6 +112,15 @@ impl Scenario {
                 self.target.natural_dims().max(initial).max(legs)
             }
         }
+    }
+
+    /// Resolved refinement: `refine`, else `discrete` for the Verlet chain (the plans
+    /// then arrive on the discrete chain, README "Decisions") and `none` for RK4.
+    pub fn refine(&self) -> Refine {
+        self.refine.unwrap_or(match self.integrator {
+            Integrator::Verlet => Refine::Discrete,
+            Integrator::Rk4 => Refine::None,
+        })
     }
 
     /// Grid spacing h = 1/(N-1).
@@ -229,10 +240,10 @@ pub enum ClosedCurve {
 #[serde(rename_all = "kebab-case")]
 pub enum Refine {
     /// The paper's plan on the wave-equation limit (an O(h^2) residual at arrival).
-    #[default]
     None,
     /// The continuum plan plus a smooth correction of each steering leader's path that
     /// zeroes the discrete chain's state at arrival under the Verlet steps (`leader::refine`).
+    #[default]
     Discrete,
 }
 

@@ -273,7 +273,7 @@ pub fn validate(s: &Scenario) -> Vec<Problem> {
         c.curve(&format!("legs[{i}].target"), &leg.target);
     }
     crate::feedback::validate(s, agents_ok && c_ok && t_ok && dt_ok, &mut c.problems);
-    if s.refine == crate::Refine::Discrete && s.integrator != crate::Integrator::Verlet {
+    if s.refine == Some(crate::Refine::Discrete) && s.integrator != crate::Integrator::Verlet {
         c.push("refine", "refine = \"discrete\" models the chain's Verlet steps: it needs integrator = \"verlet\"".into());
     }
     match &s.initial {

@@ -2,7 +2,8 @@
 //! N = 100 and N = 1000 (the paper's Sect. 5), each run through the multi-process runtime
 //! (or the simulator with `--in-process`) into `<out>/<target>-<N>/` with its own report,
 //! then side-by-side figures and `<out>/paper.md` with the table of window errors and
-//! peak accelerations.
+//! peak accelerations. Next to the paper's numbers the table has the window error of the
+//! same scenario with `refine = "discrete"` (in-process); the figures stay the paper's plan.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -44,6 +45,7 @@ pub fn paper(plan: &PaperPlan) -> Result<PathBuf, CliError> {
     eprintln!("paper: {} runs ({mode}) into {}", jobs.len(), plan.out.display());
     let started = Instant::now();
     let mut runs: Vec<RunData> = Vec::new();
+    let mut refined: Vec<f64> = Vec::new();
     for (i, (target, n, setup)) in jobs.iter().enumerate() {
         let dir = plan.out.join(format!("{target}-{n}"));
         eprintln!(
@@ -89,13 +91,25 @@ pub fn paper(plan: &PaperPlan) -> Result<PathBuf, CliError> {
             summary.effort.leader_accel_max
         );
         runs.push(data);
+        refined.push(refined_window_max(&setup.scenario)?);
     }
     eprintln!("paper: figures ...");
-    let md = composite(&runs, &plan.out, mode).map_err(anyhow::Error::new)?;
+    let md = composite(&runs, &refined, &plan.out, mode).map_err(anyhow::Error::new)?;
     let f = plan.out.join("paper.md");
     std::fs::write(&f, md).with_context(|| format!("writing {}", f.display()))?;
     eprintln!("paper: done in {:.1} s; wrote {}", started.elapsed().as_secs_f64(), f.display());
     Ok(f)
+}
+
+/// The window error of the same scenario with the plan refined for the discrete chain
+/// (simulator: the same trajectory as the runtime's).
+fn refined_window_max(s: &wavechain_config::Scenario) -> Result<f64, CliError> {
+    let mut s = s.clone();
+    s.refine = Some(wavechain_config::Refine::Discrete);
+    let setup = Setup::new(s).map_err(CliError::bad_input)?;
+    let out = crate::sim::simulate(&setup, &mut |_| {});
+    let summary = crate::summary::Summary::new("simulate", &setup, &out.metrics, out.steps_done, Default::default());
+    Ok(summary.error.window_max)
 }
 
 fn find<'a>(runs: &'a [RunData], target: &str) -> Vec<&'a RunData> {
@@ -105,7 +119,7 @@ fn find<'a>(runs: &'a [RunData], target: &str) -> Vec<&'a RunData> {
 }
 
 /// The side-by-side figures and paper.md.
-fn composite(runs: &[RunData], out: &Path, mode: &str) -> Result<String, report::ReportError> {
+fn composite(runs: &[RunData], refined: &[f64], out: &Path, mode: &str) -> Result<String, report::ReportError> {
     let mut md = String::new();
     let _ = writeln!(md, "# The paper's evidence, regenerated\n");
     let _ = writeln!(
@@ -116,26 +130,31 @@ fn composite(runs: &[RunData], out: &Path, mode: &str) -> Result<String, report:
     );
     let _ = writeln!(
         md,
-        "| target | N | error at T, max [m] | window [T, T+2/c] max [m] | window rms [m] | peak follower accel [m/s²] | peak leader accel [m/s²] | wall [s] |"
+        "| target | N | error at T, max [m] | window [T, T+2/c] max [m] | window max, refined plan [m] | window rms [m] | peak follower accel [m/s²] | peak leader accel [m/s²] | wall [s] |"
     );
-    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|");
-    for r in runs {
+    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for (i, r) in runs.iter().enumerate() {
         let g = |k: &str| r.summary_f64(k).map_or("—".to_string(), |v| format!("{v:.3e}"));
         let a = |k: &str| r.summary_f64(k).map_or("—".to_string(), |v| format!("{v:.4}"));
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.scenario.target.kind_name(),
             r.n,
             g("error.at_arrival_max"),
             g("error.window_max"),
+            refined.get(i).map_or("—".to_string(), |v| format!("{v:.3e}")),
             g("error.window_rms"),
             a("effort.follower_accel_max"),
             a("effort.leader_accel_max"),
             r.summary_f64("perf.wall_secs").map_or("—".to_string(), |v| format!("{v:.2}")),
         );
     }
-    md.push('\n');
+    let _ = writeln!(
+        md,
+        "\n*Refined plan*: the same scenario with `refine = \"discrete\"` (simulator), the leaders' paths \
+         corrected for the discrete chain (`leader/REFINE.md`); every figure below is the paper's plan.\n"
+    );
     // The paper's claim, checked: the larger chain stays closer to the target after T.
     let mut targets: Vec<&str> = runs.iter().map(|r| r.scenario.target.kind_name()).collect();
     targets.dedup();

@@ -179,7 +179,7 @@ impl Setup {
 /// The plan as the scenario's `refine` wants it, for a chain starting from `(positions,
 /// velocities)`.
 fn refined(s: &Scenario, plan: Plan, positions: &[[f64; 3]], velocities: &[[f64; 3]]) -> Result<Plan, SetupError> {
-    match s.refine {
+    match s.refine() {
         Refine::None => Ok(plan),
         Refine::Discrete => {
             let chain = refine::Chain { n_agents: s.agents, dt_secs: s.dt_secs() };

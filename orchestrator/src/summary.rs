@@ -79,7 +79,7 @@ impl PlanSummary {
     pub fn of(setup: &Setup) -> PlanSummary {
         let r = setup.plan.refinement();
         PlanSummary {
-            refine: setup.scenario.refine.name().to_string(),
+            refine: setup.scenario.refine().name().to_string(),
             continuum_residual: r.map(|r| r.residual_before),
             predicted_residual: r.map(|r| r.residual_after),
             correction_max: r.map(|r| r.correction_max),
