@@ -282,7 +282,10 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
     }
     crate::feedback::validate(s, agents_ok && c_ok && t_ok && dt_ok, &mut c.problems);
     if s.refine == Some(crate::Refine::Discrete) && s.integrator != crate::Integrator::Verlet {
-        c.push("refine", "refine = \"discrete\" models the chain's Verlet steps: it needs integrator = \"verlet\"".into());
+        c.push(
+            "refine",
+            "refine = \"discrete\" models the chain's Verlet steps: it needs integrator = \"verlet\"".into(),
+        );
     }
     match &s.initial {
         InitialSpec::Origin => {}

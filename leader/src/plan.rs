@@ -7,8 +7,8 @@
 //! acceleration are exact derivatives of its position.
 
 use crate::curve::Curve;
-use crate::refine::{Correction, RefineReport};
 use crate::jet::{add3, const3, mul3, scale3, sub3, value3, Jet, Jet3};
+use crate::refine::{Correction, RefineReport};
 use crate::step::Step;
 
 /// Which leaders steer.

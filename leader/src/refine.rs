@@ -264,8 +264,7 @@ pub fn refine(
                 ddu = ddu.max(norm([j[0].dd, j[1].dd, j[2].dd]));
             }
         }
-        report.basis = [End::Left, End::Right]
-            .map(|end| bases.iter().find(|b| b.end == end).map_or(0, |b| b.len));
+        report.basis = [End::Left, End::Right].map(|end| bases.iter().find(|b| b.end == end).map_or(0, |b| b.len));
         report.residual_after = residual;
         report.correction_max = du;
         report.correction_accel_max = ddu;
@@ -513,9 +512,7 @@ fn corrections_of(bases: &[Basis], y: &[DVector<f64>]) -> Vec<Correction> {
         .iter()
         .map(|b| Correction {
             settle_secs: b.settle,
-            coefficients: (0..b.len)
-                .map(|m| std::array::from_fn(|d| y[d][b.offset + m] / b.weight(m + 1)))
-                .collect(),
+            coefficients: (0..b.len).map(|m| std::array::from_fn(|d| y[d][b.offset + m] / b.weight(m + 1))).collect(),
         })
         .collect()
 }
@@ -613,7 +610,9 @@ mod tests {
             for mm in 1..=b.len {
                 let corr = Correction {
                     settle_secs: b.settle,
-                    coefficients: (1..=b.len).map(|q| if q == mm { [1.0 / b.weight(mm), 0.0, 0.0] } else { [0.0; 3] }).collect(),
+                    coefficients: (1..=b.len)
+                        .map(|q| if q == mm { [1.0 / b.weight(mm), 0.0, 0.0] } else { [0.0; 3] })
+                        .collect(),
                 };
                 let leaders = |k: usize| {
                     let u = [corr.eval(k as f64 * dt)[0].v, 0.0, 0.0];
@@ -631,5 +630,4 @@ mod tests {
             }
         }
     }
-
 }

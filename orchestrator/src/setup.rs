@@ -147,8 +147,15 @@ impl Setup {
         let leg = &self.legs[i];
         let duration = leg.t_arrive_secs - self.t_of(leg.handover_step);
         let target = plan_of::shaped(&s.legs[i - 1].target, s);
-        let plan =
-            handover::leg_plan(s.wave_speed, duration, plan_of::method(s), plan_of::step(s), target, positions, velocities)?;
+        let plan = handover::leg_plan(
+            s.wave_speed,
+            duration,
+            plan_of::method(s),
+            plan_of::step(s),
+            target,
+            positions,
+            velocities,
+        )?;
         refined(s, plan, positions, velocities)
     }
 

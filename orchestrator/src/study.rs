@@ -147,7 +147,12 @@ fn refine_table(md: &mut String, a: &StudyArgs) -> Result<(), CliError> {
     let s0 = scenario(p, &[])?;
     let (c, t) = (s0.wave_speed, s0.t_arrive_secs);
     let dur = format!("{}", t + 4.0 / c);
-    writeln!(md, "\n### Continuum plan vs plan refined for the discrete chain ({p}, T = {t} s, c = {c}, Courant {})\n", s0.courant()).ok();
+    writeln!(
+        md,
+        "\n### Continuum plan vs plan refined for the discrete chain ({p}, T = {t} s, c = {c}, Courant {})\n",
+        s0.courant()
+    )
+    .ok();
     writeln!(
         md,
         "Max error over [T, T+2/c] (and [T+2/c, T+4/c]), no feedback; peak follower / leader acceleration; \
@@ -164,12 +169,23 @@ fn refine_table(md: &mut String, a: &StudyArgs) -> Result<(), CliError> {
             eprintln!("study: refine, N = {n}, {m} ...");
             let mut cells = Vec::new();
             for r in ["none", "discrete"] {
-                let sc = scenario(p, &[("agents", n.to_string()), ("method", m.into()), ("duration_secs", dur.clone()), ("refine", r.into())])?;
+                let sc = scenario(
+                    p,
+                    &[
+                        ("agents", n.to_string()),
+                        ("method", m.into()),
+                        ("duration_secs", dur.clone()),
+                        ("refine", r.into()),
+                    ],
+                )?;
                 let t0 = std::time::Instant::now();
                 let setup = Setup::new(sc).map_err(CliError::bad_input)?;
                 let plan_secs = t0.elapsed().as_secs_f64();
                 let out = simulate(&setup, &mut |_| {});
-                cells.push((Summary::new("simulate", &setup, &out.metrics, out.steps_done, PerfSummary::default()), plan_secs));
+                cells.push((
+                    Summary::new("simulate", &setup, &out.metrics, out.steps_done, PerfSummary::default()),
+                    plan_secs,
+                ));
             }
             let (none, disc) = (&cells[0], &cells[1]);
             let w = |s: &Summary| format!("{} / {}", e(Some(s.error.window_max)), e(s.error.late_window_max));

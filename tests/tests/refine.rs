@@ -29,14 +29,22 @@ fn run(s: Scenario) -> Summary {
 fn pair(target: &str, method: &str, n: &str) -> (Summary, Summary) {
     let dur = if n == "100" { "4" } else { "3" };
     let o = |refine| {
-        preset(target, &[("agents", n), ("method", method), ("courant", "0.5"), ("duration_secs", dur), ("refine", refine)])
+        preset(
+            target,
+            &[("agents", n), ("method", method), ("courant", "0.5"), ("duration_secs", dur), ("refine", refine)],
+        )
     };
     (run(o("none")), run(o("discrete")))
 }
 
 #[test]
 fn refined_plans_meet_the_bounds_at_the_same_effort() {
-    let cases = [("circle", "two-sided", 1e-6), ("knot", "two-sided", 5e-4), ("knot", "one-sided", 2e-3), ("circle", "one-sided", 5e-4)];
+    let cases = [
+        ("circle", "two-sided", 1e-6),
+        ("knot", "two-sided", 5e-4),
+        ("knot", "one-sided", 2e-3),
+        ("circle", "one-sided", 5e-4),
+    ];
     for (target, method, bound) in cases {
         let mut refined_100 = f64::NAN;
         for n in ["100", "1000"] {
@@ -51,11 +59,20 @@ fn refined_plans_meet_the_bounds_at_the_same_effort() {
                 assert!(e1 <= bound, "{target} {method} N={n}: refined window {e1:e} above {bound:e}");
                 refined_100 = e1;
             } else {
-                assert!(e1 <= refined_100, "{target} {method}: N=1000 refined {e1:e} above N=100 refined {refined_100:e}");
+                assert!(
+                    e1 <= refined_100,
+                    "{target} {method}: N=1000 refined {e1:e} above N=100 refined {refined_100:e}"
+                );
             }
             let grow = |a: f64, b: f64| (b - a).abs() / a;
-            assert!(grow(none.effort.follower_accel_max, disc.effort.follower_accel_max) <= 0.05, "{target} {method} N={n}: follower effort");
-            assert!(grow(none.effort.leader_accel_max, disc.effort.leader_accel_max) <= 0.05, "{target} {method} N={n}: leader effort");
+            assert!(
+                grow(none.effort.follower_accel_max, disc.effort.follower_accel_max) <= 0.05,
+                "{target} {method} N={n}: follower effort"
+            );
+            assert!(
+                grow(none.effort.leader_accel_max, disc.effort.leader_accel_max) <= 0.05,
+                "{target} {method} N={n}: leader effort"
+            );
             // Undamped, nothing rings: the window after is as small as the first.
             if n == "100" {
                 assert!(late <= 1.5 * e1.max(1e-12), "{target} {method} N={n}: late window {late:e} vs {e1:e}");
@@ -101,7 +118,12 @@ fn every_leg_of_a_reformation_is_refined_from_the_handover_state() {
     let (none, disc) = (legs("none"), legs("discrete"));
     assert_eq!(none.len(), 3);
     for (i, (a, b)) in none.iter().zip(&disc).enumerate() {
-        eprintln!("leg {i}: window none {:.3e} discrete {:.3e} ({:.0}x)", a.window_max, b.window_max, a.window_max / b.window_max);
+        eprintln!(
+            "leg {i}: window none {:.3e} discrete {:.3e} ({:.0}x)",
+            a.window_max,
+            b.window_max,
+            a.window_max / b.window_max
+        );
         assert!(b.window_max * 10.0 <= a.window_max, "leg {i}: {:e} vs {:e}", b.window_max, a.window_max);
     }
 }
@@ -112,7 +134,16 @@ fn every_leg_of_a_reformation_is_refined_from_the_handover_state() {
 fn refines_any_courant_number_and_start_formation() {
     for (courant, method) in [("0.3", "two-sided"), ("0.77", "one-sided"), ("0.95", "two-sided")] {
         let case = |refine| {
-            let s = preset("circle", &[("agents", "60"), ("courant", courant), ("method", method), ("refine", refine), ("t_arrive_secs", "1.7")]);
+            let s = preset(
+                "circle",
+                &[
+                    ("agents", "60"),
+                    ("courant", courant),
+                    ("method", method),
+                    ("refine", refine),
+                    ("t_arrive_secs", "1.7"),
+                ],
+            );
             run(s).error.window_max
         };
         let (a, b) = (case("none"), case("discrete"));
