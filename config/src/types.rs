@@ -37,6 +37,10 @@ pub struct Scenario {
     pub seed: u64,
     /// How a closed target curve is sampled.
     pub closed_curve: ClosedCurve,
+    /// Whether the leaders' plans are corrected for the discrete chain (see [`Refine`]);
+    /// `None` -> `discrete` with the Verlet integrator, `none` with RK4 (see
+    /// [`Scenario::refine`]). The paper's presets set `none`.
+    pub refine: Option<Refine>,
     /// The formation to reach.
     pub target: TargetSpec,
     /// Where the robots start (at rest).
@@ -73,6 +77,7 @@ impl Default for Scenario {
             record_stride: None,
             seed: 0,
             closed_curve: ClosedCurve::Coincide,
+            refine: None,
             target: TargetSpec::default(),
             initial: InitialSpec::Origin,
             runtime: RuntimeSpec::default(),
@@ -107,6 +112,15 @@ impl Scenario {
                 self.target.natural_dims().max(initial).max(legs)
             }
         }
+    }
+
+    /// Resolved refinement: `refine`, else `discrete` for the Verlet chain (the plans
+    /// then arrive on the discrete chain, README "Decisions") and `none` for RK4.
+    pub fn refine(&self) -> Refine {
+        self.refine.unwrap_or(match self.integrator {
+            Integrator::Verlet => Refine::Discrete,
+            Integrator::Rk4 => Refine::None,
+        })
     }
 
     /// Grid spacing h = 1/(N-1).
@@ -219,6 +233,28 @@ pub enum ClosedCurve {
     Coincide,
     /// Sample on x_j*(N-1)/N so the leaders end one spacing apart.
     Spaced,
+}
+
+/// Which chain the leaders' plans are made for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Refine {
+    /// The paper's plan on the wave-equation limit (an O(h^2) residual at arrival).
+    None,
+    /// The continuum plan plus a smooth correction of each steering leader's path that
+    /// zeroes the discrete chain's state at arrival under the Verlet steps (`leader::refine`).
+    #[default]
+    Discrete,
+}
+
+impl Refine {
+    /// The TOML name, e.g. `discrete`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Refine::None => "none",
+            Refine::Discrete => "discrete",
+        }
+    }
 }
 
 /// Plane of a circle.
