@@ -9,8 +9,10 @@
 //! of subscriber ports (file descriptors, see the design note), and a robot writing its
 //! own slot costs no syscall. Every robot writes only its own slot and its own records;
 //! the orchestrator writes only the header's control words and, before spawning, the
-//! parameters. The layout is `#[repr(C)]` types only: like the messages, it is part of
-//! the boundary between processes.
+//! parameters. The layout (`#[repr(C)]` types, checked at compile time, versioned by a
+//! hash of itself) is in [`crate::protocol::layout`]; after creation every word another
+//! process may write is an atomic, so no reference this module hands out aliases a plain
+//! write.
 
 use std::fs::OpenOptions;
 use std::path::Path;
@@ -18,25 +20,15 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use memmap2::MmapRaw;
 
-use crate::fault::FaultRecord;
 use crate::integrate::Kinematics;
 use crate::metrics::{AgentMetrics, Windows};
+pub use crate::protocol::layout::{
+    loss, status, wait, AtomicKinematics, AtomicMetrics, FaultRecord, Header, LegParams, RecordEntry, ReplayEntry,
+    Slot, MAX_LEGS,
+};
+use crate::protocol::LAYOUT_VERSION;
 
 const MAGIC: u64 = 0x7761_7665_6368_6169; // "wavechai"
-const VERSION: u64 = 5;
-
-/// Robot status values in [`Slot::status`].
-pub mod status {
-    pub const SPAWNED: u64 = 0;
-    pub const READY: u64 = 1;
-    pub const RUNNING: u64 = 2;
-    /// Completed the last step; waiting for its neighbours to finish reading.
-    pub const DONE: u64 = 3;
-    /// Stopped early on the orchestrator's stop word.
-    pub const STOPPED: u64 = 4;
-    /// Ended on an error it could report (see the process's stderr).
-    pub const FAILED: u64 = 5;
-}
 
 /// The fingerprint of this build's robot code (see `agent/build.rs`).
 pub const BUILD_ID: &str = env!("WAVECHAIN_ROBOT_BUILD");
@@ -45,140 +37,6 @@ pub const BUILD_ID: &str = env!("WAVECHAIN_ROBOT_BUILD");
 pub fn build_id() -> u64 {
     u64::from_str_radix(BUILD_ID, 16).unwrap_or(0)
 }
-
-/// Most manoeuvres (legs) a run on the board may have.
-pub const MAX_LEGS: usize = 8;
-
-/// One robot's parameters for one leg: its target point and its forcing.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct LegParams {
-    pub forcing: [f64; 3],
-    pub target: [f64; 3],
-}
-
-/// Bits of [`Slot::wait_mask`].
-pub mod wait {
-    /// Waiting for the left neighbour's sample of the current step.
-    pub const FROM_LEFT: u64 = 1;
-    /// Waiting for the right neighbour's sample.
-    pub const FROM_RIGHT: u64 = 2;
-    /// Waiting for anything (the budget, the stop word): any publish wakes it.
-    pub const ANY: u64 = 4;
-}
-
-/// Values of [`Header::on_neighbor_loss`].
-pub mod loss {
-    pub const ABORT: u64 = 0;
-    pub const HOLD: u64 = 1;
-    pub const BRIDGE: u64 = 2;
-}
-
-/// The run's constants and control words.
-#[repr(C)]
-#[derive(Debug)]
-pub struct Header {
-    pub magic: u64,
-    pub version: u64,
-    pub run_id: u64,
-    pub n_agents: u64,
-    /// Steps of the run: robots compute states 0..=steps.
-    pub steps: u64,
-    pub record_stride: u64,
-    pub frames: u64,
-    pub dt_secs: f64,
-    /// `K = (c/h)^2`.
-    pub gain: f64,
-    pub windows: Windows,
-    /// Robots may publish states of steps `< budget` (the orchestrator owns time).
-    pub budget: AtomicU64,
-    /// Nonzero: stop now.
-    pub stop: AtomicU64,
-    /// How long one wait of a robot lasts before it re-checks the stop word and its
-    /// parent (it then waits again: the orchestrator alone decides when a stall is a hang).
-    pub wait_slice_ms: u64,
-    /// The orchestrator's pid: a robot whose parent is no longer this process exits.
-    pub orchestrator_pid: u64,
-    /// What a robot does when a neighbour is lost: [`loss::ABORT`] or [`loss::HOLD`].
-    pub on_neighbor_loss: u64,
-    /// Fault records on the board (see [`crate::fault`]).
-    pub fault_count: u64,
-    /// Paced mode: wall-clock nanoseconds per step (0: lockstep, as fast as possible).
-    /// A robot then waits for a neighbour's step-k state only until step k's wall-clock
-    /// deadline, and otherwise uses the latest sample it has (counted as stale).
-    pub paced_ns_per_step: u64,
-    /// CLOCK_MONOTONIC nanoseconds at release (paced mode's time origin).
-    pub release_mono_ns: AtomicU64,
-    /// Post-arrival feedback (see [`crate::feedback`]): from this step on (u64::MAX: never).
-    pub feedback_from_step: u64,
-    /// Follower damping weight lambda (0: off); one sub-step per step in the runtime.
-    pub damping_weight: f64,
-    /// Nonzero: the right leader absorbs from `feedback_from_step` on.
-    pub absorbing: u64,
-    /// The absorbing leader's gain `c/h` and its own target offset `p_{N-1} - p_{N-2}`.
-    pub c_over_h: f64,
-    pub absorb_offset: [f64; 3],
-    /// The orchestrator's robot-code fingerprint ([`BUILD_ID`]); robots of another build refuse.
-    pub build_id: u64,
-    /// Re-formation: manoeuvres (legs) and the step each takes over at (leg 0 at 0).
-    pub n_legs: u64,
-    pub handover_steps: [u64; MAX_LEGS],
-    pub _reserved: [u64; 8],
-}
-
-/// One robot's parameters (written before spawning) and live state (written by it).
-#[repr(C)]
-#[derive(Debug)]
-pub struct Slot {
-    // --- parameters: written by the orchestrator before the robot exists ---
-    pub start: Kinematics,
-    pub forcing: [f64; 3],
-    pub target: [f64; 3],
-    /// Per leg (see [`Header::handover_steps`]); leg 0 equals `forcing` / `target`.
-    pub legs: [LegParams; MAX_LEGS],
-    // --- live: written by the robot only ---
-    pub status: AtomicU64,
-    pub pid: AtomicU64,
-    /// Steps completed: the state of step `progress - 1` is final (0: none yet).
-    pub progress: AtomicU64,
-    /// Messages refused at the receive boundary (wrong run, agent or step, not finite).
-    pub rejected: AtomicU64,
-    /// Neighbour samples whose content was unusable (dropped, rejected, or the neighbour
-    /// lost) and replaced by the last valid one.
-    pub stale: AtomicU64,
-    /// Incoming messages lost to a drop fault (this robot's or the sender's).
-    pub dropped: AtomicU64,
-    /// Steps published: the message of step `published - 1` is out (0: none yet).
-    pub published: AtomicU64,
-    /// Set by the orchestrator when this robot is lost: `published + 1` (0: not lost).
-    /// Its neighbours apply the loss policy from its first unpublished step on.
-    pub lost_after: AtomicU64,
-    /// What this robot is blocked on, so that a neighbour wakes it only when its sample
-    /// completes the step ([`wait::FROM_LEFT`] | [`wait::FROM_RIGHT`], or [`wait::ANY`]).
-    /// Set by the robot before it sleeps; its neighbours clear their bit after publishing.
-    pub wait_mask: AtomicU64,
-    /// Bridge loss policy: `other + 1` when the orchestrator links this robot's left / right
-    /// side to robot `other` over a lost neighbour (0: not bridged).
-    pub bridge_to: [AtomicU64; 2],
-    /// Set by the robot once its bridged ports exist: the step it bridged at, plus one.
-    pub bridged_at: [AtomicU64; 2],
-    /// Forcing for bridged links (spacing 2 on the left, on the right, on both), leg 0.
-    pub bridge_forcing: [[f64; 3]; 3],
-    /// This robot's fault records: `fault_count` entries from `fault_first`.
-    pub fault_first: u64,
-    pub fault_count: u64,
-    /// Waits that timed out (the robot kept waiting).
-    pub wait_timeouts: AtomicU64,
-    /// Peak resident set size of the robot process, in KiB (written when it finishes).
-    pub peak_rss_kib: AtomicU64,
-    /// The latest completed state (valid while the robot is paused at the budget).
-    pub state: Kinematics,
-    /// Accounting, written at every recorded frame and at the end.
-    pub metrics: AgentMetrics,
-}
-
-/// A leader's replay table entry: the plan at one step.
-pub type ReplayEntry = Kinematics;
 
 /// The shared mapping.
 pub struct Board {
@@ -189,8 +47,8 @@ pub struct Board {
     faults: usize,
 }
 
-// Safety: the board is plain shared memory; every field that more than one process
-// writes is an atomic, and each non-atomic field has exactly one writer (see module doc).
+// Safety: the board is plain shared memory; after `create` every field that any process
+// writes is an atomic, and the others are never written again (see `protocol::layout`).
 unsafe impl Send for Board {}
 unsafe impl Sync for Board {}
 
@@ -198,20 +56,32 @@ unsafe impl Sync for Board {}
 pub enum BoardError {
     #[error("run board {path}: {source}")]
     Io { path: String, source: std::io::Error },
-    #[error("run board {path} is not a wavechain board of this version (or is truncated)")]
-    Invalid { path: String },
+    #[error("run board {path} is not a wavechain run board (bad magic number)")]
+    NotABoard { path: String },
+    #[error("run board {path} is truncated: {len} bytes, its header needs {need}")]
+    Truncated { path: String, len: usize, need: usize },
+    #[error("run board {path} has layout version {found:016x}, this robot reads {expected:016x}: the orchestrator and the robots lay the board out differently")]
+    OtherVersion { path: String, found: u64, expected: u64 },
     #[error("this robot binary is from another build ({mine}) than the orchestrator ({theirs:016x}): rebuild with `cargo build --release --workspace`")]
     OtherBuild { mine: &'static str, theirs: u64 },
 }
 
-/// Sizes of the regions, in bytes.
-fn layout(n: usize, steps: usize, frames: usize, faults: usize) -> [usize; 6] {
-    let header = std::mem::size_of::<Header>();
-    let slots = n * std::mem::size_of::<Slot>();
-    let replay = 2 * (steps + 1) * std::mem::size_of::<ReplayEntry>();
-    let fault = faults * std::mem::size_of::<FaultRecord>();
-    let records = n * frames * std::mem::size_of::<[f64; 3]>();
-    [header, slots, replay, fault, records, header + slots + replay + fault + records]
+/// Byte offsets of the regions, and the total size.
+struct Layout {
+    slots: usize,
+    replay: usize,
+    faults: usize,
+    records: usize,
+    total: usize,
+}
+
+fn layout(n: usize, steps: usize, frames: usize, faults: usize) -> Layout {
+    let slots = std::mem::size_of::<Header>();
+    let replay = slots + n * std::mem::size_of::<Slot>();
+    let fault = replay + 2 * (steps + 1) * std::mem::size_of::<ReplayEntry>();
+    let records = fault + faults * std::mem::size_of::<FaultRecord>();
+    let total = records + n * frames * std::mem::size_of::<RecordEntry>();
+    Layout { slots, replay, faults: fault, records, total }
 }
 
 /// What the orchestrator fills the board with.
@@ -228,7 +98,7 @@ pub struct BoardInit<'a> {
     pub forcing: &'a [[f64; 3]],
     pub targets: &'a [[f64; 3]],
     /// The two leaders' plans at every step 0..=steps.
-    pub replay: [&'a [ReplayEntry]; 2],
+    pub replay: [&'a [Kinematics]; 2],
     /// Step-exact fault records, sorted by robot.
     pub faults: &'a [FaultRecord],
     pub on_neighbor_loss: u64,
@@ -241,44 +111,28 @@ pub struct BoardInit<'a> {
 }
 
 /// Post-arrival feedback settings for the robots (see [`crate::feedback`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FeedbackInit {
-    pub from_step: u64,
-    pub damping_weight: f64,
-    pub absorbing: bool,
-    pub c_over_h: f64,
-    pub absorb_offset: [f64; 3],
-}
-
-impl Default for FeedbackInit {
-    fn default() -> Self {
-        FeedbackInit {
-            from_step: u64::MAX,
-            damping_weight: 0.0,
-            absorbing: false,
-            c_over_h: 0.0,
-            absorb_offset: [0.0; 3],
-        }
-    }
-}
+pub type FeedbackInit = crate::feedback::Settings;
 
 impl Board {
     /// Create (or replace) the board file and fill in everything but the live fields.
     pub fn create(path: &Path, init: &BoardInit) -> Result<Board, BoardError> {
         let n = init.start.len();
         let (steps, frames, faults) = (init.steps as usize, init.frames as usize, init.faults.len());
-        let total = layout(n, steps, frames, faults)[5];
+        let total = layout(n, steps, frames, faults).total;
         let io = |source| BoardError::Io { path: path.display().to_string(), source };
         let file = OpenOptions::new().read(true).write(true).create(true).truncate(true).open(path).map_err(io)?;
         file.set_len(total as u64).map_err(io)?;
         let map = MmapRaw::map_raw(&file).map_err(io)?;
         let board = Board { map, n, steps, frames, faults };
-        // Safety: fresh zeroed mapping of the right size; nothing else maps it yet.
+        let feedback = &init.feedback;
+        // Safety: fresh zeroed mapping of the right size; nothing else maps it yet. These
+        // are the only plain writes to the board; everything written later is atomic.
         unsafe {
             let h = board.map.as_mut_ptr() as *mut Header;
             h.write(Header {
                 magic: MAGIC,
-                version: VERSION,
+                version: LAYOUT_VERSION,
+                build_id: build_id(),
                 run_id: init.run_id,
                 n_agents: n as u64,
                 steps: init.steps,
@@ -287,36 +141,36 @@ impl Board {
                 dt_secs: init.dt_secs,
                 gain: init.gain,
                 windows: init.windows,
-                budget: AtomicU64::new(0),
-                stop: AtomicU64::new(0),
                 wait_slice_ms: init.wait_slice_ms,
                 orchestrator_pid: u64::from(std::process::id()),
                 on_neighbor_loss: init.on_neighbor_loss,
                 fault_count: faults as u64,
                 paced_ns_per_step: init.paced_ns_per_step,
+                feedback_from_step: feedback.from_step,
+                damping_weight: feedback.damping_weight,
+                absorbing: u64::from(feedback.absorbing),
+                c_over_h: feedback.c_over_h,
+                absorb_offset: feedback.absorb_offset,
+                n_legs: init.legs.len().clamp(1, MAX_LEGS) as u64,
+                handover_steps: std::array::from_fn(|i| match init.legs.get(i) {
+                    Some(l) => l.0,
+                    None if i == 0 => 0,
+                    None => u64::MAX,
+                }),
+                budget: AtomicU64::new(0),
+                stop: AtomicU64::new(0),
                 release_mono_ns: AtomicU64::new(0),
-                feedback_from_step: init.feedback.from_step,
-                damping_weight: init.feedback.damping_weight,
-                absorbing: u64::from(init.feedback.absorbing),
-                c_over_h: init.feedback.c_over_h,
-                absorb_offset: init.feedback.absorb_offset,
-                build_id: build_id(),
-                n_legs: init.legs.len().min(MAX_LEGS) as u64,
-                handover_steps: std::array::from_fn(|i| init.legs.get(i).map_or(u64::MAX, |l| l.0)),
-                _reserved: [0; 8],
             });
             for j in 0..n {
                 let first = init.faults.partition_point(|f| (f.agent as usize) < j);
                 let count = init.faults[first..].iter().take_while(|f| f.agent as usize == j).count();
+                let leg0 = LegParams { forcing: init.forcing[j], target: init.targets[j] };
                 board.slot_ptr(j).write(Slot {
                     start: init.start[j],
-                    forcing: init.forcing[j],
-                    target: init.targets[j],
-                    legs: std::array::from_fn(|i| {
-                        init.legs
-                            .get(i)
-                            .map_or(LegParams { forcing: init.forcing[j], target: init.targets[j] }, |l| l.1[j])
-                    }),
+                    legs: std::array::from_fn(|i| init.legs.get(i).map_or(leg0, |l| l.1[j])),
+                    bridge_forcing: init.bridge_forcing.get(j).copied().unwrap_or([[0.0; 3]; 3]),
+                    fault_first: first as u64,
+                    fault_count: count as u64,
                     status: AtomicU64::new(status::SPAWNED),
                     pid: AtomicU64::new(0),
                     progress: AtomicU64::new(0),
@@ -328,51 +182,64 @@ impl Board {
                     wait_mask: AtomicU64::new(0),
                     bridge_to: [AtomicU64::new(0), AtomicU64::new(0)],
                     bridged_at: [AtomicU64::new(0), AtomicU64::new(0)],
-                    bridge_forcing: init.bridge_forcing.get(j).copied().unwrap_or([[0.0; 3]; 3]),
-                    fault_first: first as u64,
-                    fault_count: count as u64,
                     wait_timeouts: AtomicU64::new(0),
                     peak_rss_kib: AtomicU64::new(0),
-                    state: init.start[j],
-                    metrics: AgentMetrics::new(),
+                    state: AtomicKinematics::new(&init.start[j]),
+                    metrics: AtomicMetrics::new(&AgentMetrics::new()),
                 });
             }
             for (side, table) in init.replay.iter().enumerate() {
                 let dst = board.replay_ptr(side);
-                std::ptr::copy_nonoverlapping(table.as_ptr(), dst, table.len().min(steps + 1));
+                for (i, e) in table.iter().take(steps + 1).enumerate() {
+                    dst.add(i).write(AtomicKinematics::new(e));
+                }
             }
             std::ptr::copy_nonoverlapping(init.faults.as_ptr(), board.fault_ptr(), faults);
+            // The records region stays zero: all-zero bits are 0.0 in every AtomicVec3.
         }
         Ok(board)
     }
 
-    /// Map an existing board (a robot process does this once at start).
+    /// Map an existing board (a robot process does this once at start). A file that is
+    /// not a board, is truncated, or has another layout version is refused with a
+    /// clear error before anything else is read.
     pub fn open(path: &Path) -> Result<Board, BoardError> {
-        let io = |source| BoardError::Io { path: path.display().to_string(), source };
-        let invalid = || BoardError::Invalid { path: path.display().to_string() };
+        let name = || path.display().to_string();
+        let io = |source| BoardError::Io { path: name(), source };
         let file = OpenOptions::new().read(true).write(true).open(path).map_err(io)?;
         let map = MmapRaw::map_raw(&file).map_err(io)?;
-        if map.len() < std::mem::size_of::<Header>() {
-            return Err(invalid());
+        let need = std::mem::size_of::<Header>();
+        if map.len() < need {
+            return Err(BoardError::Truncated { path: name(), len: map.len(), need });
         }
-        // Safety: size checked; the header is plain data written before any robot exists.
+        // The header's first words, read before any reference to it exists: only once the
+        // version matches is the rest known to be laid out as `Header` says.
+        // Safety: in bounds (checked above), aligned (page-aligned mapping).
+        let word = |i: usize| unsafe { std::ptr::read_volatile((map.as_ptr() as *const u64).add(i)) };
+        if word(0) != MAGIC {
+            return Err(BoardError::NotABoard { path: name() });
+        }
+        if word(1) != LAYOUT_VERSION {
+            return Err(BoardError::OtherVersion { path: name(), found: word(1), expected: LAYOUT_VERSION });
+        }
+        if word(2) != build_id() {
+            return Err(BoardError::OtherBuild { mine: BUILD_ID, theirs: word(2) });
+        }
+        // Safety: size and version checked; the header's plain fields were written before
+        // any robot existed and are never written again.
         let h = unsafe { &*(map.as_ptr() as *const Header) };
-        if h.magic != MAGIC || h.version != VERSION {
-            return Err(invalid());
-        }
         let (n, steps, frames, faults) =
             (h.n_agents as usize, h.steps as usize, h.frames as usize, h.fault_count as usize);
-        if map.len() < layout(n, steps, frames, faults)[5] {
-            return Err(invalid());
-        }
-        if h.build_id != build_id() {
-            return Err(BoardError::OtherBuild { mine: BUILD_ID, theirs: h.build_id });
+        let need = layout(n, steps, frames, faults).total;
+        if map.len() < need {
+            return Err(BoardError::Truncated { path: name(), len: map.len(), need });
         }
         Ok(Board { map, n, steps, frames, faults })
     }
 
     pub fn header(&self) -> &Header {
-        // Safety: validated at open/create; the mapping outlives the reference.
+        // Safety: validated at open/create; the mapping outlives the reference; plain
+        // fields are constant, the control words atomic.
         unsafe { &*(self.map.as_ptr() as *const Header) }
     }
 
@@ -380,24 +247,27 @@ impl Board {
         self.n
     }
 
+    fn region<T>(&self, offset: usize) -> *mut T {
+        // Safety: every region offset is within the mapping (checked at open/create).
+        unsafe { self.map.as_mut_ptr().add(offset) as *mut T }
+    }
+
     fn slot_ptr(&self, j: usize) -> *mut Slot {
         assert!(j < self.n, "slot {j} out of range ({} agents)", self.n);
-        let [h, ..] = layout(self.n, self.steps, self.frames, self.faults);
+        let l = layout(self.n, self.steps, self.frames, self.faults);
         // Safety: in bounds by the assert and the layout.
-        unsafe { (self.map.as_mut_ptr().add(h) as *mut Slot).add(j) }
+        unsafe { self.region::<Slot>(l.slots).add(j) }
     }
 
     fn replay_ptr(&self, side: usize) -> *mut ReplayEntry {
         assert!(side < 2);
-        let [h, s, ..] = layout(self.n, self.steps, self.frames, self.faults);
+        let l = layout(self.n, self.steps, self.frames, self.faults);
         // Safety: in bounds by the layout.
-        unsafe { (self.map.as_mut_ptr().add(h + s) as *mut ReplayEntry).add(side * (self.steps + 1)) }
+        unsafe { self.region::<ReplayEntry>(l.replay).add(side * (self.steps + 1)) }
     }
 
     fn fault_ptr(&self) -> *mut FaultRecord {
-        let [h, s, r, ..] = layout(self.n, self.steps, self.frames, self.faults);
-        // Safety: in bounds by the layout.
-        unsafe { self.map.as_mut_ptr().add(h + s + r) as *mut FaultRecord }
+        self.region(layout(self.n, self.steps, self.frames, self.faults).faults)
     }
 
     /// Robot j's fault records.
@@ -409,16 +279,28 @@ impl Board {
         unsafe { std::slice::from_raw_parts(self.fault_ptr().add(first), count).to_vec() }
     }
 
-    fn record_ptr(&self, j: usize) -> *mut [f64; 3] {
-        let [h, s, r, f, ..] = layout(self.n, self.steps, self.frames, self.faults);
-        // Safety: j < n checked by callers through `slot`; records are agent-major.
-        unsafe { (self.map.as_mut_ptr().add(h + s + r + f) as *mut [f64; 3]).add(j * self.frames) }
+    /// Robot j's recorded positions, one per frame (shared: written by robot j only).
+    fn records_of(&self, j: usize) -> &[RecordEntry] {
+        let _ = self.slot(j);
+        let l = layout(self.n, self.steps, self.frames, self.faults);
+        // Safety: j < n (checked by `slot`); records are agent-major; atomics only.
+        unsafe { std::slice::from_raw_parts(self.region::<RecordEntry>(l.records).add(j * self.frames), self.frames) }
     }
 
-    /// Shared view of robot j's slot (atomics and parameters).
+    /// Shared view of robot j's slot: atomics, and parameters that are never written again.
     pub fn slot(&self, j: usize) -> &Slot {
-        // Safety: in bounds; non-atomic fields are only read here.
+        // Safety: in bounds; see `protocol::layout` for why a reference is sound.
         unsafe { &*self.slot_ptr(j) }
+    }
+
+    /// Robot j's latest completed state.
+    pub fn state(&self, j: usize) -> Kinematics {
+        self.slot(j).state.load()
+    }
+
+    /// Robot j's accounting as last written.
+    pub fn metrics(&self, j: usize) -> AgentMetrics {
+        self.slot(j).metrics.load()
     }
 
     /// Robot j's writer: only robot j (or the simulator of it) may hold one.
@@ -431,27 +313,27 @@ impl Board {
     }
 
     /// Leader replay entry: side 0 = left (agent 0), 1 = right (agent N-1).
-    pub fn replay(&self, side: usize, step: u64) -> ReplayEntry {
+    pub fn replay(&self, side: usize, step: u64) -> Kinematics {
         assert!(step as usize <= self.steps, "replay step {step} past the run's {} steps", self.steps);
-        // Safety: in bounds; written once before spawning.
-        unsafe { *self.replay_ptr(side).add(step as usize) }
+        // Safety: in bounds; atomics.
+        unsafe { (*self.replay_ptr(side).add(step as usize)).load() }
     }
 
     /// Overwrite the leaders' replay from `from_step` on (re-formation: the orchestrator
-    /// does this only while both leaders wait on the budget before `from_step`).
-    pub fn write_replay(&self, side: usize, from_step: u64, entries: &[ReplayEntry]) {
+    /// does this only while both leaders wait on the budget before `from_step`; raising
+    /// the budget afterwards releases these stores to them).
+    pub fn write_replay(&self, side: usize, from_step: u64, entries: &[Kinematics]) {
         let from = from_step as usize;
         assert!(from + entries.len() <= self.steps + 1, "replay past the run's last step");
-        // Safety: in bounds by the assert; the leaders do not read these entries now.
-        unsafe { std::ptr::copy_nonoverlapping(entries.as_ptr(), self.replay_ptr(side).add(from), entries.len()) }
+        for (i, e) in entries.iter().enumerate() {
+            // Safety: in bounds by the assert; atomics.
+            unsafe { (*self.replay_ptr(side).add(from + i)).store(e) }
+        }
     }
 
     /// Robot j's recorded positions, one per frame (frames not reached are zero).
     pub fn records(&self, j: usize) -> Vec<[f64; 3]> {
-        let _ = self.slot(j);
-        // Safety: in bounds; the writer may still be writing later frames, which are
-        // plain f64 stores (a torn value is impossible on x86-64/aarch64 for aligned f64).
-        unsafe { std::slice::from_raw_parts(self.record_ptr(j), self.frames).to_vec() }
+        self.records_of(j).iter().map(RecordEntry::load).collect()
     }
 
     pub fn frames(&self) -> usize {
@@ -466,12 +348,8 @@ impl Board {
     }
     /// CLOCK_MONOTONIC now, in nanoseconds (the same clock in every process of the host).
     pub fn mono_ns() -> u64 {
-        // Safety: clock_gettime writes into the struct we pass.
-        unsafe {
-            let mut ts: libc::timespec = std::mem::zeroed();
-            libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
-            ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-        }
+        let ts = rustix::time::clock_gettime(rustix::time::ClockId::Monotonic);
+        ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
     }
     pub fn stop_requested(&self) -> bool {
         self.header().stop.load(Ordering::Acquire) != 0
@@ -494,24 +372,22 @@ impl SlotWriter<'_> {
     pub fn set_status(&self, s: u64) {
         self.slot().status.store(s, Ordering::Release);
     }
-    /// Publish the completed state of `step` (and make it the latest).
+    /// Publish the completed state of `step` (and make it the latest): the state, the
+    /// frame's record and the metrics first, then `progress` with release ordering, so a
+    /// reader that sees the progress sees them.
     pub fn complete(&self, step: u64, state: &Kinematics, metrics: &AgentMetrics, frame: Option<usize>) {
-        // Safety: single writer per slot (the contract of `Board::writer`).
-        unsafe {
-            let p = self.board.slot_ptr(self.j);
-            std::ptr::addr_of_mut!((*p).state).write(*state);
-            if let Some(f) = frame {
-                if f < self.board.frames {
-                    self.board.record_ptr(self.j).add(f).write(state.position);
-                }
-                std::ptr::addr_of_mut!((*p).metrics).write(*metrics);
+        let slot = self.slot();
+        slot.state.store(state);
+        if let Some(f) = frame {
+            if let Some(r) = self.board.records_of(self.j).get(f) {
+                r.store(state.position);
             }
+            slot.metrics.store(metrics);
         }
-        self.slot().progress.store(step + 1, Ordering::Release);
+        slot.progress.store(step + 1, Ordering::Release);
     }
     pub fn write_metrics(&self, metrics: &AgentMetrics) {
-        // Safety: single writer per slot.
-        unsafe { std::ptr::addr_of_mut!((*self.board.slot_ptr(self.j)).metrics).write(*metrics) }
+        self.slot().metrics.store(metrics);
     }
 }
 
@@ -519,7 +395,7 @@ impl SlotWriter<'_> {
 mod tests {
     use super::*;
 
-    fn init<'a>(start: &'a [Kinematics], f: &'a [[f64; 3]], replay: &'a [ReplayEntry]) -> BoardInit<'a> {
+    fn init<'a>(start: &'a [Kinematics], f: &'a [[f64; 3]], replay: &'a [Kinematics]) -> BoardInit<'a> {
         BoardInit {
             run_id: 1,
             steps: 3,
@@ -542,9 +418,16 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_board_of_another_build_is_refused() {
-        let dir = std::env::temp_dir().join(format!("wc-board-test-{}", std::process::id()));
+    struct Scratch(std::path::PathBuf);
+    impl Drop for Scratch {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    /// A fresh board file; returns (dir guard, path, file bytes).
+    fn board_file(tag: &str) -> (Scratch, std::path::PathBuf, Vec<u8>) {
+        let dir = std::env::temp_dir().join(format!("wc-board-test-{}-{tag}", std::process::id()));
         let _ = std::fs::create_dir_all(&dir);
         let path = dir.join("b.board");
         let start = vec![Kinematics::default(); 3];
@@ -552,16 +435,65 @@ mod tests {
         let replay = vec![Kinematics::default(); 4];
         let board = Board::create(&path, &init(&start, &f, &replay)).unwrap_or_else(|e| panic!("{e}"));
         assert!(Board::open(&path).is_ok());
-        // Patch the fingerprint as another build would have written it.
-        let mut bytes = std::fs::read(&path).unwrap_or_default();
-        let off = std::mem::offset_of!(Header, build_id);
-        bytes[off..off + 8].copy_from_slice(&(build_id() ^ 1).to_ne_bytes());
         drop(board);
-        std::fs::write(&path, &bytes).unwrap_or_else(|e| panic!("{e}"));
+        let bytes = std::fs::read(&path).unwrap_or_default();
+        (Scratch(dir), path, bytes)
+    }
+
+    fn patched(path: &Path, bytes: &[u8], off: usize, word: u64) {
+        let mut b = bytes.to_vec();
+        b[off..off + 8].copy_from_slice(&word.to_ne_bytes());
+        std::fs::write(path, &b).unwrap_or_else(|e| panic!("{e}"));
+    }
+
+    #[test]
+    fn a_board_of_another_build_is_refused() {
+        let (_guard, path, bytes) = board_file("build");
+        patched(&path, &bytes, std::mem::offset_of!(Header, build_id), build_id() ^ 1);
         match Board::open(&path) {
             Err(BoardError::OtherBuild { .. }) => {}
             other => panic!("expected OtherBuild, got {:?}", other.err()),
         }
-        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_board_of_another_layout_version_is_refused() {
+        let (_guard, path, bytes) = board_file("version");
+        patched(&path, &bytes, std::mem::offset_of!(Header, version), LAYOUT_VERSION ^ 0x40);
+        let err = Board::open(&path).err().unwrap_or_else(|| panic!("another version was accepted"));
+        assert!(matches!(err, BoardError::OtherVersion { found, .. } if found == LAYOUT_VERSION ^ 0x40), "{err}");
+        assert!(err.to_string().contains("layout version"), "{err}");
+    }
+
+    #[test]
+    fn a_truncated_board_is_refused() {
+        let (_guard, path, bytes) = board_file("trunc");
+        // Cut inside the header, and inside the records (header intact).
+        for len in [40, bytes.len() - 8] {
+            std::fs::write(&path, &bytes[..len]).unwrap_or_else(|e| panic!("{e}"));
+            let err = Board::open(&path).err().unwrap_or_else(|| panic!("a board of {len} bytes was accepted"));
+            assert!(matches!(err, BoardError::Truncated { len: l, .. } if l == len), "{err}");
+            assert!(err.to_string().contains("truncated"), "{err}");
+        }
+        std::fs::write(&path, vec![0u8; bytes.len()]).unwrap_or_else(|e| panic!("{e}"));
+        assert!(matches!(Board::open(&path), Err(BoardError::NotABoard { .. })));
+    }
+
+    #[test]
+    fn what_a_writer_completes_is_what_readers_see() {
+        let (_guard, path, _) = board_file("rw");
+        let board = Board::open(&path).unwrap_or_else(|e| panic!("{e}"));
+        let k = Kinematics { position: [1.0, -2.0, 0.5], velocity: [0.25; 3], acceleration: [-0.0; 3] };
+        let mut m = AgentMetrics::new();
+        m.observe(&board.header().windows, 2, [1.0; 3], [0.0; 3], [3.0; 3]);
+        // Safety: the only writer of slot 1 in this test.
+        let w = unsafe { board.writer(1) };
+        w.complete(2, &k, &m, Some(2));
+        assert_eq!(board.state(1), k);
+        assert_eq!(board.metrics(1), m);
+        assert_eq!(board.records(1)[2], k.position);
+        assert_eq!(board.slot(1).progress.load(Ordering::Acquire), 3);
+        board.write_replay(1, 2, &[k, k]);
+        assert_eq!(board.replay(1, 3), k);
     }
 }

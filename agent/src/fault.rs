@@ -9,51 +9,13 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-/// Fault kinds on the board (the step-exact ones; kill/freeze stay in the orchestrator).
-pub mod kind {
-    pub const CRASH: u32 = 1;
-    pub const DROP: u32 = 2;
-    pub const DELAY: u32 = 3;
-    pub const SENSOR_NOISE: u32 = 4;
-    pub const ACTUATOR_NOISE: u32 = 5;
-    pub const CORRUPT: u32 = 6;
-}
-
-/// What a corrupt robot publishes.
-pub mod corrupt {
-    pub const NAN: u32 = 0;
-    pub const INF: u32 = 1;
-    pub const ABSURD: u32 = 2;
-}
+pub use crate::protocol::layout::{corrupt, fault_kind as kind, FaultRecord};
 
 /// A finite value no robot can be at: the receive boundary rejects anything beyond
 /// [`crate::fault::PLAUSIBLE_ABS`].
 pub const ABSURD_VALUE: f64 = 1e300;
 /// Largest plausible coordinate or velocity component (length units, per second).
 pub const PLAUSIBLE_ABS: f64 = 1e9;
-
-/// One fault acting on one robot, as laid out on the board.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-#[repr(C)]
-pub struct FaultRecord {
-    pub kind: u32,
-    pub agent: u32,
-    /// Index of the `[[fault]]` table it came from.
-    pub fault: u32,
-    /// For corrupt: one of [`corrupt`].
-    pub value: u32,
-    pub start_step: u64,
-    /// Inclusive.
-    pub end_step: u64,
-    pub seed: u64,
-    /// drop: probability.
-    pub p: f64,
-    /// delay: steps.
-    pub delay_steps: u64,
-    /// noise: standard deviation and bias.
-    pub sigma: f64,
-    pub bias: [f64; 3],
-}
 
 /// SplitMix64: derive independent seeds from (scenario seed, robot, fault).
 pub fn split_seed(seed: u64, agent: u64, fault: u64) -> u64 {

@@ -48,7 +48,55 @@
 //! neighbour's step-k position only (the exchange it does anyway), and publishes
 //! `u_k` as its velocity at step k+1 ([`absorbing_step`]).
 
-use crate::integrate::Kinematics;
+use crate::integrate::State;
+use crate::law::Sensed;
+use crate::Vec3;
+
+/// The post-arrival feedback a run's robots apply (on the board as the header's words).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settings {
+    /// The switch step `k_T` (u64::MAX: never).
+    pub from_step: u64,
+    /// The damping weight lambda per sub-step (0: off).
+    pub damping_weight: f64,
+    /// Whether the right leader absorbs.
+    pub absorbing: bool,
+    /// The absorbing leader's gain `c/h = c (N-1)`.
+    pub c_over_h: f64,
+    /// `p_{N-1} - p_{N-2}` of the last target: the absorbing leader's own target offset.
+    pub absorb_offset: [f64; 3],
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings { from_step: u64::MAX, damping_weight: 0.0, absorbing: false, c_over_h: 0.0, absorb_offset: [0.0; 3] }
+    }
+}
+
+/// Follower damping as a law's half-step velocity feedback.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Damping {
+    /// The weight lambda (0: off).
+    pub lambda: f64,
+    /// The switch step `k_T`: the half-step velocity into `v_k` is damped when
+    /// `k - 1 >= k_T`.
+    pub from_step: u64,
+}
+
+impl Damping {
+    /// One sub-step of the damping on `s.v_half`, from the neighbours' published
+    /// velocities (a neighbour whose content was lost this step counts as moving with
+    /// the robot itself: it adds no damping).
+    #[inline]
+    pub fn apply(&self, s: &Sensed) -> Vec3 {
+        if self.lambda > 0.0 && s.step > self.from_step {
+            let vel = |v: Option<Vec3>| v.unwrap_or(s.v_half);
+            damp_half_step(self.lambda, vel(s.left.velocity), s.v_half, vel(s.right.velocity))
+        } else {
+            s.v_half
+        }
+    }
+}
 
 /// The damping's per-step weight `lambda = (1 - exp(-4 beta dt / h^2)) / 2` in `[0, 1/2)`;
 /// 0 when beta is 0. `h = 1/(N-1)`.
@@ -74,27 +122,23 @@ pub fn effective_damping(beta: f64, n_agents: usize, dt_secs: f64, substeps: u32
 /// `left`, `right`: the neighbours' published (undamped) velocities; `me`: the robot's
 /// own undamped half-step velocity.
 #[inline]
-pub fn damp_half_step(lambda: f64, left: [f64; 3], me: [f64; 3], right: [f64; 3]) -> [f64; 3] {
-    std::array::from_fn(|i| me[i] + lambda * (0.5 * (left[i] + right[i]) - me[i]))
+pub fn damp_half_step(lambda: f64, left: Vec3, me: Vec3, right: Vec3) -> Vec3 {
+    me + lambda * (0.5 * (left + right) - me)
 }
 
 /// The absorbing leader's velocity `-(c/h) ((me - left) - offset)`, per dimension.
 /// `c_over_h = c (N-1)`; `offset = p_{N-1} - p_{N-2}`.
 #[inline]
-pub fn absorbing_velocity(c_over_h: f64, left: [f64; 3], me: [f64; 3], offset: [f64; 3]) -> [f64; 3] {
-    std::array::from_fn(|i| -(c_over_h * ((me[i] - left[i]) - offset[i])))
+pub fn absorbing_velocity(c_over_h: f64, left: Vec3, me: Vec3, offset: Vec3) -> Vec3 {
+    -(c_over_h * ((me - left) - offset))
 }
 
 /// One step of the absorbing leader from its step-k state and its neighbour's step-k
 /// position: position `x_k + dt u_k`, velocity `u_k`, acceleration `(u_k - v_k)/dt`.
 #[inline]
-pub fn absorbing_step(c_over_h: f64, dt_secs: f64, me: &Kinematics, left: [f64; 3], offset: [f64; 3]) -> Kinematics {
-    let u = absorbing_velocity(c_over_h, left, me.position, offset);
-    Kinematics {
-        position: std::array::from_fn(|i| me.position[i] + dt_secs * u[i]),
-        velocity: u,
-        acceleration: std::array::from_fn(|i| (u[i] - me.velocity[i]) / dt_secs),
-    }
+pub fn absorbing_step(c_over_h: f64, dt_secs: f64, me: &State, left: Vec3, offset: Vec3) -> State {
+    let u = absorbing_velocity(c_over_h, left, me.x, offset);
+    State { x: me.x + dt_secs * u, v: u, a: (u - me.v) / dt_secs }
 }
 
 #[cfg(test)]
@@ -115,9 +159,10 @@ mod tests {
 
     #[test]
     fn rigid_motion_is_not_damped() {
-        let v = [0.3, -1.0, 2.0];
+        let v = Vec3::new(0.3, -1.0, 2.0);
         assert_eq!(damp_half_step(0.4, v, v, v), v);
-        let at_rest = absorbing_velocity(10.0, [1.0, 0.0, 0.0], [1.5, 0.5, 0.0], [0.5, 0.5, 0.0]);
+        let at_rest =
+            absorbing_velocity(10.0, Vec3::new(1.0, 0.0, 0.0), Vec3::new(1.5, 0.5, 0.0), Vec3::new(0.5, 0.5, 0.0));
         assert!(at_rest.iter().all(|u| u.abs() < 1e-12));
     }
 }

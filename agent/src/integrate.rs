@@ -6,27 +6,39 @@
 //! `a_{k+1}`, and kicks to `v_{k+1}`. Symplectic, one force evaluation a step, stable for
 //! Courant number `c dt / h <= 1`.
 
-/// A follower's state at one step.
+pub use crate::protocol::layout::Kinematics;
+use crate::Vec3;
+
+/// A robot's state at one step, as the kernel computes with it.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Kinematics {
-    pub position: [f64; 3],
-    pub velocity: [f64; 3],
-    pub acceleration: [f64; 3],
+pub struct State {
+    pub x: Vec3,
+    pub v: Vec3,
+    pub a: Vec3,
+}
+
+impl From<Kinematics> for State {
+    fn from(k: Kinematics) -> State {
+        State { x: k.position.into(), v: k.velocity.into(), a: k.acceleration.into() }
+    }
+}
+
+impl From<State> for Kinematics {
+    fn from(s: State) -> Kinematics {
+        Kinematics { position: s.x.into(), velocity: s.v.into(), acceleration: s.a.into() }
+    }
 }
 
 /// First half: `v_{k+1/2} = v_k + dt/2 a_k`, `x_{k+1} = x_k + dt v_{k+1/2}`.
 /// Returns `(x_{k+1}, v_{k+1/2})`.
 #[inline]
-pub fn drift(s: &Kinematics, dt_secs: f64) -> ([f64; 3], [f64; 3]) {
-    let half = 0.5 * dt_secs;
-    let v_half: [f64; 3] = std::array::from_fn(|i| s.velocity[i] + half * s.acceleration[i]);
-    let x: [f64; 3] = std::array::from_fn(|i| s.position[i] + dt_secs * v_half[i]);
-    (x, v_half)
+pub fn drift(s: &State, dt_secs: f64) -> (Vec3, Vec3) {
+    let v_half = s.v + 0.5 * dt_secs * s.a;
+    (s.x + dt_secs * v_half, v_half)
 }
 
 /// Second half: `v_{k+1} = v_{k+1/2} + dt/2 a_{k+1}`.
 #[inline]
-pub fn kick(v_half: [f64; 3], a_next: [f64; 3], dt_secs: f64) -> [f64; 3] {
-    let half = 0.5 * dt_secs;
-    std::array::from_fn(|i| v_half[i] + half * a_next[i])
+pub fn kick(v_half: Vec3, a_next: Vec3, dt_secs: f64) -> Vec3 {
+    v_half + 0.5 * dt_secs * a_next
 }

@@ -1,5 +1,12 @@
-//! The follower's local acceleration law, the one function every follower process and
-//! the in-process simulator call, so both compute the same numbers bit for bit.
+//! The follower's local acceleration law: what a law may know ([`Sensed`]), what it
+//! returns (an acceleration, and the half-step velocity the kick starts from), the
+//! [`FollowerLaw`] trait, and the laws of the paper as pure functions behind it:
+//! [`paper`] (uniform chain), [`spaced`] (a bridge over a lost robot) and
+//! post-arrival damping ([`crate::feedback::damp_half_step`]), combined in
+//! [`ReferenceLaw`]. The robot kernel ([`crate::robot`]) calls the law; the simulator and
+//! every robot process run that kernel, so both compute the same numbers bit for bit.
+
+use crate::Vec3;
 
 /// `K = (c/h)^2` with `h = 1/(N-1)`: leaders sit exactly at `x = 0` and `x = 1`.
 pub fn gain(wave_speed: f64, n_agents: usize) -> f64 {
@@ -7,37 +14,101 @@ pub fn gain(wave_speed: f64, n_agents: usize) -> f64 {
     (wave_speed / h) * (wave_speed / h)
 }
 
-/// `a_j = K ((z_{j+1} - z_j) - (z_j - z_{j-1})) + f_j`, per dimension.
+/// What a follower knows of one neighbour at a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NeighbourView {
+    /// Its position as measured (the last valid one when this step's was lost).
+    pub position: Vec3,
+    /// Its published velocity of this step (a follower's undamped half-step velocity, a
+    /// leader's full-step velocity); `None` when this step's content was lost.
+    pub velocity: Option<Vec3>,
+    /// Steps since its last valid sample (0: this step's).
+    pub staleness: u64,
+    /// Link length in units of h (1, or 2 over a lost robot under the bridge policy).
+    pub spacing: f64,
+}
+
+/// Everything a follower law may use at step k: no IO, no clock, no global state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sensed {
+    pub index: usize,
+    pub step: u64,
+    pub t_secs: f64,
+    /// `h = 1/(N-1)`.
+    pub h: f64,
+    /// `K = (c/h)^2`.
+    pub gain: f64,
+    /// The forcing of the leg in charge (a bridged link's forcing when bridged).
+    pub forcing: Vec3,
+    /// The target point of the leg in charge.
+    pub target: Vec3,
+    /// Own position `x_k`.
+    pub position: Vec3,
+    /// Own undamped half-step velocity `v_{k-1/2}` (the kick's starting point).
+    pub v_half: Vec3,
+    pub left: NeighbourView,
+    pub right: NeighbourView,
+}
+
+/// A follower's control law. Pure: the same inputs give the same outputs, bit for bit.
+pub trait FollowerLaw {
+    /// The acceleration `a_k` from the step-k measurements.
+    fn acceleration(&self, s: &Sensed) -> Vec3;
+    /// The half-step velocity the kick into `v_k` starts from (velocity feedback acts
+    /// here, between drift and kick); by default `s.v_half`, unchanged.
+    fn half_step_velocity(&self, s: &Sensed) -> Vec3 {
+        s.v_half
+    }
+}
+
+/// `a_j = K ((z_{j+1} - z_j) - (z_j - z_{j-1})) + f_j`.
 ///
 /// Written in relative positions, the only thing a robot without global positioning
 /// can measure; `f` is the agent's constant, known to it alone.
 #[inline]
-pub fn follower_accel(k: f64, left: [f64; 3], me: [f64; 3], right: [f64; 3], f: [f64; 3]) -> [f64; 3] {
-    std::array::from_fn(|i| k * ((right[i] - me[i]) - (me[i] - left[i])) + f[i])
+pub fn paper(k: f64, left: Vec3, me: Vec3, right: Vec3, f: Vec3) -> Vec3 {
+    k * ((right - me) - (me - left)) + f
 }
 
 /// The law on a link of uneven spacing (a bridge over a lost robot): the three-point
 /// second difference with left / right spacings `nl h`, `nr h`,
 /// `K 2/(nl+nr) ((z_r - z)/nr - (z - z_l)/nl) + f`, so the continuum model still holds.
 #[inline]
-pub fn follower_accel_spaced(
-    k: f64,
-    nl: f64,
-    nr: f64,
-    left: [f64; 3],
-    me: [f64; 3],
-    right: [f64; 3],
-    f: [f64; 3],
-) -> [f64; 3] {
+pub fn spaced(k: f64, nl: f64, nr: f64, left: Vec3, me: Vec3, right: Vec3, f: Vec3) -> Vec3 {
     let w = 2.0 / (nl + nr);
-    std::array::from_fn(|i| k * w * ((right[i] - me[i]) / nr - (me[i] - left[i]) / nl) + f[i])
+    k * w * ((right - me) / nr - (me - left) / nl) + f
 }
 
-/// Forcing that makes the targets an exact equilibrium of [`follower_accel_spaced`].
+/// The paper's law on a uniform chain, [`spaced`] on a bridged link, and post-arrival
+/// damping of the half-step velocity from `from_step` on (`lambda` = 0: off).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceLaw {
+    pub damping: crate::feedback::Damping,
+}
+
+impl FollowerLaw for ReferenceLaw {
+    #[inline]
+    fn acceleration(&self, s: &Sensed) -> Vec3 {
+        let (l, r) = (&s.left, &s.right);
+        if l.spacing == 1.0 && r.spacing == 1.0 {
+            paper(s.gain, l.position, s.position, r.position, s.forcing)
+        } else {
+            spaced(s.gain, l.spacing, r.spacing, l.position, s.position, r.position, s.forcing)
+        }
+    }
+
+    #[inline]
+    fn half_step_velocity(&self, s: &Sensed) -> Vec3 {
+        self.damping.apply(s)
+    }
+}
+
+/// Forcing that makes the targets an exact equilibrium of [`spaced`].
 #[inline]
 pub fn forcing_spaced(k: f64, nl: f64, nr: f64, left: [f64; 3], me: [f64; 3], right: [f64; 3]) -> [f64; 3] {
+    let (l, m, r) = (Vec3::from(left), Vec3::from(me), Vec3::from(right));
     let w = 2.0 / (nl + nr);
-    std::array::from_fn(|i| -(k * w * ((right[i] - me[i]) / nr - (me[i] - left[i]) / nl)))
+    (-(k * w * ((r - m) / nr - (m - l) / nl))).into()
 }
 
 /// Per robot, the forcing with a spacing-2 link on the left, the right, and both sides
@@ -65,7 +136,8 @@ pub fn bridge_forcings(k: f64, targets: &[[f64; 3]]) -> Vec<[[f64; 3]; 3]> {
 /// sampled target points are an exact equilibrium of the chain (no O(h^2) offset).
 #[inline]
 pub fn forcing(k: f64, left: [f64; 3], me: [f64; 3], right: [f64; 3]) -> [f64; 3] {
-    std::array::from_fn(|i| -(k * ((right[i] - me[i]) - (me[i] - left[i]))))
+    let (l, m, r) = (Vec3::from(left), Vec3::from(me), Vec3::from(right));
+    (-(k * ((r - m) - (m - l)))).into()
 }
 
 /// Forcing for a whole chain of target points (leaders get zero).
@@ -87,9 +159,10 @@ mod tests {
         let p: Vec<[f64; 3]> = (0..n).map(|j| [(j as f64 * 0.3).sin(), (j as f64).sqrt(), 0.0]).collect();
         let fb = bridge_forcings(k, &p);
         for j in 2..n - 2 {
-            let a = follower_accel_spaced(k, 2.0, 1.0, p[j - 2], p[j], p[j + 1], fb[j][0]);
-            let b = follower_accel_spaced(k, 1.0, 2.0, p[j - 1], p[j], p[j + 2], fb[j][1]);
-            let c = follower_accel_spaced(k, 2.0, 2.0, p[j - 2], p[j], p[j + 2], fb[j][2]);
+            let v = |i: usize| Vec3::from(p[i]);
+            let a = spaced(k, 2.0, 1.0, v(j - 2), v(j), v(j + 1), fb[j][0].into());
+            let b = spaced(k, 1.0, 2.0, v(j - 1), v(j), v(j + 2), fb[j][1].into());
+            let c = spaced(k, 2.0, 2.0, v(j - 2), v(j), v(j + 2), fb[j][2].into());
             for v in a.iter().chain(&b).chain(&c) {
                 assert!(v.abs() < 1e-9, "robot {j}: {a:?} {b:?} {c:?}");
             }
@@ -108,7 +181,7 @@ mod tests {
             .collect();
         let f = chain_forcing(k, &p);
         for j in 1..n - 1 {
-            let a = follower_accel(k, p[j - 1], p[j], p[j + 1], f[j]);
+            let a = paper(k, p[j - 1].into(), p[j].into(), p[j + 1].into(), f[j].into());
             assert!(a.iter().all(|v| v.abs() < 1e-9), "agent {j}: {a:?}");
         }
     }

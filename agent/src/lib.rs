@@ -1,13 +1,21 @@
-//! The follower robot of a wavechain: its local acceleration law, the integrator it
-//! steps with, the per-agent accounting, the message types that cross a process
-//! boundary, the transport that carries them, and the follower process loop.
+//! The robot of a wavechain: the kernel that steps it ([`robot`]: law, integrator,
+//! feedback, faults, accounting, the same code in the simulator and in every robot
+//! process), the types that cross a process boundary ([`protocol`]), the run board
+//! ([`board`]), the transport, and the robot process around the kernel ([`process`]).
 
 pub mod board;
 pub mod fault;
 pub mod feedback;
 pub mod integrate;
 pub mod law;
-pub mod message;
 pub mod metrics;
 pub mod process;
+pub mod protocol;
+pub mod robot;
 pub mod transport;
+
+pub use protocol::message;
+
+/// A point or velocity in space: what the kernel computes with. The boundary types
+/// (`message::AgentState`, the board) hold `[f64; 3]`; conversions are at the edge.
+pub type Vec3 = nalgebra::Vector3<f64>;

@@ -51,7 +51,7 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path) -> Result
 /// Steps per second of the bare chain: velocity Verlet over plain arrays, leaders fixed,
 /// the same law function; the floor the simulator is compared with.
 pub fn plain_loop(setup: &Setup) -> f64 {
-    use wavechain_agent::law::follower_accel;
+    use wavechain_agent::law::paper;
     let n = setup.n_agents;
     let dt = setup.dt_secs;
     let mut x: Vec<[f64; 3]> = setup.start_position.clone();
@@ -66,7 +66,7 @@ pub fn plain_loop(setup: &Setup) -> f64 {
             }
         }
         for j in 1..n - 1 {
-            a[j] = follower_accel(setup.gain, x[j - 1], x[j], x[j + 1], setup.forcing[j]);
+            a[j] = paper(setup.gain, x[j - 1].into(), x[j].into(), x[j + 1].into(), setup.forcing[j].into()).into();
             for i in 0..3 {
                 v[j][i] += 0.5 * dt * a[j][i];
             }

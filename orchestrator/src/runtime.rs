@@ -637,12 +637,12 @@ impl Swarm {
 
     /// The latest completed state of every robot (consistent while paused by `step_to`).
     pub fn states(&self) -> Vec<Kinematics> {
-        (0..self.n).map(|j| self.board.slot(j).state).collect()
+        (0..self.n).map(|j| self.board.state(j)).collect()
     }
 
     /// Per-robot accounting as written so far.
     pub fn metrics(&self) -> Vec<AgentMetrics> {
-        (0..self.n).map(|j| self.board.slot(j).metrics).collect()
+        (0..self.n).map(|j| self.board.metrics(j)).collect()
     }
 
     /// Peak resident memory over the robot processes that reported it, in bytes.

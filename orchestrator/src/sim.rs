@@ -1,16 +1,23 @@
-//! The reference simulator: all agents of the chain in one loop, one process.
+//! The reference simulator: all robots of the chain in one loop, one process.
 //!
-//! It calls the same law, integrator, plan and accounting functions as the robot
-//! processes, in the same order per agent, so the multi-process runtime must reproduce
-//! its trajectory bit for bit.
+//! Each robot is a [`Robot`], the kernel every robot process runs too: the simulator
+//! hands each one its neighbours' messages of the step, as the transport would, so the
+//! multi-process runtime reproduces its trajectory bit for bit. Step-exact faults
+//! ([`simulate_with_faults`]) run here the same way, with the loss policy applied as the
+//! orchestrator does (hold, bridge, or end the run).
 
 use std::time::Instant;
 
-use wavechain_agent::feedback::{absorbing_step, damp_half_step};
-use wavechain_agent::integrate::{drift, kick, Kinematics};
-use wavechain_agent::law::follower_accel;
+use wavechain_agent::fault::FaultRecord;
+use wavechain_agent::feedback::Settings;
+use wavechain_agent::integrate::Kinematics;
+use wavechain_agent::law;
+use wavechain_agent::message::AgentState;
 use wavechain_agent::metrics::{norm, AgentMetrics};
-use wavechain_config::Integrator;
+use wavechain_agent::protocol::layout::LegParams;
+use wavechain_agent::robot::{Counters, Robot, RobotParams, Role, LEFT, RIGHT};
+use wavechain_agent::Vec3;
+use wavechain_config::{Integrator, NeighborLoss};
 use wavechain_leader::{End, Plan};
 
 use crate::record::Recording;
@@ -28,6 +35,10 @@ pub struct Outcome {
     pub legs: Vec<LegError>,
     /// Every robot's state at the last step done.
     pub final_state: Vec<Kinematics>,
+    /// Per robot: what it counted of its neighbours' samples.
+    pub counters: Vec<Counters>,
+    /// Robots lost to a crash fault, in the order they were lost.
+    pub lost: Vec<usize>,
 }
 
 /// One leg's error against its own target: at its arrival, and over
@@ -98,7 +109,8 @@ struct Leaders<'a> {
 }
 
 impl Leaders<'_> {
-    fn sample(&self, end: End, step: u64) -> Kinematics {
+    fn sample(&self, side: usize, step: u64) -> Kinematics {
+        let end = if side == LEFT { End::Left } else { End::Right };
         let s = match &self.plan {
             None => self.setup.plan.leader(end, self.setup.t_of(step)),
             Some(p) => p.leader(end, self.setup.leg_time(self.leg, step)),
@@ -107,19 +119,278 @@ impl Leaders<'_> {
     }
 }
 
-/// Run the chain in-process. `progress` is called now and then with the step reached.
+/// Run the chain in-process, without faults (the nominal chain). `progress` is called
+/// now and then with the step reached.
+pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
+    simulate_with_faults(setup, &[], progress)
+}
+
+/// Run the chain in-process with these step-exact fault records (as the orchestrator
+/// puts them on the run board, `crate::faults::records`).
 ///
 /// Legs: at leg i's hand-over step the step-k state `(x_k, v_k)` is complete with the
 /// old forcing (the half kick into `v_k` used it); the acceleration the next drift uses
-/// is recomputed with the new forcing, and the new plan is made from `(x_k, v_k)`.
-/// Post-arrival feedback: see `wavechain_agent::feedback` for the order of operations.
-pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
+/// is the new forcing's (the kernel's leg switch), and the new plan is made from
+/// `(x_k, v_k)`. Post-arrival feedback: see `wavechain_agent::feedback` for the order of
+/// operations; more than one damping sub-step exchanges velocities once more per sub-step.
+///
+/// A crashed robot publishes its crash step and stops. Under `hold` its neighbours hold
+/// its last valid state from its next step on; under `bridge` the two robots around a
+/// lost follower link to each other at that step; under `abort` the run ends before the
+/// crash step. As in the runtime's recording, a lost robot stays at its last recorded
+/// position and keeps the accounting of its last recorded frame.
+pub fn simulate_with_faults(setup: &Setup, faults: &[FaultRecord], progress: &mut dyn FnMut(u64)) -> Outcome {
+    if setup.scenario.integrator == Integrator::Rk4 {
+        return simulate_rk4(setup, progress);
+    }
+    let started = Instant::now();
+    let mut chain = Chain::new(setup, faults);
+    let mut rec = Recording::new(setup);
+    let mut leg_windows = LegWindows::new(setup);
+    let mut leaders = Leaders { setup, leg: 0, plan: None };
+    let every = (setup.steps / 100).max(1);
+    let mut steps_done = setup.steps;
+    for k in 0..=setup.steps {
+        let crashed = chain.publish(k, &leaders);
+        if !crashed.is_empty() && setup.scenario.on_neighbor_loss == NeighborLoss::Abort {
+            // The runtime ends the run on the death; what every robot completed stays.
+            steps_done = k.saturating_sub(1);
+            break;
+        }
+        chain.complete(k, &crashed);
+        chain.lose(&crashed, setup.scenario.on_neighbor_loss == NeighborLoss::Bridge);
+        chain.observe(setup, &mut rec, k);
+        let states: Vec<Kinematics> = chain.robots.iter().map(Robot::state).collect();
+        leg_windows.observe(setup, &states, k);
+        if k > 0 && k % every == 0 {
+            progress(k);
+        }
+        // A leg takes over at step k: its plan starts from the chain's state at k.
+        if k > 0 && setup.leg_at(k) != setup.leg_at(k - 1) {
+            let pos: Vec<[f64; 3]> = states.iter().map(|s| s.position).collect();
+            let vel: Vec<[f64; 3]> = states.iter().map(|s| s.velocity).collect();
+            let leg = setup.leg_at(k);
+            match setup.leg_plan(leg, &pos, &vel) {
+                Ok(p) => leaders = Leaders { setup, leg, plan: Some(p) },
+                Err(e) => {
+                    tracing::error!("leg {leg}: no plan from the state at step {k}: {e}");
+                    steps_done = k;
+                    break;
+                }
+            }
+        }
+    }
+    Outcome {
+        recording: rec,
+        metrics: chain.board_metrics(),
+        wall_secs: started.elapsed().as_secs_f64(),
+        steps_done,
+        legs: leg_windows.errors,
+        final_state: chain.robots.iter().map(Robot::state).collect(),
+        counters: chain.robots.iter().map(Robot::counters).collect(),
+        lost: chain.lost_order,
+    }
+}
+
+/// The robots of the chain and their links, as the transport and the orchestrator keep them.
+struct Chain {
+    robots: Vec<Robot>,
+    /// Who is on each side of each robot (changes when bridged).
+    links: Vec<[Option<usize>; 2]>,
+    /// Step k's messages (`None`: the robot is gone).
+    msgs: Vec<Option<AgentState>>,
+    alive: Vec<bool>,
+    lost_order: Vec<usize>,
+    /// Per robot: position and accounting of its last recorded frame.
+    recorded: Vec<Option<([f64; 3], AgentMetrics)>>,
+    substeps: u32,
+    /// Half-step velocities under damping sub-steps (scratch).
+    v: Vec<Vec3>,
+}
+
+impl Chain {
+    fn new(setup: &Setup, faults: &[FaultRecord]) -> Chain {
+        let n = setup.n_agents;
+        let bridge = law::bridge_forcings(setup.gain, &setup.targets);
+        let post = setup.post;
+        let robots = (0..n)
+            .map(|j| {
+                Robot::new(RobotParams {
+                    run_id: 0,
+                    index: j,
+                    n_agents: n,
+                    dt_secs: setup.dt_secs,
+                    gain: setup.gain,
+                    windows: setup.windows,
+                    start: match Role::of(j, n) {
+                        Role::Leader { side } => leader_state(setup, side, 0),
+                        Role::Follower => Kinematics {
+                            position: setup.start_position[j],
+                            velocity: setup.start_velocity[j],
+                            acceleration: [0.0; 3],
+                        },
+                    },
+                    legs: setup
+                        .legs
+                        .iter()
+                        .map(|l| (l.handover_step, LegParams { forcing: l.forcing[j], target: l.targets[j] }))
+                        .collect(),
+                    bridge_forcing: bridge[j],
+                    feedback: Settings {
+                        from_step: post.from_step,
+                        damping_weight: post.damping_weight,
+                        absorbing: post.absorbing,
+                        c_over_h: post.c_over_h,
+                        absorb_offset: post.absorb_offset,
+                    },
+                    faults: faults.iter().filter(|f| f.agent as usize == j).copied().collect(),
+                })
+            })
+            .collect();
+        Chain {
+            robots,
+            links: (0..n).map(|j| [j.checked_sub(1), (j + 1 < n).then_some(j + 1)]).collect(),
+            msgs: vec![None; n],
+            alive: vec![true; n],
+            lost_order: Vec::new(),
+            recorded: vec![None; n],
+            substeps: if post.damping_weight > 0.0 { post.damping_substeps.max(1) } else { 1 },
+            v: vec![Vec3::zeros(); n],
+        }
+    }
+
+    /// Every live robot publishes step k. Returns the robots that crash after it.
+    fn publish(&mut self, k: u64, leaders: &Leaders) -> Vec<usize> {
+        let mut crashed = Vec::new();
+        for (j, robot) in self.robots.iter_mut().enumerate() {
+            if !self.alive[j] {
+                self.msgs[j] = None;
+                continue;
+            }
+            let side = match robot.role() {
+                Role::Leader { side } => side,
+                Role::Follower => LEFT,
+            };
+            let p = robot.outgoing(k, || leaders.sample(side, k));
+            self.msgs[j] = Some(p.msg);
+            if p.crash_after {
+                crashed.push(j);
+            }
+        }
+        crashed
+    }
+
+    /// What robot j receives of its neighbour on `side` at step k (admitted by it).
+    fn heard(&mut self, j: usize, side: usize) -> Option<AgentState> {
+        let i = self.links[j][side]?;
+        let m = self.msgs[i]?;
+        self.robots[j].admit(side, &m)
+    }
+
+    /// Every live robot that did not just crash completes step k.
+    fn complete(&mut self, k: u64, crashed: &[usize]) {
+        let n = self.robots.len();
+        let stepping = |c: &Chain, j: usize| c.alive[j] && !crashed.contains(&j);
+        if self.substeps <= 1 {
+            for j in 0..n {
+                if stepping(self, j) {
+                    let (l, r) = (self.heard(j, LEFT), self.heard(j, RIGHT));
+                    self.robots[j].complete(k, l.as_ref(), r.as_ref());
+                }
+            }
+            return;
+        }
+        // Damping sub-steps (simulator only): measure, damp s times, then kick.
+        for j in 0..n {
+            if stepping(self, j) {
+                let (l, r) = (self.heard(j, LEFT), self.heard(j, RIGHT));
+                self.robots[j].sense(k, l.as_ref(), r.as_ref());
+                self.v[j] = match self.robots[j].role() {
+                    Role::Follower => self.robots[j].half_step_velocity(),
+                    Role::Leader { .. } => self.robots[j].state().velocity.into(),
+                };
+            }
+        }
+        let mut spare = self.v.clone();
+        for _ in 1..self.substeps {
+            for j in 0..n {
+                if stepping(self, j) && self.robots[j].role() == Role::Follower {
+                    let nb = |s: usize| self.links[j][s].filter(|&i| stepping(self, i)).map_or(self.v[j], |i| self.v[i]);
+                    spare[j] = self.robots[j].damp_again(nb(LEFT), self.v[j], nb(RIGHT));
+                }
+            }
+            std::mem::swap(&mut self.v, &mut spare);
+        }
+        for j in 0..n {
+            if stepping(self, j) {
+                let vh = (self.robots[j].role() == Role::Follower).then_some(self.v[j]);
+                self.robots[j].finish(k, vh);
+            }
+        }
+    }
+
+    /// Robots that crashed at this step are lost from the next one on.
+    fn lose(&mut self, crashed: &[usize], bridge: bool) {
+        let n = self.robots.len();
+        for &j in crashed {
+            self.alive[j] = false;
+            // As the orchestrator decides: bridge a single lost follower whose
+            // neighbours are alive and not bridged yet; otherwise hold it.
+            let (l, r) = (j.checked_sub(1), (j + 1 < n).then_some(j + 1));
+            if let (true, Some(l), Some(r)) = (bridge, l, r) {
+                let unbridged = self.links[l][RIGHT] == Some(j) && self.links[r][LEFT] == Some(j);
+                if self.alive[l] && self.alive[r] && unbridged && !self.lost_order.contains(&l) {
+                    self.links[l][RIGHT] = Some(r);
+                    self.links[r][LEFT] = Some(l);
+                    self.robots[l].bridge(RIGHT, r);
+                    self.robots[r].bridge(LEFT, l);
+                }
+            }
+            self.lost_order.push(j);
+        }
+    }
+
+    fn observe(&mut self, setup: &Setup, rec: &mut Recording, k: u64) {
+        if !setup.records(k) {
+            return;
+        }
+        for (j, robot) in self.robots.iter().enumerate() {
+            if self.alive[j] {
+                self.recorded[j] = Some((robot.state().position, *robot.metrics()));
+            }
+        }
+        rec.push(k, self.recorded.iter().map(|r| r.map_or([0.0; 3], |r| r.0)));
+    }
+
+    /// The accounting as the runtime's board holds it: a live robot's final one, a lost
+    /// robot's as of its last recorded frame.
+    fn board_metrics(&self) -> Vec<AgentMetrics> {
+        (0..self.robots.len())
+            .map(|j| {
+                if self.alive[j] {
+                    *self.robots[j].metrics()
+                } else {
+                    self.recorded[j].map_or_else(AgentMetrics::new, |r| r.1)
+                }
+            })
+            .collect()
+    }
+}
+
+/// A leader's plan state at `step` (leg 0's plan).
+fn leader_state(setup: &Setup, side: usize, step: u64) -> Kinematics {
+    let end = if side == LEFT { End::Left } else { End::Right };
+    let s = setup.plan.leader(end, setup.t_of(step));
+    Kinematics { position: s.position, velocity: s.velocity, acceleration: s.acceleration }
+}
+
+/// The RK4 simulator (no faults, no legs, no post-arrival feedback).
+fn simulate_rk4(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
     let started = Instant::now();
     let n = setup.n_agents;
     let mut rec = Recording::new(setup);
     let mut metrics = vec![AgentMetrics::new(); n];
     let mut leg_windows = LegWindows::new(setup);
-    let mut leaders = Leaders { setup, leg: 0, plan: None };
     let mut st: Vec<Kinematics> = (0..n)
         .map(|j| Kinematics {
             position: setup.start_position[j],
@@ -131,69 +402,9 @@ pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
     compute_accel(setup, &mut st);
     observe(setup, &st, &mut metrics, &mut rec, 0);
     leg_windows.observe(setup, &st, 0);
-    let mut v_half = vec![[0.0; 3]; n];
-    let (mut damped, mut spare) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
     let every = (setup.steps / 100).max(1);
-    let post = setup.post;
-    let mut steps_done = setup.steps;
     for k in 0..setup.steps {
-        match setup.scenario.integrator {
-            Integrator::Verlet => {
-                let feedback_on = k >= post.from_step;
-                // The absorbing leader steps from the step-k positions (before the drift).
-                let absorbed = (feedback_on && post.absorbing).then(|| {
-                    absorbing_step(post.c_over_h, setup.dt_secs, &st[n - 1], st[n - 2].position, post.absorb_offset)
-                });
-                // Drift uses only the agent's own state, so it can update in place.
-                for j in 1..n - 1 {
-                    (st[j].position, v_half[j]) = drift(&st[j], setup.dt_secs);
-                }
-                st[0] = leaders.sample(End::Left, k + 1);
-                st[n - 1] = absorbed.unwrap_or_else(|| leaders.sample(End::Right, k + 1));
-                let leg = setup.leg_at(k);
-                let next_leg = setup.leg_at(k + 1);
-                let lambda = if feedback_on { post.damping_weight } else { 0.0 };
-                // What each robot published with step k+1: followers v_{k+1/2}, leaders v_{k+1}.
-                if lambda > 0.0 {
-                    // What each robot published with step k+1: followers v_{k+1/2},
-                    // leaders v_{k+1}; each further sub-step is one more exchange.
-                    damped.copy_from_slice(&v_half);
-                    (damped[0], damped[n - 1]) = (st[0].velocity, st[n - 1].velocity);
-                    spare.copy_from_slice(&damped);
-                    for _ in 0..post.damping_substeps {
-                        for j in 1..n - 1 {
-                            spare[j] = damp_half_step(lambda, damped[j - 1], damped[j], damped[j + 1]);
-                        }
-                        std::mem::swap(&mut damped, &mut spare);
-                    }
-                }
-                for j in 1..n - 1 {
-                    let vh = if lambda > 0.0 { damped[j] } else { v_half[j] };
-                    let (l, me, r) = (st[j - 1].position, st[j].position, st[j + 1].position);
-                    let a = follower_accel(setup.gain, l, me, r, setup.legs[leg].forcing[j]);
-                    st[j].velocity = kick(vh, a, setup.dt_secs);
-                    st[j].acceleration = if next_leg == leg {
-                        a
-                    } else {
-                        follower_accel(setup.gain, l, me, r, setup.legs[next_leg].forcing[j])
-                    };
-                }
-                if next_leg != leg {
-                    let pos: Vec<[f64; 3]> = st.iter().map(|s| s.position).collect();
-                    let vel: Vec<[f64; 3]> = st.iter().map(|s| s.velocity).collect();
-                    match setup.leg_plan(next_leg, &pos, &vel) {
-                        Ok(p) => leaders = Leaders { setup, leg: next_leg, plan: Some(p) },
-                        Err(e) => {
-                            tracing::error!("leg {next_leg}: no plan from the state at step {}: {e}", k + 1);
-                            observe(setup, &st, &mut metrics, &mut rec, k + 1);
-                            steps_done = k + 1;
-                            break;
-                        }
-                    }
-                }
-            }
-            Integrator::Rk4 => rk4_step(setup, &mut st, k),
-        }
+        rk4_step(setup, &mut st, k);
         observe(setup, &st, &mut metrics, &mut rec, k + 1);
         leg_windows.observe(setup, &st, k + 1);
         if (k + 1) % every == 0 {
@@ -204,30 +415,31 @@ pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
         recording: rec,
         metrics,
         wall_secs: started.elapsed().as_secs_f64(),
-        steps_done,
+        steps_done: setup.steps,
         legs: leg_windows.errors,
         final_state: st,
+        counters: vec![Counters::default(); n],
+        lost: Vec::new(),
     }
 }
 
 fn set_leaders(setup: &Setup, st: &mut [Kinematics], step: u64) {
-    let t = setup.t_of(step);
     let n = st.len();
-    for (j, end) in [(0, End::Left), (n - 1, End::Right)] {
-        let s = setup.plan.leader(end, t);
-        st[j] = Kinematics { position: s.position, velocity: s.velocity, acceleration: s.acceleration };
-    }
+    st[0] = leader_state(setup, LEFT, step);
+    st[n - 1] = leader_state(setup, RIGHT, step);
+}
+
+fn accel(setup: &Setup, left: [f64; 3], me: [f64; 3], right: [f64; 3], f: [f64; 3]) -> [f64; 3] {
+    law::paper(setup.gain, left.into(), me.into(), right.into(), f.into()).into()
 }
 
 fn compute_accel(setup: &Setup, st: &mut [Kinematics]) {
     for j in 1..st.len() - 1 {
-        st[j].acceleration =
-            follower_accel(setup.gain, st[j - 1].position, st[j].position, st[j + 1].position, setup.forcing[j]);
+        st[j].acceleration = accel(setup, st[j - 1].position, st[j].position, st[j + 1].position, setup.forcing[j]);
     }
 }
 
 fn observe(setup: &Setup, st: &[Kinematics], metrics: &mut [AgentMetrics], rec: &mut Recording, step: u64) {
-    // Against the target of the leg in charge (the windows follow the last arrival).
     let targets = &setup.legs[setup.leg_at(step)].targets;
     for (j, (s, m)) in st.iter().zip(metrics.iter_mut()).enumerate() {
         m.observe(&setup.windows, step, s.position, targets[j], s.acceleration);
@@ -253,7 +465,7 @@ fn rk4_step(setup: &Setup, st: &mut [Kinematics], k: u64) {
                 }
                 let left = if j == 1 { l } else { x[j - 1] };
                 let right = if j + 2 == n { r } else { x[j + 1] };
-                follower_accel(setup.gain, left, x[j], right, setup.forcing[j])
+                accel(setup, left, x[j], right, setup.forcing[j])
             })
             .collect()
     };

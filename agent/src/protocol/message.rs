@@ -1,4 +1,4 @@
-//! The only types that cross a process boundary.
+//! The wire message: the one payload type robots exchange.
 //!
 //! Every process of a run (orchestrator, leaders, followers, recorders) must use *these*
 //! definitions: iceoryx2 compares the payload's type name, size and alignment when a port

@@ -1,0 +1,93 @@
+//! What a robot process touches besides the kernel: its board slot (through its
+//! writer), the board's shared words, its transport port, and bounded waits that re-check
+//! the stop word and the parent after every slice.
+
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use super::{RobotArgs, RobotEnd, RobotError};
+use crate::board::{Board, Header, Slot, SlotWriter};
+use crate::robot::Counters;
+use crate::transport::{Domain, Port};
+
+pub struct Io<'a> {
+    pub board: &'a Board,
+    pub me: &'a SlotWriter<'a>,
+    pub port: Port,
+    pub j: usize,
+    pub n: usize,
+    pub run_id: u64,
+    slice: Duration,
+    parent: u64,
+    timeouts: u64,
+    // Keeps the transport's node alive as long as the port.
+    _domain: Domain,
+}
+
+/// Whether our parent is still the orchestrator that made the board.
+pub fn parent_is(pid: u64) -> bool {
+    rustix::process::getppid().is_some_and(|p| u64::from(p.as_raw_nonzero().get() as u32) == pid)
+}
+
+impl<'a> Io<'a> {
+    pub fn open(board: &'a Board, me: &'a SlotWriter<'a>, args: &RobotArgs) -> Result<Io<'a>, RobotError> {
+        let h = board.header();
+        let n = board.n_agents();
+        let domain = Domain::new(&args.domain)?;
+        let port = Port::open(&domain, args.index, n)?;
+        Ok(Io {
+            board,
+            me,
+            port,
+            j: args.index,
+            n,
+            run_id: h.run_id,
+            slice: Duration::from_millis(h.wait_slice_ms.max(1)),
+            parent: h.orchestrator_pid,
+            timeouts: 0,
+            _domain: domain,
+        })
+    }
+
+    pub fn header(&self) -> &'a Header {
+        self.board.header()
+    }
+
+    pub fn slot(&self) -> &'a Slot {
+        self.board.slot(self.j)
+    }
+
+    /// The length of one wait slice.
+    pub fn slice(&self) -> Duration {
+        self.slice
+    }
+
+    /// A wait slice ran out: count it, and end if the run stopped or the parent is gone.
+    pub fn check_alive(&mut self) -> Result<Option<RobotEnd>, RobotError> {
+        self.timeouts += 1;
+        self.slot().wait_timeouts.store(self.timeouts, Ordering::Relaxed);
+        if self.board.stop_requested() {
+            return Ok(Some(RobotEnd::Stopped));
+        }
+        if !parent_is(self.parent) {
+            return Err(RobotError::Orphaned(self.parent));
+        }
+        Ok(None)
+    }
+
+    /// Wait up to `max` for a wake event; if none came, [`Io::check_alive`].
+    pub fn wait(&mut self, max: Duration) -> Result<Option<RobotEnd>, RobotError> {
+        if self.port.wait(max)? {
+            return Ok(None);
+        }
+        self.check_alive()
+    }
+
+    /// Mirror the kernel's counters on the board (the supervisor reads them live).
+    pub fn write_counters(&self, c: Counters) {
+        let s = self.slot();
+        s.rejected.store(c.rejected, Ordering::Relaxed);
+        s.stale.store(c.stale, Ordering::Relaxed);
+        s.dropped.store(c.dropped, Ordering::Relaxed);
+    }
+}

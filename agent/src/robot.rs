@@ -1,0 +1,375 @@
+//! The robot kernel: one robot's whole step, the one copy of it. The in-process
+//! simulator (`wavechain::sim`) steps a `Vec<Robot>`; every robot process
+//! ([`crate::process`]) steps one; both feed it the same messages in the same order, so
+//! the runtime reproduces the simulator bit for bit by construction.
+//!
+//! A step k of robot j, in order:
+//!
+//! ```text
+//! outgoing(k):  (k > 0) follower: drift from step k-1      x_k, v_{k-1/2}
+//!                       absorbing right leader: its own step from x_{k-1} and its
+//!                       neighbour's x_{k-1}, from the switch step on
+//!                       replaying leader: its plan at step k
+//!               step-exact faults on the message (delay, corrupt, drop flags, crash)
+//!               -> AgentState (followers publish v_{k-1/2}, leaders v_k)
+//! admit(side, sample):   the receiver's own checks (drop flags and faults, finite,
+//!                        plausible); what fails is counted and never reaches the law
+//! complete(k, left, right):
+//!               measure: this step's neighbour positions, or the last valid ones (stale)
+//!               sensor noise on the relative measurements
+//!               law: a_k from the leg in charge at k-1 (the bridge law when bridged),
+//!                    actuator noise
+//!               half-step velocity feedback (post-arrival damping), kick into v_k
+//!               leg switch: at a hand-over the acceleration the next drift uses is the
+//!                    new leg's
+//!               metrics against the target of the leg in charge at k
+//! ```
+//!
+//! The kernel does no IO and reads no clock: the process around it waits, receives,
+//! validates the wire fields (run, sender, step), and writes the board.
+
+use crate::fault::{RobotFaults, PLAUSIBLE_ABS};
+use crate::feedback::{absorbing_step, Damping, Settings};
+use crate::integrate::{drift, kick, Kinematics, State};
+use crate::law::{FollowerLaw, NeighbourView, ReferenceLaw, Sensed};
+use crate::message::{flags, AgentState};
+use crate::metrics::{AgentMetrics, Windows};
+use crate::protocol::layout::{FaultRecord, LegParams};
+use crate::Vec3;
+
+/// Index of the left neighbour's side.
+pub const LEFT: usize = 0;
+/// Index of the right neighbour's side.
+pub const RIGHT: usize = 1;
+
+/// A leader replays its plan (or, the right one, absorbs); a follower applies the law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Leader { side: usize },
+    Follower,
+}
+
+impl Role {
+    pub fn of(index: usize, n_agents: usize) -> Role {
+        if index == 0 {
+            Role::Leader { side: LEFT }
+        } else if index + 1 == n_agents {
+            Role::Leader { side: RIGHT }
+        } else {
+            Role::Follower
+        }
+    }
+}
+
+/// Everything a robot starts with (from the run board, or from the simulator's setup).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotParams {
+    pub run_id: u64,
+    pub index: usize,
+    pub n_agents: usize,
+    pub dt_secs: f64,
+    /// `K = (c/h)^2`.
+    pub gain: f64,
+    pub windows: Windows,
+    /// The step-0 state (a leader's: its plan at step 0).
+    pub start: Kinematics,
+    /// Per leg, in order: the step it takes over at (leg 0 at 0) and this robot's
+    /// forcing and target. At least one.
+    pub legs: Vec<(u64, LegParams)>,
+    /// Forcing for bridged links: spacing 2 on the left, on the right, on both.
+    pub bridge_forcing: [[f64; 3]; 3],
+    pub feedback: Settings,
+    /// This robot's step-exact faults.
+    pub faults: Vec<FaultRecord>,
+}
+
+/// What a robot counted of its neighbours' samples.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Refused: wrong run, sender or step (counted by the process), not finite, not
+    /// plausible, flagged corrupt.
+    pub rejected: u64,
+    /// Steps at which a neighbour's content was unusable and its last valid one was used.
+    pub stale: u64,
+    /// Lost to a drop fault (the sender's or this robot's).
+    pub dropped: u64,
+}
+
+/// What a robot publishes at a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Published {
+    pub msg: AgentState,
+    /// A crash fault: the robot dies right after publishing.
+    pub crash_after: bool,
+}
+
+/// Whether a sample's content may reach the law: finite, plausible, not flagged corrupt.
+pub fn usable(s: &AgentState) -> bool {
+    s.flags & flags::CORRUPT == 0
+        && s.position.iter().chain(&s.velocity).all(|v| v.is_finite() && v.abs() <= PLAUSIBLE_ABS)
+}
+
+/// One robot's state and step, generic over its follower law.
+#[derive(Debug)]
+pub struct Robot<L: FollowerLaw = ReferenceLaw> {
+    law: L,
+    role: Role,
+    index: usize,
+    run_id: u64,
+    h: f64,
+    dt: f64,
+    gain: f64,
+    windows: Windows,
+    legs: Vec<(u64, LegParams)>,
+    bridge_forcing: [Vec3; 3],
+    feedback: Settings,
+    faults: RobotFaults,
+    state: State,
+    /// A follower's undamped half-step velocity `v_{k-1/2}` (what it publishes).
+    v_half: Vec3,
+    metrics: AgentMetrics,
+    counters: Counters,
+    /// Whether there is a neighbour on each side.
+    has: [bool; 2],
+    /// Link lengths in units of h (2 on a side bridged over a lost robot).
+    spacing: [f64; 2],
+    /// Each neighbour's last valid position and its step (the hold value).
+    last_valid: [Option<(u64, Vec3)>; 2],
+    /// What the last `sense` measured (the absorbing leader steps from `left.position`).
+    sensed: Sensed,
+}
+
+impl Robot<ReferenceLaw> {
+    /// A robot with the reference law (the paper's, bridged, damped after arrival).
+    pub fn new(p: RobotParams) -> Robot<ReferenceLaw> {
+        let damping = Damping { lambda: p.feedback.damping_weight, from_step: p.feedback.from_step };
+        Robot::with_law(p, ReferenceLaw { damping })
+    }
+}
+
+impl<L: FollowerLaw> Robot<L> {
+    pub fn with_law(p: RobotParams, law: L) -> Robot<L> {
+        let state = State::from(p.start);
+        let h = 1.0 / (p.n_agents as f64 - 1.0);
+        let none = NeighbourView { position: state.x, velocity: None, staleness: 0, spacing: 1.0 };
+        let mut legs = p.legs;
+        if legs.is_empty() {
+            legs.push((0, LegParams::default()));
+        }
+        Robot {
+            law,
+            role: Role::of(p.index, p.n_agents),
+            index: p.index,
+            run_id: p.run_id,
+            h,
+            dt: p.dt_secs,
+            gain: p.gain,
+            windows: p.windows,
+            sensed: Sensed {
+                index: p.index,
+                step: 0,
+                t_secs: 0.0,
+                h,
+                gain: p.gain,
+                forcing: legs[0].1.forcing.into(),
+                target: legs[0].1.target.into(),
+                position: state.x,
+                v_half: state.v,
+                left: none,
+                right: none,
+            },
+            legs,
+            bridge_forcing: p.bridge_forcing.map(Vec3::from),
+            feedback: p.feedback,
+            faults: RobotFaults::new(&p.faults),
+            v_half: state.v,
+            state,
+            metrics: AgentMetrics::new(),
+            counters: Counters::default(),
+            has: [p.index > 0, p.index + 1 < p.n_agents],
+            spacing: [1.0, 1.0],
+            last_valid: [None, None],
+        }
+    }
+
+    pub fn role(&self) -> Role {
+        self.role
+    }
+    pub fn index(&self) -> usize {
+        self.index
+    }
+    /// The state of the last completed step (`x_k`, `v_k`, `a_k`).
+    pub fn state(&self) -> Kinematics {
+        self.state.into()
+    }
+    pub fn metrics(&self) -> &AgentMetrics {
+        &self.metrics
+    }
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+    /// A sample refused at the wire (wrong run, sender or step).
+    pub fn count_rejected(&mut self) {
+        self.counters.rejected += 1;
+    }
+    /// A step at which a neighbour's state was not fresh (paced mode).
+    pub fn count_stale(&mut self) {
+        self.counters.stale += 1;
+    }
+
+    /// The leg in charge at `step` (the last one whose hand-over is at or before it).
+    pub fn leg_at(&self, step: u64) -> usize {
+        self.legs.iter().rposition(|l| l.0 <= step).unwrap_or(0)
+    }
+
+    /// Bridge policy: from now on the neighbour on `side` is robot `other` (over a lost
+    /// one): the link is `|other - index|` long, and the law becomes the spaced one.
+    pub fn bridge(&mut self, side: usize, other: usize) {
+        self.spacing[side] = other.abs_diff(self.index) as f64;
+    }
+
+    /// Step k's message. For k > 0 this first moves the robot from step k-1 to step k:
+    /// a follower drifts, the absorbing leader steps, a replaying leader takes its plan's
+    /// step-k state from `replay` (called only then).
+    pub fn outgoing(&mut self, k: u64, replay: impl FnOnce() -> Kinematics) -> Published {
+        let fb = self.feedback;
+        if k > 0 {
+            match self.role {
+                Role::Follower => (self.state.x, self.v_half) = drift(&self.state, self.dt),
+                // From its own and its neighbour's step-(k-1) positions only.
+                Role::Leader { side: RIGHT } if fb.absorbing && k - 1 >= fb.from_step => {
+                    let left = self.sensed.left.position;
+                    self.state = absorbing_step(fb.c_over_h, self.dt, &self.state, left, fb.absorb_offset.into());
+                }
+                Role::Leader { .. } => self.state = replay().into(),
+            }
+        }
+        let velocity = match self.role {
+            Role::Leader { .. } => self.state.v,
+            Role::Follower => self.v_half,
+        };
+        let out = self.faults.outgoing(k, self.state.x.into(), velocity.into());
+        let mut msg = AgentState::new(self.run_id, self.index as u32, k, out.position, out.velocity);
+        if out.drop_left {
+            msg.flags |= flags::DROP_LEFT;
+        }
+        if out.drop_right {
+            msg.flags |= flags::DROP_RIGHT;
+        }
+        Published { msg, crash_after: out.crash_after }
+    }
+
+    /// The content of a neighbour's sample (on `side`) that passed the wire checks, or
+    /// `None` when it is lost to a drop (counted `dropped`) or unusable (`rejected`).
+    pub fn admit(&mut self, side: usize, sample: &AgentState) -> Option<AgentState> {
+        // The sender flags the link to its right neighbour for our left side, and vice versa.
+        let drop_flag = if side == LEFT { flags::DROP_RIGHT } else { flags::DROP_LEFT };
+        if sample.flags & drop_flag != 0 || self.faults.drops_incoming(sample.step, side) {
+            self.counters.dropped += 1;
+            return None;
+        }
+        if !usable(sample) {
+            self.counters.rejected += 1;
+            return None;
+        }
+        Some(*sample)
+    }
+
+    /// Complete step k from this step's usable neighbour content (`None`: lost, dropped,
+    /// rejected, or the neighbour is gone: the last valid state is held).
+    pub fn complete(&mut self, k: u64, left: Option<&AgentState>, right: Option<&AgentState>) -> Kinematics {
+        self.sense(k, left, right);
+        self.finish(k, None)
+    }
+
+    /// The first half of [`Robot::complete`]: measure the neighbours.
+    pub fn sense(&mut self, k: u64, left: Option<&AgentState>, right: Option<&AgentState>) {
+        let me = self.state.x;
+        let mut view = [NeighbourView { position: me, velocity: None, staleness: 0, spacing: 1.0 }; 2];
+        for (s, heard) in [left, right].into_iter().enumerate() {
+            view[s].spacing = self.spacing[s];
+            if !self.has[s] {
+                continue;
+            }
+            match heard {
+                Some(m) => {
+                    let p = Vec3::from(m.position);
+                    self.last_valid[s] = Some((k, p));
+                    view[s].position = p;
+                    view[s].velocity = Some(m.velocity.into());
+                }
+                None => {
+                    // Hold the last valid position (before any valid one: zero offset).
+                    self.counters.stale += 1;
+                    view[s].position = self.last_valid[s].map_or(me, |v| v.1);
+                    view[s].staleness = self.last_valid[s].map_or(k + 1, |v| k - v.0);
+                }
+            }
+        }
+        let (leg_prev, leg_now) = (self.leg_at(k.saturating_sub(1)), self.leg_at(k));
+        // The kick into v_k uses the forcing of the leg in charge at k-1 (at a hand-over
+        // the acceleration kept for the next drift is the new leg's, in `finish`).
+        let forcing = match (self.spacing[LEFT] > 1.0, self.spacing[RIGHT] > 1.0) {
+            (false, false) => self.legs[leg_prev].1.forcing.into(),
+            // Bridged over a lost neighbour (the bridge policy refuses legs).
+            (true, false) => self.bridge_forcing[0],
+            (false, true) => self.bridge_forcing[1],
+            (true, true) => self.bridge_forcing[2],
+        };
+        self.sensed = Sensed {
+            index: self.index,
+            step: k,
+            t_secs: k as f64 * self.dt,
+            h: self.h,
+            gain: self.gain,
+            forcing,
+            target: self.legs[leg_now].1.target.into(),
+            position: me,
+            v_half: self.v_half,
+            left: view[LEFT],
+            right: view[RIGHT],
+        };
+        if self.role == Role::Follower && self.faults.has_sensor_noise() {
+            let noisy = |f: &mut RobotFaults, nb: Vec3| Vec3::from(f.sense(k, me.into(), nb.into()));
+            self.sensed.left.position = noisy(&mut self.faults, view[LEFT].position);
+            self.sensed.right.position = noisy(&mut self.faults, view[RIGHT].position);
+        }
+    }
+
+    /// The law's half-step velocity from what [`Robot::sense`] measured (the first
+    /// damping sub-step, from this step's messages).
+    pub fn half_step_velocity(&self) -> Vec3 {
+        self.law.half_step_velocity(&self.sensed)
+    }
+
+    /// A further damping sub-step (simulator only: each is one more velocity exchange),
+    /// from the neighbours' velocities after the previous one.
+    pub fn damp_again(&self, left: Vec3, me: Vec3, right: Vec3) -> Vec3 {
+        let mut s = self.sensed;
+        (s.v_half, s.left.velocity, s.right.velocity) = (me, Some(left), Some(right));
+        self.law.half_step_velocity(&s)
+    }
+
+    /// The second half of [`Robot::complete`]: law, kick, leg switch, metrics.
+    /// `v_half`: the damped half-step velocity if the caller sub-stepped it, else the
+    /// law's own ([`Robot::half_step_velocity`]).
+    pub fn finish(&mut self, k: u64, v_half: Option<Vec3>) -> Kinematics {
+        if self.role == Role::Follower {
+            let a = Vec3::from(self.faults.actuate(k, self.law.acceleration(&self.sensed).into()));
+            if k > 0 {
+                let vh = v_half.unwrap_or_else(|| self.law.half_step_velocity(&self.sensed));
+                self.state.v = kick(vh, a, self.dt);
+            }
+            let (leg_prev, leg_now) = (self.leg_at(k.saturating_sub(1)), self.leg_at(k));
+            self.state.a = if leg_now == leg_prev {
+                a
+            } else {
+                let s = Sensed { forcing: self.legs[leg_now].1.forcing.into(), ..self.sensed };
+                self.law.acceleration(&s)
+            };
+        }
+        let target = self.legs[self.leg_at(k)].1.target;
+        self.metrics.observe(&self.windows, k, self.state.x.into(), target, self.state.a.into());
+        self.state.into()
+    }
+}
