@@ -109,10 +109,10 @@ pub fn usable(s: &AgentState) -> bool {
         && s.position.iter().chain(&s.velocity).all(|v| v.is_finite() && v.abs() <= PLAUSIBLE_ABS)
 }
 
-/// One robot's state and step, generic over its follower law.
-#[derive(Debug)]
-pub struct Robot<L: FollowerLaw = ReferenceLaw> {
-    law: L,
+/// One robot's state and step. The follower law is a trait object: the kernel's code is
+/// compiled once, in this crate, whoever steps it (and a law can be chosen at run time).
+pub struct Robot {
+    law: Box<dyn FollowerLaw + Send + Sync>,
     role: Role,
     index: usize,
     run_id: u64,
@@ -139,16 +139,20 @@ pub struct Robot<L: FollowerLaw = ReferenceLaw> {
     sensed: Sensed,
 }
 
-impl Robot<ReferenceLaw> {
-    /// A robot with the reference law (the paper's, bridged, damped after arrival).
-    pub fn new(p: RobotParams) -> Robot<ReferenceLaw> {
-        let damping = Damping { lambda: p.feedback.damping_weight, from_step: p.feedback.from_step };
-        Robot::with_law(p, ReferenceLaw { damping })
+impl std::fmt::Debug for Robot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Robot").field("index", &self.index).field("role", &self.role).field("state", &self.state).finish()
     }
 }
 
-impl<L: FollowerLaw> Robot<L> {
-    pub fn with_law(p: RobotParams, law: L) -> Robot<L> {
+impl Robot {
+    /// A robot with the reference law (the paper's, bridged, damped after arrival).
+    pub fn new(p: RobotParams) -> Robot {
+        let damping = Damping { lambda: p.feedback.damping_weight, from_step: p.feedback.from_step };
+        Robot::with_law(p, Box::new(ReferenceLaw { damping }))
+    }
+
+    pub fn with_law(p: RobotParams, law: Box<dyn FollowerLaw + Send + Sync>) -> Robot {
         let state = State::from(p.start);
         let h = 1.0 / (p.n_agents as f64 - 1.0);
         let none = NeighbourView { position: state.x, velocity: None, staleness: 0, spacing: 1.0 };

@@ -290,7 +290,8 @@ impl Chain {
     /// Every live robot that did not just crash completes step k.
     fn complete(&mut self, k: u64, crashed: &[usize]) {
         let n = self.robots.len();
-        let stepping = |c: &Chain, j: usize| c.alive[j] && !crashed.contains(&j);
+        let live: Vec<bool> = (0..n).map(|j| self.alive[j] && !crashed.contains(&j)).collect();
+        let stepping = |_: &Chain, j: usize| live[j];
         if self.substeps <= 1 {
             for j in 0..n {
                 if stepping(self, j) {
