@@ -141,7 +141,11 @@ pub struct Robot {
 
 impl std::fmt::Debug for Robot {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Robot").field("index", &self.index).field("role", &self.role).field("state", &self.state).finish()
+        f.debug_struct("Robot")
+            .field("index", &self.index)
+            .field("role", &self.role)
+            .field("state", &self.state)
+            .finish()
     }
 }
 

@@ -316,7 +316,8 @@ impl Chain {
         for _ in 1..self.substeps {
             for j in 0..n {
                 if stepping(self, j) && self.robots[j].role() == Role::Follower {
-                    let nb = |s: usize| self.links[j][s].filter(|&i| stepping(self, i)).map_or(self.v[j], |i| self.v[i]);
+                    let nb =
+                        |s: usize| self.links[j][s].filter(|&i| stepping(self, i)).map_or(self.v[j], |i| self.v[i]);
                     spare[j] = self.robots[j].damp_again(nb(LEFT), self.v[j], nb(RIGHT));
                 }
             }

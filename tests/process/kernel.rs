@@ -22,9 +22,15 @@ fn setup_with(preset: &str, overrides: &[(&str, &str)], faults: &[&str]) -> Setu
     Setup::new(wavechain_config::load(&source).unwrap_or_else(|e| panic!("{e}"))).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// What a run saw of its faults: lost robots and summed [rejected, stale, dropped].
+struct Seen {
+    lost: Vec<usize>,
+    counters: [u64; 3],
+}
+
 /// Run `setup` through the runtime and the simulator (with the same fault records) and
 /// require the same recording, per-robot accounting, counters and lost robots.
-fn assert_run_equals_sim(setup: &Setup, tag: &str) {
+fn assert_run_equals_sim(setup: &Setup, tag: &str) -> Seen {
     let dir = scratch(tag);
     let mut swarm = Swarm::launch(setup, &options(&dir)).unwrap_or_else(|e| panic!("{tag}: launch: {e}"));
     let prefix = swarm.domain().prefix().to_string();
@@ -64,30 +70,43 @@ fn assert_run_equals_sim(setup: &Setup, tag: &str) {
         let c = sim.counters[j];
         assert_eq!(counters[j], [c.rejected, c.stale, c.dropped], "{tag}: robot {j}: [rejected, stale, dropped]");
     }
+    let sum = counters.iter().fold([0; 3], |a, c| [a[0] + c[0], a[1] + c[1], a[2] + c[2]]);
+    Seen { lost, counters: sum }
 }
 
 const SHORT: &[(&str, &str)] = &[("agents", "20"), ("duration_secs", "2.5")];
 
 #[test]
 fn every_step_exact_fault_is_bit_identical_in_the_runtime() {
-    let cases: &[(&str, &[&str], &[(&str, &str)])] = &[
-        ("crash-hold", &["crash:agent=7,at_step=40"], &[("on_neighbor_loss", "hold")]),
-        ("crash-leader", &["crash:agent=right-leader,at_step=30"], &[("on_neighbor_loss", "hold")]),
-        ("crash-bridge", &["crash:agent=9,at_step=50"], &[("on_neighbor_loss", "bridge")]),
-        ("drop", &["drop:agent=[4,12],p=0.3"], &[]),
-        ("delay", &["delay:agent=6,steps=3,at_step=20,until_step=70"], &[]),
-        ("sensor-noise", &["sensor-noise:agent=[3,10],sigma=0.002,bias=[0.001,0,0]"], &[]),
-        ("actuator-noise", &["actuator-noise:agent=11,sigma=0.05"], &[]),
-        ("corrupt-nan", &["corrupt:agent=5,at_step=30,value=nan"], &[]),
-        ("corrupt-absurd", &["corrupt:agent=14,at_step=60,value=absurd"], &[]),
+    // (tag, faults, extra settings, lost robots, what the counters must show: [rejected, stale, dropped] > 0)
+    type Case<'a> = (&'a str, &'a [&'a str], &'a [(&'a str, &'a str)], &'a [usize], [bool; 3]);
+    let hold: &[(&str, &str)] = &[("on_neighbor_loss", "hold")];
+    let cases: &[Case] = &[
+        ("crash-hold", &["crash:agent=7,at_step=40"], hold, &[7], [false, true, false]),
+        ("crash-leader", &["crash:agent=right-leader,at_step=30"], hold, &[19], [false, true, false]),
+        ("crash-bridge", &["crash:agent=9,at_step=50"], &[("on_neighbor_loss", "bridge")], &[9], [false; 3]),
+        ("drop", &["drop:agent=[4,12],p=0.3"], &[], &[], [false, true, true]),
+        ("delay", &["delay:agent=6,steps=3,at_step=20,until_step=70"], &[], &[], [false; 3]),
+        ("sensor-noise", &["sensor-noise:agent=[3,10],sigma=0.002,bias=[0.001,0,0]"], &[], &[], [false; 3]),
+        ("actuator-noise", &["actuator-noise:agent=11,sigma=0.05"], &[], &[], [false; 3]),
+        ("corrupt-nan", &["corrupt:agent=5,at_step=30,value=nan"], &[], &[], [true, true, false]),
+        ("corrupt-absurd", &["corrupt:agent=14,at_step=60,value=absurd"], &[], &[], [true, true, false]),
     ];
     watchdog(600, "faults bit-identity", || {
-        for (tag, faults, extra) in cases {
+        for (tag, faults, extra, lost, counts) in cases {
             let mut o = SHORT.to_vec();
             o.extend_from_slice(extra);
             let s = setup_with("circle", &o, faults);
             assert!(!s.scenario.fault.is_empty(), "{tag}: no fault in the scenario");
-            assert_run_equals_sim(&s, tag);
+            let seen = assert_run_equals_sim(&s, tag);
+            assert_eq!(seen.lost, *lost, "{tag}: lost robots");
+            for (i, must) in counts.iter().enumerate() {
+                assert!(
+                    !must || seen.counters[i] > 0,
+                    "{tag}: counters {:?} (rejected, stale, dropped)",
+                    seen.counters
+                );
+            }
         }
     });
 }
@@ -97,8 +116,11 @@ fn faults_change_the_trajectory_the_runtime_reproduces() {
     // Guards the test above against a fault that silently does nothing in both modes.
     let nominal = setup_with("circle", SHORT, &[]);
     let base = wavechain::sim::simulate(&nominal, &mut |_| {}).recording;
-    for f in ["drop:agent=[4,12],p=0.3", "delay:agent=6,steps=3,at_step=20,until_step=70", "actuator-noise:agent=11,sigma=0.05"]
-    {
+    for f in [
+        "drop:agent=[4,12],p=0.3",
+        "delay:agent=6,steps=3,at_step=20,until_step=70",
+        "actuator-noise:agent=11,sigma=0.05",
+    ] {
         let s = setup_with("circle", SHORT, &[f]);
         let faulty = simulate_with_faults(&s, &wavechain::faults::records(&s.scenario), &mut |_| {});
         assert_ne!(faulty.recording, base, "{f}: no effect on the simulated chain");
@@ -126,7 +148,10 @@ fn damping_absorbing_and_legs_are_bit_identical_with_faults() {
             file: Some(path),
             overrides: vec![
                 ("agents".into(), "14".into()),
-                ("fault[]".into(), wavechain_config::fault_flag_to_toml("actuator-noise:agent=4,sigma=0.02").unwrap_or_default()),
+                (
+                    "fault[]".into(),
+                    wavechain_config::fault_flag_to_toml("actuator-noise:agent=4,sigma=0.02").unwrap_or_default(),
+                ),
             ],
         };
         let s = Setup::new(wavechain_config::load(&source).unwrap_or_else(|e| panic!("{e}")))
@@ -199,6 +224,8 @@ proptest! {
         let faults: Vec<&str> = specs.iter().map(String::as_str).collect();
         let s = setup_with(c.preset, &o, &faults);
         let tag = format!("prop-{}-{}", c.preset, c.agents);
-        watchdog(240, &tag, || assert_run_equals_sim(&s, &tag));
+        watchdog(240, &tag, || {
+            assert_run_equals_sim(&s, &tag);
+        });
     }
 }

@@ -167,14 +167,18 @@ impl Links {
                 p.offer(s, &sample, io.run_id, nb, robot);
                 continue;
             }
+            let again = sample.flags & flags::REPUBLISHED != 0;
             match sample.validate(io.run_id, nb as u32, k..=k + 1) {
+                // A re-sent step we already have (the partner of a bridge may have sent it
+                // before and after we subscribed) is taken once.
+                Ok(()) | Err(Reject::NonFinite) if again && self.inbox[s].get(sample.step).is_some() => {}
                 // A non-finite state is still this step's carrier: the kernel refuses its content.
                 Ok(()) | Err(Reject::NonFinite) => {
                     let content = robot.admit(s, &sample);
                     self.inbox[s].put(sample.step, content);
                 }
-                // A re-sent step we already have is no fault of the sender.
-                Err(_) if sample.flags & flags::REPUBLISHED != 0 => {}
+                // A re-sent step we are past is no fault of the sender.
+                Err(_) if again => {}
                 Err(_) => robot.count_rejected(),
             }
         }

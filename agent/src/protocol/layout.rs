@@ -163,7 +163,11 @@ impl AtomicKinematics {
     }
     #[inline]
     pub fn load(&self) -> Kinematics {
-        Kinematics { position: self.position.load(), velocity: self.velocity.load(), acceleration: self.acceleration.load() }
+        Kinematics {
+            position: self.position.load(),
+            velocity: self.velocity.load(),
+            acceleration: self.acceleration.load(),
+        }
     }
     #[inline]
     pub fn store(&self, k: &Kinematics) {
