@@ -158,13 +158,13 @@ mod tests {
         let k = gain(2.0, n);
         let p: Vec<[f64; 3]> = (0..n).map(|j| [(j as f64 * 0.3).sin(), (j as f64).sqrt(), 0.0]).collect();
         let fb = bridge_forcings(k, &p);
-        for j in 2..n - 2 {
-            let v = |i: usize| Vec3::from(p[i]);
-            let a = spaced(k, 2.0, 1.0, v(j - 2), v(j), v(j + 1), fb[j][0].into());
-            let b = spaced(k, 1.0, 2.0, v(j - 1), v(j), v(j + 2), fb[j][1].into());
-            let c = spaced(k, 2.0, 2.0, v(j - 2), v(j), v(j + 2), fb[j][2].into());
-            for v in a.iter().chain(&b).chain(&c) {
-                assert!(v.abs() < 1e-9, "robot {j}: {a:?} {b:?} {c:?}");
+        let v = |i: usize| Vec3::from(p[i]);
+        for (j, f) in fb.iter().enumerate().take(n - 2).skip(2) {
+            let a = spaced(k, 2.0, 1.0, v(j - 2), v(j), v(j + 1), f[0].into());
+            let b = spaced(k, 1.0, 2.0, v(j - 1), v(j), v(j + 2), f[1].into());
+            let c = spaced(k, 2.0, 2.0, v(j - 2), v(j), v(j + 2), f[2].into());
+            for x in a.iter().chain(&b).chain(&c) {
+                assert!(x.abs() < 1e-9, "robot {j}: {a:?} {b:?} {c:?}");
             }
         }
     }

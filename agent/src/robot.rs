@@ -244,8 +244,9 @@ impl Robot {
         if k > 0 {
             match self.role {
                 Role::Follower => (self.state.x, self.v_half) = drift(&self.state, self.dt),
-                // From its own and its neighbour's step-(k-1) positions only.
-                Role::Leader { side: RIGHT } if fb.absorbing && k - 1 >= fb.from_step => {
+                // From its own and its neighbour's step-(k-1) positions only, once step
+                // k-1 >= the switch step.
+                Role::Leader { side: RIGHT } if fb.absorbing && k > fb.from_step => {
                     let left = self.sensed.left.position;
                     self.state = absorbing_step(fb.c_over_h, self.dt, &self.state, left, fb.absorb_offset.into());
                 }

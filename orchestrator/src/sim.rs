@@ -291,43 +291,35 @@ impl Chain {
     fn complete(&mut self, k: u64, crashed: &[usize]) {
         let n = self.robots.len();
         let live: Vec<bool> = (0..n).map(|j| self.alive[j] && !crashed.contains(&j)).collect();
-        let stepping = |_: &Chain, j: usize| live[j];
         if self.substeps <= 1 {
-            for j in 0..n {
-                if stepping(self, j) {
-                    let (l, r) = (self.heard(j, LEFT), self.heard(j, RIGHT));
-                    self.robots[j].complete(k, l.as_ref(), r.as_ref());
-                }
+            for j in (0..n).filter(|&j| live[j]) {
+                let (l, r) = (self.heard(j, LEFT), self.heard(j, RIGHT));
+                self.robots[j].complete(k, l.as_ref(), r.as_ref());
             }
             return;
         }
         // Damping sub-steps (simulator only): measure, damp s times, then kick.
-        for j in 0..n {
-            if stepping(self, j) {
-                let (l, r) = (self.heard(j, LEFT), self.heard(j, RIGHT));
-                self.robots[j].sense(k, l.as_ref(), r.as_ref());
-                self.v[j] = match self.robots[j].role() {
-                    Role::Follower => self.robots[j].half_step_velocity(),
-                    Role::Leader { .. } => self.robots[j].state().velocity.into(),
-                };
-            }
+        for j in (0..n).filter(|&j| live[j]) {
+            let (l, r) = (self.heard(j, LEFT), self.heard(j, RIGHT));
+            self.robots[j].sense(k, l.as_ref(), r.as_ref());
+            self.v[j] = match self.robots[j].role() {
+                Role::Follower => self.robots[j].half_step_velocity(),
+                Role::Leader { .. } => self.robots[j].state().velocity.into(),
+            };
         }
         let mut spare = self.v.clone();
         for _ in 1..self.substeps {
-            for j in 0..n {
-                if stepping(self, j) && self.robots[j].role() == Role::Follower {
-                    let nb =
-                        |s: usize| self.links[j][s].filter(|&i| stepping(self, i)).map_or(self.v[j], |i| self.v[i]);
+            for j in (0..n).filter(|&j| live[j]) {
+                if self.robots[j].role() == Role::Follower {
+                    let nb = |s: usize| self.links[j][s].filter(|&i| live[i]).map_or(self.v[j], |i| self.v[i]);
                     spare[j] = self.robots[j].damp_again(nb(LEFT), self.v[j], nb(RIGHT));
                 }
             }
             std::mem::swap(&mut self.v, &mut spare);
         }
-        for j in 0..n {
-            if stepping(self, j) {
-                let vh = (self.robots[j].role() == Role::Follower).then_some(self.v[j]);
-                self.robots[j].finish(k, vh);
-            }
+        for j in (0..n).filter(|&j| live[j]) {
+            let vh = (self.robots[j].role() == Role::Follower).then_some(self.v[j]);
+            self.robots[j].finish(k, vh);
         }
     }
 

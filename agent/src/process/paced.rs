@@ -50,7 +50,7 @@ impl Paced {
     /// What side `s` contributes to step k: the newest sample, counted stale unless it
     /// is step k's own.
     pub fn use_for(&self, s: usize, k: u64, robot: &mut Robot) -> Option<AgentState> {
-        if !self.latest[s].is_some_and(|l| l.step == k) {
+        if self.latest[s].is_none_or(|l| l.step != k) {
             robot.count_stale();
         }
         self.latest[s]

@@ -92,8 +92,8 @@ const _: () = {
     assert!(size_of::<FaultRecord>() == 88);
     assert!(size_of::<Windows>() == 56);
     assert!(size_of::<Header>() == 8 * 23 + 56 + 8 * MAX_LEGS + 24);
-    assert!(size_of::<Header>() % 8 == 0 && align_of::<Header>() == 8);
-    assert!(size_of::<Slot>() % 8 == 0 && align_of::<Slot>() == 8);
+    assert!(size_of::<Header>().is_multiple_of(8) && align_of::<Header>() == 8);
+    assert!(size_of::<Slot>().is_multiple_of(8) && align_of::<Slot>() == 8);
     assert!(size_of::<Slot>() == 72 + 48 * MAX_LEGS + 72 + 8 * 2 + 8 * 15 + 72 + 96);
     // The control words come last in the header; the live words after the parameters.
     assert!(offset_of!(Header, budget) == size_of::<Header>() - 24);
