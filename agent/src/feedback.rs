@@ -1,6 +1,7 @@
 //! Feedback after the last arrival (math note, section 8), as pure per-robot functions.
-//! The simulator calls them; the robot loop must call them the same way (same inputs,
-//! same order) to stay bit for bit with it.
+//! The robot kernel (`crate::robot`) calls them, for the simulator and the robot
+//! processes alike; the damping acts through the law's half-step velocity
+//! ([`crate::law::FollowerLaw::half_step_velocity`], [`Damping`]).
 //!
 //! Both laws are on from the **switch step** `k_T`, the first step with `k dt >= T`
 //! (T the last arrival time; `wavechain_config::first_step_at`).
