@@ -80,6 +80,12 @@ impl LegWindows {
         LegWindows { arrive, bounds, errors }
     }
 
+    /// Whether step `step` falls in some leg's window or is its arrival.
+    fn wants(&self, step: u64) -> bool {
+        (0..self.arrive.len())
+            .any(|i| (step >= self.bounds[i][0] && step <= self.bounds[i][1]) || step == self.arrive[i])
+    }
+
     fn observe(&mut self, setup: &Setup, st: &[Kinematics], step: u64) {
         for (i, leg) in setup.legs.iter().enumerate() {
             let in_window = step >= self.bounds[i][0] && step <= self.bounds[i][1];
@@ -160,13 +166,17 @@ pub fn simulate_with_faults(setup: &Setup, faults: &[FaultRecord], progress: &mu
         chain.complete(k, &crashed);
         chain.lose(&crashed, setup.scenario.on_neighbor_loss == NeighborLoss::Bridge);
         chain.observe(setup, &mut rec, k);
-        let states: Vec<Kinematics> = chain.robots.iter().map(Robot::state).collect();
-        leg_windows.observe(setup, &states, k);
+        let handover = k > 0 && setup.leg_at(k) != setup.leg_at(k - 1);
+        let states: Vec<Kinematics> =
+            if handover || leg_windows.wants(k) { chain.robots.iter().map(Robot::state).collect() } else { Vec::new() };
+        if leg_windows.wants(k) {
+            leg_windows.observe(setup, &states, k);
+        }
         if k > 0 && k % every == 0 {
             progress(k);
         }
         // A leg takes over at step k: its plan starts from the chain's state at k.
-        if k > 0 && setup.leg_at(k) != setup.leg_at(k - 1) {
+        if handover {
             let pos: Vec<[f64; 3]> = states.iter().map(|s| s.position).collect();
             let vel: Vec<[f64; 3]> = states.iter().map(|s| s.velocity).collect();
             let leg = setup.leg_at(k);
@@ -206,6 +216,8 @@ struct Chain {
     substeps: u32,
     /// Half-step velocities under damping sub-steps (scratch).
     v: Vec<Vec3>,
+    /// Which robots complete the current step (scratch).
+    live: Vec<bool>,
 }
 
 impl Chain {
@@ -256,6 +268,7 @@ impl Chain {
             recorded: vec![None; n],
             substeps: if post.damping_weight > 0.0 { post.damping_substeps.max(1) } else { 1 },
             v: vec![Vec3::zeros(); n],
+            live: Vec::with_capacity(n),
         }
     }
 
@@ -290,12 +303,15 @@ impl Chain {
     /// Every live robot that did not just crash completes step k.
     fn complete(&mut self, k: u64, crashed: &[usize]) {
         let n = self.robots.len();
-        let live: Vec<bool> = (0..n).map(|j| self.alive[j] && !crashed.contains(&j)).collect();
+        let mut live = std::mem::take(&mut self.live);
+        live.clear();
+        live.extend((0..n).map(|j| self.alive[j] && !crashed.contains(&j)));
         if self.substeps <= 1 {
             for j in (0..n).filter(|&j| live[j]) {
                 let (l, r) = (self.heard(j, LEFT), self.heard(j, RIGHT));
                 self.robots[j].complete(k, l.as_ref(), r.as_ref());
             }
+            self.live = live;
             return;
         }
         // Damping sub-steps (simulator only): measure, damp s times, then kick.
@@ -321,6 +337,7 @@ impl Chain {
             let vh = (self.robots[j].role() == Role::Follower).then_some(self.v[j]);
             self.robots[j].finish(k, vh);
         }
+        self.live = live;
     }
 
     /// Robots that crashed at this step are lost from the next one on.
