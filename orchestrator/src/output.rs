@@ -6,7 +6,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use crate::record::{write_plan_csv, Recording};
+use crate::record::Recording;
 use crate::setup::Setup;
 use crate::summary::Summary;
 
@@ -20,7 +20,7 @@ pub fn write_run_dir(dir: &Path, setup: &Setup, recording: &Recording, summary: 
     let f = dir.join("trajectory.npy");
     recording.write_npy(&f).with_context(|| format!("writing {}", f.display()))?;
     let f = dir.join("plan.csv");
-    write_plan_csv(setup, &f).with_context(|| format!("writing {}", f.display()))?;
+    recording.write_plan_csv(setup, &f).with_context(|| format!("writing {}", f.display()))?;
     Ok(())
 }
 

@@ -1,10 +1,15 @@
 //! A run's recording and the files it is written to: `trajectory.csv`,
 //! `trajectory.npy` (shape frames x N x 3, little-endian f64) and `plan.csv`.
+//!
+//! `plan.csv` holds what the leaders were told to do at each recorded step: with
+//! `[[legs]]` that is each leg's own plan (made at its hand-over from the chain's state),
+//! so it is recorded with the run rather than recomputed from leg 0's plan.
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
+use wavechain_agent::integrate::Kinematics;
 use wavechain_leader::End;
 
 use crate::setup::Setup;
@@ -16,6 +21,9 @@ pub struct Recording {
     pub dt_secs: f64,
     pub steps: Vec<u64>,
     pub positions: Vec<[f64; 3]>,
+    /// The leaders' planned state (left, right) at each recorded step: the plan of the
+    /// leg in charge of that step, as the leaders replayed it. Empty if not recorded.
+    pub leaders: Vec<[Kinematics; 2]>,
 }
 
 impl Recording {
@@ -26,7 +34,23 @@ impl Recording {
             dt_secs: setup.dt_secs,
             steps: Vec::with_capacity(frames),
             positions: Vec::with_capacity(frames * setup.n_agents),
+            leaders: Vec::with_capacity(frames),
         }
+    }
+
+    /// The leaders' planned state at the next recorded step (push it with the frame).
+    pub fn push_leaders(&mut self, left: Kinematics, right: Kinematics) {
+        self.leaders.push([left, right]);
+    }
+
+    /// `plan.csv` of this run: the leaders' planned state at each recorded frame. A
+    /// recording without it (never the case for `simulate` and `run`) falls back to
+    /// leg 0's plan.
+    pub fn write_plan_csv(&self, setup: &Setup, path: &Path) -> io::Result<()> {
+        if self.leaders.len() != self.frames() {
+            return write_plan_csv(setup, path);
+        }
+        write_plan_rows(path, self.steps.iter().zip(&self.leaders).map(|(&k, l)| (k, setup.t_of(k), *l)))
     }
 
     pub fn push(&mut self, step: u64, positions: impl Iterator<Item = [f64; 3]>) {
@@ -110,8 +134,23 @@ fn write_npy_header(w: &mut impl Write, shape: &[usize]) -> io::Result<()> {
     w.write_all(header.as_bytes())
 }
 
-/// Both leaders' planned position, velocity and acceleration at every recorded step.
+/// Both leaders' planned position, velocity and acceleration at every recorded step,
+/// from leg 0's plan (`wavechain plan`: later legs are planned only during a run).
 pub fn write_plan_csv(setup: &Setup, path: &Path) -> io::Result<()> {
+    let at = |end: End, t: f64| {
+        let s = setup.plan.leader(end, t);
+        Kinematics { position: s.position, velocity: s.velocity, acceleration: s.acceleration }
+    };
+    write_plan_rows(
+        path,
+        setup.recorded_steps().into_iter().map(|k| {
+            let t = setup.t_of(k);
+            (k, t, [at(End::Left, t), at(End::Right, t)])
+        }),
+    )
+}
+
+fn write_plan_rows(path: &Path, rows: impl Iterator<Item = (u64, f64, [Kinematics; 2])>) -> io::Result<()> {
     let mut w = BufWriter::new(File::create(path)?);
     write!(w, "step,t_secs")?;
     for who in ["left", "right"] {
@@ -120,11 +159,9 @@ pub fn write_plan_csv(setup: &Setup, path: &Path) -> io::Result<()> {
         }
     }
     writeln!(w)?;
-    for step in setup.recorded_steps() {
-        let t = setup.t_of(step);
+    for (step, t, leaders) in rows {
         write!(w, "{step},{t}")?;
-        for end in [End::Left, End::Right] {
-            let s = setup.plan.leader(end, t);
+        for s in leaders {
             for v in s.position.iter().chain(&s.velocity).chain(&s.acceleration) {
                 write!(w, ",{v}")?;
             }

@@ -686,6 +686,7 @@ impl Swarm {
             if step >= done {
                 break;
             }
+            rec.push_leaders(self.board.replay(0, step), self.board.replay(1, step));
             rec.push(step, per_agent.iter().map(|r| r[f]));
         }
         (rec, done.saturating_sub(1))

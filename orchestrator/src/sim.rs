@@ -42,14 +42,15 @@ pub struct LegError {
 }
 
 /// Per-leg accounting: steps `[first, last]` of each leg's window, the arrival step.
-struct LegWindows {
-    arrive: Vec<u64>,
-    bounds: Vec<[u64; 2]>,
-    errors: Vec<LegError>,
+/// The one copy of that rule: the report reads its per-leg figures with it too.
+pub struct LegWindows {
+    pub arrive: Vec<u64>,
+    pub bounds: Vec<[u64; 2]>,
+    pub errors: Vec<LegError>,
 }
 
 impl LegWindows {
-    fn new(setup: &Setup) -> LegWindows {
+    pub fn new(setup: &Setup) -> LegWindows {
         let dt = setup.dt_secs;
         let cross = 2.0 / setup.scenario.wave_speed;
         let (mut arrive, mut bounds, mut errors) = (Vec::new(), Vec::new(), Vec::new());
@@ -69,17 +70,19 @@ impl LegWindows {
         LegWindows { arrive, bounds, errors }
     }
 
-    fn observe(&mut self, setup: &Setup, st: &[Kinematics], step: u64) {
+    /// Whether step `step` is in leg i's window.
+    pub fn in_window(&self, i: usize, step: u64) -> bool {
+        step >= self.bounds[i][0] && step <= self.bounds[i][1]
+    }
+
+    /// Account the chain's positions (agent order) at `step`.
+    pub fn observe(&mut self, setup: &Setup, positions: impl Iterator<Item = [f64; 3]> + Clone, step: u64) {
         for (i, leg) in setup.legs.iter().enumerate() {
-            let in_window = step >= self.bounds[i][0] && step <= self.bounds[i][1];
+            let in_window = self.in_window(i, step);
             if !(in_window || step == self.arrive[i]) {
                 continue;
             }
-            let e = st
-                .iter()
-                .zip(&leg.targets)
-                .map(|(s, p)| norm(std::array::from_fn(|d| s.position[d] - p[d])))
-                .fold(0.0f64, f64::max);
+            let e = max_error(positions.clone(), &leg.targets);
             if in_window {
                 self.errors[i].window_max = self.errors[i].window_max.max(e);
             }
@@ -88,6 +91,11 @@ impl LegWindows {
             }
         }
     }
+}
+
+/// `max_j |z_j - p_j|`.
+pub fn max_error(positions: impl Iterator<Item = [f64; 3]>, targets: &[[f64; 3]]) -> f64 {
+    positions.zip(targets).map(|(z, p)| norm(std::array::from_fn(|d| z[d] - p[d]))).fold(0.0f64, f64::max)
 }
 
 /// The leaders' source: leg 0's plan is the setup's; later legs' are made at hand-over.
@@ -129,14 +137,20 @@ pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
         .collect();
     set_leaders(setup, &mut st, 0);
     compute_accel(setup, &mut st);
+    rec.push_leaders(leaders.sample(End::Left, 0), leaders.sample(End::Right, 0));
     observe(setup, &st, &mut metrics, &mut rec, 0);
-    leg_windows.observe(setup, &st, 0);
+    leg_windows.observe(setup, st.iter().map(|s| s.position), 0);
     let mut v_half = vec![[0.0; 3]; n];
     let (mut damped, mut spare) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
     let every = (setup.steps / 100).max(1);
     let post = setup.post;
     let mut steps_done = setup.steps;
     for k in 0..setup.steps {
+        // plan.csv: the plan the leaders replay at step k+1 (the leg in charge of step k;
+        // at a hand-over step the new plan only starts with the next step).
+        if setup.records(k + 1) {
+            rec.push_leaders(leaders.sample(End::Left, k + 1), leaders.sample(End::Right, k + 1));
+        }
         match setup.scenario.integrator {
             Integrator::Verlet => {
                 let feedback_on = k >= post.from_step;
@@ -195,7 +209,7 @@ pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
             Integrator::Rk4 => rk4_step(setup, &mut st, k),
         }
         observe(setup, &st, &mut metrics, &mut rec, k + 1);
-        leg_windows.observe(setup, &st, k + 1);
+        leg_windows.observe(setup, st.iter().map(|s| s.position), k + 1);
         if (k + 1) % every == 0 {
             progress(k + 1);
         }

@@ -240,3 +240,78 @@ fn paper_in_process_writes_the_side_by_side_figures_and_table() {
         let _ = std::fs::remove_dir_all(dir.parent().unwrap_or(&dir));
     });
 }
+
+/// The rows of report.md's legs table: (target, at-arrival max, window max).
+fn report_legs(md: &str) -> Vec<(String, f64, f64)> {
+    let table =
+        md.split("### Legs: each against its own target").nth(1).unwrap_or_else(|| panic!("no legs table:\n{md}"));
+    table
+        .lines()
+        .skip_while(|l| !l.starts_with("|---"))
+        .skip(1)
+        .take_while(|l| l.starts_with('|'))
+        .map(|l| {
+            let c: Vec<&str> = l.split('|').map(str::trim).collect();
+            let num = |i: usize| c[i].parse::<f64>().unwrap_or_else(|e| panic!("`{}` in `{l}`: {e}", c[i]));
+            (c[2].to_string(), num(4), num(6))
+        })
+        .collect()
+}
+
+fn csv_rows(path: &Path) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.lines().skip(1).map(|l| l.split(',').map(str::to_string).collect()).collect()
+}
+
+/// `[[legs]]`: the report measures each leg against its own target (the numbers equal
+/// what the simulator accounted at every step, `summary.json`'s `legs`), and plan.csv
+/// holds each leg's own plan (the leaders' planned positions are where they were).
+#[test]
+fn report_of_a_reformation_run_measures_each_leg_against_its_own_target() {
+    watchdog(300, "re-formation report", || {
+        let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/reformation.toml");
+        let base = scratch("legs-report");
+        let (run, sim) = (base.join("run"), base.join("sim"));
+        let common = ["--agents", "20", "--record-stride", "1", "--robots", "self"];
+        let mut args = vec!["run", s(&example), "--out", s(&run)];
+        args.extend(common);
+        ok(&wavechain(&args));
+        let mut args = vec!["simulate", s(&example), "--out", s(&sim)];
+        args.extend(&common[..4]);
+        ok(&wavechain(&args));
+        ok(&wavechain(&["report", s(&run)]));
+
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(sim.join("summary.json")).unwrap_or_default())
+                .unwrap_or_else(|e| panic!("summary.json: {e}"));
+        let legs = summary["legs"].as_array().unwrap_or_else(|| panic!("no legs in {summary}"));
+        let md = std::fs::read_to_string(run.join("report.md")).unwrap_or_default();
+        let reported = report_legs(&md);
+        assert_eq!(reported.len(), 3, "{md}");
+        assert_eq!(legs.len(), 3, "{summary}");
+        let kinds: Vec<&str> = reported.iter().map(|r| r.0.as_str()).collect();
+        assert_eq!(kinds, ["circle", "knot", "line"]);
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * b.abs().max(1e-300);
+        for (i, (r, l)) in reported.iter().zip(legs).enumerate() {
+            let (at, window) = (l["at_arrival_max"].as_f64().unwrap_or(-1.0), l["window_max"].as_f64().unwrap_or(-1.0));
+            assert!(close(r.1, at), "leg {i}: report at arrival {} vs summary {at}", r.1);
+            assert!(close(r.2, window), "leg {i}: report window {} vs summary {window}", r.2);
+        }
+
+        // plan.csv: the leaders' planned position at each recorded step is where they
+        // were (they replay their plan exactly); the run's equals the simulator's.
+        let plan = csv_rows(&run.join("plan.csv"));
+        assert_eq!(plan, csv_rows(&sim.join("plan.csv")), "run and simulate wrote different plans");
+        let traj = csv_rows(&run.join("trajectory.csv"));
+        let n = 20;
+        assert_eq!(traj.len(), plan.len() * n);
+        for (f, row) in plan.iter().enumerate() {
+            for (agent, col) in [(0usize, 2usize), (n - 1, 11)] {
+                let at = &traj[f * n + agent];
+                assert_eq!(at[0], row[0], "frame {f}: step");
+                assert_eq!(&at[3..6], &row[col..col + 3], "frame {f}: leader {agent} is not where plan.csv says");
+            }
+        }
+        let _ = std::fs::remove_dir_all(&base);
+    });
+}

@@ -6,9 +6,12 @@ use std::path::{Path, PathBuf};
 use serde_json::Value;
 use wavechain_config::{InitialSpec, Scenario, TargetSpec};
 
+use wavechain_agent::metrics::norm;
+
 use super::ReportError;
 use crate::record::Recording;
 use crate::setup::Setup;
+use crate::sim::{max_error, LegWindows};
 
 /// Samples of the dense target curve drawn under the agents.
 const CURVE_SAMPLES: usize = 600;
@@ -26,16 +29,49 @@ pub struct RunData {
     pub wave_speed: f64,
     /// Time of each recorded frame.
     pub times: Vec<f64>,
+    /// The step of each recorded frame.
+    pub steps: Vec<u64>,
     /// `positions[f * n + j]`.
     pub positions: Vec<[f64; 3]>,
-    /// `p_j` and the dense target curve, when they could be rebuilt.
-    pub targets: Option<Vec<[f64; 3]>>,
-    pub curve: Option<Vec<[f64; 3]>>,
-    /// `|z_j - p_j|`, frame-major like `positions`.
+    /// Each manoeuvre's target (leg 0 is `target`, then `[[legs]]`), when they could be
+    /// rebuilt; empty otherwise.
+    pub legs: Vec<LegTarget>,
+    /// The leg in charge of each frame (`Setup::leg_at` of its step).
+    pub frame_leg: Vec<usize>,
+    /// `|z_j - p_j|` against the target of the leg in charge, frame-major like `positions`.
     pub errors: Option<Vec<f64>>,
+    /// With `[[legs]]`: each leg's error against its own target, from the recorded frames.
+    pub leg_errors: Vec<LegReport>,
     pub plan: PlanTable,
     /// Things the report could not show, said in `report.md`.
     pub notes: Vec<String>,
+}
+
+/// One manoeuvre's target as the report draws it.
+#[derive(Debug, Clone)]
+pub struct LegTarget {
+    /// The target's kind ("circle", "knot", ...).
+    pub kind: &'static str,
+    pub t_arrive_secs: f64,
+    /// `p_j`.
+    pub targets: Vec<[f64; 3]>,
+    /// The dense target curve.
+    pub curve: Vec<[f64; 3]>,
+}
+
+/// One leg's error against its own target, read from the recorded frames with the
+/// simulator's windows (`sim::LegWindows`): equal to `summary.json`'s `legs` when every
+/// step is recorded (`record_stride = 1`); otherwise over the recorded steps only.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LegReport {
+    pub kind: &'static str,
+    pub t_arrive_secs: f64,
+    /// At the recorded frame nearest the arrival step (`at_arrival_secs`).
+    pub at_arrival_max: f64,
+    pub at_arrival_secs: f64,
+    /// Max over the recorded frames in `[T_i, window_end_secs]`.
+    pub window_max: f64,
+    pub window_end_secs: f64,
 }
 
 /// `plan.csv`: a header and numeric rows.
@@ -63,6 +99,16 @@ impl RunData {
 
     pub fn error(&self, frame: usize, agent: usize) -> Option<f64> {
         self.errors.as_ref().map(|e| e[frame * self.n + agent])
+    }
+
+    /// The target of the leg in charge at `frame`, if the targets were rebuilt.
+    pub fn leg_target(&self, frame: usize) -> Option<&LegTarget> {
+        self.legs.get(self.frame_leg.get(frame).copied().unwrap_or(0))
+    }
+
+    /// Every point of every leg's target curve (for axis ranges).
+    pub fn all_curve_points(&self) -> impl Iterator<Item = [f64; 3]> + '_ {
+        self.legs.iter().flat_map(|l| l.curve.iter().copied())
     }
 
     /// Up to `k` evenly spaced agents, both ends included.
@@ -186,29 +232,40 @@ pub fn load_run(dir: &Path) -> Result<RunData, ReportError> {
     let f = dir.join("plan.csv");
     let plan = read_plan(&f)?;
 
-    let (mut targets, mut curve) = (None, None);
+    let frame_steps: Vec<u64> =
+        if recorded.len() == frames { recorded } else { times.iter().map(|t| (t / dt).round() as u64).collect() };
+    let (mut legs, mut frame_leg, mut errors, mut leg_errors) = (Vec::new(), vec![0; frames], None, Vec::new());
     if points_ok {
         match Setup::new(scenario.clone()) {
             Ok(setup) => {
-                let shaped = wavechain_leader::scenario::shaped(&scenario.target, &scenario);
-                curve = Some(
-                    (0..=CURVE_SAMPLES).map(|i| shaped.point(i as f64 / CURVE_SAMPLES as f64)).collect::<Vec<_>>(),
+                let kinds: Vec<&TargetSpec> =
+                    std::iter::once(&scenario.target).chain(scenario.legs.iter().map(|l| &l.target)).collect();
+                for (leg, spec) in setup.legs.iter().zip(kinds) {
+                    let shaped = wavechain_leader::scenario::shaped(spec, &scenario);
+                    legs.push(LegTarget {
+                        kind: spec.kind_name(),
+                        t_arrive_secs: leg.t_arrive_secs,
+                        targets: leg.targets.clone(),
+                        curve: (0..=CURVE_SAMPLES).map(|i| shaped.point(i as f64 / CURVE_SAMPLES as f64)).collect(),
+                    });
+                }
+                frame_leg = frame_steps.iter().map(|&k| setup.leg_at(k)).collect();
+                let frame = |f: usize| positions[f * n..(f + 1) * n].iter().copied();
+                errors = Some(
+                    (0..frames)
+                        .flat_map(|f| {
+                            let p = &setup.legs[frame_leg[f]].targets;
+                            frame(f).zip(p).map(|(z, p)| norm(std::array::from_fn(|d| z[d] - p[d])))
+                        })
+                        .collect::<Vec<f64>>(),
                 );
-                targets = Some(setup.targets);
+                if setup.legs.len() > 1 {
+                    leg_errors = leg_reports(&setup, &frame_steps, &frame, &legs);
+                }
             }
             Err(e) => notes.push(format!("the target could not be rebuilt from scenario.json ({e}): no error figures")),
         }
     }
-    let errors = targets.as_ref().map(|p: &Vec<[f64; 3]>| {
-        positions
-            .iter()
-            .enumerate()
-            .map(|(i, z)| {
-                let p = p[i % n];
-                ((z[0] - p[0]).powi(2) + (z[1] - p[1]).powi(2) + (z[2] - p[2]).powi(2)).sqrt()
-            })
-            .collect()
-    });
 
     Ok(RunData {
         dir: dir.to_path_buf(),
@@ -219,13 +276,43 @@ pub fn load_run(dir: &Path) -> Result<RunData, ReportError> {
         wave_speed: scenario.wave_speed,
         scenario,
         times,
+        steps: frame_steps,
         positions,
-        targets,
-        curve,
+        legs,
+        frame_leg,
         errors,
+        leg_errors,
         plan,
         notes,
     })
+}
+
+/// Each leg against its own target over the recorded frames, with the simulator's
+/// windows (the same rule, `sim::LegWindows`).
+fn leg_reports<I: Iterator<Item = [f64; 3]> + Clone>(
+    setup: &Setup,
+    frame_steps: &[u64],
+    frame: &dyn Fn(usize) -> I,
+    legs: &[LegTarget],
+) -> Vec<LegReport> {
+    let windows = LegWindows::new(setup);
+    (0..setup.legs.len())
+        .map(|i| {
+            let targets = &setup.legs[i].targets;
+            let in_window = (0..frame_steps.len()).filter(|&f| windows.in_window(i, frame_steps[f]));
+            let window_max = in_window.map(|f| max_error(frame(f), targets)).fold(0.0f64, f64::max);
+            let arrive = windows.arrive[i];
+            let nearest = (0..frame_steps.len()).min_by_key(|&f| frame_steps[f].abs_diff(arrive)).unwrap_or(0);
+            LegReport {
+                kind: legs[i].kind,
+                t_arrive_secs: setup.legs[i].t_arrive_secs,
+                at_arrival_max: max_error(frame(nearest), targets),
+                at_arrival_secs: setup.t_of(frame_steps[nearest]),
+                window_max,
+                window_end_secs: windows.errors[i].window_end_secs,
+            }
+        })
+        .collect()
 }
 
 fn strip_prefix(msg: &str, file: &Path) -> String {

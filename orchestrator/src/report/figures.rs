@@ -315,7 +315,7 @@ where
                 .label(format!("agent {j}"))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
         }
-        if let Some(p) = &run.targets {
+        if let Some(p) = run.leg_target(run.frames() - 1).map(|l| &l.targets) {
             chart.draw_series(agents.iter().map(|&j| Circle::new((t1, p[j][0]), 4, BLACK.filled())))?;
         }
         time_markers(&mut chart, run, y0, y1)?;
@@ -328,7 +328,7 @@ where
         return Ok(());
     }
     let all = agents.iter().flat_map(|&j| (0..run.frames()).map(move |f| run.at(f, j)));
-    let (lo, hi) = bounds(all.chain(run.curve.iter().flatten().copied()));
+    let (lo, hi) = bounds(all.chain(run.all_curve_points()));
     let ((x0, x1), (y0, y1)) = equal_ranges(lo, hi, 0, 1);
     let view = if run.dims >= 3 { " (x-y projection)" } else { "" };
     let mut chart = ChartBuilder::on(area)
@@ -346,7 +346,17 @@ where
         .label_style(label_font())
         .light_line_style(WHITE.mix(0.0))
         .draw()?;
-    if let Some(curve) = &run.curve {
+    // With `[[legs]]` the earlier targets in grey, the last one in black.
+    let last_leg = run.frame_leg.last().copied().unwrap_or(0);
+    for (i, leg) in run.legs.iter().enumerate().filter(|(i, _)| *i != last_leg) {
+        let grey = RGBColor(170, 170, 170);
+        let s = chart.draw_series(LineSeries::new(leg.curve.iter().map(|p| (p[0], p[1])), grey.stroke_width(2)))?;
+        if i == 0 || (i == 1 && last_leg == 0) {
+            s.label("earlier targets")
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(2)));
+        }
+    }
+    if let Some(curve) = run.legs.get(last_leg).map(|l| &l.curve) {
         chart
             .draw_series(LineSeries::new(curve.iter().map(|p| (p[0], p[1])), BLACK.stroke_width(3)))?
             .label("target curve")
@@ -384,7 +394,8 @@ where
     let times = [0.1, 0.5, run.t_arrive];
     let frames: Vec<usize> = times.iter().map(|&t| run.frame_near(t)).collect();
     let all = frames.iter().flat_map(|&f| (0..run.n).map(move |j| run.at(f, j)));
-    let (lo, hi) = bounds(all.chain(run.curve.iter().flatten().copied()));
+    let curves = frames.iter().filter_map(|&f| run.leg_target(f)).flat_map(|l| l.curve.iter().copied());
+    let (lo, hi) = bounds(all.chain(curves));
     for (panel, &f) in area.split_evenly((1, 3)).iter().zip(&frames) {
         let caption = format!("{}: t = {}", run.label(), fmt_secs(run.times[f]));
         if run.dims >= 3 {
@@ -404,7 +415,7 @@ where
                 p.into_matrix()
             });
             chart.configure_axes().label_style((SANS, 13)).max_light_lines(3).draw()?;
-            if let Some(curve) = &run.curve {
+            if let Some(curve) = run.leg_target(f).map(|l| &l.curve) {
                 chart
                     .draw_series(LineSeries::new(curve.iter().map(|p| (p[0], p[2], p[1])), BLACK.stroke_width(2)))?
                     .label("target")
@@ -446,7 +457,7 @@ where
                 .y_label_formatter(&tick)
                 .label_style(label_font())
                 .draw()?;
-            if let Some(curve) = &run.curve {
+            if let Some(curve) = run.leg_target(f).map(|l| &l.curve) {
                 chart
                     .draw_series(LineSeries::new(curve.iter().map(|p| (p[0], p[1])), BLACK.stroke_width(2)))?
                     .label("target")

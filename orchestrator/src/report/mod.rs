@@ -123,6 +123,7 @@ pub fn run_markdown(run: &RunData, prefix: &str) -> String {
         let _ = writeln!(md, "| `{k}` | {v} |");
     }
     md.push('\n');
+    md.push_str(&legs_markdown(run));
     for note in &run.notes {
         let _ = writeln!(md, "> Note: {note}\n");
     }
@@ -132,6 +133,41 @@ pub fn run_markdown(run: &RunData, prefix: &str) -> String {
         }
         let _ = writeln!(md, "![{caption}]({prefix}{stem}.png)\n\n*{caption}* ([SVG]({prefix}{stem}.svg))\n");
     }
+    md
+}
+
+/// With `[[legs]]`: each leg's error against its own target (from the recorded frames;
+/// equal to `summary.json`'s `legs` of `simulate` when every step is recorded).
+fn legs_markdown(run: &RunData) -> String {
+    let mut md = String::new();
+    if run.leg_errors.is_empty() {
+        return md;
+    }
+    let _ = writeln!(
+        md,
+        "### Legs: each against its own target
+"
+    );
+    let _ = writeln!(
+        md,
+        "| leg | target | arrival T_i [s] | max error at T_i | at frame t [s] | window max over [T_i, end] | window end [s] |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+    for (i, l) in run.leg_errors.iter().enumerate() {
+        let _ = writeln!(
+            md,
+            "| {i} | {} | {} | {:.6e} | {} | {:.6e} | {} |",
+            l.kind, l.t_arrive_secs, l.at_arrival_max, l.at_arrival_secs, l.window_max, l.window_end_secs
+        );
+    }
+    let stride = run.summary.get("record_stride").and_then(Value::as_u64).unwrap_or(0);
+    if stride != 1 {
+        let _ = writeln!(
+            md,
+            "\nRead from the recorded frames (every {stride} steps): `record_stride = 1` gives the figures of every step."
+        );
+    }
+    md.push('\n');
     md
 }
 
