@@ -15,7 +15,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use wavechain_config::{Scenario, Source};
 
-use crate::execute::{run_multiprocess, Executed};
+use crate::execute::Executed;
 use crate::runtime::{RobotBin, RuntimeError};
 use crate::setup::Setup;
 use crate::summary::Summary;
@@ -73,6 +73,21 @@ pub enum Command {
     Report(ReportArgs),
     /// Regenerate the paper's evidence: line, circle, knot at N = 100 and 1000, side by side.
     Paper(PaperArgs),
+    /// Stream a finished run directory to the Foxglove app (`--live`), at the pace of
+    /// simulated time.
+    Replay(ReplayArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct ReplayArgs {
+    /// Output directory of `simulate` or `run`.
+    pub dir: PathBuf,
+    /// Serve the run to the Foxglove app over WebSocket on ADDR:PORT [default: 127.0.0.1:8765].
+    #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = crate::view::live::DEFAULT_ADDR)]
+    pub live: Option<String>,
+    /// Seconds to wait for a first Foxglove client before streaming.
+    #[arg(long, value_name = "SECS", default_value_t = 60.0)]
+    pub live_wait_secs: f64,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -229,6 +244,13 @@ pub struct ScenarioArgs {
     /// Write the figures and report.md into the output directory at the end (`report`).
     #[arg(long)]
     pub plots: bool,
+    /// Do not write trajectory.mcap (the run as Foxglove scene messages; on by default).
+    #[arg(long)]
+    pub no_mcap: bool,
+    /// Serve the chain to the Foxglove app over WebSocket on ADDR:PORT while it runs
+    /// (`run`) or once simulated (`simulate`) [default: 127.0.0.1:8765; port 0: any free].
+    #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = crate::view::live::DEFAULT_ADDR)]
+    pub live: Option<String>,
     #[arg(skip)]
     pub dotted: Vec<(String, String)>,
 }
@@ -354,6 +376,7 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
             cmd_bench(&a)
         }
         Command::Report(a) => cmd_report(&a.dir),
+        Command::Replay(a) => cmd_replay(&a),
         Command::Study(a) => crate::study::cmd_study(&a),
         Command::Paper(a) => {
             let robot_bin = RunArgs { robots: a.robots.clone(), ..RunArgs::default() }.robot_bin()?;
@@ -407,13 +430,50 @@ fn cmd_plan(args: &ScenarioArgs) -> Result<(), CliError> {
 fn cmd_simulate(args: &ScenarioArgs) -> Result<(), CliError> {
     let setup = setup_of(args)?;
     let dir = args.out_dir("simulate");
+    // Listen first: a port in use fails before anything runs.
+    let live = args.live.as_deref().map(start_live).transpose()?;
     let bar = crate::progress::bar(&setup, "simulate");
-    let summary = crate::execute::run_in_process(&setup, &dir, &mut |k| bar.set_position(k))?;
+    let views = crate::execute::Views { no_mcap: args.no_mcap, live: None };
+    let summary = crate::execute::run_in_process_with(&setup, &dir, &mut |k| bar.set_position(k), views)?;
     bar.finish_and_clear();
     print_summary(&summary, &dir);
     if args.plots {
         cmd_report(&dir)?;
     }
+    if let Some(live) = live {
+        stream_dir(&live, &dir, 60.0)?;
+        live.stop();
+    }
+    Ok(())
+}
+
+fn start_live(addr: &str) -> Result<crate::view::live::LiveServer, CliError> {
+    crate::view::live::LiveServer::start(addr).map_err(CliError::bad_input)
+}
+
+/// Stream a run directory to the live view's clients.
+fn stream_dir(live: &crate::view::live::LiveServer, dir: &Path, wait_secs: f64) -> Result<(), CliError> {
+    let run = crate::report::load_run(dir).map_err(CliError::bad_input)?;
+    let setup = Setup::new(run.scenario.clone()).map_err(CliError::bad_input)?;
+    let rec = crate::record::Recording {
+        n_agents: run.n,
+        dt_secs: setup.dt_secs,
+        steps: run.steps.clone(),
+        positions: run.positions.clone(),
+        leaders: Vec::new(),
+    };
+    eprintln!("live view: streaming {} ({} frames) once a client is connected", dir.display(), rec.frames());
+    live.stream(&setup, &rec, std::time::Duration::from_secs_f64(wait_secs.max(0.0)));
+    Ok(())
+}
+
+fn cmd_replay(args: &ReplayArgs) -> Result<(), CliError> {
+    // Check the directory before listening.
+    crate::report::load_run(&args.dir).map_err(CliError::bad_input)?;
+    let addr = args.live.as_deref().unwrap_or(crate::view::live::DEFAULT_ADDR);
+    let live = start_live(addr)?;
+    stream_dir(&live, &args.dir, args.live_wait_secs)?;
+    live.stop();
     Ok(())
 }
 
@@ -422,7 +482,15 @@ fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     crate::execute::check_runtime_support(&setup).map_err(|e| CliError::bad_input(anyhow::anyhow!(e)))?;
     let robot_bin = args.robot_bin()?;
     let dir = args.scenario.out_dir("run");
-    let Executed { summary, fault_report, result } = run_multiprocess(&setup, &dir, robot_bin, true)?;
+    let live = args.scenario.live.as_deref().map(start_live).transpose()?;
+    let views = crate::execute::Views { no_mcap: args.scenario.no_mcap, live: live.as_ref() };
+    let Executed { summary, fault_report, result } =
+        crate::execute::run_multiprocess_with(&setup, &dir, robot_bin, true, views)?;
+    if let Some(live) = live {
+        // Let the last frame reach the clients, then close the socket.
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        live.stop();
+    }
     if let Some(report) = &fault_report {
         print_fault_summary(&summary, report);
     }

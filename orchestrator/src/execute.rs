@@ -30,8 +30,26 @@ pub fn check_runtime_support(setup: &Setup) -> Result<(), String> {
     Ok(())
 }
 
+/// What a run shows besides its files: `trajectory.mcap` (on unless `--no-mcap`) and
+/// the live view (`--live`).
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Views<'a> {
+    pub no_mcap: bool,
+    pub live: Option<&'a crate::view::live::LiveServer>,
+}
+
 /// Simulate in-process and write the run directory (`simulate`, `paper --in-process`).
 pub fn run_in_process(setup: &Setup, dir: &Path, progress: &mut dyn FnMut(u64)) -> Result<Summary> {
+    run_in_process_with(setup, dir, progress, Views::default())
+}
+
+/// `run_in_process`, with or without `trajectory.mcap`.
+pub fn run_in_process_with(
+    setup: &Setup,
+    dir: &Path,
+    progress: &mut dyn FnMut(u64),
+    views: Views<'_>,
+) -> Result<Summary> {
     let outcome = simulate(setup, progress);
     let steps = outcome.steps_done as f64;
     let perf = PerfSummary {
@@ -46,6 +64,9 @@ pub fn run_in_process(setup: &Setup, dir: &Path, progress: &mut dyn FnMut(u64)) 
     }
     write_run_dir(dir, setup, &outcome.recording, &summary)?;
     crate::output::write_final_state(dir, outcome.steps_done, setup.t_of(outcome.steps_done), &outcome.final_state)?;
+    if !views.no_mcap {
+        crate::view::mcap::write(dir, setup, &outcome.recording, None)?;
+    }
     Ok(summary)
 }
 
@@ -63,12 +84,33 @@ pub struct Executed {
 /// fault-free reference when the scenario has faults). Errors only when the run could
 /// not be started or its directory not written.
 pub fn run_multiprocess(setup: &Setup, dir: &Path, robot_bin: RobotBin, handle_interrupts: bool) -> Result<Executed> {
+    run_multiprocess_with(setup, dir, robot_bin, handle_interrupts, Views::default())
+}
+
+/// `run_multiprocess`, with or without `trajectory.mcap`, watched live or not. The live
+/// view is a thread reading the run board; the robots do not know it is there.
+pub fn run_multiprocess_with(
+    setup: &Setup,
+    dir: &Path,
+    robot_bin: RobotBin,
+    handle_interrupts: bool,
+    views: Views<'_>,
+) -> Result<Executed> {
     let opts = LaunchOptions { robot_bin, work_dir: dir.to_path_buf(), handle_interrupts };
     let mut swarm = Swarm::launch(setup, &opts).context("starting the robot processes")?;
     let startup = swarm.startup_secs();
     tracing::info!("{} robots connected in {startup:.3} s", setup.n_agents);
     let bar = crate::progress::bar(setup, "run");
-    let result = swarm.run_scenario(setup, &mut |k| bar.set_position(k));
+    let stop_watch = std::sync::atomic::AtomicBool::new(false);
+    let result = std::thread::scope(|scope| {
+        if let Some(live) = views.live {
+            let (board, stop) = (swarm.board_path().to_path_buf(), &stop_watch);
+            scope.spawn(move || crate::view::live::watch_board(live, setup, &board, stop));
+        }
+        let result = swarm.run_scenario(setup, &mut |k| bar.set_position(k));
+        stop_watch.store(true, std::sync::atomic::Ordering::Release);
+        result
+    });
     bar.finish_and_clear();
     let wall = swarm.running_secs();
     let (recording, last_step) = swarm.recording(setup);
@@ -109,6 +151,9 @@ pub fn run_multiprocess(setup: &Setup, dir: &Path, robot_bin: RobotBin, handle_i
     }
     if let Some(states) = &final_state {
         crate::output::write_final_state(dir, setup.steps, setup.t_of(setup.steps), states)?;
+    }
+    if !views.no_mcap {
+        crate::view::mcap::write(dir, setup, &recording, fault_report.as_ref())?;
     }
     Ok(Executed { summary, fault_report, result })
 }

@@ -21,5 +21,7 @@ pub mod signals;
 pub mod sim;
 pub mod study;
 pub mod summary;
+pub mod view;
 
 pub use setup::Setup;
+

@@ -15,12 +15,12 @@ use super::ReportError;
 /// The font every text of every figure uses (DejaVu Sans, Bitstream Vera licence; see
 /// `orchestrator/assets/DejaVuSans-LICENSE.txt`).
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans-subset.ttf");
-const SANS: &str = "sans-serif";
+pub(super) const SANS: &str = "sans-serif";
 
 pub type DrawError = Box<dyn std::error::Error + Send + Sync>;
 type DrawResult = Result<(), DrawError>;
 
-fn register_font() {
+pub(super) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         for style in [FontStyle::Normal, FontStyle::Bold, FontStyle::Italic, FontStyle::Oblique] {
@@ -149,6 +149,22 @@ fn write_png(path: &Path, (w, h): (u32, u32), rgb: &[u8]) -> Result<(), DrawErro
     Ok(())
 }
 
+/// The lower end of a log axis that spans the data: half a decade under the smallest
+/// positive value (rounded down to a power of ten). Exact zeros are drawn at it (the
+/// bool says whether there were any, for the caption).
+pub(super) fn log_floor(values: impl Iterator<Item = f64>, top: f64) -> (f64, bool) {
+    let (mut min, mut zeros) = (f64::INFINITY, false);
+    for v in values {
+        if v > 0.0 && v.is_finite() {
+            min = min.min(v);
+        } else if v == 0.0 {
+            zeros = true;
+        }
+    }
+    let min = if min.is_finite() { min } else { top * 1e-6 };
+    (10f64.powf((min / 3.0).log10().floor()).min(top * 0.1), zeros)
+}
+
 /// Tick labels without trailing zeros ("2", "0.5", "1e-3").
 fn tick(v: &f64) -> String {
     sci(v)
@@ -168,12 +184,12 @@ fn agent_color(i: usize, k: usize) -> RGBColor {
     RGBColor(c.0, c.1, c.2)
 }
 
-fn padded(lo: f64, hi: f64, frac: f64) -> (f64, f64) {
+pub(super) fn padded(lo: f64, hi: f64, frac: f64) -> (f64, f64) {
     let span = (hi - lo).abs().max(1e-9);
     (lo - frac * span, hi + frac * span)
 }
 
-fn bounds(points: impl Iterator<Item = [f64; 3]>) -> ([f64; 3], [f64; 3]) {
+pub(super) fn bounds(points: impl Iterator<Item = [f64; 3]>) -> ([f64; 3], [f64; 3]) {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
     for p in points {
@@ -191,19 +207,19 @@ fn bounds(points: impl Iterator<Item = [f64; 3]>) -> ([f64; 3], [f64; 3]) {
 }
 
 /// Ranges of equal length around two spans (so a circle looks round on a square panel).
-fn equal_ranges(lo: [f64; 3], hi: [f64; 3], a: usize, b: usize) -> ((f64, f64), (f64, f64)) {
+pub(super) fn equal_ranges(lo: [f64; 3], hi: [f64; 3], a: usize, b: usize) -> ((f64, f64), (f64, f64)) {
     let half = ((hi[a] - lo[a]).max(hi[b] - lo[b]) / 2.0).max(1e-6) * 1.08;
     let (ca, cb) = ((lo[a] + hi[a]) / 2.0, (lo[b] + hi[b]) / 2.0);
     ((ca - half, ca + half), (cb - half, cb + half))
 }
 
-fn fmt_secs(t: f64) -> String {
+pub(super) fn fmt_secs(t: f64) -> String {
     let s = format!("{t:.3}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     format!("{s} s")
 }
 
-fn sci(v: &f64) -> String {
+pub(super) fn sci(v: &f64) -> String {
     let v = *v;
     if v == 0.0 {
         "0".into()
@@ -528,7 +544,8 @@ where
         }};
     }
     if log {
-        let floor = top * 1e-5;
+        let shown = agents.iter().flat_map(|&j| (0..run.frames()).filter_map(move |f| run.error(f, j)));
+        let (floor, _) = log_floor(shown, top);
         let y1 = top * 2.0;
         body!(builder.build_cartesian_2d(0.0..t1, (floor..y1).log_scale())?, floor, y1, floor);
     } else {
@@ -701,10 +718,15 @@ where
 {
     let curves: Vec<(&RunData, Vec<f64>)> = runs.iter().filter_map(|r| Some((*r, r.max_error_per_frame()?))).collect();
     let top = curves.iter().flat_map(|c| &c.1).fold(0.0f64, |a, &b| a.max(b)).max(1e-12);
-    let floor = top * 1e-5;
+    let (floor, zeros) = log_floor(curves.iter().flat_map(|c| c.1.iter().copied()), top);
     let t1 = runs.iter().filter_map(|r| r.times.last().copied()).fold(1e-9f64, f64::max);
+    let caption = if zeros {
+        format!("Largest tracking error over the chain, max_j |z_j - p_j| (exact zeros at {})", sci(&floor))
+    } else {
+        "Largest tracking error over the chain, max_j |z_j - p_j|".to_string()
+    };
     let mut chart = ChartBuilder::on(root)
-        .caption("Largest tracking error over the chain, max_j |z_j - p_j|", title_font())
+        .caption(caption, title_font())
         .margin(14)
         .x_label_area_size(50)
         .y_label_area_size(80)

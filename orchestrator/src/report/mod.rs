@@ -11,6 +11,7 @@
 //! An experiment directory (one holding `experiment.csv`, one row per run) gets
 //! `experiment`: every numeric `*error*` / `blast_radius*` column against the first one.
 
+pub mod animation;
 pub mod data;
 pub mod figures;
 
@@ -108,6 +109,7 @@ pub fn run_figures(run: &RunData, out: &Path) -> Result<Vec<PathBuf>, ReportErro
     if run.errors.is_some() {
         files.extend(save(&Figure::Heatmap(run), out, "error_heatmap")?);
     }
+    files.push(animation::write(run, out)?);
     Ok(files)
 }
 
@@ -127,6 +129,11 @@ pub fn run_markdown(run: &RunData, prefix: &str) -> String {
     for note in &run.notes {
         let _ = writeln!(md, "> Note: {note}\n");
     }
+    let _ = writeln!(
+        md,
+        "![The chain forming (animated PNG; time and max error on each frame)]({prefix}{}.png)\n",
+        animation::STEM
+    );
     for (stem, caption) in RUN_FIGURES {
         if run.errors.is_none() && stem.starts_with("error") {
             continue;

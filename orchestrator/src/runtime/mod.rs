@@ -157,6 +157,10 @@ impl Swarm {
     pub fn pids(&self) -> Vec<u32> {
         self.children.iter().map(|c| c.pid).collect()
     }
+    /// The run board's file (the live view maps it to read the chain's progress).
+    pub fn board_path(&self) -> &Path {
+        &self.board_path
+    }
     pub fn board(&self) -> &Board {
         &self.board
     }

@@ -1,0 +1,188 @@
+//! The live view: the Foxglove SDK's WebSocket server (subprotocol `foxglove.sdk.v1`)
+//! serving the chain to the Foxglove app while it runs (`run --live`), after an in-process
+//! simulation (`simulate --live`) or from a finished run directory (`replay DIR --live`).
+//!
+//! A running chain is read from its run board by a thread of the orchestrator that maps
+//! the board read-only in spirit (it only loads): the newest recorded frame that every
+//! robot has completed, at most [`MAX_FPS`] times a second of wall clock. Robots do not
+//! know it is there: the trajectory is the same with and without `--live`.
+
+use std::net::{SocketAddr, TcpListener, ToSocketAddrs};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use foxglove::{Context, WebSocketServerHandle};
+use wavechain_agent::board::Board;
+
+use super::scene::{step_ns, Channels, SceneSpec};
+use crate::record::Recording;
+use crate::setup::Setup;
+
+/// The default address of `--live` (loopback: nothing is exposed unless asked).
+pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
+/// At most this many frames a second of wall clock.
+pub const MAX_FPS: f64 = 30.0;
+
+#[derive(Debug, thiserror::Error)]
+pub enum LiveError {
+    #[error("--live {addr}: not an address (HOST:PORT, e.g. {DEFAULT_ADDR})")]
+    BadAddr { addr: String },
+    #[error("--live {addr}: cannot listen there: {source} (is another live view or program using the port? pick another with --live HOST:PORT)")]
+    InUse { addr: String, source: std::io::Error },
+    #[error("--live {addr}: the WebSocket server did not start: {source}")]
+    Start { addr: String, source: foxglove::FoxgloveError },
+}
+
+/// A started live server and its channels.
+pub struct LiveServer {
+    handle: Option<WebSocketServerHandle>,
+    channels: Channels,
+    addr: SocketAddr,
+    _ctx: Arc<Context>,
+}
+
+impl std::fmt::Debug for LiveServer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LiveServer").field("addr", &self.addr).finish()
+    }
+}
+
+impl LiveServer {
+    /// Listen on `addr` (`HOST:PORT`; port 0 picks a free one). Prints the address.
+    pub fn start(addr: &str) -> Result<LiveServer, LiveError> {
+        let sock: SocketAddr = addr
+            .to_socket_addrs()
+            .ok()
+            .and_then(|mut a| a.next())
+            .ok_or_else(|| LiveError::BadAddr { addr: addr.to_string() })?;
+        if sock.port() != 0 {
+            // A clear error for a port in use (the SDK's own is less direct).
+            drop(TcpListener::bind(sock).map_err(|source| LiveError::InUse { addr: addr.to_string(), source })?);
+        }
+        let ctx = Context::new();
+        let channels =
+            Channels::new(&ctx).map_err(|source| LiveError::Start { addr: addr.to_string(), source })?;
+        let handle = ctx
+            .websocket_server()
+            .name("wavechain")
+            .bind(sock.ip().to_string(), sock.port())
+            .start_blocking()
+            .map_err(|source| LiveError::Start { addr: addr.to_string(), source })?;
+        let addr = SocketAddr::new(sock.ip(), handle.port());
+        // Tests and users read this line to find the port.
+        eprintln!("live view: ws://{addr} (Foxglove: Open connection > Foxglove WebSocket)");
+        Ok(LiveServer { handle: Some(handle), channels, addr, _ctx: ctx })
+    }
+
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// Publish one frame (all robots' positions in agent order).
+    pub fn publish(&self, spec: &SceneSpec, setup: &Setup, step: u64, positions: &[[f64; 3]]) {
+        self.channels.log_frame(spec, setup, step, positions, None);
+    }
+
+    /// Stream a finished recording at the pace of simulated time (at most [`MAX_FPS`]
+    /// frames a wall second), after waiting up to `wait` for a first client.
+    pub fn stream(&self, setup: &Setup, rec: &Recording, wait: Duration) {
+        let until = Instant::now() + wait;
+        while self.handle.as_ref().is_some_and(|h| h.client_count() == 0) && Instant::now() < until {
+            if crate::signals::interrupted().is_some() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        // Let a fresh client subscribe before the first frame.
+        std::thread::sleep(Duration::from_millis(300));
+        let spec = SceneSpec::new(setup);
+        let n = rec.n_agents;
+        let start = Instant::now();
+        let mut last_sent: Option<Instant> = None;
+        for (f, &step) in rec.steps.iter().enumerate() {
+            let last = f + 1 == rec.frames();
+            let due = Duration::from_secs_f64(setup.t_of(step));
+            if !last && last_sent.is_some_and(|t| t.elapsed().as_secs_f64() < 1.0 / MAX_FPS) {
+                continue;
+            }
+            if let Some(wait) = due.checked_sub(start.elapsed()) {
+                std::thread::sleep(wait);
+            }
+            if crate::signals::interrupted().is_some() {
+                return;
+            }
+            self.channels.log_frame(&spec, setup, step, &rec.positions[f * n..(f + 1) * n], rec.leaders.get(f));
+            last_sent = Some(Instant::now());
+        }
+    }
+
+    /// Close the listening socket and the connections.
+    pub fn stop(mut self) {
+        self.shutdown();
+    }
+
+    fn shutdown(&mut self) {
+        if let Some(h) = self.handle.take() {
+            h.stop().wait_blocking();
+        }
+    }
+}
+
+impl Drop for LiveServer {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+/// Publish a running chain from its board until `stop` is set (then the last complete
+/// frame once more). Reads only: the newest recorded frame every robot has completed, of
+/// the robots drawn (at most `scene::MAX_SHOWN`).
+pub fn watch_board(server: &LiveServer, setup: &Setup, board_path: &Path, stop: &AtomicBool) {
+    let board = match Board::open(board_path) {
+        Ok(b) => b,
+        Err(e) => {
+            tracing::warn!("live view: cannot map the run board {}: {e}", board_path.display());
+            return;
+        }
+    };
+    let spec = SceneSpec::live(setup);
+    let steps = setup.recorded_steps();
+    let n = setup.n_agents;
+    let mut sent: Option<usize> = None;
+    // The board hands out a robot's whole recording: bound the copying to ~50 MB/s.
+    let bytes = (spec.shown.len() * steps.len() * 24) as f64;
+    let period = Duration::from_secs_f64((1.0 / MAX_FPS).max(bytes / 50e6));
+    let mut positions = vec![[f64::NAN; 3]; n];
+    loop {
+        let stopping = stop.load(Ordering::Acquire);
+        // Robots lost under hold/bridge stop progressing: they do not hold the view back.
+        let done = (0..n)
+            .filter(|&j| board.slot(j).lost_after.load(Ordering::Acquire) == 0)
+            .map(|j| board.slot(j).progress.load(Ordering::Acquire))
+            .min()
+            .unwrap_or(0);
+        let complete = steps.iter().take_while(|&&k| k < done).count();
+        if complete > 0 && sent != Some(complete - 1) {
+            let f = complete - 1;
+            for &j in &spec.shown {
+                // A lost robot: its last recorded frame.
+                let rec = board.records(j);
+                let have = steps.iter().take_while(|&&k| k < board.slot(j).progress.load(Ordering::Acquire)).count();
+                positions[j] = rec[f.min(have.saturating_sub(1))];
+            }
+            server.publish(&spec, setup, steps[f], &positions);
+            sent = Some(f);
+        }
+        if stopping {
+            return;
+        }
+        std::thread::sleep(period);
+    }
+}
+
+/// Simulated time of a step in nanoseconds (re-exported for the tests' matching).
+pub fn t_ns(setup: &Setup, step: u64) -> u64 {
+    step_ns(setup, step)
+}
