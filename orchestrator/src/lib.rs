@@ -24,4 +24,3 @@ pub mod summary;
 pub mod view;
 
 pub use setup::Setup;
-

@@ -94,7 +94,11 @@ fn trajectory_mcap_reads_back_with_the_mcap_crate_bit_for_bit() {
         let stride = summary["record_stride"].as_u64().unwrap_or(1);
         let steps = summary["steps"].as_u64().unwrap_or(0);
         for (f, (log_time, scene)) in scenes.iter().enumerate() {
-            assert_eq!(bits(&sphere_positions(scene)), bits(&frames[f]), "frame {f}: positions differ from trajectory.npy");
+            assert_eq!(
+                bits(&sphere_positions(scene)),
+                bits(&frames[f]),
+                "frame {f}: positions differ from trajectory.npy"
+            );
             let step = (f as u64 * stride).min(steps);
             assert_eq!(*log_time, (step as f64 * dt * 1e9).round() as u64, "frame {f}: not at simulated time");
             let target = scene.entities.iter().find(|e| e.id == "target").unwrap_or_else(|| panic!("no target"));
@@ -149,7 +153,8 @@ fn first_live_scene(addr: &str) -> SceneUpdate {
                         .and_then(|c| c.iter().find(|c| c["topic"] == "/chain"))
                         .unwrap_or_else(|| panic!("no /chain advertised: {t}"));
                     assert_eq!(chain["schemaName"], "foxglove.SceneUpdate");
-                    let sub = serde_json::json!({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": chain["id"]}]});
+                    let sub =
+                        serde_json::json!({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": chain["id"]}]});
                     ws.send(Message::Text(sub.to_string().into())).unwrap_or_else(|e| panic!("{e}"));
                     subscribed = true;
                 }

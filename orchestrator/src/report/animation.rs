@@ -31,8 +31,13 @@ pub fn write(run: &RunData, out: &Path) -> Result<PathBuf, ReportError> {
     let (w, h) = SIZE;
     let io = std::fs::File::create(&file).map_err(|e| ReportError::Write { file: file.clone(), source: e })?;
     let mut enc = png::Encoder::new(std::io::BufWriter::new(io), w, h);
-    enc.set_color(png::ColorType::Rgb);
+    // Indexed on the 6x6x6 colour cube: a third of the raw size and far better
+    // compression than RGB, exact for white, black, blue and the greys of the axes.
+    enc.set_color(png::ColorType::Indexed);
     enc.set_depth(png::BitDepth::Eight);
+    enc.set_palette(
+        (0..216u32).flat_map(|i| [i / 36, (i / 6) % 6, i % 6].map(|c| (c * 51) as u8)).collect::<Vec<u8>>(),
+    );
     enc.set_compression(png::Compression::Best);
     enc.set_animated(frames.len() as u32, 0).map_err(|e| fail(e.into()))?;
     // About 8 s for the whole run, at least 40 ms a frame.
@@ -49,10 +54,16 @@ pub fn write(run: &RunData, out: &Path) -> Result<PathBuf, ReportError> {
             draw_frame(&root, run, f, max, lo, hi, i as f64 / frames.len().max(1) as f64).map_err(fail)?;
             root.present().map_err(|e| fail(e.into()))?;
         }
-        writer.write_image_data(&pixels).map_err(|e| fail(e.into()))?;
+        writer.write_image_data(&indexed(&pixels)).map_err(|e| fail(e.into()))?;
     }
     writer.finish().map_err(|e| fail(e.into()))?;
     Ok(file)
+}
+
+/// RGB to the nearest entry of the 6x6x6 cube.
+fn indexed(rgb: &[u8]) -> Vec<u8> {
+    let level = |c: u8| ((c as u32 * 5 + 127) / 255) as u8;
+    rgb.chunks_exact(3).map(|p| level(p[0]) * 36 + level(p[1]) * 6 + level(p[2])).collect()
 }
 
 fn draw_frame<DB: DrawingBackend>(
@@ -79,11 +90,8 @@ where
         let (x0, x1) = padded(lo[0], hi[0], 0.05);
         let (y0, y1) = padded(lo[1], hi[1], 0.05);
         let (z0, z1) = padded(lo[2], hi[2], 0.05);
-        let mut chart = ChartBuilder::on(root).caption(caption, (SANS, 15)).margin(8).build_cartesian_3d(
-            x0..x1,
-            z0..z1,
-            y0..y1,
-        )?;
+        let mut chart =
+            ChartBuilder::on(root).caption(caption, (SANS, 15)).margin(8).build_cartesian_3d(x0..x1, z0..z1, y0..y1)?;
         chart.with_projection(|mut p| {
             p.pitch = 0.45;
             p.yaw = 0.7 + turn * std::f64::consts::TAU;

@@ -62,8 +62,7 @@ impl LiveServer {
             drop(TcpListener::bind(sock).map_err(|source| LiveError::InUse { addr: addr.to_string(), source })?);
         }
         let ctx = Context::new();
-        let channels =
-            Channels::new(&ctx).map_err(|source| LiveError::Start { addr: addr.to_string(), source })?;
+        let channels = Channels::new(&ctx).map_err(|source| LiveError::Start { addr: addr.to_string(), source })?;
         let handle = ctx
             .websocket_server()
             .name("wavechain")

@@ -156,7 +156,8 @@ impl Channels {
             Schema::new(name, "jsonschema", serde_json::to_vec(&schema).unwrap_or_default())
         };
         let vec3 = json!({"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3});
-        let leader = json!({"type": "object", "properties": {"position": vec3, "velocity": vec3, "acceleration": vec3}});
+        let leader =
+            json!({"type": "object", "properties": {"position": vec3, "velocity": vec3, "acceleration": vec3}});
         let plan = ctx
             .channel_builder(PLAN_TOPIC)
             .message_encoding("json")
