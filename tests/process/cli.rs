@@ -119,7 +119,8 @@ fn start_long_run(dir: &Path, agents: &str) -> (std::process::Child, Vec<u32>, S
         .spawn()
         .unwrap_or_else(|e| panic!("{e}"));
     let want: usize = agents.parse().unwrap_or(0);
-    let until = Instant::now() + Duration::from_secs(60);
+    let until = Instant::now() + Duration::from_secs(120);
+    let mut child = child;
     loop {
         let robots = children_of(child.id());
         if robots.len() == want {
@@ -133,7 +134,12 @@ fn start_long_run(dir: &Path, agents: &str) -> (std::process::Child, Vec<u32>, S
             assert!(!tag.is_empty(), "no --domain in {args:?}");
             return (child, robots, tag);
         }
-        assert!(Instant::now() < until, "robots never all started ({} of {want})", robots.len());
+        if Instant::now() >= until {
+            // Kill it (its robots clean up after it) rather than leave it running.
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("robots never all started ({} of {want})", robots.len());
+        }
         std::thread::sleep(Duration::from_millis(20));
     }
 }
@@ -181,26 +187,32 @@ fn sigint_stops_the_run_keeps_the_recording_and_exits_130() {
 /// cleanup call) runs here; the poll below only bounds the wait.
 #[test]
 fn sigkill_of_the_orchestrator_leaves_no_process_no_shared_memory_and_no_board() {
-    watchdog(240, "sigkill orchestrator", || {
+    watchdog(480, "sigkill orchestrator", || {
         let dir = scratch("sigkill").join("out");
         let (mut child, robots, tag) = start_long_run(&dir, "200");
         // Mid-run: every robot has completed some steps (read on the run board).
         let boards = wavechain::runtime::board_files(&dir);
         assert_eq!(boards.len(), 1, "{boards:?}");
-        let until = Instant::now() + Duration::from_secs(60);
+        let until = Instant::now() + Duration::from_secs(120);
         loop {
             let board = wavechain_agent::board::Board::open(&boards[0]).unwrap_or_else(|e| panic!("{e}"));
             let done = (0..board.n_agents()).map(|j| board.slot(j).progress.load(Ordering::Acquire)).min();
             if done.is_some_and(|d| d >= 10) {
                 break;
             }
-            assert!(Instant::now() < until, "the chain never got going (progress {done:?})");
+            if Instant::now() >= until {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("the chain never got going (progress {done:?})");
+            }
             std::thread::sleep(Duration::from_millis(50));
         }
         assert!(!shm_files_with(&tag).is_empty(), "the run has no shared memory to leave behind");
         let _ = child.kill(); // SIGKILL
         let _ = child.wait();
-        let until = Instant::now() + Duration::from_secs(60);
+        // A bound, not a speed requirement: on an idle machine this takes a second or
+        // two; a loaded one (shared CI cores) can take far longer to schedule 200 robots.
+        let until = Instant::now() + Duration::from_secs(180);
         loop {
             let procs: Vec<u32> = robots.iter().copied().filter(|p| alive(*p)).collect();
             let files = shm_files_with(&tag);
@@ -280,4 +292,35 @@ fn a_manoeuvre_starts_where_the_previous_one_ended() {
         assert_eq!(o.status.code(), Some(2), "{err}");
         assert!(err.contains("initial.file") && err.contains("20 robots"), "{err}");
     });
+}
+
+/// `--help` as a user reads it: every flag of every command has a description, and
+/// `wavechain run --help` prints each scenario field's flag with its description, unit
+/// and default from the schema's table, the loss policy with all three choices.
+#[test]
+fn help_describes_every_flag() {
+    use clap::CommandFactory as _;
+    let mut cli = wavechain::cli::Cli::command();
+    cli.build();
+    for sub in cli.get_subcommands().filter(|s| !s.is_hide_set()) {
+        for arg in sub.get_arguments().filter(|a| !a.is_hide_set()) {
+            let help = arg.get_help().map(|h| h.to_string()).unwrap_or_default();
+            assert!(!help.trim().is_empty(), "`wavechain {}`: --{} has no description", sub.get_name(), arg.get_id());
+        }
+    }
+    let out = wavechain(&["run", "--help"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    for f in wavechain_config::FIELDS {
+        assert!(text.contains(&format!("{} <{}>", f.flag(), f.value)), "{} missing from run --help:\n{text}", f.flag());
+        assert!(text.contains(&f.help()), "{}: description missing:\n{text}", f.flag());
+        assert!(f.help().contains("[default: "), "{}", f.key);
+    }
+    assert!(text.contains("--on-neighbor-loss <abort|hold|bridge>"), "{text}");
+    // Each flag's description is its own (not the next field's doc comment).
+    let plots = text.split("--plots").nth(1).unwrap_or("");
+    assert!(plots.trim_start().starts_with("Write the figures"), "{text}");
+    for choice in ["auto", "self", "dedicated"] {
+        assert!(text.contains(&format!("- {choice}:")), "--robots {choice}:\n{text}");
+    }
 }
