@@ -1,13 +1,110 @@
 //! `wavechain bench`: the simulator, the multi-process runtime and the pipe baseline,
 //! side by side in one invocation on the same machine, at each N asked for.
+//!
+//! Besides steps per second it prints where the time goes, per agent-step, for the
+//! runtime and the pipe chain alike: counters read from outside the processes
+//! ([`counters`]) over a steady-state window (10 % to 80 % of the steps), start-up
+//! (spawn to step 0, with the CPU the robots and the orchestrator spent on it), memory
+//! (RSS and PSS per process), and the cost of the transport's own operations measured
+//! in-process ([`transport_costs`]). `--pinned` adds both chains pinned in contiguous
+//! slices per CPU.
+
+pub mod counters;
+pub mod transport_costs;
 
 use std::path::Path;
+use std::time::Instant;
 
 use anyhow::{Context, Result};
 
+use counters::{Counters, Memory, PerAgentStep};
+
+use crate::pipes::ChainRun;
 use crate::runtime::{LaunchOptions, RobotBin, Swarm};
 use crate::setup::Setup;
 use crate::sim::simulate;
+
+/// Counters over a steady-state stretch of a run.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Window {
+    /// Chain steps inside the window.
+    pub steps: f64,
+    pub secs: f64,
+    /// Summed over the chain's processes.
+    pub counters: Counters,
+}
+
+impl Window {
+    pub fn steps_per_sec(&self) -> f64 {
+        self.steps / self.secs.max(1e-12)
+    }
+    pub fn per_agent_step(&self) -> PerAgentStep {
+        PerAgentStep::of(&self.counters, self.steps)
+    }
+}
+
+/// Takes the window's counters as a run goes: at the first look past 10 % of the steps,
+/// again at the first look past 80 % (before the end), then the memory.
+pub struct Probe {
+    pids: Vec<u32>,
+    steps: f64,
+    first: Option<(Instant, f64, Vec<(u32, Counters)>, Counters)>,
+    pub window: Option<Window>,
+    /// The observer's own counters (orchestrator or pipe watcher) over the window.
+    pub observer: Option<Counters>,
+    pub memory: Option<Memory>,
+    /// How long reading the memory took (it runs while the chain runs).
+    pub memory_secs: f64,
+}
+
+impl Probe {
+    pub fn new(pids: Vec<u32>, steps: u64) -> Probe {
+        Probe { pids, steps: steps as f64, first: None, window: None, observer: None, memory: None, memory_secs: 0.0 }
+    }
+
+    /// The chain has completed `k` steps.
+    pub fn observe(&mut self, k: f64) {
+        let me = std::process::id();
+        if self.first.is_none() {
+            if k >= 0.1 * self.steps && k < 0.8 * self.steps {
+                let own = Counters::of_pid(me).unwrap_or_default();
+                self.first = Some((Instant::now(), k, Counters::snapshot(&self.pids), own));
+            }
+            return;
+        }
+        if self.window.is_none() {
+            if k >= 0.8 * self.steps && k < self.steps {
+                let (t1, k1, snap, own) = self.first.as_ref().expect("checked above");
+                let secs = t1.elapsed().as_secs_f64();
+                let counters = Counters::delta(snap, &self.pids);
+                self.observer = Counters::of_pid(me).map(|c| c - *own);
+                self.window = Some(Window { steps: k - k1, secs, counters });
+                let t = Instant::now();
+                self.memory = Some(Memory::of_pids(&self.pids));
+                self.memory_secs = t.elapsed().as_secs_f64();
+            }
+        }
+    }
+}
+
+/// One chain run of the runtime with its measurements.
+#[derive(Debug, Clone, Default)]
+pub struct RuntimeRun {
+    pub steps_per_sec: f64,
+    pub startup_secs: f64,
+    /// What the robots spent from exec to ready (summed), and the orchestrator's CPU for
+    /// the whole launch (services, board, spawning, the ready barrier).
+    pub startup_robots: Counters,
+    pub startup_orchestrator_cpu_secs: f64,
+    /// Memory of the robots at step 0 (after launch, before the release).
+    pub memory_at_start: Memory,
+    pub window: Option<Window>,
+    pub observer: Option<Counters>,
+    pub memory: Option<Memory>,
+    pub memory_secs: f64,
+    /// Peak RSS a robot reported itself (VmHWM), bytes.
+    pub peak_rss_per_robot: Option<u64>,
+}
 
 #[derive(Debug, Clone)]
 pub struct BenchRow {
@@ -16,36 +113,111 @@ pub struct BenchRow {
     /// The same Verlet chain as a bare array loop (no plan, accounting or recording).
     pub plain_steps_per_sec: f64,
     pub sim_steps_per_sec: f64,
-    pub run_steps_per_sec: f64,
-    pub run_startup_secs: f64,
-    pub run_rss_bytes_per_agent: Option<u64>,
-    pub pipe_steps_per_sec: f64,
+    /// Seconds the simulator spends evaluating the leaders' plan (jets, both ends, every
+    /// step), measured alone.
+    pub sim_plan_secs: f64,
+    pub run: RuntimeRun,
+    pub pipe: ChainRun,
+    /// With `--pinned`: both chains again, pinned in contiguous slices per CPU.
+    pub run_pinned: Option<RuntimeRun>,
+    pub pipe_pinned: Option<ChainRun>,
+}
+
+/// What `bench_one` measures besides the defaults.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct BenchOptions {
+    pub pinned: bool,
 }
 
 /// Bench one scenario: the steps come from the scenario (set its duration to taste).
-pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path) -> Result<BenchRow> {
+pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path, opts: BenchOptions) -> Result<BenchRow> {
     let plain = plain_loop(setup);
     let sim = simulate(setup, &mut |_| {});
-    let opts =
-        LaunchOptions { robot_bin: robot_bin.clone(), work_dir: work_dir.to_path_buf(), handle_interrupts: true };
-    let mut swarm = Swarm::launch(setup, &opts).context("starting the robots")?;
-    let startup = swarm.startup_secs();
-    swarm.run_to_end(&mut |_| {}).context("running the chain")?;
-    let run_secs = swarm.running_secs();
-    let rss = swarm.peak_rss_bytes_per_agent();
-    swarm.shutdown();
+    let sim_plan_secs = plan_cost(setup);
     let exe = std::env::current_exe().context("locating the wavechain binary")?;
-    let pipe = crate::pipes::run_chain(&exe, setup.n_agents, setup.steps).context("running the pipe baseline")?;
+    let run = run_runtime(setup, robot_bin, work_dir, false)?;
+    let pipe = crate::pipes::run_chain_measured(&exe, setup.n_agents, setup.steps, false)
+        .context("running the pipe baseline")?;
+    let (mut run_pinned, mut pipe_pinned) = (None, None);
+    if opts.pinned {
+        run_pinned = Some(run_runtime(setup, robot_bin, work_dir, true)?);
+        pipe_pinned = Some(
+            crate::pipes::run_chain_measured(&exe, setup.n_agents, setup.steps, true)
+                .context("running the pinned pipe baseline")?,
+        );
+    }
     Ok(BenchRow {
         agents: setup.n_agents,
         steps: setup.steps,
         plain_steps_per_sec: plain,
         sim_steps_per_sec: setup.steps as f64 / sim.wall_secs.max(1e-12),
-        run_steps_per_sec: setup.steps as f64 / run_secs.max(1e-12),
-        run_startup_secs: startup,
-        run_rss_bytes_per_agent: rss,
-        pipe_steps_per_sec: pipe,
+        sim_plan_secs,
+        run,
+        pipe,
+        run_pinned,
+        pipe_pinned,
     })
+}
+
+/// Launch, run and tear down the chain once, watching it from outside.
+fn run_runtime(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path, pin: bool) -> Result<RuntimeRun> {
+    let opts =
+        LaunchOptions { robot_bin: robot_bin.clone(), work_dir: work_dir.to_path_buf(), handle_interrupts: true };
+    let cpu0 = own_cpu_secs();
+    let mut swarm = Swarm::launch(setup, &opts).context("starting the robots")?;
+    let startup_orchestrator_cpu_secs = own_cpu_secs() - cpu0;
+    let startup_secs = swarm.startup_secs();
+    let pids = swarm.pids();
+    let startup_robots = Counters::of_pids(&pids);
+    let memory_at_start = Memory::of_pids(&pids);
+    if pin {
+        crate::affinity::pin_chain(&pids);
+    } else {
+        crate::affinity::unpin_chain(&pids);
+    }
+    let mut probe = Probe::new(pids, setup.steps);
+    swarm.run_to_end(&mut |k| probe.observe(k as f64)).context("running the chain")?;
+    let run_secs = swarm.running_secs();
+    let peak_rss_per_robot = swarm.peak_rss_bytes_per_agent();
+    swarm.shutdown();
+    Ok(RuntimeRun {
+        steps_per_sec: setup.steps as f64 / run_secs.max(1e-12),
+        startup_secs,
+        startup_robots,
+        startup_orchestrator_cpu_secs,
+        memory_at_start,
+        window: probe.window,
+        observer: probe.observer,
+        memory: probe.memory,
+        memory_secs: probe.memory_secs,
+        peak_rss_per_robot,
+    })
+}
+
+/// User + system CPU seconds of this process (all threads).
+fn own_cpu_secs() -> f64 {
+    // Safety: getrusage fills the struct for our own process.
+    let ru = unsafe {
+        let mut ru: libc::rusage = std::mem::zeroed();
+        libc::getrusage(libc::RUSAGE_SELF, &mut ru);
+        ru
+    };
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    tv(ru.ru_utime) + tv(ru.ru_stime)
+}
+
+/// Seconds to evaluate both leaders' plan at every step (what the simulator does per step
+/// on jets, and the runtime once, when it tabulates the replay).
+pub fn plan_cost(setup: &Setup) -> f64 {
+    let t0 = Instant::now();
+    let mut acc = 0.0;
+    for k in 0..=setup.steps {
+        for end in [wavechain_leader::End::Left, wavechain_leader::End::Right] {
+            acc += setup.plan.leader(end, setup.t_of(k)).position[0];
+        }
+    }
+    std::hint::black_box(acc);
+    t0.elapsed().as_secs_f64()
 }
 
 /// Steps per second of the bare chain: velocity Verlet over plain arrays, leaders fixed,
@@ -77,39 +249,161 @@ pub fn plain_loop(setup: &Setup) -> f64 {
     setup.steps as f64 / secs.max(1e-12)
 }
 
+fn mb(b: u64, n: u64) -> f64 {
+    b as f64 / n.max(1) as f64 / 1e6
+}
+
 pub fn print_table(rows: &[BenchRow]) {
+    println!();
+    println!("== speed (steps/s of the whole chain; ag-st/s = agent-steps/s) ==");
     println!(
-        "{:>6} {:>6} | {:>12} {:>12} {:>6} | {:>9} {:>12} {:>8} {:>9} {:>9} | {:>9} {:>12}",
+        "{:>6} {:>6} | {:>12} {:>12} {:>9} {:>8} | {:>9} {:>8} {:>9} {:>8} | {:>9} {:>9}",
         "N",
         "steps",
         "plain ag-st/s",
         "sim ag-st/s",
-        "plain/sim",
+        "sim/plain",
+        "plan %",
         "run st/s",
-        "run ag-st/s",
         "vs pipes",
-        "startup s",
-        "RSS MB",
+        "steady",
+        "vs pipes",
         "pipe st/s",
-        "pipe ag-st/s"
+        "steady"
     );
     for r in rows {
         let n = r.agents as f64;
+        let sim_secs = r.steps as f64 / r.sim_steps_per_sec;
+        let steady = |w: &Option<Window>| w.map(|w| w.steps_per_sec());
+        let (rs, ps) = (steady(&r.run.window), steady(&r.pipe.window));
+        let fmt = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.0}"));
+        let pct =
+            |a: Option<f64>, b: Option<f64>| a.zip(b).map_or("-".into(), |(a, b)| format!("{:.0}%", 100.0 * a / b));
         println!(
-            "{:>6} {:>6} | {:>12.3e} {:>12.3e} {:>8.1}x | {:>9.0} {:>12.3e} {:>7.0}% {:>9.2} {:>9} | {:>9.0} {:>12.3e}",
+            "{:>6} {:>6} | {:>12.3e} {:>12.3e} {:>8.2}x {:>7.0}% | {:>9.0} {:>7.0}% {:>9} {:>8} | {:>9.0} {:>9}",
             r.agents,
             r.steps,
             r.plain_steps_per_sec * n,
             r.sim_steps_per_sec * n,
             r.plain_steps_per_sec / r.sim_steps_per_sec,
-            r.run_steps_per_sec,
-            r.run_steps_per_sec * n,
-            100.0 * r.run_steps_per_sec / r.pipe_steps_per_sec,
-            r.run_startup_secs,
-            r.run_rss_bytes_per_agent.map_or("-".into(), |b| format!("{:.2}", b as f64 / 1e6)),
-            r.pipe_steps_per_sec,
-            r.pipe_steps_per_sec * n,
+            100.0 * r.sim_plan_secs / sim_secs,
+            r.run.steps_per_sec,
+            100.0 * r.run.steps_per_sec / r.pipe.steps_per_sec,
+            fmt(rs),
+            pct(rs, ps),
+            r.pipe.steps_per_sec,
+            fmt(ps),
         );
+        if let (Some(rp), Some(pp)) = (&r.run_pinned, &r.pipe_pinned) {
+            let (rs, ps) = (steady(&rp.window), steady(&pp.window));
+            println!(
+                "{:>6} {:>6} | {:>12} {:>12} {:>9} {:>8} | {:>9.0} {:>7.0}% {:>9} {:>8} | {:>9.0} {:>9}   (pinned)",
+                r.agents,
+                r.steps,
+                "",
+                "",
+                "",
+                "",
+                rp.steps_per_sec,
+                100.0 * rp.steps_per_sec / pp.steps_per_sec,
+                fmt(rs),
+                pct(rs, ps),
+                pp.steps_per_sec,
+                fmt(ps),
+            );
+        }
+    }
+    println!("  plan %: share of the simulator's time spent evaluating the leaders' plan on jets");
+    println!("  steady: steps/s between 10 % and 80 % of the steps (no start wave, no tail)");
+
+    println!();
+    println!("== per agent-step, steady window (summed over the chain's processes) ==");
+    println!(
+        "{:>6} {:>8} | {:>8} {:>8} {:>6} | {:>7} {:>7} {:>7} {:>7} | {:>11}",
+        "N", "chain", "CPU us", "runq us", "sys %", "vol cs", "invol", "migr", "minflt", "observer us"
+    );
+    for r in rows {
+        let mut lines: Vec<(&str, Option<Window>, Option<Counters>)> =
+            vec![("runtime", r.run.window, r.run.observer), ("pipes", r.pipe.window, None)];
+        if let (Some(rp), Some(pp)) = (&r.run_pinned, &r.pipe_pinned) {
+            lines.push(("run pin", rp.window, rp.observer));
+            lines.push(("pipe pin", pp.window, None));
+        }
+        for (name, w, obs) in lines {
+            let Some(w) = w else {
+                println!("{:>6} {:>8} | (run too short for a window)", r.agents, name);
+                continue;
+            };
+            let p = w.per_agent_step();
+            let obs = obs.map_or("-".into(), |o| format!("{:.2}", o.cpu_ns as f64 / 1e3 / w.steps.max(1.0)));
+            println!(
+                "{:>6} {:>8} | {:>8.2} {:>8.2} {:>5.0}% | {:>7.3} {:>7.3} {:>7} {:>7.3} | {:>11}",
+                r.agents,
+                name,
+                p.cpu_us,
+                p.runqueue_us,
+                100.0 * p.system_share,
+                p.voluntary,
+                p.involuntary,
+                p.migrations.map_or("-".into(), |m| format!("{m:.3}")),
+                p.minor_faults,
+                obs,
+            );
+        }
+    }
+    println!("  CPU: on-CPU time (schedstat); runq: time runnable but waiting for a CPU; sys: kernel share");
+    println!("  vol/invol: context switches (sleeps / preemptions); observer: orchestrator CPU per chain step");
+
+    println!();
+    println!("== start-up (spawn to step 0) and memory per robot (MB) ==");
+    println!(
+        "{:>6} | {:>9} {:>11} {:>10} {:>8} | {:>6} {:>6} {:>6} {:>6} {:>6} {:>7} | {:>9} {:>6} {:>6}",
+        "N",
+        "startup s",
+        "robot CPU ms",
+        "orch CPU s",
+        "faults",
+        "RSS",
+        "PSS",
+        "anon",
+        "file",
+        "shmem",
+        "PSS@0",
+        "pipe st s",
+        "RSS",
+        "PSS"
+    );
+    for r in rows {
+        let su = &r.run.startup_robots;
+        let np = su.processes.max(1) as f64;
+        let (m0, mem) = (&r.run.memory_at_start, r.run.memory.unwrap_or_default());
+        let pm = r.pipe.memory.unwrap_or_default();
+        let m = mem.per_process_mb();
+        let pmp = pm.per_process_mb();
+        println!(
+            "{:>6} | {:>9.2} {:>11.1} {:>10.2} {:>8.0} | {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>7.2} | {:>9.2} {:>6.2} {:>6.2}",
+            r.agents,
+            r.run.startup_secs,
+            su.cpu_ns as f64 / 1e6 / np,
+            r.run.startup_orchestrator_cpu_secs,
+            su.minor_faults as f64 / np,
+            m.rss,
+            m.pss,
+            m.pss_anon,
+            m.pss_file,
+            m.pss_shmem,
+            mb(m0.pss, m0.processes),
+            r.pipe.startup_secs,
+            pmp.rss,
+            pmp.pss,
+        );
+    }
+    println!("  robot CPU / faults: per robot from exec to ready; orch CPU: the orchestrator's whole launch");
+    println!("  RSS, PSS (= anon + file + shmem): per robot, read during the run; PSS@0: at step 0");
+    if let Some(r) = rows.iter().max_by_key(|r| r.agents) {
+        if r.run.memory.is_some() {
+            println!("  (reading the memory of {} robots took {:.2} s, after the window)", r.agents, r.run.memory_secs);
+        }
     }
 }
 

@@ -122,6 +122,9 @@ pub struct BenchArgs {
     /// Steps per measurement (the scenario's duration is set to match).
     #[arg(long, default_value_t = 2000)]
     pub bench_steps: u64,
+    /// Also run the runtime and the pipe chain pinned in contiguous slices per CPU.
+    #[arg(long)]
+    pub pinned: bool,
 }
 
 #[derive(Args, Debug, Clone, Default)]
@@ -469,9 +472,14 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
         a.duration_secs = Some(format!("{}", probe.dt_secs * args.bench_steps as f64));
         let setup = setup_of(&a)?;
         eprintln!("bench: N = {n}, {} steps ...", setup.steps);
-        rows.push(crate::bench::bench_one(&setup, &robot_bin, &dir)?);
+        let opts = crate::bench::BenchOptions { pinned: args.pinned };
+        rows.push(crate::bench::bench_one(&setup, &robot_bin, &dir, opts)?);
     }
     crate::bench::print_table(&rows);
+    match crate::bench::transport_costs::measure(100_000) {
+        Ok(c) => crate::bench::transport_costs::print(&c),
+        Err(e) => eprintln!("bench: transport costs not measured: {e}"),
+    }
     let _ = std::fs::remove_dir(&dir);
     Ok(())
 }

@@ -4,6 +4,7 @@
 //!
 //! See `ARCHITECTURE.md` at the repository root for the map and the invariants.
 
+pub mod affinity;
 pub mod bench;
 pub mod cli;
 pub mod execute;

@@ -54,9 +54,33 @@ fn pipe() -> std::io::Result<(RawFd, RawFd)> {
     Ok((fds[0], fds[1]))
 }
 
+/// What a measured run of the pipe chain gave.
+#[derive(Debug, Clone, Default)]
+pub struct ChainRun {
+    /// Steps per second from the release of all nodes to the last exit (as always).
+    pub steps_per_sec: f64,
+    /// Seconds from the first spawn to all nodes started and waiting for the release.
+    pub startup_secs: f64,
+    /// The steady-state window (see [`crate::bench::Window`]), if the run was long enough.
+    pub window: Option<crate::bench::Window>,
+    /// Memory of the nodes, sampled after the window.
+    pub memory: Option<crate::bench::counters::Memory>,
+}
+
 /// Run the pipe chain of `n` processes for `steps` steps; returns steps per second
 /// (from the release of all nodes to the last exit).
 pub fn run_chain(exe: &Path, n: usize, steps: u64) -> std::io::Result<f64> {
+    run_chain_measured(exe, n, steps, false).map(|r| r.steps_per_sec)
+}
+
+/// [`run_chain`] with the benchmark's counters: the nodes are watched from outside
+/// (a middle node's `read` syscalls tell the chain's progress: two per step), counters
+/// are taken at 10 % and 80 % of the steps, memory after that. `pin`: contiguous slices
+/// of the chain per CPU (see [`crate::affinity::pin_chain`]).
+pub fn run_chain_measured(exe: &Path, n: usize, steps: u64, pin: bool) -> std::io::Result<ChainRun> {
+    use crate::affinity::pin_chain;
+    use crate::bench::counters::read_syscalls;
+    let spawn_t0 = Instant::now();
     // links[i] joins node i and i+1: (read end for i, write end for i+1) both ways.
     let mut to_right = Vec::new(); // i -> i+1
     let mut to_left = Vec::new(); // i+1 -> i
@@ -111,11 +135,34 @@ pub fn run_chain(exe: &Path, n: usize, steps: u64) -> std::io::Result<f64> {
             libc::close(*b);
         }
     }
+    let pids: Vec<u32> = children.iter().map(|c| c.id()).collect();
+    if pin {
+        pin_chain(&pids);
+    }
+    // Started: every node has exec'd and blocks on its stdin (process state S).
+    let started_by = Instant::now() + std::time::Duration::from_secs(60);
+    for &pid in &pids {
+        while Instant::now() < started_by && !node_waiting(pid) {
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        }
+    }
+    let startup_secs = spawn_t0.elapsed().as_secs_f64();
+    let mid = pids[n / 2];
+    let base = read_syscalls(mid).unwrap_or(0);
     let t0 = Instant::now();
     for c in children.iter_mut() {
         if let Some(stdin) = c.stdin.as_mut() {
             stdin.write_all(&[1])?;
         }
+    }
+    // Watch the middle node until the window closed (or it exited).
+    let step_of = |r: u64| r.saturating_sub(base) as f64 / if n > 2 { 2.0 } else { 1.0 };
+    let mut probe = crate::bench::Probe::new(pids.clone(), steps);
+    let watch_until = Instant::now() + std::time::Duration::from_secs(600);
+    while probe.memory.is_none() && Instant::now() < watch_until {
+        let Some(r) = read_syscalls(mid) else { break };
+        probe.observe(step_of(r));
+        std::thread::sleep(std::time::Duration::from_millis(5));
     }
     let mut ok = true;
     for c in children.iter_mut() {
@@ -125,5 +172,13 @@ pub fn run_chain(exe: &Path, n: usize, steps: u64) -> std::io::Result<f64> {
     if !ok {
         return Err(std::io::Error::other("a pipe node failed"));
     }
-    Ok(steps as f64 / secs)
+    Ok(ChainRun { steps_per_sec: steps as f64 / secs, startup_secs, window: probe.window, memory: probe.memory })
+}
+
+/// Whether a node sleeps (blocked on its stdin, before the release).
+fn node_waiting(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|t| t.rsplit_once(')').and_then(|(_, r)| r.trim_start().chars().next()))
+        .is_some_and(|c| c == 'S')
 }
