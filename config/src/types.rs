@@ -400,6 +400,9 @@ pub struct RuntimeSpec {
     pub real_time_factor: f64,
     /// Time between TERM and KILL at shutdown (>= 0).
     pub shutdown_grace_secs: f64,
+    /// Pin the robots to the CPUs in contiguous slices of the chain (neighbours share a
+    /// core, only the cuts cross cores); measured faster on 2 cores (README, Performance).
+    pub pin: bool,
 }
 
 impl Default for RuntimeSpec {
@@ -409,6 +412,7 @@ impl Default for RuntimeSpec {
             startup_deadline_secs: 60.0,
             real_time_factor: 0.0,
             shutdown_grace_secs: 2.0,
+            pin: true,
         }
     }
 }

@@ -245,6 +245,9 @@ impl Swarm {
             swarm.children.push(Child { pid, exit: None });
         }
         tracing::info!("{n} robots spawned at {:.3} s", t0.elapsed().as_secs_f64());
+        if rt.pin {
+            crate::affinity::pin_chain(&swarm.pids());
+        }
         swarm.wait_all_ready(Duration::from_secs_f64(rt.startup_deadline_secs))?;
         swarm.startup_secs = t0.elapsed().as_secs_f64();
         swarm.last_progress = (0, Instant::now());
