@@ -43,12 +43,20 @@ impl Window {
     }
 }
 
+/// The window's opening: when, at which step, every process's counters, the observer's.
+struct Opening {
+    at: Instant,
+    step: f64,
+    chain: Vec<(u32, Counters)>,
+    observer: Counters,
+}
+
 /// Takes the window's counters as a run goes: at the first look past 10 % of the steps,
 /// again at the first look past 80 % (before the end), then the memory.
 pub struct Probe {
     pids: Vec<u32>,
     steps: f64,
-    first: Option<(Instant, f64, Vec<(u32, Counters)>, Counters)>,
+    first: Option<Opening>,
     pub window: Option<Window>,
     /// The observer's own counters (orchestrator or pipe watcher) over the window.
     pub observer: Option<Counters>,
@@ -65,24 +73,22 @@ impl Probe {
     /// The chain has completed `k` steps.
     pub fn observe(&mut self, k: f64) {
         let me = std::process::id();
-        if self.first.is_none() {
+        let Some(first) = &self.first else {
             if k >= 0.1 * self.steps && k < 0.8 * self.steps {
-                let own = Counters::of_pid(me).unwrap_or_default();
-                self.first = Some((Instant::now(), k, Counters::snapshot(&self.pids), own));
+                let observer = Counters::of_pid(me).unwrap_or_default();
+                self.first =
+                    Some(Opening { at: Instant::now(), step: k, chain: Counters::snapshot(&self.pids), observer });
             }
             return;
-        }
-        if self.window.is_none() {
-            if k >= 0.8 * self.steps && k < self.steps {
-                let (t1, k1, snap, own) = self.first.as_ref().expect("checked above");
-                let secs = t1.elapsed().as_secs_f64();
-                let counters = Counters::delta(snap, &self.pids);
-                self.observer = Counters::of_pid(me).map(|c| c - *own);
-                self.window = Some(Window { steps: k - k1, secs, counters });
-                let t = Instant::now();
-                self.memory = Some(Memory::of_pids(&self.pids));
-                self.memory_secs = t.elapsed().as_secs_f64();
-            }
+        };
+        if self.window.is_none() && k >= 0.8 * self.steps && k < self.steps {
+            let secs = first.at.elapsed().as_secs_f64();
+            let counters = Counters::delta(&first.chain, &self.pids);
+            self.observer = Counters::of_pid(me).map(|c| c - first.observer);
+            self.window = Some(Window { steps: k - first.step, secs, counters });
+            let t = Instant::now();
+            self.memory = Some(Memory::of_pids(&self.pids));
+            self.memory_secs = t.elapsed().as_secs_f64();
         }
     }
 }

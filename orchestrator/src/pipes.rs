@@ -161,7 +161,12 @@ pub fn run_chain_measured(exe: &Path, n: usize, steps: u64, pin: bool) -> std::i
     let watch_until = Instant::now() + std::time::Duration::from_secs(600);
     while probe.memory.is_none() && Instant::now() < watch_until {
         let Some(r) = read_syscalls(mid) else { break };
-        probe.observe(step_of(r));
+        let k = step_of(r);
+        // A node that is done (a zombie still has its counters) ends the watch.
+        if k >= steps as f64 {
+            break;
+        }
+        probe.observe(k);
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
     let mut ok = true;
