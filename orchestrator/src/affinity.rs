@@ -69,7 +69,9 @@ mod tests {
     fn pinning_ourselves_round_trips() {
         let cpus = allowed_cpus();
         assert!(!cpus.is_empty());
-        let me = std::process::id();
+        // The test runs in a thread of its own: pin that thread (its tid), not the process.
+        // Safety: gettid has no preconditions.
+        let me = unsafe { libc::gettid() } as u32;
         set_cpus(me, &cpus[..1]).expect("pin to one allowed CPU");
         assert_eq!(allowed_cpus(), cpus[..1].to_vec());
         set_cpus(me, &cpus).expect("restore");

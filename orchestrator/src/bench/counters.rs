@@ -187,6 +187,10 @@ impl Memory {
                 .unwrap_or(0)
                 * 1024
         };
+        // A zombie (or a process that is exiting) has no mappings left: not a sample.
+        if kib("Rss") == 0 {
+            return None;
+        }
         Some(Memory {
             processes: 1,
             rss: kib("Rss"),
