@@ -133,6 +133,14 @@ pub(super) fn set_cloexec_on_domain_fds(prefix: &str) -> usize {
         if fd <= 2 {
             continue;
         }
+        // Already close-on-exec: nothing to do, and no readlink. The orchestrator scans
+        // again after every new notifier, so with thousands of descriptors the readlinks
+        // made stopping 2000 robots quadratic (minutes of `readlink` in shutdown).
+        // SAFETY: F_GETFD on a descriptor of this process only reads its flags.
+        let flags = unsafe { libc::fcntl(fd, libc::F_GETFD) };
+        if flags < 0 || flags & libc::FD_CLOEXEC != 0 {
+            continue;
+        }
         let Ok(target) = std::fs::read_link(format!("/proc/self/fd/{fd}")) else {
             continue;
         };
@@ -146,12 +154,8 @@ pub(super) fn set_cloexec_on_domain_fds(prefix: &str) -> usize {
             continue;
         }
         // SAFETY: fcntl on a descriptor of this process; only the FD_CLOEXEC bit changes.
-        unsafe {
-            let flags = libc::fcntl(fd, libc::F_GETFD);
-            if flags >= 0 && flags & libc::FD_CLOEXEC == 0 {
-                libc::fcntl(fd, libc::F_SETFD, flags | libc::FD_CLOEXEC);
-                changed += 1;
-            }
+        if unsafe { libc::fcntl(fd, libc::F_SETFD, flags | libc::FD_CLOEXEC) } == 0 {
+            changed += 1;
         }
     }
     changed
