@@ -73,6 +73,30 @@ pub enum Command {
     Report(ReportArgs),
     /// Regenerate the paper's evidence: line, circle, knot at N = 100 and 1000, side by side.
     Paper(PaperArgs),
+    /// The daemon of one machine in a chain across hosts (see README "Across hosts").
+    Host(HostArgs),
+}
+
+#[derive(Args, Debug, Clone, Default)]
+pub struct HostArgs {
+    /// Endpoint to listen on for the orchestrator and the neighbouring hosts, tcp/ADDR:PORT
+    /// (repeatable or comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub listen: Vec<String>,
+    /// Endpoints of other hosts to connect to (the hosts of neighbouring slices must be
+    /// connected to each other).
+    #[arg(long, value_delimiter = ',')]
+    pub connect: Vec<String>,
+    /// A zenoh configuration file (JSON5), passed to zenoh as is (--listen/--connect are
+    /// set on top of it).
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// The host's name [default: from its first --listen endpoint].
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Tests only: pose as a host of another build.
+    #[arg(long, hide = true)]
+    pub pretend_build: Option<String>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -122,6 +146,13 @@ pub struct BenchArgs {
     /// Steps per measurement (the scenario's duration is set to match).
     #[arg(long, default_value_t = 2000)]
     pub bench_steps: u64,
+    /// Measure only the cross-host link: zenoh round trips next to a raw TCP ping-pong on
+    /// 127.0.0.1.
+    #[arg(long)]
+    pub link: bool,
+    /// Round trips per link measurement.
+    #[arg(long, default_value_t = 5000)]
+    pub link_samples: usize,
 }
 
 #[derive(Args, Debug, Clone, Default)]
@@ -133,6 +164,19 @@ pub struct RunArgs {
     /// binary), `self`, `dedicated`, or a directory holding those two.
     #[arg(long, default_value = "auto")]
     pub robots: String,
+    /// Run the chain across hosts: each host's endpoint (tcp/ADDR:PORT of a running
+    /// `wavechain host`), in chain order.
+    #[arg(long, value_delimiter = ',', value_name = "ENDPOINT,...")]
+    pub hosts: Vec<String>,
+    /// Slice sizes, one per host, adding up to the chain length [default: equal slices].
+    #[arg(long, value_delimiter = ',', value_name = "N,...")]
+    pub slices: Option<Vec<usize>>,
+    /// Slice weights, one per host (sizes proportional to them).
+    #[arg(long, value_delimiter = ',', value_name = "W,...")]
+    pub slice_weights: Option<Vec<f64>>,
+    /// A zenoh configuration file (JSON5) for the orchestrator's session, passed as is.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
 }
 
 impl RunArgs {
@@ -354,6 +398,7 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
             cmd_bench(&a)
         }
         Command::Report(a) => cmd_report(&a.dir),
+        Command::Host(a) => crate::hosts::cli::cmd_host(&a),
         Command::Study(a) => crate::study::cmd_study(&a),
         Command::Paper(a) => {
             let robot_bin = RunArgs { robots: a.robots.clone(), ..RunArgs::default() }.robot_bin()?;
@@ -420,6 +465,9 @@ fn cmd_simulate(args: &ScenarioArgs) -> Result<(), CliError> {
 fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     let setup = setup_of(&args.scenario)?;
     crate::execute::check_runtime_support(&setup).map_err(|e| CliError::bad_input(anyhow::anyhow!(e)))?;
+    if !args.hosts.is_empty() {
+        return crate::hosts::cli::cmd_run_hosts(&setup, args);
+    }
     let robot_bin = args.robot_bin()?;
     let dir = args.scenario.out_dir("run");
     let Executed { summary, fault_report, result } = run_multiprocess(&setup, &dir, robot_bin, true)?;
@@ -457,6 +505,15 @@ fn cmd_experiment(args: &ExperimentArgs) -> Result<(), CliError> {
 }
 
 fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
+    if args.link {
+        println!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
+        return crate::hosts::ping::print_link_bench(args.link_samples).map_err(CliError::from);
+    }
+    if !args.run.hosts.is_empty() {
+        return Err(CliError::bad_input(anyhow::anyhow!(
+            "bench --hosts: not available yet in this build (use `wavechain bench --link` for the cut link's round trip)"
+        )));
+    }
     let robot_bin = args.run.robot_bin()?;
     let dir = args.run.scenario.out_dir("bench");
     let mut rows = Vec::new();

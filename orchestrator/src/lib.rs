@@ -9,6 +9,7 @@ pub mod cli;
 pub mod execute;
 pub mod experiment;
 pub mod faults;
+pub mod hosts;
 pub mod output;
 pub mod paper;
 pub mod pipes;

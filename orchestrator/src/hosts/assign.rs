@@ -1,0 +1,181 @@
+//! The orchestrator's side of a run across hosts, up to the point where robots would
+//! start: reach every host, check its build, cut the chain into slices, check that the
+//! hosts of neighbouring slices are connected to each other, and assign each its slice
+//! (each host plans by itself and must arrive at the orchestrator's plan fingerprint).
+//! Every failure here is bad input, reported before any robot exists.
+
+use std::net::TcpStream;
+use std::time::Duration;
+
+use zenoh::{Session, Wait};
+
+use super::control::{discover, Client};
+use super::protocol::{
+    build_fingerprint, check_slices, plan_fingerprint, split_by_weight, Assignment, HostHello, Reply, Request, Slice,
+};
+use super::session::{check_endpoint, SessionSpec};
+use super::HostError;
+use crate::setup::Setup;
+
+/// How long a host may take to answer during start-up.
+pub const CONTROL_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// The hosts of a run, as the user named them.
+#[derive(Debug, Clone, Default)]
+pub struct HostsRequest {
+    /// Each host's endpoint (`tcp/ADDR:PORT`), in chain order.
+    pub endpoints: Vec<String>,
+    /// Slice sizes (must add up to N) or weights, one per host; `None`: equal weights.
+    pub sizes: Option<Vec<usize>>,
+    pub weights: Option<Vec<f64>>,
+    /// A zenoh configuration file for the orchestrator's own session.
+    pub zenoh_config: Option<std::path::PathBuf>,
+}
+
+/// One host of a run, checked and assigned.
+#[derive(Debug, Clone)]
+pub struct AssignedHost {
+    pub endpoint: String,
+    pub hello: HostHello,
+    pub slice: Slice,
+    pub client: Client,
+}
+
+impl std::fmt::Debug for Client {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Client({})", self.host())
+    }
+}
+
+/// The hosts of a run, all assigned.
+pub struct Assigned {
+    pub session: Session,
+    pub run: String,
+    pub hosts: Vec<AssignedHost>,
+}
+
+/// The slices for `n` robots on these hosts.
+pub fn slices_for(req: &HostsRequest, n: usize) -> Result<Vec<Slice>, HostError> {
+    let k = req.endpoints.len();
+    let slices = match (&req.sizes, &req.weights) {
+        (Some(_), Some(_)) => return Err(HostError::Discovery("give slice sizes or weights, not both".into())),
+        (Some(sizes), None) => {
+            if sizes.len() != k {
+                return Err(HostError::Discovery(format!("{} slice sizes for {k} hosts", sizes.len())));
+            }
+            super::protocol::slices_of_sizes(sizes)
+        }
+        (None, weights) => {
+            let w = weights.clone().unwrap_or_else(|| vec![1.0; k]);
+            if w.len() != k {
+                return Err(HostError::Discovery(format!("{} slice weights for {k} hosts", w.len())));
+            }
+            split_by_weight(n, &w).map_err(HostError::Discovery)?
+        }
+    };
+    check_slices(&slices, n).map_err(|e| HostError::Discovery(format!("slices: {e}")))?;
+    Ok(slices)
+}
+
+/// Whether `hello` is the host listening at `endpoint` (as named, or on any address at
+/// that port).
+fn answers_at(hello: &HostHello, endpoint: &str) -> bool {
+    let port = |e: &str| e.rsplit_once(':').map(|(_, p)| p.to_string());
+    hello.listen.iter().any(|l| {
+        l == endpoint
+            || ((l.contains("0.0.0.0") || l.contains("[::]")) && port(l).is_some() && port(l) == port(endpoint))
+    })
+}
+
+/// Reaches, checks and assigns every host. Nothing is started on any host yet.
+pub fn assign(setup: &Setup, req: &HostsRequest, run: &str) -> Result<Assigned, HostError> {
+    if req.endpoints.is_empty() {
+        return Err(HostError::Discovery("--hosts names no host".into()));
+    }
+    for (i, e) in req.endpoints.iter().enumerate() {
+        if req.endpoints[..i].contains(e) {
+            return Err(HostError::Discovery(format!("host {e} is named twice")));
+        }
+    }
+    let slices = slices_for(req, setup.n_agents)?;
+    // A plain TCP connect names the unreachable host precisely (zenoh's own error lists
+    // all endpoints at once).
+    for e in &req.endpoints {
+        let addr = check_endpoint(e)?;
+        TcpStream::connect_timeout(&addr, Duration::from_secs(5)).map_err(|err| HostError::BadEndpoint {
+            endpoint: e.clone(),
+            reason: format!("unreachable ({err}): is `wavechain host --listen {e}` running there?"),
+        })?;
+    }
+    let spec = SessionSpec {
+        listen: vec![],
+        connect: req.endpoints.clone(),
+        config_file: req.zenoh_config.clone(),
+        connect_deadline: Some(CONTROL_TIMEOUT),
+    };
+    let session = spec.open()?;
+    let answers = discover(&session, req.endpoints.len(), CONTROL_TIMEOUT)?;
+    let mut hellos = Vec::new();
+    for a in answers {
+        hellos.push(a.map_err(|e| match e {
+            HostError::Refused { host, reason } => HostError::Refused { host, reason: format!("refused: {reason}") },
+            e => e,
+        })?);
+    }
+    let mut hosts = Vec::new();
+    for (endpoint, slice) in req.endpoints.iter().zip(&slices) {
+        let hello = hellos.iter().find(|h| answers_at(h, endpoint)).cloned().ok_or_else(|| {
+            HostError::Discovery(format!(
+                "no wavechain host of this build answered at {endpoint} (something listens there; hosts that answered: {})",
+                hellos.iter().map(|h| h.name.as_str()).collect::<Vec<_>>().join(", ")
+            ))
+        })?;
+        if let Some(other) = &hello.busy_with {
+            return Err(HostError::Refused { host: hello.name.clone(), reason: format!("busy with run {other}") });
+        }
+        let client = Client::new(&session, &hello.name)?;
+        hosts.push(AssignedHost { endpoint: endpoint.clone(), hello, slice: *slice, client });
+    }
+    for pair in hosts.windows(2) {
+        let (a, b) = (&pair[0].hello, &pair[1].hello);
+        if !(a.peers.contains(&b.zid) || b.peers.contains(&a.zid)) {
+            return Err(HostError::Discovery(format!(
+                "hosts {} ({}) and {} ({}) run neighbouring slices but are not connected to each other: start one with --connect to the other (e.g. `wavechain host --listen {} --connect {}`)",
+                a.name, pair[0].slice, b.name, pair[1].slice, pair[1].endpoint, pair[0].endpoint
+            )));
+        }
+    }
+    let fingerprint = plan_fingerprint(setup);
+    let scenario = serde_json::to_value(&setup.scenario).map_err(|e| HostError::zenoh("scenario to JSON", e))?;
+    for (i, h) in hosts.iter().enumerate() {
+        let assignment = Assignment {
+            run: run.to_string(),
+            build: build_fingerprint(),
+            scenario: scenario.clone(),
+            plan_fingerprint: fingerprint.clone(),
+            slice: h.slice,
+            left_host: i.checked_sub(1).map(|l| hosts[l].hello.name.clone()),
+            right_host: hosts.get(i + 1).map(|r| r.hello.name.clone()),
+        };
+        match h.client.call(&Request::Assign(Box::new(assignment)), CONTROL_TIMEOUT)? {
+            Reply::Ready { plan_fingerprint, .. } if plan_fingerprint == fingerprint => {}
+            other => {
+                return Err(HostError::Malformed {
+                    host: h.hello.name.clone(),
+                    reason: format!("answer to assign: {other:?}"),
+                })
+            }
+        }
+    }
+    Ok(Assigned { session, run: run.to_string(), hosts })
+}
+
+impl Assigned {
+    /// Tells every host to forget the run (best effort: a host that is gone is gone).
+    pub fn release_all(self) {
+        for h in &self.hosts {
+            let _ = h.client.call(&Request::Stop { run: self.run.clone() }, Duration::from_secs(2));
+        }
+        let _ = self.session.close().wait();
+    }
+}

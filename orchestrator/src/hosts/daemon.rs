@@ -1,0 +1,217 @@
+//! `wavechain host`: the daemon of one machine. It opens the machine's one zenoh session,
+//! declares itself alive (`wc/host/<name>/alive`), serves control requests on
+//! `wc/host/<name>/ctl`, and checks every assignment before it would start a robot:
+//! same build and protocol, a valid scenario, a slice that fits the chain, and a plan it
+//! computes itself from the scenario with the same fingerprint as the orchestrator's.
+
+use std::time::Duration;
+
+use zenoh::{Session, Wait};
+
+use super::control::{refuse_other_build, Server};
+use super::protocol::{
+    build_fingerprint, plan_fingerprint, Assignment, ErrorKind, HostHello, HostStatus, Phase, Reply, Request,
+    PROTOCOL_VERSION,
+};
+use super::session::SessionSpec;
+use super::{alive, keys, HostError};
+use crate::setup::Setup;
+
+/// How to start a host daemon.
+#[derive(Debug, Clone, Default)]
+pub struct DaemonOptions {
+    pub session: SessionSpec,
+    /// The host's name (a key chunk) [default: from its first listen endpoint].
+    pub name: Option<String>,
+    /// Tests only: answer as a host of this build fingerprint.
+    pub pretend_build: Option<String>,
+}
+
+impl DaemonOptions {
+    /// The name the daemon answers to.
+    pub fn host_name(&self) -> Result<String, HostError> {
+        let name = match (&self.name, self.session.listen.first()) {
+            (Some(n), _) => n.clone(),
+            (None, Some(ep)) => keys::name_of_endpoint(ep),
+            (None, None) => {
+                return Err(HostError::BadName {
+                    name: String::new(),
+                    reason: "a host needs --listen tcp/ADDR:PORT (or --name with a --zenoh-config that listens)".into(),
+                })
+            }
+        };
+        keys::check_name(&name)?;
+        Ok(name)
+    }
+}
+
+/// A run this host accepted.
+struct Hosted {
+    assignment: Assignment,
+    phase: Phase,
+}
+
+/// The daemon's state between requests.
+pub struct Daemon {
+    session: Session,
+    name: String,
+    listen: Vec<String>,
+    build: String,
+    server: Server,
+    _token: zenoh::liveliness::LivelinessToken,
+    run: Option<Hosted>,
+}
+
+fn error(kind: ErrorKind, message: impl Into<String>) -> Reply {
+    Reply::Error { kind, message: message.into() }
+}
+
+impl Daemon {
+    /// Opens the session (a port in use fails here), declares the host alive and starts
+    /// serving.
+    pub fn start(opts: &DaemonOptions) -> Result<Daemon, HostError> {
+        let name = opts.host_name()?;
+        let session = opts.session.open()?;
+        let token = alive::declare(&session, &keys::host_alive(&name))?;
+        let server = Server::new(&session, &name)?;
+        let build = opts.pretend_build.clone().unwrap_or_else(build_fingerprint);
+        Ok(Daemon { session, name, listen: opts.session.listen.clone(), build, server, _token: token, run: None })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn hello(&self) -> HostHello {
+        let info = self.session.info();
+        HostHello {
+            name: self.name.clone(),
+            build: self.build.clone(),
+            protocol: PROTOCOL_VERSION,
+            zid: info.zid().wait().to_string(),
+            peers: info.peers_zid().wait().map(|z| z.to_string()).collect(),
+            listen: self.listen.clone(),
+            busy_with: self.run.as_ref().map(|r| r.assignment.run.clone()),
+        }
+    }
+
+    /// Every check of an assignment, in the order a user would fix them.
+    fn accept(&self, a: &Assignment) -> Result<String, Reply> {
+        if a.build != self.build {
+            return Err(error(
+                ErrorKind::OtherBuild,
+                format!("this host is `{}`, the orchestrator `{}`", self.build, a.build),
+            ));
+        }
+        if let Some(r) = &self.run {
+            if r.assignment.run != a.run {
+                return Err(error(ErrorKind::Busy, format!("host {} is running {}", self.name, r.assignment.run)));
+            }
+        }
+        keys::check_name(&a.run).map_err(|e| error(ErrorKind::BadRequest, e.to_string()))?;
+        let scenario: wavechain_config::Scenario = serde_json::from_value(a.scenario.clone())
+            .map_err(|e| error(ErrorKind::BadScenario, format!("the scenario does not parse here: {e}")))?;
+        let problems = scenario.validate();
+        if !problems.is_empty() {
+            let list: Vec<String> = problems.iter().map(|p| format!("{p:?}")).collect();
+            return Err(error(ErrorKind::BadScenario, format!("the scenario is invalid here: {}", list.join("; "))));
+        }
+        let n = scenario.agents;
+        if a.slice.is_empty() || a.slice.last >= n {
+            return Err(error(ErrorKind::BadSlice, format!("{} does not fit a chain of {n} robots", a.slice)));
+        }
+        let setup = Setup::new(scenario).map_err(|e| error(ErrorKind::BadScenario, format!("planning here: {e}")))?;
+        let mine = plan_fingerprint(&setup);
+        if mine != a.plan_fingerprint {
+            return Err(error(
+                ErrorKind::PlanMismatch,
+                format!(
+                    "host {} computed plan {mine}, the orchestrator {}: the same scenario gave different numbers",
+                    self.name, a.plan_fingerprint
+                ),
+            ));
+        }
+        Ok(mine)
+    }
+
+    fn handle(&mut self, request: Result<Request, String>) -> Reply {
+        let request = match request {
+            Ok(r) => r,
+            Err(e) => return error(ErrorKind::BadRequest, e),
+        };
+        let unknown = |run: &str| error(ErrorKind::UnknownRun, format!("host {}: no run {run}", self.name));
+        match request {
+            Request::Hello { build, protocol } => {
+                refuse_other_build(&self.build, &build, protocol).unwrap_or_else(|| Reply::Hello(self.hello()))
+            }
+            Request::Assign(a) => match self.accept(&a) {
+                Ok(fp) => {
+                    self.run = Some(Hosted { assignment: *a, phase: Phase::Assigned });
+                    Reply::Ready {
+                        run: self.run.as_ref().map(|r| r.assignment.run.clone()).unwrap_or_default(),
+                        plan_fingerprint: fp,
+                        startup_secs: 0.0,
+                    }
+                }
+                Err(reply) => reply,
+            },
+            Request::Status { run } => match &self.run {
+                Some(r) if r.assignment.run == run => Reply::Status(HostStatus {
+                    run,
+                    host: self.name.clone(),
+                    phase: r.phase,
+                    step_min: 0,
+                    step_max: 0,
+                    lost: vec![],
+                    error: None,
+                    links: vec![],
+                }),
+                _ => unknown(&run),
+            },
+            Request::Stop { run } => match &self.run {
+                Some(r) if r.assignment.run == run => {
+                    self.run = None;
+                    Reply::Ok
+                }
+                _ => unknown(&run),
+            },
+            Request::Release { run }
+            | Request::Budget { run, .. }
+            | Request::Pacing { run, .. }
+            | Request::Collect { run } => match &self.run {
+                Some(r) if r.assignment.run == run => error(
+                    ErrorKind::Failed,
+                    format!(
+                        "host {}: this build checks slices but cannot run them yet (chains across hosts: issue #10)",
+                        self.name
+                    ),
+                ),
+                _ => unknown(&run),
+            },
+        }
+    }
+
+    /// Serves one request if one comes within `timeout`; `false` when none came.
+    pub fn serve_one(&mut self, timeout: Duration) -> Result<bool, HostError> {
+        let Some(inc) = self.server.next(timeout) else { return Ok(false) };
+        let reply = self.handle(inc.request.clone());
+        inc.respond(&reply)?;
+        Ok(true)
+    }
+
+    /// Serves until `stop()` says so (checked at least every 250 ms).
+    pub fn serve_until(&mut self, stop: impl Fn() -> bool) -> Result<(), HostError> {
+        while !stop() {
+            self.serve_one(Duration::from_millis(250))?;
+        }
+        Ok(())
+    }
+
+    /// Closes the session: the host's token vanishes, its sockets close.
+    pub fn close(self) -> Result<(), HostError> {
+        let Daemon { session, server, _token, .. } = self;
+        drop(server);
+        drop(_token);
+        session.close().wait().map_err(|e| HostError::zenoh("closing the session", e))
+    }
+}

@@ -1,0 +1,60 @@
+//! Chains across hosts: the zenoh side of the runtime.
+//!
+//! A chain can be cut into contiguous slices, one per host. Inside a slice nothing changes
+//! (robots are processes, neighbours talk over iceoryx2, the host's own run board holds the
+//! slice); only the two robots at each cut talk across hosts, through a per-host relay
+//! over zenoh. zenoh lives in the orchestrator and host-daemon processes only: the robot
+//! binaries never link it.
+//!
+//! - [`session`]: the one zenoh session of a process (peer mode, explicit endpoints, no
+//!   scouting unless a `--zenoh-config` file says otherwise).
+//! - [`keys`]: every key expression, each naming the run and the host or link.
+//! - [`protocol`]: the orchestrator <-> host-daemon messages (serde_json) and the build
+//!   and plan fingerprints both sides compare.
+//! - [`control`]: request/reply over a zenoh queryable (host side) and `get` (orchestrator
+//!   side), every call bounded by a deadline.
+//! - [`alive`]: liveliness tokens and watches: a lost host (or orchestrator) is seen as
+//!   the disappearance of its token.
+//! - [`link`]: `AgentState` across a cut, as fixed 72-byte little-endian samples on
+//!   `express` publications, validated on receipt.
+//! - [`ping`]: the link's round trip next to a raw TCP ping-pong (`wavechain bench --link`).
+
+pub mod alive;
+pub mod assign;
+pub mod cli;
+pub mod control;
+pub mod daemon;
+pub mod keys;
+pub mod link;
+pub mod ping;
+pub mod protocol;
+pub mod session;
+
+/// What can go wrong on the zenoh side; each names the endpoint, host or key involved.
+#[derive(Debug, thiserror::Error)]
+pub enum HostError {
+    #[error("endpoint `{endpoint}`: {reason}")]
+    BadEndpoint { endpoint: String, reason: String },
+    #[error("zenoh config file {path}: {reason}")]
+    BadConfigFile { path: String, reason: String },
+    #[error("host name `{name}`: {reason}")]
+    BadName { name: String, reason: String },
+    #[error("opening the zenoh session (listen {listen:?}, connect {connect:?}): {reason}")]
+    Open { listen: Vec<String>, connect: Vec<String>, reason: String },
+    #[error("zenoh: {what}: {reason}")]
+    Zenoh { what: String, reason: String },
+    #[error("host {host}: no reply within {secs} s to `{request}`")]
+    NoReply { host: String, request: String, secs: f64 },
+    #[error("host {host}: {reason}")]
+    Refused { host: String, reason: String },
+    #[error("host {host}: malformed message: {reason}")]
+    Malformed { host: String, reason: String },
+    #[error("{0}")]
+    Discovery(String),
+}
+
+impl HostError {
+    pub(crate) fn zenoh(what: impl Into<String>, e: impl std::fmt::Display) -> HostError {
+        HostError::Zenoh { what: what.into(), reason: e.to_string() }
+    }
+}

@@ -1,0 +1,459 @@
+//! The orchestrator <-> host-daemon protocol: every message, serialized with serde_json
+//! (`float_roundtrip` is on, so an f64 comes back with the same bits), plus the
+//! fingerprints both sides compare before any robot starts.
+//!
+//! A run, seen from one host:
+//! `Hello` (build and protocol must match) -> `Assign` (the scenario and the slice; the
+//! host computes the plan itself and refuses a plan fingerprint other than the
+//! orchestrator's) -> `Ready` -> `Release` -> `Budget` / `Pacing` / `Status` ... ->
+//! `Collect` (the slice's recording) -> `Stop`.
+
+use serde::{de::DeserializeOwned, Deserialize, Serialize};
+
+use super::HostError;
+use crate::setup::Setup;
+
+/// Bumped whenever a message changes shape or meaning.
+pub const PROTOCOL_VERSION: u32 = 1;
+
+/// This build: the crate version, the robot-code fingerprint (`agent/build.rs`, which
+/// covers the lock file) and the protocol version. Hosts of another build are refused.
+pub fn build_fingerprint() -> String {
+    format!(
+        "wavechain {} robots {} protocol {}",
+        env!("CARGO_PKG_VERSION"),
+        wavechain_agent::board::BUILD_ID,
+        PROTOCOL_VERSION
+    )
+}
+
+/// FNV-1a over bits, so two processes agree only when they computed the same numbers.
+struct Fnv(u64);
+
+impl Fnv {
+    fn new() -> Fnv {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+    fn u64(&mut self, v: u64) {
+        for b in v.to_le_bytes() {
+            self.0 = (self.0 ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    fn f64(&mut self, v: f64) {
+        self.u64(v.to_bits());
+    }
+    fn vec3s(&mut self, vs: &[[f64; 3]]) {
+        self.u64(vs.len() as u64);
+        for v in vs {
+            v.iter().for_each(|x| self.f64(*x));
+        }
+    }
+}
+
+/// A fingerprint of everything a slice's robots are given: the step, the gain, every
+/// robot's forcing, target and start state (every leg), the post-arrival constants, and
+/// both leaders' planned position, velocity and acceleration at every step of leg 0.
+/// Two hosts that computed the plan from the same scenario agree bit for bit.
+pub fn plan_fingerprint(setup: &Setup) -> String {
+    let mut h = Fnv::new();
+    h.u64(setup.n_agents as u64);
+    h.u64(setup.dims as u64);
+    h.u64(setup.steps);
+    h.u64(setup.record_stride);
+    h.f64(setup.dt_secs);
+    h.f64(setup.gain);
+    h.vec3s(&setup.start_position);
+    h.vec3s(&setup.start_velocity);
+    for leg in &setup.legs {
+        h.u64(leg.handover_step);
+        h.f64(leg.t_arrive_secs);
+        h.vec3s(&leg.targets);
+        h.vec3s(&leg.forcing);
+    }
+    let p = &setup.post;
+    h.u64(p.from_step);
+    h.f64(p.damping_weight);
+    h.u64(u64::from(p.damping_substeps));
+    h.u64(u64::from(p.absorbing));
+    h.f64(p.c_over_h);
+    p.absorb_offset.iter().for_each(|x| h.f64(*x));
+    for k in 0..=setup.steps {
+        for end in [wavechain_leader::End::Left, wavechain_leader::End::Right] {
+            let s = setup.plan.leader(end, setup.t_of(k));
+            h.vec3s(&[s.position, s.velocity, s.acceleration]);
+        }
+    }
+    format!("{:016x}", h.0)
+}
+
+/// A contiguous block of robots `first..=last`, the part of the chain one host runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Slice {
+    pub first: usize,
+    pub last: usize,
+}
+
+impl Slice {
+    pub fn len(&self) -> usize {
+        self.last + 1 - self.first
+    }
+    pub fn is_empty(&self) -> bool {
+        self.last < self.first
+    }
+    pub fn contains(&self, j: usize) -> bool {
+        (self.first..=self.last).contains(&j)
+    }
+}
+
+impl std::fmt::Display for Slice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "robots {}..={}", self.first, self.last)
+    }
+}
+
+/// Checks that `slices`, in chain order, cover `0..n` exactly once, each non-empty.
+pub fn check_slices(slices: &[Slice], n: usize) -> Result<(), String> {
+    if slices.is_empty() {
+        return Err("no slices".into());
+    }
+    let mut next = 0;
+    for (i, s) in slices.iter().enumerate() {
+        if s.is_empty() {
+            return Err(format!("slice {i} ({}..={}) is empty", s.first, s.last));
+        }
+        if s.first < next {
+            return Err(format!("slice {i} ({s}) overlaps the slice before it (which ends at robot {})", next - 1));
+        }
+        if s.first > next {
+            return Err(format!("slice {i} ({s}) leaves robots {next}..={} on no host", s.first - 1));
+        }
+        next = s.last + 1;
+    }
+    if next != n {
+        return Err(if next > n {
+            format!("the slices reach robot {} but the chain has {n} robots (0..={})", next - 1, n - 1)
+        } else {
+            format!("the slices end at robot {} and leave robots {next}..={} on no host", next - 1, n - 1)
+        });
+    }
+    Ok(())
+}
+
+/// Contiguous slices of `0..n` with sizes proportional to `weights` (largest remainders
+/// get the spare robots, earlier hosts first on ties); every host gets at least one robot.
+pub fn split_by_weight(n: usize, weights: &[f64]) -> Result<Vec<Slice>, String> {
+    if weights.is_empty() {
+        return Err("no hosts".into());
+    }
+    if let Some((i, w)) = weights.iter().enumerate().find(|(_, w)| !(w.is_finite() && **w > 0.0)) {
+        return Err(format!("weight {w} of host {i} is not a positive number"));
+    }
+    if n < weights.len() {
+        return Err(format!("{} hosts for a chain of {n} robots: every host needs at least one", weights.len()));
+    }
+    let total: f64 = weights.iter().sum();
+    let exact: Vec<f64> = weights.iter().map(|w| n as f64 * w / total).collect();
+    let mut sizes: Vec<usize> = exact.iter().map(|x| (x.floor() as usize).max(1)).collect();
+    while sizes.iter().sum::<usize>() > n {
+        // Only the max(1) above can overshoot: take back from the largest.
+        let i = (0..sizes.len()).max_by_key(|&i| (sizes[i], std::cmp::Reverse(i))).unwrap_or(0);
+        sizes[i] -= 1;
+    }
+    let mut order: Vec<usize> = (0..sizes.len()).collect();
+    order.sort_by(|&a, &b| (exact[b] - exact[b].floor()).total_cmp(&(exact[a] - exact[a].floor())).then(a.cmp(&b)));
+    let mut spare = n - sizes.iter().sum::<usize>();
+    for &i in order.iter().cycle() {
+        if spare == 0 {
+            break;
+        }
+        sizes[i] += 1;
+        spare -= 1;
+    }
+    Ok(slices_of_sizes(&sizes))
+}
+
+/// Contiguous slices of the given sizes, in order.
+pub fn slices_of_sizes(sizes: &[usize]) -> Vec<Slice> {
+    let mut first = 0;
+    sizes
+        .iter()
+        .map(|&len| {
+            let s = Slice { first, last: (first + len).wrapping_sub(1) };
+            first += len;
+            s
+        })
+        .collect()
+}
+
+/// What the orchestrator asks of a host.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "request", rename_all = "snake_case")]
+pub enum Request {
+    /// Who are you, and are you of my build?
+    Hello { build: String, protocol: u32 },
+    /// Run this slice of this scenario (spawn, connect, then report ready).
+    Assign(Box<Assignment>),
+    /// Step 0 may start.
+    Release { run: String },
+    /// Robots may step up to `to_step` (a pause is a budget at the current step).
+    Budget { run: String, to_step: u64 },
+    /// Pace the slice at this real-time factor (0 = as fast as the chain goes).
+    Pacing { run: String, real_time_factor: f64 },
+    /// Progress and state.
+    Status { run: String },
+    /// The slice's recording (after the run, or what was recorded so far).
+    Collect { run: String },
+    /// Stop the slice's robots, clean up, forget the run.
+    Stop { run: String },
+}
+
+impl Request {
+    /// A short name for errors.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Request::Hello { .. } => "hello",
+            Request::Assign(_) => "assign",
+            Request::Release { .. } => "release",
+            Request::Budget { .. } => "budget",
+            Request::Pacing { .. } => "pacing",
+            Request::Status { .. } => "status",
+            Request::Collect { .. } => "collect",
+            Request::Stop { .. } => "stop",
+        }
+    }
+}
+
+/// A slice assignment: everything a host needs to run its part of the chain.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Assignment {
+    /// The run's name (a key chunk): its keys, its iceoryx2 domain on the host.
+    pub run: String,
+    /// The orchestrator's [`build_fingerprint`].
+    pub build: String,
+    /// The resolved scenario (as `scenario.json`); the host plans from it.
+    pub scenario: serde_json::Value,
+    /// The orchestrator's [`plan_fingerprint`]: the host refuses to run a different plan.
+    pub plan_fingerprint: String,
+    /// This host's slice.
+    pub slice: Slice,
+    /// The hosts of the slices to the left and right (for the cut links), by name.
+    pub left_host: Option<String>,
+    pub right_host: Option<String>,
+}
+
+/// Why a host refused or failed a request.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorKind {
+    /// Another build or protocol version.
+    OtherBuild,
+    /// The host's plan differs from the orchestrator's.
+    PlanMismatch,
+    /// The slice does not fit the scenario.
+    BadSlice,
+    /// The scenario is not valid here.
+    BadScenario,
+    /// The host runs another run.
+    Busy,
+    /// The request names a run this host does not have.
+    UnknownRun,
+    /// Something failed while running (spawning, a robot, the link).
+    Failed,
+    /// The request could not be read.
+    BadRequest,
+}
+
+/// What a host answers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "reply", rename_all = "snake_case")]
+pub enum Reply {
+    Hello(HostHello),
+    /// The slice's robots are up and connected: step 0 may be released.
+    Ready {
+        run: String,
+        plan_fingerprint: String,
+        startup_secs: f64,
+    },
+    Ok,
+    Status(HostStatus),
+    Recording(Box<SliceRecording>),
+    Error {
+        kind: ErrorKind,
+        message: String,
+    },
+}
+
+/// A host's introduction.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HostHello {
+    pub name: String,
+    pub build: String,
+    pub protocol: u32,
+    /// Its zenoh id, and the ids of the peers its session is connected to: a cut link
+    /// needs the two hosts of the cut to be connected to each other.
+    pub zid: String,
+    pub peers: Vec<String>,
+    /// The endpoints it was told to listen on.
+    pub listen: Vec<String>,
+    /// The run it is busy with, if any.
+    pub busy_with: Option<String>,
+}
+
+/// Where a slice is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    Assigned,
+    Ready,
+    Running,
+    Done,
+    Stopped,
+    Failed,
+}
+
+/// Per-step latency of one cut link as seen by the receiving host (microseconds).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct LinkLatency {
+    pub from: usize,
+    pub to: usize,
+    pub samples: u64,
+    pub median_us: f64,
+    pub p99_us: f64,
+}
+
+/// A host's progress and state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HostStatus {
+    pub run: String,
+    pub host: String,
+    pub phase: Phase,
+    /// The slowest and fastest robot's last completed step.
+    pub step_min: u64,
+    pub step_max: u64,
+    /// Robots of the slice that were lost (crashed, killed, hung).
+    pub lost: Vec<usize>,
+    pub error: Option<String>,
+    pub links: Vec<LinkLatency>,
+}
+
+/// A slice's recording, returned at the end.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SliceRecording {
+    pub run: String,
+    pub slice: Slice,
+    /// The recorded steps, and per step the slice's positions (frame-major, then robot).
+    pub steps: Vec<u64>,
+    pub positions: Vec<[f64; 3]>,
+    /// Each robot's position and velocity at its last step.
+    pub final_position: Vec<[f64; 3]>,
+    pub final_velocity: Vec<[f64; 3]>,
+    pub wall_secs: f64,
+    pub startup_secs: f64,
+    pub links: Vec<LinkLatency>,
+}
+
+/// A message as bytes on the wire.
+pub fn encode<T: Serialize>(message: &T) -> Vec<u8> {
+    // Serializing these plain types to a Vec cannot fail (no maps with non-string keys).
+    serde_json::to_vec(message).unwrap_or_else(|e| format!("{{\"unserializable\":\"{e}\"}}").into_bytes())
+}
+
+/// A message from the wire; `from` names the sender for the error.
+pub fn decode<T: DeserializeOwned>(bytes: &[u8], from: &str) -> Result<T, HostError> {
+    serde_json::from_slice(bytes).map_err(|e| HostError::Malformed { host: from.to_string(), reason: e.to_string() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn setup(overrides: &[(&str, &str)]) -> Setup {
+        let src = wavechain_config::Source {
+            preset: Some("knot".into()),
+            file: None,
+            overrides: overrides.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
+        };
+        Setup::new(wavechain_config::load(&src).expect("scenario")).expect("plan")
+    }
+
+    #[test]
+    fn slices_must_tile_the_chain() {
+        let ok = slices_of_sizes(&[3, 4, 3]);
+        assert_eq!(ok, vec![Slice { first: 0, last: 2 }, Slice { first: 3, last: 6 }, Slice { first: 7, last: 9 }]);
+        check_slices(&ok, 10).expect("tiles");
+        let e = check_slices(&ok, 11).expect_err("short");
+        assert!(e.contains("10..=10"), "{e}");
+        let e = check_slices(&ok, 9).expect_err("long");
+        assert!(e.contains("reach robot 9"), "{e}");
+        let overlap = [Slice { first: 0, last: 5 }, Slice { first: 5, last: 9 }];
+        assert!(check_slices(&overlap, 10).expect_err("overlap").contains("overlaps"));
+        let gap = [Slice { first: 0, last: 3 }, Slice { first: 5, last: 9 }];
+        assert!(check_slices(&gap, 10).expect_err("gap").contains("4..=4"));
+        let empty = slices_of_sizes(&[5, 0, 5]);
+        assert!(check_slices(&empty, 10).expect_err("empty").contains("empty"));
+    }
+
+    #[test]
+    fn weights_split_proportionally() {
+        let s = split_by_weight(100, &[1.0, 1.0]).expect("split");
+        assert_eq!(s.iter().map(Slice::len).collect::<Vec<_>>(), vec![50, 50]);
+        let s = split_by_weight(10, &[1.0, 1.0, 1.0]).expect("split");
+        assert_eq!(s.iter().map(Slice::len).collect::<Vec<_>>(), vec![4, 3, 3]);
+        check_slices(&s, 10).expect("tiles");
+        let s = split_by_weight(3, &[100.0, 1.0, 1.0]).expect("split");
+        assert_eq!(s.iter().map(Slice::len).collect::<Vec<_>>(), vec![1, 1, 1]);
+        for n in 3..60 {
+            for w in [[1.0, 2.0, 3.0], [0.1, 5.0, 0.1], [7.0, 7.0, 1.0]] {
+                check_slices(&split_by_weight(n, &w).expect("split"), n).expect("tiles");
+            }
+        }
+        assert!(split_by_weight(2, &[1.0, 1.0, 1.0]).is_err());
+        assert!(split_by_weight(10, &[1.0, -1.0]).is_err());
+        assert!(split_by_weight(10, &[]).is_err());
+    }
+
+    #[test]
+    fn messages_round_trip_with_exact_floats() {
+        let rec = SliceRecording {
+            run: "r".into(),
+            slice: Slice { first: 3, last: 4 },
+            steps: vec![0, 7],
+            positions: vec![[0.1 + 0.2, 1.0 / 3.0, -2.5e-308], [f64::MAX, f64::MIN_POSITIVE, std::f64::consts::PI]],
+            final_position: vec![[1e-300, 2.0, 3.0]],
+            final_velocity: vec![[0.0, -0.0, 5.551115123125783e-17]],
+            wall_secs: 1.5,
+            startup_secs: 0.25,
+            links: vec![],
+        };
+        let back: Reply = decode(&encode(&Reply::Recording(Box::new(rec.clone()))), "test").expect("decode");
+        let Reply::Recording(b) = back else { panic!("wrong variant") };
+        for (x, y) in rec.positions.iter().flatten().zip(b.positions.iter().flatten()) {
+            assert_eq!(x.to_bits(), y.to_bits());
+        }
+        assert_eq!(b.final_velocity[0][1].to_bits(), (-0.0f64).to_bits());
+        let e = decode::<Request>(b"{\"request\":\"fly\"}", "h1").expect_err("unknown request").to_string();
+        assert!(e.contains("h1"), "{e}");
+    }
+
+    #[test]
+    fn a_host_planning_from_the_json_scenario_gets_the_same_fingerprint() {
+        let here = setup(&[("agents", "40"), ("method", "two-sided")]);
+        let json = serde_json::to_value(&here.scenario).expect("to json");
+        let wire = encode(&json);
+        let scenario: wavechain_config::Scenario = decode(&wire, "test").expect("from json");
+        let there = Setup::new(scenario).expect("plan");
+        assert_eq!(plan_fingerprint(&here), plan_fingerprint(&there));
+        // Any change of the plan's inputs changes it.
+        assert_ne!(plan_fingerprint(&here), plan_fingerprint(&setup(&[("agents", "40")])));
+        assert_ne!(plan_fingerprint(&here), plan_fingerprint(&setup(&[("agents", "41"), ("method", "two-sided")])));
+        assert_ne!(
+            plan_fingerprint(&here),
+            plan_fingerprint(&setup(&[
+                ("agents", "40"),
+                ("method", "two-sided"),
+                ("target.phases", "[0.7, 0.2, 0.01]")
+            ]))
+        );
+        assert!(build_fingerprint().contains(wavechain_agent::board::BUILD_ID));
+    }
+}
