@@ -14,8 +14,11 @@ fn main() {
     if args.get(1).map(String::as_str) == Some("__pipe-node") {
         std::process::exit(wavechain::pipes::node_main(args.get(2..).unwrap_or(&[])));
     }
+    // zenoh warns at start-up about choices made on purpose (gossip off): errors only.
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()),
+        )
         .with_writer(std::io::stderr)
         .init();
     match wavechain::cli::run(args) {

@@ -15,11 +15,15 @@ use super::{keys, HostError};
 pub struct Server {
     queryable: Queryable<FifoChannelHandler<Query>>,
     host: String,
+    /// Replies go out on the host's own key (a discovery query asks `wc/host/*/ctl`; the
+    /// reply's key tells which host answered).
+    key: String,
 }
 
 /// One request, to be answered once.
 pub struct Incoming {
     query: Query,
+    key: String,
     /// `Err` when the payload was not a request: answer it with [`Incoming::respond`]
     /// anyway (the caller gets a `bad_request` error instead of a timeout).
     pub request: Result<Request, String>,
@@ -27,10 +31,7 @@ pub struct Incoming {
 
 impl Incoming {
     pub fn respond(self, reply: &Reply) -> Result<(), HostError> {
-        self.query
-            .reply(self.query.key_expr().clone(), encode(reply))
-            .wait()
-            .map_err(|e| HostError::zenoh("sending a reply", e))
+        self.query.reply(self.key.clone(), encode(reply)).wait().map_err(|e| HostError::zenoh("sending a reply", e))
     }
 }
 
@@ -40,7 +41,7 @@ impl Server {
         let key = keys::host_ctl(host);
         let queryable =
             session.declare_queryable(key.clone()).wait().map_err(|e| HostError::zenoh(format!("serving {key}"), e))?;
-        Ok(Server { queryable, host: host.to_string() })
+        Ok(Server { queryable, host: host.to_string(), key })
     }
 
     pub fn host(&self) -> &str {
@@ -54,7 +55,7 @@ impl Server {
             Some(p) => decode::<Request>(&p.to_bytes(), "orchestrator").map_err(|e| e.to_string()),
             None => Err("a request without payload".to_string()),
         };
-        Some(Incoming { query, request })
+        Some(Incoming { query, key: self.key.clone(), request })
     }
 }
 

@@ -139,7 +139,7 @@ impl Daemon {
             Ok(r) => r,
             Err(e) => return error(ErrorKind::BadRequest, e),
         };
-        let unknown = |run: &str| error(ErrorKind::UnknownRun, format!("host {}: no run {run}", self.name));
+        let unknown = |run: &str| error(ErrorKind::UnknownRun, format!("no run {run} here"));
         match request {
             Request::Hello { build, protocol } => {
                 refuse_other_build(&self.build, &build, protocol).unwrap_or_else(|| Reply::Hello(self.hello()))
@@ -181,10 +181,7 @@ impl Daemon {
             | Request::Collect { run } => match &self.run {
                 Some(r) if r.assignment.run == run => error(
                     ErrorKind::Failed,
-                    format!(
-                        "host {}: this build checks slices but cannot run them yet (chains across hosts: issue #10)",
-                        self.name
-                    ),
+                    "this build checks slices but cannot run them yet (chains across hosts: issue #10)",
                 ),
                 _ => unknown(&run),
             },
