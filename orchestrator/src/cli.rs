@@ -76,6 +76,8 @@ pub enum Command {
     /// Stream a finished run directory to the Foxglove app (`--live`), at the pace of
     /// simulated time.
     Replay(ReplayArgs),
+    /// The daemon of one machine in a chain across hosts (see README "Across hosts").
+    Host(HostArgs),
 }
 
 #[derive(Args, Debug, Clone)]
@@ -88,6 +90,28 @@ pub struct ReplayArgs {
     /// Seconds to wait for a first Foxglove client before streaming.
     #[arg(long, value_name = "SECS", default_value_t = 60.0)]
     pub live_wait_secs: f64,
+}
+
+#[derive(Args, Debug, Clone, Default)]
+pub struct HostArgs {
+    /// Endpoint to listen on for the orchestrator and the neighbouring hosts, tcp/ADDR:PORT
+    /// (repeatable or comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub listen: Vec<String>,
+    /// Endpoints of other hosts to connect to (the hosts of neighbouring slices must be
+    /// connected to each other).
+    #[arg(long, value_delimiter = ',')]
+    pub connect: Vec<String>,
+    /// A zenoh configuration file (JSON5), passed to zenoh as is (--listen/--connect are
+    /// set on top of it).
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// The host's name [default: from its first --listen endpoint].
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Tests only: pose as a host of another build.
+    #[arg(long, hide = true)]
+    pub pretend_build: Option<String>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -140,6 +164,13 @@ pub struct BenchArgs {
     /// Also run the runtime and the pipe chain pinned in contiguous slices per CPU.
     #[arg(long)]
     pub pinned: bool,
+    /// Measure only the cross-host link: zenoh round trips next to a raw TCP ping-pong on
+    /// 127.0.0.1.
+    #[arg(long)]
+    pub link: bool,
+    /// Round trips per link measurement.
+    #[arg(long, default_value_t = 5000)]
+    pub link_samples: usize,
 }
 
 #[derive(Args, Debug, Clone, Default)]
@@ -149,6 +180,19 @@ pub struct RunArgs {
     /// Which executable the robots run.
     #[arg(long, value_enum, default_value_t = Robots::Auto)]
     pub robots: Robots,
+    /// Run the chain across hosts: each host's endpoint (tcp/ADDR:PORT of a running
+    /// `wavechain host`), in chain order.
+    #[arg(long, value_delimiter = ',', value_name = "ENDPOINT,...")]
+    pub hosts: Vec<String>,
+    /// Slice sizes, one per host, adding up to the chain length [default: equal slices].
+    #[arg(long, value_delimiter = ',', value_name = "N,...")]
+    pub slices: Option<Vec<usize>>,
+    /// Slice weights, one per host (sizes proportional to them).
+    #[arg(long, value_delimiter = ',', value_name = "W,...")]
+    pub slice_weights: Option<Vec<f64>>,
+    /// A zenoh configuration file (JSON5) for the orchestrator's session, passed as is.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
 }
 
 /// `--robots`: which executable the robot processes run.
@@ -413,6 +457,7 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
         }
         Command::Report(a) => cmd_report(&a.dir),
         Command::Replay(a) => cmd_replay(&a),
+        Command::Host(a) => crate::hosts::cli::cmd_host(&a),
         Command::Study(a) => crate::study::cmd_study(&a),
         Command::Paper(a) => {
             let robot_bin = a.robots.robot_bin()?;
@@ -516,6 +561,9 @@ fn cmd_replay(args: &ReplayArgs) -> Result<(), CliError> {
 fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     let setup = setup_of(&args.scenario)?;
     crate::execute::check_runtime_support(&setup).map_err(|e| CliError::bad_input(anyhow::anyhow!(e)))?;
+    if !args.hosts.is_empty() {
+        return crate::hosts::cli::cmd_run_hosts(&setup, args);
+    }
     let robot_bin = args.robot_bin()?;
     let dir = args.scenario.out_dir("run");
     let live = args.scenario.live.as_deref().map(start_live).transpose()?;
@@ -561,6 +609,15 @@ fn cmd_experiment(args: &ExperimentArgs) -> Result<(), CliError> {
 }
 
 fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
+    if args.link {
+        println!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
+        return crate::hosts::ping::print_link_bench(args.link_samples).map_err(CliError::from);
+    }
+    if !args.run.hosts.is_empty() {
+        return Err(CliError::bad_input(anyhow::anyhow!(
+            "bench --hosts: not available yet in this build (use `wavechain bench --link` for the cut link's round trip)"
+        )));
+    }
     let robot_bin = args.run.robot_bin()?;
     let dir = args.run.scenario.out_dir("bench");
     let mut rows = Vec::new();

@@ -53,3 +53,13 @@ fn the_planner_and_the_schema_depend_on_nothing_of_the_runtime() {
     // The check can fail: the runtime crates do have these dependencies.
     assert!(closure(&deps, "wavechain-agent").iter().any(|d| d.starts_with("iceoryx2")));
 }
+
+#[test]
+fn the_robots_link_no_zenoh_and_no_async_runtime() {
+    let deps = lock();
+    let all = closure(&deps, "wavechain-agent");
+    let heavy: Vec<&String> = all.iter().filter(|d| d.starts_with("zenoh") || d.as_str() == "tokio").collect();
+    assert!(heavy.is_empty(), "the robot crate depends on {heavy:?}");
+    // The check can fail: the orchestrator (host daemon) does link zenoh.
+    assert!(closure(&deps, "wavechain").iter().any(|d| d == "zenoh"));
+}
