@@ -30,14 +30,6 @@ use crate::protocol::LAYOUT_VERSION;
 
 const MAGIC: u64 = 0x7761_7665_6368_6169; // "wavechai"
 
-/// The fingerprint of this build's robot code (see `agent/build.rs`).
-pub const BUILD_ID: &str = env!("WAVECHAIN_ROBOT_BUILD");
-
-/// [`BUILD_ID`] as a number.
-pub fn build_id() -> u64 {
-    u64::from_str_radix(BUILD_ID, 16).unwrap_or(0)
-}
-
 /// The shared mapping.
 pub struct Board {
     map: MmapRaw,
@@ -62,8 +54,8 @@ pub enum BoardError {
     Truncated { path: String, len: usize, need: usize },
     #[error("run board {path} has layout version {found:016x}, this robot reads {expected:016x}: the orchestrator and the robots lay the board out differently")]
     OtherVersion { path: String, found: u64, expected: u64 },
-    #[error("this robot binary is from another build ({mine}) than the orchestrator ({theirs:016x}): rebuild with `cargo build --release --workspace`")]
-    OtherBuild { mine: &'static str, theirs: u64 },
+    #[error("the run board is for law id {theirs:016x}, this robot was told law `{mine}` (id {mine_id:016x}): the spawn line and the board disagree")]
+    OtherLaw { mine: String, mine_id: u64, theirs: u64 },
 }
 
 /// Byte offsets of the regions, and the total size.
@@ -108,6 +100,8 @@ pub struct BoardInit<'a> {
     pub legs: &'a [(u64, Vec<LegParams>)],
     /// Per robot: forcing with a spacing-2 link on the left, right, both (bridge policy).
     pub bridge_forcing: &'a [[[f64; 3]; 3]],
+    /// [`crate::law::LawSpec::id`] of the run's follower law.
+    pub law_id: u64,
 }
 
 /// Post-arrival feedback settings for the robots (see [`crate::feedback`]).
@@ -132,7 +126,7 @@ impl Board {
             h.write(Header {
                 magic: MAGIC,
                 version: LAYOUT_VERSION,
-                build_id: build_id(),
+                law_id: init.law_id,
                 run_id: init.run_id,
                 n_agents: n as u64,
                 steps: init.steps,
@@ -222,9 +216,6 @@ impl Board {
         if word(1) != LAYOUT_VERSION {
             return Err(BoardError::OtherVersion { path: name(), found: word(1), expected: LAYOUT_VERSION });
         }
-        if word(2) != build_id() {
-            return Err(BoardError::OtherBuild { mine: BUILD_ID, theirs: word(2) });
-        }
         // Safety: size and version checked; the header's plain fields were written before
         // any robot existed and are never written again.
         let h = unsafe { &*(map.as_ptr() as *const Header) };
@@ -235,6 +226,16 @@ impl Board {
             return Err(BoardError::Truncated { path: name(), len: map.len(), need });
         }
         Ok(Board { map, n, steps, frames, faults })
+    }
+
+    /// Whether the run's law is `spec` (the one on this robot's spawn line).
+    pub fn check_law(&self, spec: &crate::law::LawSpec) -> Result<(), BoardError> {
+        let theirs = self.header().law_id;
+        if theirs == spec.id() {
+            Ok(())
+        } else {
+            Err(BoardError::OtherLaw { mine: spec.to_text(), mine_id: spec.id(), theirs })
+        }
     }
 
     pub fn header(&self) -> &Header {
@@ -415,6 +416,7 @@ mod tests {
             feedback: FeedbackInit::default(),
             legs: &[],
             bridge_forcing: &[],
+            law_id: crate::law::LawSpec::reference().id(),
         }
     }
 
@@ -447,12 +449,14 @@ mod tests {
     }
 
     #[test]
-    fn a_board_of_another_build_is_refused() {
-        let (_guard, path, bytes) = board_file("build");
-        patched(&path, &bytes, std::mem::offset_of!(Header, build_id), build_id() ^ 1);
-        match Board::open(&path) {
-            Err(BoardError::OtherBuild { .. }) => {}
-            other => panic!("expected OtherBuild, got {:?}", other.err()),
+    fn a_board_of_another_law_is_refused() {
+        let (_guard, path, _bytes) = board_file("law");
+        let board = Board::open(&path).unwrap_or_else(|e| panic!("{e}"));
+        assert!(board.check_law(&crate::law::LawSpec::reference()).is_ok());
+        let other = crate::law::LawSpec::new("saturated", vec![("a_max".into(), 2.0)]);
+        match board.check_law(&other) {
+            Err(e @ BoardError::OtherLaw { .. }) => assert!(e.to_string().contains("saturated"), "{e}"),
+            other => panic!("expected OtherLaw, got {:?}", other.err()),
         }
     }
 

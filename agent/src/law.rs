@@ -1,9 +1,10 @@
 //! The follower's local acceleration law: what a law may know ([`Sensed`]), what it
 //! returns (an acceleration, and the half-step velocity the kick starts from), the
 //! [`FollowerLaw`] trait, and the laws of the paper as pure functions behind it:
-//! [`paper`] (uniform chain), [`spaced`] (a bridge over a lost robot) and
-//! post-arrival damping ([`crate::feedback::damp_half_step`]), combined in
-//! [`ReferenceLaw`]. The robot kernel ([`crate::robot`]) calls the law; the simulator and
+//! [`paper`] / [`PaperLaw`] (uniform chain), [`spaced`] / [`SpacedLaw`] (a bridge over
+//! a lost robot) and post-arrival damping ([`Damped`], [`crate::feedback::Damping`]),
+//! combined in [`ReferenceLaw`]. Laws are chosen by name ([`LawSpec`], the scenario's
+//! `[law]` table) from a [`Registry`] that a user crate can extend with its own. The robot kernel ([`crate::robot`]) calls the law; the simulator and
 //! every robot process run that kernel, so both compute the same numbers bit for bit.
 
 use crate::Vec3;
@@ -79,28 +80,214 @@ pub fn spaced(k: f64, nl: f64, nr: f64, left: Vec3, me: Vec3, right: Vec3, f: Ve
     k * w * ((right - me) / nr - (me - left) / nl) + f
 }
 
-/// The paper's law on a uniform chain, [`spaced`] on a bridged link, and post-arrival
-/// damping of the half-step velocity from `from_step` on (`lambda` = 0: off).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ReferenceLaw {
-    pub damping: crate::feedback::Damping,
+/// The paper's law on a uniform chain ([`paper`]); it ignores link spacing.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PaperLaw;
+
+impl FollowerLaw for PaperLaw {
+    #[inline]
+    fn acceleration(&self, s: &Sensed) -> Vec3 {
+        paper(s.gain, s.left.position, s.position, s.right.position, s.forcing)
+    }
 }
 
-impl FollowerLaw for ReferenceLaw {
+/// The spaced (bridge) law: [`paper`] on a uniform chain, [`spaced`] on a link bridged
+/// over a lost robot, so the continuum model still holds.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SpacedLaw;
+
+impl FollowerLaw for SpacedLaw {
     #[inline]
     fn acceleration(&self, s: &Sensed) -> Vec3 {
         let (l, r) = (&s.left, &s.right);
         if l.spacing == 1.0 && r.spacing == 1.0 {
-            paper(s.gain, l.position, s.position, r.position, s.forcing)
+            PaperLaw.acceleration(s)
         } else {
             spaced(s.gain, l.spacing, r.spacing, l.position, s.position, r.position, s.forcing)
         }
+    }
+}
+
+/// Post-arrival damping ([`crate::feedback::Damping`]) around any law: the inner law's
+/// acceleration, the damped half-step velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Damped<L> {
+    pub inner: L,
+    pub damping: crate::feedback::Damping,
+}
+
+impl<L: FollowerLaw> FollowerLaw for Damped<L> {
+    #[inline]
+    fn acceleration(&self, s: &Sensed) -> Vec3 {
+        self.inner.acceleration(s)
     }
 
     #[inline]
     fn half_step_velocity(&self, s: &Sensed) -> Vec3 {
         self.damping.apply(s)
     }
+}
+
+/// The reference law (`[law] kind = "paper"`, the default): the paper's law on a
+/// uniform chain, [`spaced`] on a bridged link, and post-arrival damping of the
+/// half-step velocity from `from_step` on (`lambda` = 0: off).
+pub type ReferenceLaw = Damped<SpacedLaw>;
+
+impl ReferenceLaw {
+    pub fn reference(damping: crate::feedback::Damping) -> ReferenceLaw {
+        Damped { inner: SpacedLaw, damping }
+    }
+}
+
+/// A boxed law as the kernel holds it.
+pub type BoxedLaw = Box<dyn FollowerLaw + Send + Sync>;
+
+/// Which law a run's followers apply: a registered name and its numeric parameters
+/// (the scenario's `[law]` table). Its text form (`saturated a_max=2.5`) goes on every
+/// robot's spawn line, and its [`LawSpec::id`] on the run board.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LawSpec {
+    pub kind: String,
+    /// Sorted by name.
+    pub params: Vec<(String, f64)>,
+}
+
+impl LawSpec {
+    /// The reference law, `paper`, without parameters.
+    pub fn reference() -> LawSpec {
+        LawSpec { kind: REFERENCE.into(), params: Vec::new() }
+    }
+
+    pub fn new(kind: &str, mut params: Vec<(String, f64)>) -> LawSpec {
+        params.sort_by(|a, b| a.0.cmp(&b.0));
+        LawSpec { kind: kind.into(), params }
+    }
+
+    /// A parameter's value.
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.params.iter().find(|p| p.0 == name).map(|p| p.1)
+    }
+
+    /// A parameter, or a clear complaint naming it.
+    pub fn require(&self, name: &str) -> Result<f64, String> {
+        self.get(name).ok_or_else(|| format!("law `{}` needs the parameter `law.{name}`", self.kind))
+    }
+
+    /// `kind name=value ...` (values in Rust's shortest round-trip form: exact).
+    pub fn to_text(&self) -> String {
+        let mut s = self.kind.clone();
+        for (k, v) in &self.params {
+            s.push_str(&format!(" {k}={v:?}"));
+        }
+        s
+    }
+
+    pub fn parse(text: &str) -> Result<LawSpec, String> {
+        let mut words = text.split_whitespace();
+        let kind = words.next().ok_or("an empty law")?;
+        let mut params = Vec::new();
+        for w in words {
+            let (k, v) = w.split_once('=').ok_or_else(|| format!("law parameter `{w}` is not NAME=VALUE"))?;
+            let v: f64 = v.parse().map_err(|e| format!("law parameter `{k}`: {e}"))?;
+            params.push((k.to_string(), v));
+        }
+        Ok(LawSpec::new(kind, params))
+    }
+
+    /// FNV-1a of the text form: on the run board, checked by every robot.
+    pub fn id(&self) -> u64 {
+        self.to_text().bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+    }
+}
+
+/// The name of the reference law.
+pub const REFERENCE: &str = "paper";
+
+/// What a law is built with besides its own parameters: the run's post-arrival damping
+/// (a law may wrap itself in [`Damped`] to keep it, or ignore it), the chain's length
+/// and the step (for laws whose weights depend on them, e.g.
+/// [`crate::feedback::damping_weight`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LawContext {
+    pub damping: crate::feedback::Damping,
+    pub n_agents: usize,
+    pub dt_secs: f64,
+}
+
+/// Builds a law from its parameters, or says which parameter is wrong.
+pub type LawFactory = fn(&LawSpec, &LawContext) -> Result<BoxedLaw, String>;
+
+/// The laws a binary knows, by name: the reference one (`paper`) always, and whatever
+/// a user crate registers before it calls the CLI (`wavechain::cli::main_with`). The
+/// orchestrator builds the simulator's laws from it and every robot process its own:
+/// the same factory, the same law, bit for bit.
+#[derive(Clone)]
+pub struct Registry {
+    laws: Vec<(&'static str, LawFactory)>,
+}
+
+impl std::fmt::Debug for Registry {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.names()).finish()
+    }
+}
+
+impl Default for Registry {
+    fn default() -> Self {
+        Registry::builtin()
+    }
+}
+
+fn build_reference(spec: &LawSpec, cx: &LawContext) -> Result<BoxedLaw, String> {
+    if let Some((k, _)) = spec.params.first() {
+        return Err(format!("law `paper` takes no parameters, got `law.{k}`"));
+    }
+    Ok(Box::new(ReferenceLaw::reference(cx.damping)))
+}
+
+impl Registry {
+    /// The reference law only.
+    pub fn builtin() -> Registry {
+        Registry { laws: vec![(REFERENCE, build_reference as LawFactory)] }
+    }
+
+    /// Add (or replace) a law under `name`.
+    pub fn register(mut self, name: &'static str, factory: LawFactory) -> Registry {
+        self.laws.retain(|l| l.0 != name);
+        self.laws.push((name, factory));
+        self
+    }
+
+    /// The registered names, in order of registration.
+    pub fn names(&self) -> Vec<&'static str> {
+        self.laws.iter().map(|l| l.0).collect()
+    }
+
+    pub fn contains(&self, name: &str) -> bool {
+        self.laws.iter().any(|l| l.0 == name)
+    }
+
+    /// The law `spec` names, built; an unknown name or a bad parameter is an error that
+    /// lists what is known.
+    pub fn build(&self, spec: &LawSpec, cx: &LawContext) -> Result<BoxedLaw, String> {
+        let f = self.laws.iter().find(|l| l.0 == spec.kind).map(|l| l.1).ok_or_else(|| {
+            format!("unknown law `{}`: this binary knows {}", spec.kind, self.names().join(", "))
+        })?;
+        f(spec, cx)
+    }
+}
+
+static INSTALLED: std::sync::OnceLock<Registry> = std::sync::OnceLock::new();
+
+/// Install this binary's law registry (once, first thing in `main`); later calls are
+/// ignored. Without it the builtin registry is in force.
+pub fn install(registry: Registry) {
+    let _ = INSTALLED.set(registry);
+}
+
+/// The installed law registry (the builtin one if none was installed).
+pub fn registry() -> &'static Registry {
+    INSTALLED.get_or_init(Registry::builtin)
 }
 
 /// Forcing that makes the targets an exact equilibrium of [`spaced`].

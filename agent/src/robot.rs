@@ -31,7 +31,7 @@
 use crate::fault::{RobotFaults, PLAUSIBLE_ABS};
 use crate::feedback::{absorbing_step, Damping, Settings};
 use crate::integrate::{drift, kick, Kinematics, State};
-use crate::law::{FollowerLaw, NeighbourView, ReferenceLaw, Sensed};
+use crate::law::{BoxedLaw, FollowerLaw, NeighbourView, ReferenceLaw, Sensed};
 use crate::message::{flags, AgentState};
 use crate::metrics::{AgentMetrics, Windows};
 use crate::protocol::layout::{FaultRecord, LegParams};
@@ -83,6 +83,17 @@ pub struct RobotParams {
     pub faults: Vec<FaultRecord>,
 }
 
+impl RobotParams {
+    /// What a law is built with besides its parameters (the run's post-arrival damping).
+    pub fn law_context(&self) -> crate::law::LawContext {
+        crate::law::LawContext {
+            damping: Damping { lambda: self.feedback.damping_weight, from_step: self.feedback.from_step },
+            n_agents: self.n_agents,
+            dt_secs: self.dt_secs,
+        }
+    }
+}
+
 /// What a robot counted of its neighbours' samples.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Counters {
@@ -112,7 +123,7 @@ pub fn usable(s: &AgentState) -> bool {
 /// One robot's state and step. The follower law is a trait object: the kernel's code is
 /// compiled once, in this crate, whoever steps it (and a law can be chosen at run time).
 pub struct Robot {
-    law: Box<dyn FollowerLaw + Send + Sync>,
+    law: BoxedLaw,
     role: Role,
     index: usize,
     run_id: u64,
@@ -153,10 +164,10 @@ impl Robot {
     /// A robot with the reference law (the paper's, bridged, damped after arrival).
     pub fn new(p: RobotParams) -> Robot {
         let damping = Damping { lambda: p.feedback.damping_weight, from_step: p.feedback.from_step };
-        Robot::with_law(p, Box::new(ReferenceLaw { damping }))
+        Robot::with_law(p, Box::new(ReferenceLaw::reference(damping)))
     }
 
-    pub fn with_law(p: RobotParams, law: Box<dyn FollowerLaw + Send + Sync>) -> Robot {
+    pub fn with_law(p: RobotParams, law: BoxedLaw) -> Robot {
         let state = State::from(p.start);
         let h = 1.0 / (p.n_agents as f64 - 1.0);
         let none = NeighbourView { position: state.x, velocity: None, staleness: 0, spacing: 1.0 };

@@ -21,6 +21,7 @@ mod error;
 mod faults;
 mod feedback;
 mod layer;
+mod law;
 mod points;
 mod presets;
 mod schema;
@@ -36,6 +37,7 @@ pub use faults::{
     MAX_DELAY_STEPS, MAX_FAULTS,
 };
 pub use feedback::{auto_substeps, first_step_at, max_stable_damping, LegSpec, PostArrivalSpec, MAX_DAMPING_SUBSTEPS};
+pub use law::LawTable;
 pub use points::parse_points;
 pub use presets::{preset_names, preset_toml};
 pub use schema::{Field, FIELDS};

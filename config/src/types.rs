@@ -54,6 +54,8 @@ pub struct Scenario {
     pub post_arrival: crate::PostArrivalSpec,
     /// Further manoeuvres after the first target (`[[legs]]`), see [`crate::LegSpec`].
     pub legs: Vec<crate::LegSpec>,
+    /// The followers' law (`[law]`: `kind` and its parameters), see [`crate::LawTable`].
+    pub law: crate::LawTable,
 }
 
 impl Default for Scenario {
@@ -81,6 +83,7 @@ impl Default for Scenario {
             blast_tolerance: 0.01,
             post_arrival: crate::PostArrivalSpec::default(),
             legs: Vec::new(),
+            law: crate::LawTable::default(),
         }
     }
 }

@@ -147,6 +147,7 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
             ),
         );
     }
+    c.problems.extend(crate::law::problems(&s.law));
     if let Some(d) = s.dims {
         if !(1..=3).contains(&d) {
             c.push("dims", format!("must be 1, 2 or 3, got {d}"));

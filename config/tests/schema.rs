@@ -7,7 +7,7 @@ use std::collections::BTreeSet;
 use wavechain_config::{load, Field, Scenario, Source, FIELDS};
 
 /// Tables (and arrays of tables) of the schema: not scalar fields, no entry.
-const TABLES: &[&str] = &["target", "initial", "fault", "legs", "runtime", "post_arrival"];
+const TABLES: &[&str] = &["target", "initial", "fault", "legs", "runtime", "post_arrival", "law"];
 /// Nested tables whose scalar fields are entries (`runtime.step_deadline_secs`).
 const NESTED: &[&str] = &["runtime", "post_arrival"];
 

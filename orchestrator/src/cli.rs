@@ -73,6 +73,21 @@ pub enum Command {
     Report(ReportArgs),
     /// Regenerate the paper's evidence: line, circle, knot at N = 100 and 1000, side by side.
     Paper(PaperArgs),
+    /// Check robot binaries against the robot protocol (docs/robot-protocol.md): short
+    /// chains with them at the ends, in the middle, next to a fault, everywhere; prints
+    /// a pass/fail table (exit 1 if any check fails).
+    Conform(ConformArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct ConformArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// The robots under test: a directory holding `wavechain-agent` and
+    /// `wavechain-leader`, or one executable serving as both through `__robot`
+    /// [default: the lean binaries next to this one, else this binary].
+    #[arg(long)]
+    pub robots: Option<PathBuf>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -158,7 +173,7 @@ impl Robots {
             Robots::SelfExe => Ok(RobotBin::SelfExe),
             // The lean binaries when they are there and of this very build, else this one.
             Robots::Auto => {
-                Ok(if crate::runtime::dedicated_matches(&here) { RobotBin::Dedicated(here) } else { RobotBin::SelfExe })
+                Ok(if crate::runtime::robots_speak(&here).is_ok() { RobotBin::Dedicated(here) } else { RobotBin::SelfExe })
             }
             Robots::Dedicated => {
                 for name in ["wavechain-agent", "wavechain-leader"] {
@@ -169,10 +184,9 @@ impl Robots {
                         )));
                     }
                 }
-                if !crate::runtime::dedicated_matches(&here) {
+                if let Err(e) = crate::runtime::robots_speak(&here) {
                     return Err(CliError::bad_input(anyhow::anyhow!(
-                        "--robots dedicated: the robot binaries in {} are from another build; rebuild with `cargo build --release --workspace`",
-                        here.display()
+                        "--robots dedicated: {e}; rebuild them with `cargo build --release --workspace`"
                     )));
                 }
                 Ok(RobotBin::Dedicated(here))
@@ -354,6 +368,33 @@ pub fn split_dotted_flags(args: Vec<String>) -> (Vec<String>, Vec<(String, Strin
     (rest, dotted)
 }
 
+/// The whole `main` of a wavechain binary with these laws: a user crate registers its
+/// own (`Registry::builtin().register("saturated", build)`) and calls this; the binary
+/// then serves every subcommand with them, and as its own robot processes (the hidden
+/// `__robot` subcommand the runtime spawns it with). Never returns.
+pub fn main_with(laws: wavechain_agent::law::Registry) -> ! {
+    wavechain_agent::law::install(laws);
+    let args: Vec<String> = std::env::args().collect();
+    if args.get(1).map(String::as_str) == Some("__robot") {
+        let kind = args.get(2).cloned().unwrap_or_else(|| "wavechain-agent".into());
+        std::process::exit(wavechain_agent::process::main_with_args(&kind, args.get(3..).unwrap_or(&[])));
+    }
+    if args.get(1).map(String::as_str) == Some("__pipe-node") {
+        std::process::exit(crate::pipes::node_main(args.get(2..).unwrap_or(&[])));
+    }
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    match run(args) {
+        Ok(()) => std::process::exit(0),
+        Err(e) => {
+            eprintln!("error: {:#}", e.error);
+            std::process::exit(e.code);
+        }
+    }
+}
+
 /// Run the CLI on these arguments (without the program name's dotted flags split yet).
 pub fn run(args: Vec<String>) -> Result<(), CliError> {
     let (rest, dotted) = split_dotted_flags(args);
@@ -387,6 +428,10 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
             cmd_bench(&a)
         }
         Command::Report(a) => cmd_report(&a.dir),
+        Command::Conform(mut a) => {
+            a.scenario.dotted = dotted;
+            cmd_conform(&a)
+        }
         Command::Study(a) => crate::study::cmd_study(&a),
         Command::Paper(a) => {
             let robot_bin = a.robots.robot_bin()?;
@@ -476,6 +521,42 @@ fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
                 error: anyhow::Error::new(e).context(format!("run aborted; recorded steps kept in {}", dir.display())),
             })
         }
+    }
+}
+
+/// `wavechain conform`: short chains (N = 12 unless `--agents` says otherwise).
+fn cmd_conform(args: &ConformArgs) -> Result<(), CliError> {
+    let mut a = args.scenario.clone();
+    if !a.fields.values.iter().any(|(k, _)| k == "agents") {
+        a.fields.set("agents", "12".into());
+    }
+    let scenario = a.load()?;
+    if scenario.agents < 8 {
+        return Err(CliError::bad_input(anyhow::anyhow!("conform needs a chain of at least 8 robots")));
+    }
+    let robots = args.robots.clone().unwrap_or_else(crate::conform::default_robots);
+    let work = a.out_dir("conform");
+    println!(
+        "conform: robots {} on chains of {} (law `{}`)",
+        robots.display(),
+        scenario.agents,
+        wavechain_agent::law::LawSpec::new(
+            &scenario.law.kind,
+            scenario.law.params.iter().map(|(k, v)| (k.clone(), *v)).collect()
+        )
+        .to_text()
+    );
+    let checks = crate::conform::conform(&scenario, &robots, &work);
+    let _ = std::fs::remove_dir(&work);
+    if crate::conform::print_table(&checks) {
+        Ok(())
+    } else {
+        let first = checks.iter().find_map(|c| c.failure.as_ref().map(|f| format!("{} / {}: {f}", c.case, c.check)));
+        Err(CliError::from(anyhow::anyhow!(
+            "{} does not conform to the robot protocol: {}",
+            robots.display(),
+            first.unwrap_or_default()
+        )))
     }
 }
 

@@ -6,6 +6,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod conform;
 pub mod execute;
 pub mod experiment;
 pub mod faults;
@@ -22,4 +23,4 @@ pub mod sim;
 pub mod study;
 pub mod summary;
 
-pub use setup::Setup;
+pub use setup::{Setup, SetupError};

@@ -2,11 +2,20 @@
 //! sampled targets, each follower's forcing, the start state, the step and the windows.
 //! The simulator and the multi-process runtime both start from a `Setup`.
 
-use wavechain_agent::law;
+use wavechain_agent::law::{self, LawContext, LawSpec};
 use wavechain_agent::metrics::Windows;
 use wavechain_config::{first_step_at, Scenario};
 use wavechain_leader::plan::x_of;
 use wavechain_leader::{handover, scenario as plan_of, Plan, PlanError};
+
+/// What the run's law is built with: the post-arrival damping (as the robots get it).
+pub fn law_context(post: &PostArrival, n_agents: usize, dt_secs: f64) -> LawContext {
+    LawContext {
+        damping: wavechain_agent::feedback::Damping { lambda: post.damping_weight, from_step: post.from_step },
+        n_agents,
+        dt_secs,
+    }
+}
 
 #[derive(Debug)]
 pub struct Setup {
@@ -32,6 +41,18 @@ pub struct Setup {
     pub legs: Vec<Leg>,
     /// The post-arrival feedback, as the robots apply it.
     pub post: PostArrival,
+    /// The followers' law (`[law]`), known to this binary's registry
+    /// (`wavechain_agent::law::registry`) and buildable with this run's context.
+    pub law: LawSpec,
+}
+
+/// Why a scenario gives no run.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    #[error("key `law.kind`: {0}")]
+    Law(String),
 }
 
 /// One manoeuvre of a scenario.
@@ -68,7 +89,7 @@ pub struct PostArrival {
 }
 
 impl Setup {
-    pub fn new(scenario: Scenario) -> Result<Setup, PlanError> {
+    pub fn new(scenario: Scenario) -> Result<Setup, SetupError> {
         let plan = plan_of::plan(&scenario)?;
         let n = scenario.agents;
         let gain = law::gain(scenario.wave_speed, n);
@@ -104,7 +125,14 @@ impl Setup {
             c_over_h: scenario.wave_speed * (n as f64 - 1.0),
             absorb_offset: std::array::from_fn(|i| last[n - 1][i] - last[n - 2][i]),
         };
+        let law = LawSpec::new(
+            &scenario.law.kind,
+            scenario.law.params.iter().map(|(k, v)| (k.clone(), *v)).collect(),
+        );
+        let cx = law_context(&post, n, dt_secs);
+        law::registry().build(&law, &cx).map_err(SetupError::Law)?;
         Ok(Setup {
+            law,
             n_agents: n,
             dims: scenario.dims(),
             dt_secs,

@@ -215,7 +215,7 @@ impl Chain {
         let post = setup.post;
         let robots = (0..n)
             .map(|j| {
-                Robot::new(RobotParams {
+                let params = RobotParams {
                     run_id: 0,
                     index: j,
                     n_agents: n,
@@ -244,7 +244,14 @@ impl Chain {
                         absorb_offset: post.absorb_offset,
                     },
                     faults: faults.iter().filter(|f| f.agent as usize == j).copied().collect(),
-                })
+                };
+                // The law was built with this same context when the setup was made.
+                let cx = params.law_context();
+                let law = law::registry().build(&setup.law, &cx).unwrap_or_else(|e| {
+                    tracing::error!("law {}: {e}; the reference law is used", setup.law.to_text());
+                    Box::new(law::ReferenceLaw::reference(cx.damping))
+                });
+                Robot::with_law(params, law)
             })
             .collect();
         Chain {

@@ -1,4 +1,4 @@
-//! The spawn line of a robot process: `--board PATH --index J --domain TAG`.
+//! The spawn line of a robot process: `--board PATH --index J --domain TAG [--law SPEC]`.
 
 use std::path::PathBuf;
 
@@ -8,6 +8,8 @@ pub struct RobotArgs {
     pub board: PathBuf,
     pub index: usize,
     pub domain: String,
+    /// The run's follower law (`--law "saturated a_max=2.5"`; absent: the reference law).
+    pub law: crate::law::LawSpec,
 }
 
 impl RobotArgs {
@@ -16,6 +18,7 @@ impl RobotArgs {
         let mut board = None;
         let mut index = None;
         let mut domain = None;
+        let mut law = crate::law::LawSpec::reference();
         let mut it = args.iter();
         while let Some(a) = it.next() {
             let mut value = || it.next().cloned().ok_or_else(|| format!("{a} needs a value"));
@@ -23,6 +26,7 @@ impl RobotArgs {
                 "--board" => board = Some(PathBuf::from(value()?)),
                 "--index" => index = Some(value()?.parse::<usize>().map_err(|e| format!("--index: {e}"))?),
                 "--domain" => domain = Some(value()?),
+                "--law" => law = crate::law::LawSpec::parse(&value()?).map_err(|e| format!("--law: {e}"))?,
                 other => return Err(format!("unexpected argument `{other}`")),
             }
         }
@@ -30,6 +34,7 @@ impl RobotArgs {
             board: board.ok_or("missing --board")?,
             index: index.ok_or("missing --index")?,
             domain: domain.ok_or("missing --domain")?,
+            law,
         })
     }
 
@@ -41,6 +46,8 @@ impl RobotArgs {
             self.index.to_string(),
             "--domain".into(),
             self.domain.clone(),
+            "--law".into(),
+            self.law.to_text(),
         ]
     }
 }

@@ -42,6 +42,8 @@ pub enum RobotError {
     BadIndex { index: usize, n: usize },
     #[error("the orchestrator (pid {0}) is gone")]
     Orphaned(u64),
+    #[error("law `{spec}`: {why}")]
+    Law { spec: String, why: String },
 }
 
 /// How a robot's run ended.
@@ -69,7 +71,13 @@ pub fn run(args: &RobotArgs) -> Result<RobotEnd, RobotError> {
     // Safety: the orchestrator spawns exactly one process per index.
     let me = unsafe { board.writer(j) };
     me.slot().pid.store(u64::from(std::process::id()), Ordering::Relaxed);
-    let result = Io::open(&board, &me, args).and_then(|mut io| run_loop(&mut io, params_of(&board, j)));
+    let result = board.check_law(&args.law).map_err(RobotError::from).and_then(|()| {
+        let params = params_of(&board, j);
+        let law = crate::law::registry()
+            .build(&args.law, &params.law_context())
+            .map_err(|why| RobotError::Law { spec: args.law.to_text(), why })?;
+        Io::open(&board, &me, args).and_then(|mut io| run_loop(&mut io, Robot::with_law(params, law)))
+    });
     me.set_status(match &result {
         Ok(RobotEnd::Done) => status::DONE,
         Ok(RobotEnd::Stopped) => status::STOPPED,
@@ -110,8 +118,7 @@ fn params_of(board: &Board, j: usize) -> RobotParams {
 }
 
 /// The step loop: budget, publish, gather, complete, record.
-fn run_loop(io: &mut Io, params: RobotParams) -> Result<RobotEnd, RobotError> {
-    let mut robot = Robot::new(params);
+fn run_loop(io: &mut Io, mut robot: Robot) -> Result<RobotEnd, RobotError> {
     let mut links = Links::new(io);
     let (steps, stride, frames) = (io.header().steps, io.header().record_stride.max(1), io.board.frames() as u64);
     io.me.set_status(status::READY);
@@ -188,11 +195,52 @@ fn peak_rss_kib() -> u64 {
         .unwrap_or(0)
 }
 
+/// What a robot binary answers to `--protocol`: the board/wire layout version it reads
+/// and the laws it knows, `wavechain-robot layout=<16 hex digits> laws=paper,saturated`.
+/// The orchestrator accepts a robot binary of any build whose line shows its own layout
+/// version and the run's law ([`protocol_matches`]).
+pub fn protocol_line() -> String {
+    format!("wavechain-robot layout={:016x} laws={}", crate::protocol::LAYOUT_VERSION, crate::law::registry().names().join(","))
+}
+
+/// Whether a `--protocol` answer speaks this layout version and knows every law in
+/// `laws` (the law set of the orchestrator's binary); the error says what differs.
+pub fn protocol_matches(answer: &str, need: &[&str]) -> Result<(), String> {
+    let mut words = answer.split_whitespace();
+    if words.next() != Some("wavechain-robot") {
+        return Err(format!("it does not answer `--protocol` as a wavechain robot (said `{}`)", answer.trim()));
+    }
+    let (mut layout, mut laws) = (None, None);
+    for w in words {
+        if let Some(v) = w.strip_prefix("layout=") {
+            layout = u64::from_str_radix(v, 16).ok();
+        } else if let Some(v) = w.strip_prefix("laws=") {
+            laws = Some(v.split(',').map(str::to_string).collect::<Vec<_>>());
+        }
+    }
+    let mine = crate::protocol::LAYOUT_VERSION;
+    match layout {
+        Some(v) if v == mine => {}
+        Some(v) => return Err(format!("it reads board/wire layout version {v:016x}, this orchestrator writes {mine:016x}")),
+        None => return Err("its `--protocol` answer has no layout version".into()),
+    }
+    let laws = laws.unwrap_or_default();
+    let missing: Vec<&str> = need.iter().copied().filter(|n| !laws.iter().any(|l| l == n)).collect();
+    if !missing.is_empty() {
+        return Err(format!(
+            "its law set differs: it lacks {} (it knows: {})",
+            missing.join(", "),
+            laws.join(", ")
+        ));
+    }
+    Ok(())
+}
+
 /// The `main` of a robot process: parse, run, map the outcome to an exit code
 /// (0: done or stopped on request; 1: error, reported on stderr; 2: bad arguments).
 pub fn main_with_args(kind: &str, args: &[String]) -> i32 {
-    if args.first().map(String::as_str) == Some("--build-id") {
-        println!("{}", crate::board::BUILD_ID);
+    if args.first().map(String::as_str) == Some("--protocol") {
+        println!("{}", protocol_line());
         return 0;
     }
     crate::transport::silence_iceoryx2_logs();

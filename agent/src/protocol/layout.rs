@@ -227,8 +227,9 @@ pub struct Header {
     pub magic: u64,
     /// [`super::LAYOUT_VERSION`] of the writer.
     pub version: u64,
-    /// The orchestrator's robot-code fingerprint ([`crate::board::BUILD_ID`]).
-    pub build_id: u64,
+    /// The run's follower law: [`crate::law::LawSpec::id`] of the spec on every robot's
+    /// spawn line (`--law`); a robot told another law refuses the board.
+    pub law_id: u64,
     pub run_id: u64,
     pub n_agents: u64,
     /// Steps of the run: robots compute states 0..=steps.

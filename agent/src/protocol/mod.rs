@@ -18,7 +18,7 @@ use message::AgentState;
 use crate::metrics::{AgentMetrics, ErrorAcc, Windows};
 
 /// Bumped by hand when a field's meaning changes but no size or offset does.
-pub const REVISION: u64 = 6;
+pub const REVISION: u64 = 7;
 
 /// `[size, align, offset of each field...]` of a `#[repr(C)]` type.
 macro_rules! shape {
@@ -47,7 +47,7 @@ const WINDOWS: [u64; 4] = shape!(Windows; arrive_step, bounds);
 const ERROR_ACC: [u64; 5] = shape!(ErrorAcc; max, sum_sq, count);
 const AGENT_METRICS: [u64; 6] = shape!(AgentMetrics; at_arrival, windows, accel_max, last_step);
 const HEADER: [u64; 28] = shape!(Header;
-    magic, version, build_id, run_id, n_agents, steps, record_stride, frames, dt_secs, gain, windows,
+    magic, version, law_id, run_id, n_agents, steps, record_stride, frames, dt_secs, gain, windows,
     wait_slice_ms, orchestrator_pid, on_neighbor_loss, fault_count, paced_ns_per_step, feedback_from_step,
     damping_weight, absorbing, c_over_h, absorb_offset, n_legs, handover_steps, budget, stop, release_mono_ns,
 );

@@ -188,7 +188,10 @@ pub fn load_run(dir: &Path) -> Result<RunData, ReportError> {
 
     let (mut targets, mut curve) = (None, None);
     if points_ok {
-        match Setup::new(scenario.clone()) {
+        // The targets do not depend on the law: a run of a user's law (a name this binary
+        // may not know) is rebuilt with the reference one.
+        let reference = wavechain_config::Scenario { law: Default::default(), ..scenario.clone() };
+        match Setup::new(reference) {
             Ok(setup) => {
                 let shaped = wavechain_leader::scenario::shaped(&scenario.target, &scenario);
                 curve = Some(

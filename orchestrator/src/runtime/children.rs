@@ -22,11 +22,20 @@ impl Swarm {
     pub(super) fn spawn_robot(&self, j: usize, bin: &RobotBin) -> Result<u32, RuntimeError> {
         let leader = j == 0 || j + 1 == self.n;
         let name = if leader { "wavechain-leader" } else { "wavechain-agent" };
-        let args = RobotArgs { board: self.board_path.clone(), index: j, domain: self.domain.tag().to_string() };
+        let args = RobotArgs {
+            board: self.board_path.clone(),
+            index: j,
+            domain: self.domain.tag().to_string(),
+            law: self.law.clone(),
+        };
         let (exe, hidden) = match bin {
             RobotBin::SelfExe => (std::env::current_exe().unwrap_or_else(|_| PathBuf::from("wavechain")), true),
             RobotBin::Exe(p) => (p.clone(), true),
             RobotBin::Dedicated(dir) => (dir.join(name), false),
+            // A directory of lean binaries, or one executable that serves as both.
+            RobotBin::Mixed { dir, at } if at.contains(&j) && dir.is_dir() => (dir.join(name), false),
+            RobotBin::Mixed { dir, at } if at.contains(&j) => (dir.clone(), true),
+            RobotBin::Mixed { .. } => (std::env::current_exe().unwrap_or_else(|_| PathBuf::from("wavechain")), true),
         };
         let mut cmd = Command::new(&exe);
         cmd.arg0(name);

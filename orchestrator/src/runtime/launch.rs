@@ -89,6 +89,7 @@ impl Swarm {
                     NeighborLoss::Abort => loss::ABORT,
                 },
                 bridge_forcing: &wavechain_agent::law::bridge_forcings(setup.gain, &setup.targets),
+                law_id: setup.law.id(),
             },
         )?;
         let mut swarm = Swarm {
@@ -113,6 +114,7 @@ impl Swarm {
             chaos: crate::faults::chaos_schedule(&setup.scenario),
             last_tick: Instant::now(),
             paced_target: 0,
+            law: setup.law.clone(),
         };
         // From here on, Drop tears everything down if anything fails.
         for j in 0..n {
@@ -227,14 +229,57 @@ fn raise_fd_limit() {
     }
 }
 
-/// Whether `dir` holds `wavechain-agent` and `wavechain-leader` of this very build
-/// (each asked for its `--build-id`).
-pub fn dedicated_matches(dir: &Path) -> bool {
-    ["wavechain-agent", "wavechain-leader"].iter().all(|name| {
-        let exe = dir.join(name);
-        exe.is_file()
-            && Command::new(&exe).arg("--build-id").stdin(Stdio::null()).stderr(Stdio::null()).output().is_ok_and(|o| {
-                o.status.success() && String::from_utf8_lossy(&o.stdout).trim() == wavechain_agent::board::BUILD_ID
-            })
-    })
+/// Whether `dir` holds `wavechain-agent` and `wavechain-leader` that speak this
+/// orchestrator's protocol (board/wire layout version) and know every law this binary
+/// knows (the law set), of whatever build: each is asked `--protocol` (bounded: a binary
+/// that does not answer within 5 s is refused). The error names the binary and what
+/// differs.
+///
+/// `dir` may also be one executable serving as both (a user's `wavechain`-like binary,
+/// asked `__robot wavechain-agent --protocol`).
+pub fn robots_speak(dir: &Path) -> Result<(), String> {
+    let need = wavechain_agent::law::registry().names();
+    for name in ["wavechain-agent", "wavechain-leader"] {
+        let (exe, hidden) = if dir.is_dir() { (dir.join(name), false) } else { (dir.to_path_buf(), true) };
+        if !exe.is_file() {
+            return Err(format!("{} not found", exe.display()));
+        }
+        let answer = ask_protocol(&exe, hidden.then_some(name)).map_err(|e| format!("{}: {e}", exe.display()))?;
+        wavechain_agent::process::protocol_matches(&answer, &need).map_err(|e| format!("{}: {e}", exe.display()))?;
+    }
+    Ok(())
+}
+
+/// `exe --protocol`, with a deadline.
+fn ask_protocol(exe: &Path, hidden: Option<&str>) -> Result<String, String> {
+    let mut cmd = Command::new(exe);
+    if let Some(name) = hidden {
+        cmd.arg("__robot").arg(name);
+    }
+    let mut child = cmd
+        .arg("--protocol")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .map_err(|e| format!("cannot start it: {e}"))?;
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        match child.try_wait() {
+            Ok(Some(st)) => {
+                let mut out = String::new();
+                if let Some(mut o) = child.stdout.take() {
+                    let _ = std::io::Read::read_to_string(&mut o, &mut out);
+                }
+                return if st.success() { Ok(out) } else { Err(format!("`--protocol` failed ({st})")) };
+            }
+            Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(10)),
+            Ok(None) => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err("no answer to `--protocol` within 5 s".into());
+            }
+            Err(e) => return Err(e.to_string()),
+        }
+    }
 }

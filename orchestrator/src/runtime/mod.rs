@@ -44,7 +44,7 @@ mod legs;
 mod loss;
 mod supervise;
 
-pub use launch::dedicated_matches;
+pub use launch::robots_speak;
 
 /// Domain tags of wavechain runs start with this (stale ones are cleaned at launch).
 pub const TAG_BASE: &str = "wcrun-";
@@ -61,6 +61,10 @@ pub enum RobotBin {
     Dedicated(PathBuf),
     /// The `wavechain` binary at this path (tests use the one cargo built).
     Exe(PathBuf),
+    /// The robots at these indices run `wavechain-agent` / `wavechain-leader` from
+    /// `dir` (robots of another build or language), the others this binary
+    /// (`wavechain conform` puts them at the ends, in the middle, next to a fault).
+    Mixed { dir: PathBuf, at: Vec<usize> },
 }
 
 #[derive(Debug, Clone)]
@@ -131,6 +135,8 @@ pub struct Swarm {
     last_tick: Instant,
     /// Paced mode: the budget asked for (the wall clock releases it step by step).
     paced_target: u64,
+    /// The followers' law: on every robot's spawn line, its id on the board.
+    law: wavechain_agent::law::LawSpec,
 }
 
 impl std::fmt::Debug for Swarm {
@@ -228,6 +234,14 @@ impl Swarm {
             rec.push(step, per_agent.iter().map(|r| r[f]));
         }
         (rec, done.saturating_sub(1))
+    }
+}
+
+/// Whether a process is alive (not gone, not a zombie).
+pub fn pid_alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => !stat.rsplit_once(')').is_some_and(|(_, r)| r.trim_start().starts_with('Z')),
+        Err(_) => false,
     }
 }
 
