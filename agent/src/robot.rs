@@ -31,7 +31,7 @@
 use crate::fault::{RobotFaults, PLAUSIBLE_ABS};
 use crate::feedback::{absorbing_step, Damping, Settings};
 use crate::integrate::{drift, kick, Kinematics, State};
-use crate::law::{BoxedLaw, FollowerLaw, NeighbourView, ReferenceLaw, Sensed};
+use crate::law::{BoxedLaw, NeighbourView, ReferenceLaw, Sensed};
 use crate::message::{flags, AgentState};
 use crate::metrics::{AgentMetrics, Windows};
 use crate::protocol::layout::{FaultRecord, LegParams};

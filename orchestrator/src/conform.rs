@@ -143,7 +143,12 @@ fn run_case(name: &str, s: &Scenario, bin: RobotBin, at: &[usize], dir: &Path) -
             let b: Vec<[f64; 3]> = live(pos(&reference.final_state)).chain(live(vel(&reference.final_state))).collect();
             if !same(&a, &b) {
                 Some("the final state differs from the simulator's".into())
-            } else if metrics.iter().zip(&reference.metrics).any(|(x, y)| x.accel_max.to_bits() != y.accel_max.to_bits()) {
+            } else if metrics
+                .iter()
+                .zip(&reference.metrics)
+                .enumerate()
+                .any(|(j, (x, y))| !lost.contains(&j) && x.accel_max.to_bits() != y.accel_max.to_bits())
+            {
                 Some("the robots' effort accounting differs from the simulator's".into())
             } else {
                 None
