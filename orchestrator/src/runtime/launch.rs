@@ -148,7 +148,14 @@ impl Swarm {
                         });
                     }
                 }
-                Err(e) => return Err(e.into()),
+                Err(e) => {
+                    // A robot's exit can interrupt the wait (SIGCHLD): name it, not the wait.
+                    self.reap();
+                    if let Some((j, c)) = self.children.iter().enumerate().find(|(_, c)| c.exit.is_some()) {
+                        return Err(RuntimeError::StartupExit { agent: j, pid: c.pid, how: describe_exit(c.exit) });
+                    }
+                    return Err(e.into());
+                }
             }
         }
     }
