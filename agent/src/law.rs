@@ -270,9 +270,12 @@ impl Registry {
     /// The law `spec` names, built; an unknown name or a bad parameter is an error that
     /// lists what is known.
     pub fn build(&self, spec: &LawSpec, cx: &LawContext) -> Result<BoxedLaw, String> {
-        let f = self.laws.iter().find(|l| l.0 == spec.kind).map(|l| l.1).ok_or_else(|| {
-            format!("unknown law `{}`: this binary knows {}", spec.kind, self.names().join(", "))
-        })?;
+        let f = self
+            .laws
+            .iter()
+            .find(|l| l.0 == spec.kind)
+            .map(|l| l.1)
+            .ok_or_else(|| format!("unknown law `{}`: this binary knows {}", spec.kind, self.names().join(", ")))?;
         f(spec, cx)
     }
 }

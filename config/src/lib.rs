@@ -20,8 +20,8 @@
 mod error;
 mod faults;
 mod feedback;
-mod layer;
 mod law;
+mod layer;
 mod points;
 mod presets;
 mod schema;

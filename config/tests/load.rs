@@ -488,7 +488,8 @@ fn deep_nesting_does_not_overflow() {
 
 #[test]
 fn a_law_table_is_a_name_and_numbers() {
-    let s = wavechain_config::from_toml_str("[law]\nkind = \"saturated\"\na_max = 20\n", "law").unwrap_or_else(|e| panic!("{e}"));
+    let s = wavechain_config::from_toml_str("[law]\nkind = \"saturated\"\na_max = 20\n", "law")
+        .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(s.law.kind, "saturated");
     assert_eq!(s.law.params.get("a_max"), Some(&20.0));
     assert_eq!(Scenario::default().law.kind, "paper");

@@ -172,9 +172,11 @@ impl Robots {
         match self {
             Robots::SelfExe => Ok(RobotBin::SelfExe),
             // The lean binaries when they are there and of this very build, else this one.
-            Robots::Auto => {
-                Ok(if crate::runtime::robots_speak(&here).is_ok() { RobotBin::Dedicated(here) } else { RobotBin::SelfExe })
-            }
+            Robots::Auto => Ok(if crate::runtime::robots_speak(&here).is_ok() {
+                RobotBin::Dedicated(here)
+            } else {
+                RobotBin::SelfExe
+            }),
             Robots::Dedicated => {
                 for name in ["wavechain-agent", "wavechain-leader"] {
                     if !here.join(name).is_file() {

@@ -125,10 +125,7 @@ impl Setup {
             c_over_h: scenario.wave_speed * (n as f64 - 1.0),
             absorb_offset: std::array::from_fn(|i| last[n - 1][i] - last[n - 2][i]),
         };
-        let law = LawSpec::new(
-            &scenario.law.kind,
-            scenario.law.params.iter().map(|(k, v)| (k.clone(), *v)).collect(),
-        );
+        let law = LawSpec::new(&scenario.law.kind, scenario.law.params.iter().map(|(k, v)| (k.clone(), *v)).collect());
         let cx = law_context(&post, n, dt_secs);
         law::registry().build(&law, &cx).map_err(SetupError::Law)?;
         Ok(Setup {

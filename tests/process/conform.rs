@@ -38,7 +38,10 @@ fn text(o: &Output) -> String {
 fn the_shipped_robots_conform() {
     let dir = scratch("conform-ok");
     let exe = wavechain_exe();
-    let out = wavechain(&["conform", "--robots", exe.to_str().unwrap_or_default(), "--out", dir.to_str().unwrap_or_default()], 300);
+    let out = wavechain(
+        &["conform", "--robots", exe.to_str().unwrap_or_default(), "--out", dir.to_str().unwrap_or_default()],
+        300,
+    );
     let t = text(&out);
     assert!(out.status.success(), "{t}");
     for case in ["ends", "middle", "all", "next to a fault", "stop"] {

@@ -200,7 +200,11 @@ fn peak_rss_kib() -> u64 {
 /// The orchestrator accepts a robot binary of any build whose line shows its own layout
 /// version and the run's law ([`protocol_matches`]).
 pub fn protocol_line() -> String {
-    format!("wavechain-robot layout={:016x} laws={}", crate::protocol::LAYOUT_VERSION, crate::law::registry().names().join(","))
+    format!(
+        "wavechain-robot layout={:016x} laws={}",
+        crate::protocol::LAYOUT_VERSION,
+        crate::law::registry().names().join(",")
+    )
 }
 
 /// Whether a `--protocol` answer speaks this layout version and knows every law in
@@ -221,17 +225,15 @@ pub fn protocol_matches(answer: &str, need: &[&str]) -> Result<(), String> {
     let mine = crate::protocol::LAYOUT_VERSION;
     match layout {
         Some(v) if v == mine => {}
-        Some(v) => return Err(format!("it reads board/wire layout version {v:016x}, this orchestrator writes {mine:016x}")),
+        Some(v) => {
+            return Err(format!("it reads board/wire layout version {v:016x}, this orchestrator writes {mine:016x}"))
+        }
         None => return Err("its `--protocol` answer has no layout version".into()),
     }
     let laws = laws.unwrap_or_default();
     let missing: Vec<&str> = need.iter().copied().filter(|n| !laws.iter().any(|l| l == n)).collect();
     if !missing.is_empty() {
-        return Err(format!(
-            "its law set differs: it lacks {} (it knows: {})",
-            missing.join(", "),
-            laws.join(", ")
-        ));
+        return Err(format!("its law set differs: it lacks {} (it knows: {})", missing.join(", "), laws.join(", ")));
     }
     Ok(())
 }

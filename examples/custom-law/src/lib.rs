@@ -12,7 +12,9 @@
 //! robot process compute the same numbers bit for bit.
 
 use wavechain_agent::feedback::{damping_weight, Damping};
-use wavechain_agent::law::{BoxedLaw, Damped, FollowerLaw, LawContext, LawSpec, ReferenceLaw, Registry, Sensed, SpacedLaw};
+use wavechain_agent::law::{
+    BoxedLaw, Damped, FollowerLaw, LawContext, LawSpec, ReferenceLaw, Registry, Sensed, SpacedLaw,
+};
 use wavechain_agent::Vec3;
 
 /// The reference law with `|a| <= a_max`.

@@ -74,7 +74,9 @@ fn simulate_and_run(law_file: &str, tag: &str) -> serde_json::Value {
     let (sa, sb) = (summary(&a), summary(&b));
     assert_eq!(sa["error"], sb["error"], "{law_file}");
     assert_eq!(sa["effort"]["follower_accel_max"], sb["effort"]["follower_accel_max"], "{law_file}");
-    assert!(std::fs::read_dir(&b).map(|rd| rd.flatten().all(|e| !e.path().to_string_lossy().ends_with(".board"))).unwrap_or(false));
+    assert!(std::fs::read_dir(&b)
+        .map(|rd| rd.flatten().all(|e| !e.path().to_string_lossy().ends_with(".board")))
+        .unwrap_or(false));
     let _ = std::fs::remove_dir_all(&d);
     sa
 }
@@ -98,7 +100,8 @@ fn each_law_is_bit_identical_in_simulate_and_run() {
 #[test]
 fn a_fault_sweep_runs_with_the_saturated_law() {
     let d = scratch("sweep");
-    let out = run(&["experiment", s(&scenarios().join("sweep-saturated.toml")), "--robots", "self", "--out", s(&d)], 400);
+    let out =
+        run(&["experiment", s(&scenarios().join("sweep-saturated.toml")), "--robots", "self", "--out", s(&d)], 400);
     ok(&out);
     let csv = std::fs::read_to_string(d.join("experiment.csv")).unwrap_or_default();
     assert_eq!(csv.lines().count(), 4, "{csv}");
