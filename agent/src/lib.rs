@@ -9,6 +9,7 @@ pub mod feedback;
 pub mod integrate;
 pub mod law;
 pub mod metrics;
+pub mod orphan;
 pub mod process;
 pub mod protocol;
 pub mod robot;

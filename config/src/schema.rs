@@ -41,6 +41,7 @@ pub const FIELDS: &[Field] = &[
     Field { key: "record_stride", value: "K", doc: "Record every K-th step and the last (>= 1)", unset: Some("about 400 frames") },
     Field { key: "seed", value: "SEED", doc: "Seed of all randomness (fault draws), split per robot and per fault", unset: None },
     Field { key: "closed_curve", value: "coincide|spaced", doc: "Closed targets: both leaders on p(0) = p(1), or sampled to end one spacing apart", unset: None },
+    Field { key: "refine", value: "none|discrete", doc: "Leaders' plans: the paper's continuum plan, or corrected so the discrete chain arrives at rest on the target (Verlet only)", unset: Some("discrete with integrator = verlet, none with rk4") },
     Field { key: "on_neighbor_loss", value: "abort|hold|bridge", doc: "When a robot loses a neighbour: end the run, hold the lost robot fixed, or link the robots around it", unset: None },
     Field { key: "blast_tolerance", value: "LENGTH", doc: "A robot is in a fault's blast radius when its window error exceeds the fault-free run's by more than this, in length units (> 0)", unset: None },
     Field { key: "runtime.step_deadline_secs", value: "SECS", doc: "A chain making no progress this long, in s, is hung (> 0)", unset: None },

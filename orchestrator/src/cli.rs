@@ -151,14 +151,14 @@ pub struct RunArgs {
 /// `--robots`: which executable the robot processes run.
 #[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Robots {
-    /// The lean wavechain-agent / wavechain-leader next to this binary if they are of this
-    /// same build, else this binary.
+    /// The lean wavechain-agent / wavechain-leader next to this binary if they speak its
+    /// protocol (layout version, law set: any build), else this binary.
     #[default]
     Auto,
     /// This binary (its hidden robot subcommand).
     #[value(name = "self")]
     SelfExe,
-    /// The lean binaries next to this one (an error if missing or of another build).
+    /// The lean binaries next to this one (an error if missing or of another protocol).
     Dedicated,
 }
 

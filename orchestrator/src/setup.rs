@@ -4,8 +4,9 @@
 
 use wavechain_agent::law::{self, LawContext, LawSpec};
 use wavechain_agent::metrics::Windows;
-use wavechain_config::{first_step_at, Scenario};
+use wavechain_config::{first_step_at, Refine, Scenario};
 use wavechain_leader::plan::x_of;
+use wavechain_leader::refine::{self, RefineError};
 use wavechain_leader::{handover, scenario as plan_of, Plan, PlanError};
 
 /// What the run's law is built with: the post-arrival damping (as the robots get it).
@@ -15,6 +16,17 @@ pub fn law_context(post: &PostArrival, n_agents: usize, dt_secs: f64) -> LawCont
         n_agents,
         dt_secs,
     }
+}
+
+/// Why no plan could be made.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    #[error("refine = \"discrete\": {0}")]
+    Refine(#[from] RefineError),
+    #[error("key `law.kind`: {0}")]
+    Law(String),
 }
 
 #[derive(Debug)]
@@ -44,15 +56,6 @@ pub struct Setup {
     /// The followers' law (`[law]`), known to this binary's registry
     /// (`wavechain_agent::law::registry`) and buildable with this run's context.
     pub law: LawSpec,
-}
-
-/// Why a scenario gives no run.
-#[derive(Debug, thiserror::Error)]
-pub enum SetupError {
-    #[error(transparent)]
-    Plan(#[from] PlanError),
-    #[error("key `law.kind`: {0}")]
-    Law(String),
 }
 
 /// One manoeuvre of a scenario.
@@ -97,6 +100,7 @@ impl Setup {
         let forcing = law::chain_forcing(gain, &targets);
         let (start_position, start_velocity) = plan.start_state(n);
         let dt_secs = scenario.dt_secs();
+        let plan = refined(&scenario, plan, &start_position, &start_velocity)?;
         let mut legs = vec![Leg {
             handover_step: 0,
             t_arrive_secs: scenario.t_arrive_secs,
@@ -155,12 +159,22 @@ impl Setup {
 
     /// The plan of leg `i >= 1`, from the chain's state at its hand-over step (agent
     /// order: positions, and the full-step velocities `v_k`).
-    pub fn leg_plan(&self, i: usize, positions: &[[f64; 3]], velocities: &[[f64; 3]]) -> Result<Plan, PlanError> {
+    /// With `refine = "discrete"` the leg's plan is refined from that state.
+    pub fn leg_plan(&self, i: usize, positions: &[[f64; 3]], velocities: &[[f64; 3]]) -> Result<Plan, SetupError> {
         let s = &self.scenario;
         let leg = &self.legs[i];
         let duration = leg.t_arrive_secs - self.t_of(leg.handover_step);
         let target = plan_of::shaped(&s.legs[i - 1].target, s);
-        handover::leg_plan(s.wave_speed, duration, plan_of::method(s), plan_of::step(s), target, positions, velocities)
+        let plan = handover::leg_plan(
+            s.wave_speed,
+            duration,
+            plan_of::method(s),
+            plan_of::step(s),
+            target,
+            positions,
+            velocities,
+        )?;
+        refined(s, plan, positions, velocities)
     }
 
     /// A leg's own clock at `step`: `(step - handover_step) dt`.
@@ -184,5 +198,17 @@ impl Setup {
     /// The recorded steps, in order.
     pub fn recorded_steps(&self) -> Vec<u64> {
         (0..=self.steps).filter(|k| self.records(*k)).collect()
+    }
+}
+
+/// The plan as the scenario's `refine` wants it, for a chain starting from `(positions,
+/// velocities)`.
+fn refined(s: &Scenario, plan: Plan, positions: &[[f64; 3]], velocities: &[[f64; 3]]) -> Result<Plan, SetupError> {
+    match s.refine() {
+        Refine::None => Ok(plan),
+        Refine::Discrete => {
+            let chain = refine::Chain { n_agents: s.agents, dt_secs: s.dt_secs() };
+            Ok(refine::refine(plan, chain, positions, velocities, &refine::Options::default())?)
+        }
     }
 }

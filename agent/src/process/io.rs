@@ -26,7 +26,7 @@ pub struct Io<'a> {
 
 /// Whether our parent is still the orchestrator that made the board.
 pub fn parent_is(pid: u64) -> bool {
-    rustix::process::getppid().is_some_and(|p| u64::from(p.as_raw_nonzero().get() as u32) == pid)
+    !crate::orphan::orphaned(pid)
 }
 
 impl<'a> Io<'a> {

@@ -55,11 +55,19 @@ pub enum RobotEnd {
 
 /// Run robot `args.index` to the end of the run. Returns how it ended.
 pub fn run(args: &RobotArgs) -> Result<RobotEnd, RobotError> {
-    // Die with the orchestrator, whatever kills it. Set here rather than between fork and
-    // exec so the orchestrator can spawn with posix_spawn; the parent check below closes
-    // the window in which the orchestrator could have died before this line.
-    let _ = rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::KILL));
+    // Stop with the orchestrator, whatever kills it, and clean up after it (see
+    // `crate::orphan`). Set here rather than between fork and exec so the orchestrator can
+    // spawn with posix_spawn; the parent check below closes the window in which the
+    // orchestrator could have died before this line.
+    crate::orphan::arm();
     let board = Board::open(&args.board)?;
+    let parent = board.header().orchestrator_pid;
+    let result = crate::orphan::watched(&board, parent, || run_on_board(&board, args));
+    crate::orphan::leave_if_orphaned(parent, &args.domain, &args.board);
+    result
+}
+
+fn run_on_board(board: &Board, args: &RobotArgs) -> Result<RobotEnd, RobotError> {
     let parent = board.header().orchestrator_pid;
     if !io::parent_is(parent) {
         return Err(RobotError::Orphaned(parent));
@@ -72,11 +80,11 @@ pub fn run(args: &RobotArgs) -> Result<RobotEnd, RobotError> {
     let me = unsafe { board.writer(j) };
     me.slot().pid.store(u64::from(std::process::id()), Ordering::Relaxed);
     let result = board.check_law(&args.law).map_err(RobotError::from).and_then(|()| {
-        let params = params_of(&board, j);
+        let params = params_of(board, j);
         let law = crate::law::registry()
             .build(&args.law, &params.law_context())
             .map_err(|why| RobotError::Law { spec: args.law.to_text(), why })?;
-        Io::open(&board, &me, args).and_then(|mut io| run_loop(&mut io, Robot::with_law(params, law)))
+        Io::open(board, &me, args).and_then(|mut io| run_loop(&mut io, Robot::with_law(params, law)))
     });
     me.set_status(match &result {
         Ok(RobotEnd::Done) => status::DONE,
