@@ -4,6 +4,7 @@
 //!
 //! See `ARCHITECTURE.md` at the repository root for the map and the invariants.
 
+pub mod affinity;
 pub mod bench;
 pub mod cli;
 pub mod conform;
@@ -22,5 +23,6 @@ pub mod signals;
 pub mod sim;
 pub mod study;
 pub mod summary;
+pub mod view;
 
 pub use setup::{Setup, SetupError};

@@ -53,14 +53,15 @@ pub struct LegError {
 }
 
 /// Per-leg accounting: steps `[first, last]` of each leg's window, the arrival step.
-struct LegWindows {
-    arrive: Vec<u64>,
-    bounds: Vec<[u64; 2]>,
-    errors: Vec<LegError>,
+/// The one copy of that rule: the report reads its per-leg figures with it too.
+pub struct LegWindows {
+    pub arrive: Vec<u64>,
+    pub bounds: Vec<[u64; 2]>,
+    pub errors: Vec<LegError>,
 }
 
 impl LegWindows {
-    fn new(setup: &Setup) -> LegWindows {
+    pub fn new(setup: &Setup) -> LegWindows {
         let dt = setup.dt_secs;
         let cross = 2.0 / setup.scenario.wave_speed;
         let (mut arrive, mut bounds, mut errors) = (Vec::new(), Vec::new(), Vec::new());
@@ -82,21 +83,22 @@ impl LegWindows {
 
     /// Whether step `step` falls in some leg's window or is its arrival.
     fn wants(&self, step: u64) -> bool {
-        (0..self.arrive.len())
-            .any(|i| (step >= self.bounds[i][0] && step <= self.bounds[i][1]) || step == self.arrive[i])
+        (0..self.arrive.len()).any(|i| self.in_window(i, step) || step == self.arrive[i])
     }
 
-    fn observe(&mut self, setup: &Setup, st: &[Kinematics], step: u64) {
+    /// Whether step `step` is in leg i's window.
+    pub fn in_window(&self, i: usize, step: u64) -> bool {
+        step >= self.bounds[i][0] && step <= self.bounds[i][1]
+    }
+
+    /// Account the chain's positions (agent order) at `step`.
+    pub fn observe(&mut self, setup: &Setup, positions: impl Iterator<Item = [f64; 3]> + Clone, step: u64) {
         for (i, leg) in setup.legs.iter().enumerate() {
-            let in_window = step >= self.bounds[i][0] && step <= self.bounds[i][1];
+            let in_window = self.in_window(i, step);
             if !(in_window || step == self.arrive[i]) {
                 continue;
             }
-            let e = st
-                .iter()
-                .zip(&leg.targets)
-                .map(|(s, p)| norm(std::array::from_fn(|d| s.position[d] - p[d])))
-                .fold(0.0f64, f64::max);
+            let e = max_error(positions.clone(), &leg.targets);
             if in_window {
                 self.errors[i].window_max = self.errors[i].window_max.max(e);
             }
@@ -105,6 +107,11 @@ impl LegWindows {
             }
         }
     }
+}
+
+/// `max_j |z_j - p_j|`.
+pub fn max_error(positions: impl Iterator<Item = [f64; 3]>, targets: &[[f64; 3]]) -> f64 {
+    positions.zip(targets).map(|(z, p)| norm(std::array::from_fn(|d| z[d] - p[d]))).fold(0.0f64, f64::max)
 }
 
 /// The leaders' source: leg 0's plan is the setup's; later legs' are made at hand-over.
@@ -166,11 +173,16 @@ pub fn simulate_with_faults(setup: &Setup, faults: &[FaultRecord], progress: &mu
         chain.complete(k, &crashed);
         chain.lose(&crashed, setup.scenario.on_neighbor_loss == NeighborLoss::Bridge);
         chain.observe(setup, &mut rec, k);
+        // plan.csv: the plan the leaders replayed at step k (at a hand-over step the new
+        // plan only starts with the next step).
+        if setup.records(k) {
+            rec.push_leaders(leaders.sample(LEFT, k), leaders.sample(RIGHT, k));
+        }
         let handover = k > 0 && setup.leg_at(k) != setup.leg_at(k - 1);
         let states: Vec<Kinematics> =
             if handover || leg_windows.wants(k) { chain.robots.iter().map(Robot::state).collect() } else { Vec::new() };
         if leg_windows.wants(k) {
-            leg_windows.observe(setup, &states, k);
+            leg_windows.observe(setup, states.iter().map(|s| s.position), k);
         }
         if k > 0 && k % every == 0 {
             progress(k);
@@ -418,13 +430,17 @@ fn simulate_rk4(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
         .collect();
     set_leaders(setup, &mut st, 0);
     compute_accel(setup, &mut st);
+    rec.push_leaders(leader_state(setup, LEFT, 0), leader_state(setup, RIGHT, 0));
     observe(setup, &st, &mut metrics, &mut rec, 0);
-    leg_windows.observe(setup, &st, 0);
+    leg_windows.observe(setup, st.iter().map(|s| s.position), 0);
     let every = (setup.steps / 100).max(1);
     for k in 0..setup.steps {
         rk4_step(setup, &mut st, k);
+        if setup.records(k + 1) {
+            rec.push_leaders(leader_state(setup, LEFT, k + 1), leader_state(setup, RIGHT, k + 1));
+        }
         observe(setup, &st, &mut metrics, &mut rec, k + 1);
-        leg_windows.observe(setup, &st, k + 1);
+        leg_windows.observe(setup, st.iter().map(|s| s.position), k + 1);
         if (k + 1) % every == 0 {
             progress(k + 1);
         }
