@@ -20,6 +20,7 @@
 mod error;
 mod faults;
 mod feedback;
+mod law;
 mod layer;
 mod points;
 mod presets;
@@ -36,6 +37,7 @@ pub use faults::{
     MAX_DELAY_STEPS, MAX_FAULTS,
 };
 pub use feedback::{auto_substeps, first_step_at, max_stable_damping, LegSpec, PostArrivalSpec, MAX_DAMPING_SUBSTEPS};
+pub use law::LawTable;
 pub use points::parse_points;
 pub use presets::{preset_names, preset_toml};
 pub use schema::{Field, FIELDS};

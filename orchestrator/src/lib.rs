@@ -7,6 +7,7 @@
 pub mod affinity;
 pub mod bench;
 pub mod cli;
+pub mod conform;
 pub mod execute;
 pub mod experiment;
 pub mod faults;
@@ -25,4 +26,4 @@ pub mod study;
 pub mod summary;
 pub mod view;
 
-pub use setup::Setup;
+pub use setup::{Setup, SetupError};

@@ -236,7 +236,10 @@ pub fn load_run(dir: &Path) -> Result<RunData, ReportError> {
         if recorded.len() == frames { recorded } else { times.iter().map(|t| (t / dt).round() as u64).collect() };
     let (mut legs, mut frame_leg, mut errors, mut leg_errors) = (Vec::new(), vec![0; frames], None, Vec::new());
     if points_ok {
-        match Setup::new(scenario.clone()) {
+        // The targets do not depend on the law: a run of a user's law (a name this binary
+        // may not know) is rebuilt with the reference one.
+        let reference = wavechain_config::Scenario { law: Default::default(), ..scenario.clone() };
+        match Setup::new(reference) {
             Ok(setup) => {
                 let kinds: Vec<&TargetSpec> =
                     std::iter::once(&scenario.target).chain(scenario.legs.iter().map(|l| &l.target)).collect();
