@@ -19,6 +19,7 @@ fn schema_keys() -> BTreeSet<String> {
         dt_secs: Some(0.01),
         duration_secs: Some(3.0),
         record_stride: Some(2),
+        refine: Some(wavechain_config::Refine::None),
         ..Scenario::default()
     };
     s.post_arrival.damping_substeps = Some(1);
@@ -58,7 +59,8 @@ fn a_default_is_a_value_or_says_what_unset_means() {
     assert_eq!(Field::get("runtime.step_deadline_secs").map(|f| f.default_text()), Some("5.0".to_string()));
     assert!(Field::get("agents").map(|f| f.help()).unwrap_or_default().ends_with("[default: 100]"));
     // Optional fields (unset by default) explain the unset case; the others must not.
-    let optional = ["dims", "courant", "dt_secs", "duration_secs", "record_stride", "post_arrival.damping_substeps"];
+    let optional =
+        ["dims", "courant", "dt_secs", "duration_secs", "record_stride", "refine", "post_arrival.damping_substeps"];
     for f in FIELDS {
         assert_eq!(f.unset.is_some(), optional.contains(&f.key), "{}", f.key);
         assert_ne!(f.default_text(), "unset", "{}", f.key);

@@ -376,9 +376,9 @@ fn run_chain(
         std::array::from_fn(|i| gain * ((w[j + 1][i] - w[j][i]) - (w[j][i] - w[j - 1][i])))
     };
     let mut peak = 0.0f64;
-    for j in 1..n - 1 {
-        a[j] = law(&w, j);
-        peak = peak.max(norm(a[j]));
+    for (j, aj) in a.iter_mut().enumerate().take(n - 1).skip(1) {
+        *aj = law(&w, j);
+        peak = peak.max(norm(*aj));
     }
     let mut vh = vec![[0.0; 3]; n];
     for k in 0..steps {
@@ -475,7 +475,8 @@ struct Basis {
 
 impl Basis {
     fn new(end: End, settle: f64, dt: f64, omega_max: f64, max_basis: usize) -> Option<Basis> {
-        if !(settle > 0.0) {
+        // NaN too: a settle time that is not a positive number has no basis.
+        if settle.is_nan() || settle <= 0.0 {
             return None;
         }
         // Steps strictly inside (0, settle): the basis is zero at and after it.

@@ -87,24 +87,25 @@ const LINE: &str = "kind = \"line\"\nfrom = [-1.0, 0.0, 0.0]\nto = [1.0, 0.5, 0.
 /// The same manoeuvre from rest on the previous curve: `initial` = `from`, `target` = `to`.
 fn from_rest(from: &str, to: &str, duration: f64) -> Summary {
     let text = format!(
-        "dims = 3\nt_arrive_secs = {duration}\n[target]\n{to}\n[initial]\nkind = \"curve\"\n[initial.curve]\n{from}\n"
+        "refine = \"none\"\ndims = 3\nt_arrive_secs = {duration}\n[target]\n{to}\n[initial]\nkind = \"curve\"\n[initial.curve]\n{from}\n"
     );
     run(scenario(None, Some(&text), &[]).unwrap_or_else(|e| panic!("{e}")))
 }
 
-// Circle at 2 s, knot at 6 s, line at 10 s, holding each target for 2/c before the next
+// The paper's (continuum) plans: the legs must behave as fresh manoeuvres do (the refined
+// legs are `tests/tests/refine.rs`). Circle at 2 s, knot at 6 s, line at 10 s, holding each target for 2/c before the next
 // hand-over so every leg's window [T_i, T_i + 2/c] is complete.
 #[test]
 fn reformation_circle_knot_line_matches_fresh_manoeuvres() {
     let text = format!(
-        "dims = 3\nt_arrive_secs = 2.0\n[target]\n{CIRCLE}\n\
+        "refine = \"none\"\ndims = 3\nt_arrive_secs = 2.0\n[target]\n{CIRCLE}\n\
          [[legs]]\nt_start_secs = 3.0\nt_arrive_secs = 6.0\n[legs.target]\n{KNOT}\n\
          [[legs]]\nt_start_secs = 7.0\nt_arrive_secs = 10.0\n[legs.target]\n{LINE}\n"
     );
     let chain = run(scenario(None, Some(&text), &[]).unwrap_or_else(|e| panic!("{e}")));
     assert_eq!(chain.legs.len(), 3);
     assert_eq!(chain.steps_done, chain.steps);
-    let first = run(scenario(None, Some(&format!("dims = 3\n[target]\n{CIRCLE}\n")), &[]).unwrap());
+    let first = run(scenario(None, Some(&format!("refine = \"none\"\ndims = 3\n[target]\n{CIRCLE}\n")), &[]).unwrap());
     let refs = [
         first.error.window_max,
         from_rest(CIRCLE, KNOT, 3.0).error.window_max,
@@ -123,7 +124,7 @@ fn reformation_circle_knot_line_matches_fresh_manoeuvres() {
 #[test]
 fn reformation_back_to_back() {
     let text = format!(
-        "dims = 3\nt_arrive_secs = 2.0\n[target]\n{CIRCLE}\n\
+        "refine = \"none\"\ndims = 3\nt_arrive_secs = 2.0\n[target]\n{CIRCLE}\n\
          [[legs]]\nt_arrive_secs = 5.0\n[legs.target]\n{KNOT}\n\
          [[legs]]\nt_arrive_secs = 8.0\n[legs.target]\n{LINE}\n"
     );

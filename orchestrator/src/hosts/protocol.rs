@@ -16,13 +16,14 @@ use crate::setup::Setup;
 /// Bumped whenever a message changes shape or meaning.
 pub const PROTOCOL_VERSION: u32 = 1;
 
-/// This build: the crate version, the robot-code fingerprint (`agent/build.rs`, which
-/// covers the lock file) and the protocol version. Hosts of another build are refused.
+/// This build as a host sees it: the crate version, the robots' wire/board layout
+/// (`wavechain_agent::protocol::LAYOUT_VERSION`) and the host protocol version. Hosts that
+/// differ in any of them are refused.
 pub fn build_fingerprint() -> String {
     format!(
-        "wavechain {} robots {} protocol {}",
+        "wavechain {} layout {:016x} protocol {}",
         env!("CARGO_PKG_VERSION"),
-        wavechain_agent::board::BUILD_ID,
+        wavechain_agent::protocol::LAYOUT_VERSION,
         PROTOCOL_VERSION
     )
 }
@@ -454,6 +455,6 @@ mod tests {
                 ("target.phases", "[0.7, 0.2, 0.01]")
             ]))
         );
-        assert!(build_fingerprint().contains(wavechain_agent::board::BUILD_ID));
+        assert!(build_fingerprint().contains(&format!("{:016x}", wavechain_agent::protocol::LAYOUT_VERSION)));
     }
 }
