@@ -96,6 +96,9 @@ impl Daemon {
     }
 
     /// Every check of an assignment, in the order a user would fix them.
+    // The error is the reply itself, serialised straight back once per request: boxing it
+    // would buy nothing.
+    #[allow(clippy::result_large_err)]
     fn accept(&self, a: &Assignment) -> Result<String, Reply> {
         if a.build != self.build {
             return Err(error(
