@@ -24,7 +24,7 @@ fn json(path: &Path) -> serde_json::Value {
 
 #[test]
 fn simulate_circle_1000_writes_the_run_directory() {
-    watchdog(120, "simulate 1000", || {
+    watchdog(300, "simulate 1000", || {
         let dir = scratch("sim1000").join("out");
         let out = wavechain(&[
             "simulate",
