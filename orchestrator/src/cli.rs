@@ -127,6 +127,10 @@ pub struct HostArgs {
     /// Tests only: pose as a host of another build.
     #[arg(long, hide = true)]
     pub pretend_build: Option<String>,
+    /// Directory for the run boards of the slices this host runs [default: the system's
+    /// temporary directory]; each board is removed when its run ends.
+    #[arg(long, value_name = "DIR")]
+    pub work_dir: Option<PathBuf>,
 }
 
 #[derive(Args, Debug, Clone)]

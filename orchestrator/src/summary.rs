@@ -34,6 +34,27 @@ pub struct Summary {
     /// With `[[legs]]` (simulator): each leg's error against its own target.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub legs: Vec<crate::sim::LegError>,
+    /// A chain across hosts (`run --hosts`): each host's slice and figures.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub hosts: Vec<HostSummary>,
+}
+
+/// One host of a chain across hosts, in `summary.json`.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct HostSummary {
+    pub host: String,
+    pub endpoint: String,
+    /// Its slice of the chain, robots `first..=last`.
+    pub first: usize,
+    pub last: usize,
+    pub robots: usize,
+    /// Steps per second of the slice, from the host's release of step 0 to its last step.
+    pub steps_per_sec: f64,
+    pub wall_secs: f64,
+    /// From the assignment to every robot and relay of the slice connected.
+    pub startup_secs: f64,
+    /// The cut links' per-step latencies as the host saw them (empty: not measured).
+    pub links: Vec<crate::hosts::protocol::LinkLatency>,
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -155,6 +176,7 @@ impl Summary {
             perf,
             faults: None,
             legs: Vec::new(),
+            hosts: Vec::new(),
         }
     }
 }

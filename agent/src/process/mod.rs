@@ -25,6 +25,7 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 pub use args::RobotArgs;
+pub use wake::wake_after_publish;
 
 use crate::board::{status, Board, BoardError, LegParams, MAX_LEGS};
 use crate::robot::{Robot, RobotParams, Role, LEFT, RIGHT};

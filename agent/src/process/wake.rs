@@ -11,9 +11,9 @@ use std::sync::atomic::{fence, Ordering};
 
 use super::io::Io;
 use super::RobotError;
-use crate::board::wait;
+use crate::board::{wait, Board};
 use crate::robot::LEFT;
-use crate::transport::Side;
+use crate::transport::{Port, Side};
 
 /// The transport side of kernel side `s`.
 pub fn side(s: usize) -> Side {
@@ -36,15 +36,22 @@ pub fn bit(s: usize) -> u64 {
 /// After publishing: clear our bit in each neighbour's mask, and wake it if that was the
 /// last bit it waited for (or it waits for anything).
 pub fn after_publish(io: &mut Io, neighbour: &[Option<usize>; 2]) -> Result<(), RobotError> {
+    wake_after_publish(io.board, &mut io.port, neighbour)
+}
+
+/// [`after_publish`] for whoever holds a robot's port outside a robot process: the
+/// relay of a chain across hosts plays the remote neighbour of a cut robot with it, so
+/// the cut robot is woken by the same rule as by a local neighbour.
+pub fn wake_after_publish(board: &Board, port: &mut Port, neighbour: &[Option<usize>; 2]) -> Result<(), RobotError> {
     fence(Ordering::SeqCst);
     for (s, nb) in neighbour.iter().enumerate() {
         let Some(nb) = *nb else { continue };
         // We are the right neighbour of our left neighbour, and vice versa.
         let ours = bit(1 - s);
-        let prev = io.board.slot(nb).wait_mask.fetch_and(!ours, Ordering::SeqCst);
+        let prev = board.slot(nb).wait_mask.fetch_and(!ours, Ordering::SeqCst);
         let completes = prev & ours != 0 && prev & (wait::FROM_LEFT | wait::FROM_RIGHT) & !ours == 0;
         if completes || prev & wait::ANY != 0 {
-            io.port.wake(side(s))?;
+            port.wake(side(s))?;
         }
     }
     Ok(())

@@ -71,6 +71,7 @@ mod iox;
 mod names;
 mod semaphore;
 
+use std::ops::Range;
 use std::sync::Once;
 use std::time::{Duration, Instant};
 
@@ -315,15 +316,23 @@ impl ChainServices {
     /// [`Port::open`]), or fails with [`TransportError::NotReady`] naming the missing
     /// robots when `timeout` expires. Returns at once if all have reported already.
     pub fn wait_ready(&mut self, timeout: Duration) -> Result<(), TransportError> {
+        self.wait_ready_among(0..self.n_agents, timeout)
+    }
+
+    /// [`ChainServices::wait_ready`] for the robots `agents` only: a host of a chain
+    /// across hosts runs a slice of the chain, and only that slice reports to it.
+    pub fn wait_ready_among(&mut self, agents: Range<usize>, timeout: Duration) -> Result<(), TransportError> {
         let deadline = Instant::now() + timeout;
+        let agents = agents.start.min(self.n_agents)..agents.end.min(self.n_agents);
         loop {
             self.drain_ready(None)?;
-            if self.ready_count == self.n_agents {
+            if self.ready_seen[agents.clone()].iter().all(|s| *s) {
                 return Ok(());
             }
             let now = Instant::now();
             if now >= deadline {
-                return Err(TransportError::NotReady { missing: self.missing_agents(), n_agents: self.n_agents });
+                let missing = agents.clone().filter(|&j| !self.ready_seen[j]).collect();
+                return Err(TransportError::NotReady { missing, n_agents: agents.len() });
             }
             self.drain_ready(Some(deadline - now))?;
         }

@@ -147,6 +147,14 @@ pub fn assign(setup: &Setup, req: &HostsRequest, run: &str) -> Result<Assigned, 
     }
     let fingerprint = plan_fingerprint(setup);
     let scenario = serde_json::to_value(&setup.scenario).map_err(|e| HostError::zenoh("scenario to JSON", e))?;
+    // A host starts its slice's robots when assigned: give it the scenario's start-up
+    // deadline, and stop the hosts already assigned if a later one fails.
+    let startup = Duration::from_secs_f64(setup.scenario.runtime.startup_deadline_secs) + CONTROL_TIMEOUT;
+    let stop = |done: &[AssignedHost]| {
+        for h in done {
+            let _ = h.client.call(&Request::Stop { run: run.to_string() }, Duration::from_secs(20));
+        }
+    };
     for (i, h) in hosts.iter().enumerate() {
         let assignment = Assignment {
             run: run.to_string(),
@@ -157,13 +165,18 @@ pub fn assign(setup: &Setup, req: &HostsRequest, run: &str) -> Result<Assigned, 
             left_host: i.checked_sub(1).map(|l| hosts[l].hello.name.clone()),
             right_host: hosts.get(i + 1).map(|r| r.hello.name.clone()),
         };
-        match h.client.call(&Request::Assign(Box::new(assignment)), CONTROL_TIMEOUT)? {
-            Reply::Ready { plan_fingerprint, .. } if plan_fingerprint == fingerprint => {}
-            other => {
+        match h.client.call(&Request::Assign(Box::new(assignment)), startup) {
+            Ok(Reply::Ready { plan_fingerprint, .. }) if plan_fingerprint == fingerprint => {}
+            Ok(other) => {
+                stop(&hosts[..=i]);
                 return Err(HostError::Malformed {
                     host: h.hello.name.clone(),
                     reason: format!("answer to assign: {other:?}"),
-                })
+                });
+            }
+            Err(e) => {
+                stop(&hosts[..i]);
+                return Err(e);
             }
         }
     }
@@ -174,7 +187,7 @@ impl Assigned {
     /// Tells every host to forget the run (best effort: a host that is gone is gone).
     pub fn release_all(self) {
         for h in &self.hosts {
-            let _ = h.client.call(&Request::Stop { run: self.run.clone() }, Duration::from_secs(2));
+            let _ = h.client.call(&Request::Stop { run: self.run.clone() }, Duration::from_secs(20));
         }
         let _ = self.session.close().wait();
     }

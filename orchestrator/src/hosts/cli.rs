@@ -3,13 +3,16 @@
 
 use anyhow::anyhow;
 
-use super::assign::{assign, HostsRequest, CONTROL_TIMEOUT};
+use super::assign::{assign, HostsRequest};
 use super::daemon::{Daemon, DaemonOptions};
-use super::protocol::{build_fingerprint, Request};
+use super::protocol::build_fingerprint;
+use super::run::{run_to_end, RunAcrossError};
 use super::session::SessionSpec;
 use super::HostError;
-use crate::cli::{CliError, HostArgs, RunArgs};
+use crate::cli::{CliError, HostArgs, RunArgs, EXIT_ABORTED, EXIT_FAILURE, EXIT_INTERRUPTED};
+use crate::output::write_run_dir;
 use crate::setup::Setup;
+use crate::summary::{PerfSummary, Summary};
 
 /// Errors before anything ran: bad input (exit 2); others are failures (exit 1).
 fn before_start(e: HostError) -> CliError {
@@ -31,6 +34,7 @@ pub fn cmd_host(args: &HostArgs) -> Result<(), CliError> {
         },
         name: args.name.clone(),
         pretend_build: args.pretend_build.clone(),
+        work_dir: args.work_dir.clone(),
     };
     crate::signals::install_handlers(true);
     let mut daemon = Daemon::start(&opts).map_err(before_start)?;
@@ -47,7 +51,8 @@ pub fn cmd_host(args: &HostArgs) -> Result<(), CliError> {
 }
 
 /// `wavechain run --hosts A,B,...`: every host reached, checked and assigned its slice
-/// before any robot starts; nothing is written until then.
+/// (nothing is written and no robot starts before every check passed), then run to the
+/// end and written as one run directory, exactly as a one-host run writes it.
 pub fn cmd_run_hosts(setup: &Setup, args: &RunArgs) -> Result<(), CliError> {
     let req = HostsRequest {
         endpoints: args.hosts.clone(),
@@ -62,20 +67,38 @@ pub fn cmd_run_hosts(setup: &Setup, args: &RunArgs) -> Result<(), CliError> {
     );
     let assigned = assign(setup, &req, &run).map_err(before_start)?;
     for h in &assigned.hosts {
-        eprintln!("  host {} at {}: {} (plan checked)", h.hello.name, h.endpoint, h.slice);
+        eprintln!("  host {} at {}: {} (plan checked, robots connected)", h.hello.name, h.endpoint, h.slice);
     }
-    // Release step 0 on every host; this build stops here (each host says why).
-    let mut refusal = None;
-    for h in &assigned.hosts {
-        if let Err(e) = h.client.call(&Request::Release { run: run.clone() }, CONTROL_TIMEOUT) {
-            refusal.get_or_insert(e);
-        }
-    }
+    let dir = args.scenario.out_dir("run");
+    let bar = crate::progress::bar(setup, "run");
+    let outcome = run_to_end(setup, &assigned, &mut |k| bar.set_position(k));
+    bar.finish_and_clear();
+    // Every host's robots stop and its resources go, whatever happened.
     assigned.release_all();
-    match refusal {
-        Some(e) => Err(CliError::from(anyhow!(e).context("running the chain across hosts"))),
-        None => Err(CliError::from(anyhow!(
-            "running the chain across hosts: the hosts accepted but no recording came back"
-        ))),
+    let collected = outcome.map_err(|e| {
+        let code = match &e {
+            RunAcrossError::Interrupted { .. } => EXIT_INTERRUPTED,
+            e if e.is_host_failure() => EXIT_ABORTED,
+            _ => EXIT_FAILURE,
+        };
+        CliError { code, error: anyhow!(e).context("running the chain across hosts") }
+    })?;
+    let steps = setup.steps;
+    let perf = PerfSummary {
+        wall_secs: collected.wall_secs,
+        steps_per_sec: steps as f64 / collected.wall_secs.max(1e-12),
+        agent_steps_per_sec: steps as f64 * setup.n_agents as f64 / collected.wall_secs.max(1e-12),
+        startup_secs: collected.hosts.iter().map(|h| h.startup_secs).reduce(f64::max),
+        ..PerfSummary::default()
+    };
+    let mut summary = Summary::new("run", setup, &collected.metrics, steps, perf);
+    summary.hosts = collected.hosts;
+    write_run_dir(&dir, setup, &collected.recording, &summary).map_err(CliError::from)?;
+    crate::output::write_final_state(&dir, steps, setup.t_of(steps), &collected.final_state).map_err(CliError::from)?;
+    if !args.scenario.no_mcap {
+        crate::view::mcap::write(&dir, setup, &collected.recording, None)
+            .map_err(|e| CliError::from(anyhow!(e).context("writing trajectory.mcap")))?;
     }
+    crate::cli::print_summary(&summary, &dir);
+    Ok(())
 }

@@ -14,6 +14,7 @@ use super::protocol::{
     PROTOCOL_VERSION,
 };
 use super::session::SessionSpec;
+use super::slice::SliceRun;
 use super::{alive, keys, HostError};
 use crate::setup::Setup;
 
@@ -25,6 +26,8 @@ pub struct DaemonOptions {
     pub name: Option<String>,
     /// Tests only: answer as a host of this build fingerprint.
     pub pretend_build: Option<String>,
+    /// Where slices' run boards go [default: the system's temporary directory].
+    pub work_dir: Option<std::path::PathBuf>,
 }
 
 impl DaemonOptions {
@@ -49,6 +52,9 @@ impl DaemonOptions {
 struct Hosted {
     assignment: Assignment,
     phase: Phase,
+    /// `None` once stopped (or if it failed to start).
+    slice: Option<SliceRun>,
+    error: Option<String>,
 }
 
 /// The daemon's state between requests.
@@ -60,6 +66,7 @@ pub struct Daemon {
     server: Server,
     _token: zenoh::liveliness::LivelinessToken,
     run: Option<Hosted>,
+    work_dir: std::path::PathBuf,
 }
 
 fn error(kind: ErrorKind, message: impl Into<String>) -> Reply {
@@ -75,7 +82,17 @@ impl Daemon {
         let token = alive::declare(&session, &keys::host_alive(&name))?;
         let server = Server::new(&session, &name)?;
         let build = opts.pretend_build.clone().unwrap_or_else(build_fingerprint);
-        Ok(Daemon { session, name, listen: opts.session.listen.clone(), build, server, _token: token, run: None })
+        let work_dir = opts.work_dir.clone().unwrap_or_else(std::env::temp_dir);
+        Ok(Daemon {
+            session,
+            name,
+            listen: opts.session.listen.clone(),
+            build,
+            server,
+            _token: token,
+            run: None,
+            work_dir,
+        })
     }
 
     pub fn name(&self) -> &str {
@@ -99,7 +116,7 @@ impl Daemon {
     // The error is the reply itself, serialised straight back once per request: boxing it
     // would buy nothing.
     #[allow(clippy::result_large_err)]
-    fn accept(&self, a: &Assignment) -> Result<String, Reply> {
+    fn accept(&self, a: &Assignment) -> Result<(String, Setup), Reply> {
         if a.build != self.build {
             return Err(error(
                 ErrorKind::OtherBuild,
@@ -107,9 +124,7 @@ impl Daemon {
             ));
         }
         if let Some(r) = &self.run {
-            if r.assignment.run != a.run {
-                return Err(error(ErrorKind::Busy, format!("host {} is running {}", self.name, r.assignment.run)));
-            }
+            return Err(error(ErrorKind::Busy, format!("host {} is running {}", self.name, r.assignment.run)));
         }
         keys::check_name(&a.run).map_err(|e| error(ErrorKind::BadRequest, e.to_string()))?;
         let scenario: wavechain_config::Scenario = serde_json::from_value(a.scenario.clone())
@@ -134,7 +149,7 @@ impl Daemon {
                 ),
             ));
         }
-        Ok(mine)
+        Ok((mine, setup))
     }
 
     fn handle(&mut self, request: Result<Request, String>) -> Reply {
@@ -143,51 +158,116 @@ impl Daemon {
             Err(e) => return error(ErrorKind::BadRequest, e),
         };
         let unknown = |run: &str| error(ErrorKind::UnknownRun, format!("no run {run} here"));
+        let failed = |m: String| error(ErrorKind::Failed, m);
         match request {
             Request::Hello { build, protocol } => {
                 refuse_other_build(&self.build, &build, protocol).unwrap_or_else(|| Reply::Hello(self.hello()))
             }
             Request::Assign(a) => match self.accept(&a) {
-                Ok(fp) => {
-                    self.run = Some(Hosted { assignment: *a, phase: Phase::Assigned });
-                    Reply::Ready {
-                        run: self.run.as_ref().map(|r| r.assignment.run.clone()).unwrap_or_default(),
-                        plan_fingerprint: fp,
-                        startup_secs: 0.0,
+                Ok((fp, setup)) => match SliceRun::start(&self.session, &a, setup, &self.work_dir) {
+                    Ok(slice) => {
+                        let reply = Reply::Ready {
+                            run: a.run.clone(),
+                            plan_fingerprint: fp,
+                            startup_secs: slice.startup_secs(),
+                        };
+                        eprintln!("host {}: run {}: {} connected", self.name, a.run, a.slice);
+                        self.run =
+                            Some(Hosted { assignment: *a, phase: Phase::Ready, slice: Some(slice), error: None });
+                        reply
                     }
-                }
+                    Err(e) => failed(format!("host {}: {e}", self.name)),
+                },
                 Err(reply) => reply,
             },
             Request::Status { run } => match &self.run {
-                Some(r) if r.assignment.run == run => Reply::Status(HostStatus {
-                    run,
-                    host: self.name.clone(),
-                    phase: r.phase,
-                    step_min: 0,
-                    step_max: 0,
-                    lost: vec![],
-                    error: None,
-                    links: vec![],
-                }),
+                Some(r) if r.assignment.run == run => {
+                    let (step_min, step_max) = r.slice.as_ref().map_or((0, 0), SliceRun::steps_min_max);
+                    Reply::Status(HostStatus {
+                        run,
+                        host: self.name.clone(),
+                        phase: r.phase,
+                        step_min,
+                        step_max,
+                        lost: vec![],
+                        error: r.error.clone(),
+                        links: vec![],
+                    })
+                }
                 _ => unknown(&run),
             },
             Request::Stop { run } => match &self.run {
                 Some(r) if r.assignment.run == run => {
-                    self.run = None;
+                    self.stop_run();
                     Reply::Ok
                 }
                 _ => unknown(&run),
             },
-            Request::Release { run }
-            | Request::Budget { run, .. }
-            | Request::Pacing { run, .. }
-            | Request::Collect { run } => match &self.run {
-                Some(r) if r.assignment.run == run => error(
-                    ErrorKind::Failed,
-                    "this build checks slices but cannot run them yet (chains across hosts: issue #10)",
+            Request::Release { run } => match self.run.as_mut() {
+                Some(r) if r.assignment.run == run => match r.slice.as_mut().map(SliceRun::release) {
+                    Some(Ok(())) => {
+                        r.phase = Phase::Running;
+                        Reply::Ok
+                    }
+                    Some(Err(e)) => {
+                        r.phase = Phase::Failed;
+                        r.error = Some(e.clone());
+                        failed(e)
+                    }
+                    None => failed(format!("run {run} is stopped")),
+                },
+                _ => unknown(&run),
+            },
+            Request::Budget { run, to_step } => match self.run.as_mut() {
+                Some(r) if r.assignment.run == run => match r.slice.as_mut().map(|s| s.set_budget(to_step)) {
+                    Some(Ok(())) => Reply::Ok,
+                    Some(Err(e)) => failed(e),
+                    None => failed(format!("run {run} is stopped")),
+                },
+                _ => unknown(&run),
+            },
+            Request::Pacing { run, .. } => match &self.run {
+                Some(r) if r.assignment.run == run => failed(
+                    "pacing a chain across hosts is not built yet (set runtime.real_time_factor in the scenario)"
+                        .into(),
                 ),
                 _ => unknown(&run),
             },
+            Request::Collect { run } => match &self.run {
+                Some(r) if r.assignment.run == run => match &r.slice {
+                    Some(s) => Reply::Recording(Box::new(s.recording(&run))),
+                    None => failed(format!("run {run} is stopped")),
+                },
+                _ => unknown(&run),
+            },
+        }
+    }
+
+    /// Stops the run's robots and relays and forgets the run.
+    fn stop_run(&mut self) {
+        if let Some(r) = self.run.take() {
+            if let Some(s) = r.slice {
+                s.stop();
+            }
+            eprintln!("host {}: run {} stopped", self.name, r.assignment.run);
+        }
+    }
+
+    /// Lets the running slice make progress (the supervisor's look at the board).
+    fn tick(&mut self) {
+        let Some(r) = self.run.as_mut() else { return };
+        if r.phase != Phase::Running {
+            return;
+        }
+        let Some(s) = r.slice.as_mut() else { return };
+        match s.tick() {
+            Ok(true) => r.phase = Phase::Done,
+            Ok(false) => {}
+            Err(e) => {
+                eprintln!("host {}: run {}: {e}", self.name, r.assignment.run);
+                r.phase = Phase::Failed;
+                r.error = Some(e);
+            }
         }
     }
 
@@ -199,16 +279,20 @@ impl Daemon {
         Ok(true)
     }
 
-    /// Serves until `stop()` says so (checked at least every 250 ms).
+    /// Serves until `stop()` says so (checked at least every 250 ms); while a slice runs,
+    /// its supervisor looks at the board between requests (every few ms).
     pub fn serve_until(&mut self, stop: impl Fn() -> bool) -> Result<(), HostError> {
         while !stop() {
-            self.serve_one(Duration::from_millis(250))?;
+            let running = self.run.as_ref().is_some_and(|r| r.phase == Phase::Running);
+            self.serve_one(if running { Duration::from_millis(5) } else { Duration::from_millis(250) })?;
+            self.tick();
         }
         Ok(())
     }
 
     /// Closes the session: the host's token vanishes, its sockets close.
-    pub fn close(self) -> Result<(), HostError> {
+    pub fn close(mut self) -> Result<(), HostError> {
+        self.stop_run();
         let Daemon { session, server, _token, .. } = self;
         drop(server);
         drop(_token);

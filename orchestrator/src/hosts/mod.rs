@@ -28,7 +28,10 @@ pub mod keys;
 pub mod link;
 pub mod ping;
 pub mod protocol;
+pub mod relay;
+pub mod run;
 pub mod session;
+pub mod slice;
 
 /// What can go wrong on the zenoh side; each names the endpoint, host or key involved.
 #[derive(Debug, thiserror::Error)]

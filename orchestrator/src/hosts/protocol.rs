@@ -10,11 +10,13 @@
 
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
+use wavechain_agent::metrics::{AgentMetrics, ErrorAcc};
+
 use super::HostError;
 use crate::setup::Setup;
 
 /// Bumped whenever a message changes shape or meaning.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// This build as a host sees it: the crate version, the robots' wire/board layout
 /// (`wavechain_agent::protocol::LAYOUT_VERSION`) and the host protocol version. Hosts that
@@ -348,9 +350,51 @@ pub struct SliceRecording {
     /// Each robot's position and velocity at its last step.
     pub final_position: Vec<[f64; 3]>,
     pub final_velocity: Vec<[f64; 3]>,
+    /// Each robot's accounting (error windows, effort), as its robot wrote it.
+    pub metrics: Vec<WireMetrics>,
+    /// Seconds from the host's release of step 0 to its slice's last step.
     pub wall_secs: f64,
     pub startup_secs: f64,
     pub links: Vec<LinkLatency>,
+}
+
+/// One window's accumulator of `wavechain_agent::metrics::ErrorAcc`, on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct WireAcc {
+    pub max: f64,
+    pub sum_sq: f64,
+    pub count: u64,
+}
+
+/// `wavechain_agent::metrics::AgentMetrics` on the wire (the robot crate has no serde).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct WireMetrics {
+    pub at_arrival: f64,
+    pub windows: [WireAcc; 3],
+    pub accel_max: f64,
+    pub last_step: u64,
+}
+
+impl From<&AgentMetrics> for WireMetrics {
+    fn from(m: &AgentMetrics) -> WireMetrics {
+        WireMetrics {
+            at_arrival: m.at_arrival,
+            windows: m.windows.map(|w| WireAcc { max: w.max, sum_sq: w.sum_sq, count: w.count }),
+            accel_max: m.accel_max,
+            last_step: m.last_step,
+        }
+    }
+}
+
+impl From<&WireMetrics> for AgentMetrics {
+    fn from(m: &WireMetrics) -> AgentMetrics {
+        AgentMetrics {
+            at_arrival: m.at_arrival,
+            windows: m.windows.map(|w| ErrorAcc { max: w.max, sum_sq: w.sum_sq, count: w.count }),
+            accel_max: m.accel_max,
+            last_step: m.last_step,
+        }
+    }
 }
 
 /// A message as bytes on the wire.
@@ -422,6 +466,7 @@ mod tests {
             positions: vec![[0.1 + 0.2, 1.0 / 3.0, -2.5e-308], [f64::MAX, f64::MIN_POSITIVE, std::f64::consts::PI]],
             final_position: vec![[1e-300, 2.0, 3.0]],
             final_velocity: vec![[0.0, -0.0, 5.551115123125783e-17]],
+            metrics: vec![],
             wall_secs: 1.5,
             startup_secs: 0.25,
             links: vec![],

@@ -85,7 +85,7 @@ impl Swarm {
     /// Reap until robot j is gone or `max` passes.
     pub(super) fn wait_one(&mut self, j: usize, max: Duration) {
         let until = Instant::now() + max;
-        while self.children[j].exit.is_none() && Instant::now() < until {
+        while self.child(j).is_some_and(|c| c.exit.is_none()) && Instant::now() < until {
             self.reap();
             std::thread::sleep(Duration::from_millis(2));
         }
@@ -106,7 +106,7 @@ impl Swarm {
     /// Send a signal to robot j (crash simulation in tests and fault experiments).
     pub fn signal_robot(&self, j: usize, signal: i32) -> std::io::Result<()> {
         // A launch that failed part-way has fewer children than robots.
-        let Some(c) = self.children.get(j) else {
+        let Some(c) = self.child(j) else {
             return Ok(());
         };
         if c.exit.is_some() {

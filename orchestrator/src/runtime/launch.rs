@@ -21,9 +21,39 @@ use crate::signals;
 /// How long one robot wait lasts before it re-checks stop word and parent.
 const WAIT_SLICE_MS: u64 = 250;
 
+/// One host's part of a chain across hosts: the robots `first..=last` (the chain's
+/// services and board are made whole, so every robot keeps its index, neighbours and
+/// board slot), under a run id every host of the run shares (so that a state relayed
+/// from another host passes the receiving robot's run check like a local one).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SliceLaunch {
+    pub first: usize,
+    pub last: usize,
+    pub run_id: u64,
+}
+
+impl SliceLaunch {
+    /// The run id of a chain across hosts, from the run's name (the same on every host).
+    pub fn run_id_of(run: &str) -> u64 {
+        run_id_of(run)
+    }
+}
+
 impl Swarm {
     /// Spawn the chain and wait until every robot is connected. Step 0 is not released.
     pub fn launch(setup: &Setup, opts: &LaunchOptions) -> Result<Swarm, RuntimeError> {
+        Swarm::launch_slice(setup, opts, None)
+    }
+
+    /// [`Swarm::launch`] of the robots of `slice` only (`None`: the whole chain). The
+    /// supervisor, progress and teardown cover those robots; the robots at the slice's ends
+    /// see the neighbours beyond it through whoever opens those robots' ports (the relay
+    /// of a chain across hosts, `crate::hosts::relay`). They do not know they are at a cut.
+    pub fn launch_slice(
+        setup: &Setup,
+        opts: &LaunchOptions,
+        slice: Option<SliceLaunch>,
+    ) -> Result<Swarm, RuntimeError> {
         let t0 = Instant::now();
         signals::install_handlers(opts.handle_interrupts);
         // Resources of earlier runs whose orchestrator died (e.g. SIGKILL).
@@ -49,7 +79,8 @@ impl Swarm {
                 acceleration: [0.0; 3],
             })
             .collect();
-        let run_id = run_id_of(domain.tag());
+        let run_id = slice.map_or_else(|| run_id_of(domain.tag()), |s| s.run_id);
+        let local = slice.map_or(0..n, |s| s.first..s.last + 1);
         let board = Board::create(
             &board_path,
             &BoardInit {
@@ -94,6 +125,7 @@ impl Swarm {
         )?;
         let mut swarm = Swarm {
             n,
+            local: local.clone(),
             steps: setup.steps,
             step_deadline: Duration::from_secs_f64(rt.step_deadline_secs),
             grace: Duration::from_secs_f64(rt.shutdown_grace_secs),
@@ -117,11 +149,11 @@ impl Swarm {
             law: setup.law.clone(),
         };
         // From here on, Drop tears everything down if anything fails.
-        for j in 0..n {
+        for j in local.clone() {
             let pid = swarm.spawn_robot(j, &opts.robot_bin)?;
             swarm.children.push(Child { pid, exit: None });
         }
-        tracing::info!("{n} robots spawned at {:.3} s", t0.elapsed().as_secs_f64());
+        tracing::info!("{} robots spawned at {:.3} s", local.len(), t0.elapsed().as_secs_f64());
         if rt.pin {
             crate::affinity::pin_chain(&swarm.pids());
         }
@@ -135,12 +167,13 @@ impl Swarm {
         let until = Instant::now() + deadline;
         loop {
             let services = self.services.as_mut().ok_or(RuntimeError::Finished)?;
-            match services.wait_ready(Duration::from_millis(50)) {
+            match services.wait_ready_among(self.local.clone(), Duration::from_millis(50)) {
                 Ok(()) => return Ok(()),
                 Err(TransportError::NotReady { missing, n_agents }) => {
                     self.reap();
-                    if let Some((j, c)) = self.children.iter().enumerate().find(|(_, c)| c.exit.is_some()) {
-                        return Err(RuntimeError::StartupExit { agent: j, pid: c.pid, how: describe_exit(c.exit) });
+                    if let Some((i, c)) = self.children.iter().enumerate().find(|(_, c)| c.exit.is_some()) {
+                        let agent = self.local.start + i;
+                        return Err(RuntimeError::StartupExit { agent, pid: c.pid, how: describe_exit(c.exit) });
                     }
                     if Instant::now() >= until {
                         return Err(RuntimeError::StartupTimeout {
@@ -154,8 +187,9 @@ impl Swarm {
                 Err(e) => {
                     // A robot's exit can interrupt the wait (SIGCHLD): name it, not the wait.
                     self.reap();
-                    if let Some((j, c)) = self.children.iter().enumerate().find(|(_, c)| c.exit.is_some()) {
-                        return Err(RuntimeError::StartupExit { agent: j, pid: c.pid, how: describe_exit(c.exit) });
+                    if let Some((i, c)) = self.children.iter().enumerate().find(|(_, c)| c.exit.is_some()) {
+                        let agent = self.local.start + i;
+                        return Err(RuntimeError::StartupExit { agent, pid: c.pid, how: describe_exit(c.exit) });
                     }
                     return Err(e.into());
                 }
@@ -174,24 +208,24 @@ impl Swarm {
         tracing::info!(
             "shutdown: {} of {} robots already exited",
             self.children.iter().filter(|c| c.exit.is_some()).count(),
-            self.n
+            self.local.len()
         );
         self.board.request_stop();
         // Wake the robots still running so they see the stop word at once (a notifier is
         // created per robot on first use, so robots that are gone cost nothing).
         if let Some(s) = self.services.as_mut() {
-            for (j, c) in self.children.iter().enumerate() {
+            for (i, c) in self.children.iter().enumerate() {
                 if c.exit.is_none() {
-                    let _ = s.notify(j);
+                    let _ = s.notify(self.local.start + i);
                 }
             }
         }
         self.wait_exit(self.grace / 2);
-        for j in 0..self.n {
+        for j in self.local.clone() {
             let _ = self.signal_robot(j, Signal::TERM.as_raw());
         }
         self.wait_exit(self.grace / 2);
-        for j in 0..self.n {
+        for j in self.local.clone() {
             let _ = self.signal_robot(j, Signal::KILL.as_raw());
         }
         self.wait_exit(Duration::from_secs(10));

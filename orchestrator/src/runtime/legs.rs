@@ -41,7 +41,7 @@ impl Swarm {
 }
 
 /// A leader's replay entries for `steps`, `t_secs(k)` being the plan's clock at step k.
-pub(super) fn replay(
+pub(crate) fn replay(
     plan: &Plan,
     end: End,
     steps: RangeInclusive<u64>,

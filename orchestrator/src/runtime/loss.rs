@@ -43,7 +43,7 @@ impl Swarm {
         let now = Instant::now();
         self.detections.push(Detection {
             agent: j,
-            pid: self.children[j].pid,
+            pid: self.child(j).map_or(0, |c| c.pid),
             how,
             last_published_step: published.checked_sub(1),
             detected_at_secs: self.released_at.map_or(0.0, |t| (now - t).as_secs_f64()),

@@ -25,6 +25,7 @@
 //! On any end, robots get the stop word, then SIGTERM, then SIGKILL after the grace;
 //! all are reaped, dead nodes are cleaned up, and the services are removed.
 
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
@@ -44,7 +45,8 @@ mod legs;
 mod loss;
 mod supervise;
 
-pub use launch::robots_speak;
+pub use launch::{robots_speak, SliceLaunch};
+pub(crate) use legs::replay;
 
 /// Domain tags of wavechain runs start with this (stale ones are cleaned at launch).
 pub const TAG_BASE: &str = "wcrun-";
@@ -111,6 +113,11 @@ impl RuntimeError {
 /// A running chain of robot processes.
 pub struct Swarm {
     n: usize,
+    /// The robots this swarm runs: the whole chain, or one host's slice of a chain across
+    /// hosts (the other robots' services and board slots exist, nobody local uses them,
+    /// except a relay playing a cut robot's remote neighbour). `children[i]` is robot
+    /// `local.start + i`.
+    local: Range<usize>,
     steps: u64,
     step_deadline: Duration,
     grace: Duration,
@@ -160,6 +167,14 @@ impl Swarm {
     pub fn domain(&self) -> &Domain {
         &self.domain
     }
+    /// The robots this swarm runs (`0..n`, or a host's slice).
+    pub fn local(&self) -> Range<usize> {
+        self.local.clone()
+    }
+    /// The child process of robot j, if this swarm runs it.
+    fn child(&self, j: usize) -> Option<&children::Child> {
+        j.checked_sub(self.local.start).and_then(|i| self.children.get(i))
+    }
     pub fn pids(&self) -> Vec<u32> {
         self.children.iter().map(|c| c.pid).collect()
     }
@@ -173,7 +188,8 @@ impl Swarm {
 
     /// Steps completed by every robot (the chain's progress).
     pub fn progress(&self) -> u64 {
-        (0..self.n)
+        self.local
+            .clone()
             .filter(|&j| !self.lost[j])
             .map(|j| self.board.slot(j).progress.load(Ordering::Acquire))
             .min()
@@ -197,15 +213,19 @@ impl Swarm {
 
     /// Peak resident memory over the robot processes that reported it, in bytes.
     pub fn peak_rss_bytes_per_agent(&self) -> Option<u64> {
-        let v: Vec<u64> =
-            (0..self.n).map(|j| self.board.slot(j).peak_rss_kib.load(Ordering::Relaxed)).filter(|v| *v > 0).collect();
+        let v: Vec<u64> = self
+            .local
+            .clone()
+            .map(|j| self.board.slot(j).peak_rss_kib.load(Ordering::Relaxed))
+            .filter(|v| *v > 0)
+            .collect();
         v.iter().max().map(|m| m * 1024)
     }
 
     /// Counters summed over robots: (rejected, stale, wait timeouts).
     pub fn counters(&self) -> (u64, u64, u64) {
         let mut c = (0, 0, 0);
-        for j in 0..self.n {
+        for j in self.local.clone() {
             let s = self.board.slot(j);
             c.0 += s.rejected.load(Ordering::Relaxed);
             c.1 += s.stale.load(Ordering::Relaxed);

@@ -36,8 +36,8 @@ impl Swarm {
         }
         self.board.set_budget(budget);
         let services = self.services.as_mut().ok_or(RuntimeError::Finished)?;
-        services.notify(0)?;
-        services.notify(self.n - 1)?;
+        services.notify(self.local.start)?;
+        services.notify(self.local.end - 1)?;
         self.last_progress = (self.progress(), Instant::now());
         Ok(())
     }
@@ -89,58 +89,69 @@ impl Swarm {
     ) -> Result<(), RuntimeError> {
         let mut last_cb = Instant::now();
         loop {
-            let p = self.progress();
-            if p >= target_progress {
-                progress_cb(p.saturating_sub(1));
+            if self.tick(target_progress)? {
+                progress_cb(self.progress().saturating_sub(1));
                 return Ok(());
             }
-            if let Some(signal) = signals::interrupted() {
-                return Err(RuntimeError::Interrupted { signal, step: p.saturating_sub(1) });
+            if last_cb.elapsed() > Duration::from_millis(100) {
+                progress_cb(self.progress().saturating_sub(1));
+                last_cb = Instant::now();
             }
-            self.fire_chaos();
-            if self.board.header().paced_ns_per_step > 0 {
-                let b = self.paced_budget();
-                if b > self.board.budget() {
-                    self.board.set_budget(b);
-                    if let Some(services) = self.services.as_mut() {
-                        services.notify(0)?;
-                        services.notify(self.n - 1)?;
-                    }
-                }
-            }
-            if self.child_events.pending() {
-                self.reap();
-                self.handle_exits()?;
-            }
-            let now = Instant::now();
-            // Robots waiting on the budget (paced, or paused) are not stalled.
-            let waiting_on_budget = p >= self.board.budget();
-            if p != self.last_progress.0 || waiting_on_budget {
-                self.last_progress = (p, now);
-            } else if now - self.last_progress.1 > self.step_deadline {
-                // A stall may be a death whose SIGCHLD we have not seen yet.
-                self.reap();
-                self.handle_exits()?;
-                let hung = self.hung_error((now - self.last_progress.1).as_secs_f64());
-                match (&hung, self.hold) {
-                    (RuntimeError::RobotHung { agent, secs, .. }, true) => {
-                        // Loss by deadline: make it a real loss, then hold it fixed.
-                        let (agent, since) = (*agent, self.last_progress.1);
-                        let _ = self.signal_robot(agent, Signal::KILL.as_raw());
-                        self.wait_one(agent, Duration::from_secs(5));
-                        self.mark_lost(agent, format!("hung (no progress for {secs:.1} s), killed"), since);
-                        self.last_progress = (self.progress(), Instant::now());
-                    }
-                    _ => return Err(hung),
-                }
-            }
-            if now - last_cb > Duration::from_millis(100) {
-                progress_cb(p.saturating_sub(1));
-                last_cb = now;
-            }
-            self.last_tick = Instant::now();
             std::thread::sleep(TICK);
         }
+    }
+
+    /// One look of the supervisor, without waiting: interruption, chaos events due, the
+    /// paced budget, exits, the step deadline. `Ok(true)` once the chain's progress reached
+    /// `target_progress`. A host daemon calls it between control requests (after
+    /// [`Swarm::grant`]); [`Swarm::step_to`] and [`Swarm::run_to_end`] loop over it.
+    pub fn tick(&mut self, target_progress: u64) -> Result<bool, RuntimeError> {
+        let p = self.progress();
+        if p >= target_progress {
+            return Ok(true);
+        }
+        if let Some(signal) = signals::interrupted() {
+            return Err(RuntimeError::Interrupted { signal, step: p.saturating_sub(1) });
+        }
+        self.fire_chaos();
+        if self.board.header().paced_ns_per_step > 0 {
+            let b = self.paced_budget();
+            if b > self.board.budget() {
+                self.board.set_budget(b);
+                if let Some(services) = self.services.as_mut() {
+                    services.notify(self.local.start)?;
+                    services.notify(self.local.end - 1)?;
+                }
+            }
+        }
+        if self.child_events.pending() {
+            self.reap();
+            self.handle_exits()?;
+        }
+        let now = Instant::now();
+        // Robots waiting on the budget (paced, or paused) are not stalled.
+        let waiting_on_budget = p >= self.board.budget();
+        if p != self.last_progress.0 || waiting_on_budget {
+            self.last_progress = (p, now);
+        } else if now - self.last_progress.1 > self.step_deadline {
+            // A stall may be a death whose SIGCHLD we have not seen yet.
+            self.reap();
+            self.handle_exits()?;
+            let hung = self.hung_error((now - self.last_progress.1).as_secs_f64());
+            match (&hung, self.hold) {
+                (RuntimeError::RobotHung { agent, secs, .. }, true) => {
+                    // Loss by deadline: make it a real loss, then hold it fixed.
+                    let (agent, since) = (*agent, self.last_progress.1);
+                    let _ = self.signal_robot(agent, Signal::KILL.as_raw());
+                    self.wait_one(agent, Duration::from_secs(5));
+                    self.mark_lost(agent, format!("hung (no progress for {secs:.1} s), killed"), since);
+                    self.last_progress = (self.progress(), Instant::now());
+                }
+                _ => return Err(hung),
+            }
+        }
+        self.last_tick = Instant::now();
+        Ok(false)
     }
 
     /// Robots that exited without finishing: under hold they become lost, else the run ends.
@@ -159,7 +170,8 @@ impl Swarm {
 
     /// The first robot that exited without finishing its run, as an error.
     fn early_exit(&self) -> Option<RuntimeError> {
-        self.children.iter().enumerate().find_map(|(j, c)| {
+        self.children.iter().enumerate().find_map(|(i, c)| {
+            let j = self.local.start + i;
             if self.lost[j] {
                 return None;
             }
@@ -182,17 +194,17 @@ impl Swarm {
         // The robot holding the chain is the least advanced one; among equals prefer a
         // stopped or dead process, then the lowest index.
         let mut best: Option<(u64, bool, usize)> = None;
-        for j in (0..self.n).filter(|&j| !self.lost[j]) {
+        for j in self.local.clone().filter(|&j| !self.lost[j]) {
             let p = self.board.slot(j).progress.load(Ordering::Acquire);
-            let state = proc_state(self.children[j].pid);
+            let state = self.child(j).and_then(|c| proc_state(c.pid));
             let odd = !matches!(state, Some('S') | Some('R'));
             let key = (p, !odd, j);
             if best.is_none_or(|b| key < b) {
                 best = Some(key);
             }
         }
-        let (p, _, j) = best.unwrap_or((0, true, 0));
-        let pid = self.children[j].pid;
+        let (p, _, j) = best.unwrap_or((0, true, self.local.start));
+        let pid = self.child(j).map_or(0, |c| c.pid);
         let state = match proc_state(pid) {
             Some('T') | Some('t') => " (process is stopped)".to_string(),
             Some('Z') => " (process is a zombie)".to_string(),

@@ -1,0 +1,174 @@
+//! One host's slice of a chain across hosts, as the host daemon runs it: the one-host
+//! runtime (`runtime::Swarm::launch_slice`: the host's own iceoryx2 domain and run board,
+//! its robots spawned and supervised by the same code as a one-host run) plus one
+//! [`Relay`] per cut of the slice. Stepped by the daemon between control requests
+//! ([`SliceRun::tick`]); its recording goes back to the orchestrator ([`SliceRun::recording`]).
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use zenoh::Session;
+
+use super::protocol::{Assignment, Slice, SliceRecording, WireMetrics};
+use super::relay::{Relay, RelaySpec};
+use crate::runtime::{LaunchOptions, RobotBin, SliceLaunch, Swarm};
+use crate::setup::Setup;
+
+/// How long the links of a slice may take to connect once it is released.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(20);
+
+/// A slice on this host.
+pub struct SliceRun {
+    pub slice: Slice,
+    setup: Setup,
+    // Relays before the swarm: dropped first, so their ports go before the services do.
+    relays: Vec<Relay>,
+    swarm: Swarm,
+    budget: Option<u64>,
+    released_at: Option<Instant>,
+    wall_secs: Option<f64>,
+    startup_secs: f64,
+}
+
+impl SliceRun {
+    /// Launches the slice's robots (board under `work_dir`) and its relays; returns once
+    /// every robot and relay is connected on the host. Step 0 is not released.
+    pub fn start(session: &Session, a: &Assignment, setup: Setup, work_dir: &Path) -> Result<SliceRun, String> {
+        let t0 = Instant::now();
+        let opts =
+            LaunchOptions { robot_bin: RobotBin::SelfExe, work_dir: work_dir.to_path_buf(), handle_interrupts: true };
+        let launch = SliceLaunch { first: a.slice.first, last: a.slice.last, run_id: SliceLaunch::run_id_of(&a.run) };
+        let swarm =
+            Swarm::launch_slice(&setup, &opts, Some(launch)).map_err(|e| format!("starting {}: {e}", a.slice))?;
+        let n = setup.n_agents;
+        let mut cuts = Vec::new();
+        if a.slice.first > 0 {
+            cuts.push((a.slice.first, a.slice.first - 1));
+        }
+        if a.slice.last + 1 < n {
+            cuts.push((a.slice.last, a.slice.last + 1));
+        }
+        let mut relays = Vec::new();
+        for (local, remote) in cuts {
+            let spec = RelaySpec {
+                run: a.run.clone(),
+                board: swarm.board_path().to_path_buf(),
+                domain: swarm.domain().tag().to_string(),
+                n_agents: n,
+                steps: setup.steps,
+                local,
+                remote,
+            };
+            relays.push(Relay::start(session, spec)?);
+        }
+        Ok(SliceRun {
+            slice: a.slice,
+            setup,
+            relays,
+            swarm,
+            budget: None,
+            released_at: None,
+            wall_secs: None,
+            startup_secs: t0.elapsed().as_secs_f64(),
+        })
+    }
+
+    pub fn startup_secs(&self) -> f64 {
+        self.startup_secs
+    }
+
+    /// The robots may step up to `to_step` (applied at once if released, else at release).
+    pub fn set_budget(&mut self, to_step: u64) -> Result<(), String> {
+        self.budget = Some(to_step);
+        if self.released_at.is_some() {
+            self.swarm.grant(to_step.saturating_add(1)).map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+
+    /// Step 0 may start: every link of the slice must be connected (bounded), then the
+    /// budget (the whole run unless the orchestrator set one) is granted.
+    pub fn release(&mut self) -> Result<(), String> {
+        let until = Instant::now() + CONNECT_TIMEOUT;
+        while let Some(r) = self.relays.iter().find(|r| !r.connected()) {
+            if let Some(e) = r.failure() {
+                return Err(e);
+            }
+            if Instant::now() >= until {
+                return Err(format!(
+                    "the link of robots {} <-> {} did not connect within {} s",
+                    r.local,
+                    r.remote,
+                    CONNECT_TIMEOUT.as_secs()
+                ));
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        self.released_at = Some(Instant::now());
+        let to_step = self.budget.unwrap_or(self.setup.steps);
+        self.swarm.grant(to_step.saturating_add(1)).map_err(|e| e.to_string())
+    }
+
+    /// One look at the slice: `Ok(true)` once every robot completed the last step.
+    pub fn tick(&mut self) -> Result<bool, String> {
+        if self.wall_secs.is_some() {
+            return Ok(true);
+        }
+        if let Some(e) = self.relays.iter().find_map(Relay::failure) {
+            return Err(e);
+        }
+        let done = self.swarm.tick(self.setup.steps + 1).map_err(|e| e.to_string())?;
+        if done {
+            self.wall_secs = Some(self.released_at.map_or(0.0, |t| t.elapsed().as_secs_f64()));
+        }
+        Ok(done)
+    }
+
+    /// The slowest and fastest robot's last completed step (0 before step 0 completed).
+    pub fn steps_min_max(&self) -> (u64, u64) {
+        let b = self.swarm.board();
+        let p: Vec<u64> = self
+            .swarm
+            .local()
+            .map(|j| b.slot(j).progress.load(std::sync::atomic::Ordering::Acquire).saturating_sub(1))
+            .collect();
+        (p.iter().copied().min().unwrap_or(0), p.iter().copied().max().unwrap_or(0))
+    }
+
+    /// What the slice's robots recorded: every frame the whole slice completed.
+    pub fn recording(&self, run: &str) -> SliceRecording {
+        let b = self.swarm.board();
+        let done = self.swarm.progress();
+        let records: Vec<Vec<[f64; 3]>> = self.swarm.local().map(|j| b.records(j)).collect();
+        let mut steps = Vec::new();
+        let mut positions = Vec::new();
+        for (f, step) in self.setup.recorded_steps().into_iter().enumerate() {
+            if step >= done {
+                break;
+            }
+            steps.push(step);
+            positions.extend(records.iter().map(|r| r[f]));
+        }
+        let states: Vec<_> = self.swarm.local().map(|j| b.state(j)).collect();
+        SliceRecording {
+            run: run.to_string(),
+            slice: self.slice,
+            steps,
+            positions,
+            final_position: states.iter().map(|s| s.position).collect(),
+            final_velocity: states.iter().map(|s| s.velocity).collect(),
+            metrics: self.swarm.local().map(|j| WireMetrics::from(&b.metrics(j))).collect(),
+            wall_secs: self.wall_secs.unwrap_or_else(|| self.released_at.map_or(0.0, |t| t.elapsed().as_secs_f64())),
+            startup_secs: self.startup_secs,
+            links: vec![],
+        }
+    }
+
+    /// Stops the relays and the robots and releases every resource of the slice.
+    pub fn stop(mut self) {
+        for r in &mut self.relays {
+            r.stop();
+        }
+        self.swarm.shutdown();
+    }
+}
