@@ -109,7 +109,11 @@ impl RobotFaults {
 
     /// Whether this robot loses the incoming step-`step` message from a neighbour
     /// (`side` 0 = left, 1 = right) by its own drop fault.
+    #[inline]
     pub fn drops_incoming(&mut self, step: u64, side: usize) -> bool {
+        if self.records.is_empty() {
+            return false;
+        }
         let mut lost = false;
         for (r, _) in self.records.iter() {
             if r.kind == kind::DROP && Self::active(r, step) {
@@ -136,7 +140,11 @@ impl RobotFaults {
     }
 
     /// Actuator noise on the applied acceleration.
+    #[inline]
     pub fn actuate(&mut self, step: u64, mut a: [f64; 3]) -> [f64; 3] {
+        if self.records.is_empty() {
+            return a;
+        }
         for (r, rng) in self.records.iter_mut() {
             if r.kind == kind::ACTUATOR_NOISE && Self::active(r, step) {
                 for (i, c) in a.iter_mut().enumerate() {

@@ -281,6 +281,29 @@ fn killed_orchestrator(events: EventMechanism) {
     assert_eq!(cleanup_stale_domains(&tag).unwrap(), 0);
 }
 
+/// A robot killed while iceoryx2 was creating its node leaves a monitor without details,
+/// which iceoryx2's own cleanup misses; the stale sweep must still remove the domain.
+#[test]
+fn node_killed_during_creation_is_cleaned_as_stale() {
+    let tag = unique_tag("halfborn");
+    let domain = Domain::new(&tag).unwrap();
+    let mut cmd = child_command("half-born", &domain);
+    cmd.stdout(Stdio::piped());
+    let children = Children::spawn(vec![cmd], Duration::from_secs(30));
+    let ready =
+        BufReader::new(children.take_stdout(0)).lines().map_while(Result::ok).any(|line| line.contains("READY"));
+    assert!(ready, "child did not get ready");
+    let (status, timed_out) = children.wait_all();
+    assert!(!timed_out && status[0].is_some_and(|s| s.success()), "child failed: {status:?}");
+    let left = domain.leftover_files();
+    assert!(
+        left.iter().any(|p| p.to_string_lossy().ends_with(".node_monitor")),
+        "the child left no half-created node: {left:#?}"
+    );
+    assert_eq!(cleanup_stale_domains(&tag).unwrap(), 1);
+    assert_no_leftovers(&domain);
+}
+
 #[test]
 fn wait_ready_names_missing_agents() {
     let tag = unique_tag("ready");

@@ -2,12 +2,13 @@
 //! sampled targets, each follower's forcing, the start state, the step and the windows.
 //! The simulator and the multi-process runtime both start from a `Setup`.
 
+use wavechain_agent::integrate::Kinematics;
 use wavechain_agent::law::{self, LawContext, LawSpec};
 use wavechain_agent::metrics::Windows;
 use wavechain_config::{first_step_at, Refine, Scenario};
 use wavechain_leader::plan::x_of;
 use wavechain_leader::refine::{self, RefineError};
-use wavechain_leader::{handover, scenario as plan_of, Plan, PlanError};
+use wavechain_leader::{handover, scenario as plan_of, End, Plan, PlanError};
 
 /// What the run's law is built with: the post-arrival damping (as the robots get it).
 pub fn law_context(post: &PostArrival, n_agents: usize, dt_secs: f64) -> LawContext {
@@ -175,6 +176,20 @@ impl Setup {
             velocities,
         )?;
         refined(s, plan, positions, velocities)
+    }
+
+    /// Leader `end`'s replay table over `steps` from `plan`, the plan of leg `leg` (leg 0:
+    /// the setup's own plan, on the run's clock; a later leg on its own clock). The one
+    /// copy of the tabulation: the runtime writes these entries on the board and the
+    /// simulator steps its leaders from them, so both replay the same bits.
+    pub fn replay(&self, plan: &Plan, leg: usize, end: End, steps: std::ops::RangeInclusive<u64>) -> Vec<Kinematics> {
+        steps
+            .map(|k| {
+                let t = if leg == 0 { self.t_of(k) } else { self.leg_time(leg, k) };
+                let s = plan.leader(end, t);
+                Kinematics { position: s.position, velocity: s.velocity, acceleration: s.acceleration }
+            })
+            .collect()
     }
 
     /// A leg's own clock at `step`: `(step - handover_step) dt`.

@@ -114,21 +114,30 @@ pub fn max_error(positions: impl Iterator<Item = [f64; 3]>, targets: &[[f64; 3]]
     positions.zip(targets).map(|(z, p)| norm(std::array::from_fn(|d| z[d] - p[d]))).fold(0.0f64, f64::max)
 }
 
-/// The leaders' source: leg 0's plan is the setup's; later legs' are made at hand-over.
-struct Leaders<'a> {
-    setup: &'a Setup,
-    leg: usize,
-    plan: Option<Plan>,
+/// The leaders' replay, tabulated once per plan as the runtime tabulates it on the board
+/// (`Setup::replay`): leg 0's for the whole run, rewritten from each hand-over on.
+struct Leaders {
+    table: [Vec<Kinematics>; 2],
 }
 
-impl Leaders<'_> {
+impl Leaders {
+    fn new(setup: &Setup) -> Leaders {
+        Leaders { table: [End::Left, End::Right].map(|end| setup.replay(&setup.plan, 0, end, 0..=setup.steps)) }
+    }
+
+    /// Leg `leg`'s plan takes over after step `k`.
+    fn hand_over(&mut self, setup: &Setup, leg: usize, plan: &Plan, k: u64) {
+        for (side, end) in [(LEFT, End::Left), (RIGHT, End::Right)] {
+            let tail = setup.replay(plan, leg, end, k + 1..=setup.steps);
+            let from = (k + 1) as usize;
+            self.table[side].truncate(from);
+            self.table[side].extend(tail);
+        }
+    }
+
+    #[inline]
     fn sample(&self, side: usize, step: u64) -> Kinematics {
-        let end = if side == LEFT { End::Left } else { End::Right };
-        let s = match &self.plan {
-            None => self.setup.plan.leader(end, self.setup.t_of(step)),
-            Some(p) => p.leader(end, self.setup.leg_time(self.leg, step)),
-        };
-        Kinematics { position: s.position, velocity: s.velocity, acceleration: s.acceleration }
+        self.table[side][step as usize]
     }
 }
 
@@ -160,7 +169,7 @@ pub fn simulate_with_faults(setup: &Setup, faults: &[FaultRecord], progress: &mu
     let mut chain = Chain::new(setup, faults);
     let mut rec = Recording::new(setup);
     let mut leg_windows = LegWindows::new(setup);
-    let mut leaders = Leaders { setup, leg: 0, plan: None };
+    let mut leaders = Leaders::new(setup);
     let every = (setup.steps / 100).max(1);
     let mut steps_done = setup.steps;
     for k in 0..=setup.steps {
@@ -179,21 +188,20 @@ pub fn simulate_with_faults(setup: &Setup, faults: &[FaultRecord], progress: &mu
             rec.push_leaders(leaders.sample(LEFT, k), leaders.sample(RIGHT, k));
         }
         let handover = k > 0 && setup.leg_at(k) != setup.leg_at(k - 1);
-        let states: Vec<Kinematics> =
-            if handover || leg_windows.wants(k) { chain.robots.iter().map(Robot::state).collect() } else { Vec::new() };
         if leg_windows.wants(k) {
-            leg_windows.observe(setup, states.iter().map(|s| s.position), k);
+            leg_windows.observe(setup, chain.robots.iter().map(|r| r.state().position), k);
         }
         if k > 0 && k % every == 0 {
             progress(k);
         }
         // A leg takes over at step k: its plan starts from the chain's state at k.
         if handover {
+            let states: Vec<Kinematics> = chain.robots.iter().map(Robot::state).collect();
             let pos: Vec<[f64; 3]> = states.iter().map(|s| s.position).collect();
             let vel: Vec<[f64; 3]> = states.iter().map(|s| s.velocity).collect();
             let leg = setup.leg_at(k);
             match setup.leg_plan(leg, &pos, &vel) {
-                Ok(p) => leaders = Leaders { setup, leg, plan: Some(p) },
+                Ok(p) => leaders.hand_over(setup, leg, &p, k),
                 Err(e) => {
                     tracing::error!("leg {leg}: no plan from the state at step {k}: {e}");
                     steps_done = k;

@@ -1,5 +1,6 @@
-//! Read-only looks at the file system and process limits. Nothing here deletes a file:
-//! removal always goes through iceoryx2.
+//! Looks at the file system and process limits. Removal goes through iceoryx2, with one
+//! exception: the monitor of a node that died before writing its details
+//! ([`remove_dead_node_monitor`]), which iceoryx2 0.10 cannot find.
 
 use std::collections::BTreeSet;
 use std::os::fd::BorrowedFd;
@@ -149,4 +150,20 @@ pub(super) fn set_cloexec_on_domain_fds(prefix: &str) -> usize {
         }
     }
     changed
+}
+
+/// Removes the monitor files (`<prefix><node id>.node_monitor*`) of a node whose monitor
+/// reports it dead and whose details were never written. Returns how many were removed.
+pub(super) fn remove_dead_node_monitor(prefix: &str, node_id: u128) -> std::io::Result<usize> {
+    let stem = format!("{prefix}{node_id}.node_monitor");
+    let mut removed = 0;
+    for path in all_matching(&mut |name| name.starts_with(&stem)) {
+        match std::fs::remove_file(&path) {
+            Ok(()) => removed += 1,
+            // Another process's cleanup got there first.
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(removed)
 }

@@ -75,7 +75,7 @@ use std::sync::Once;
 use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
-use iceoryx2::node::{Node, NodeState};
+use iceoryx2::node::{Node, NodeState, NodeView};
 use iceoryx2::prelude::{CallbackProgression, LogLevel, MessagingPattern};
 use iceoryx2::service::Service;
 
@@ -601,6 +601,19 @@ fn cleanup_dead_nodes_as<S: Service>(domain: &Domain) -> Result<usize, Transport
     let mut failures = Vec::new();
     Node::<S>::list(&domain.config, |state| {
         if let NodeState::Dead(view) = state {
+            if view.details().is_none() {
+                // A node that died while being created, before it wrote its details:
+                // iceoryx2 0.10 then cleans up under its *global* config (default prefix
+                // and root), misses this domain's files and leaves the node's monitor
+                // behind for good. Its monitor says dead (no process holds its lock), so
+                // nothing uses those files: remove them by name.
+                match fs::remove_dead_node_monitor(&domain.prefix, view.id().value()) {
+                    Ok(0) => {}
+                    Ok(_) => cleaned += 1,
+                    Err(e) => failures.push(e.to_string()),
+                }
+                return CallbackProgression::Continue;
+            }
             match view.try_remove_stale_resources() {
                 Ok(()) => cleaned += 1,
                 // another process is doing it, or has done it
@@ -756,6 +769,33 @@ fn remove_orphan_services<S: Service>(domain: &Domain) -> Result<(), TransportEr
     }
     drop(node);
     Ok(())
+}
+
+/// Crash simulation for the tests of the stale-domain cleanup (not for production use).
+#[doc(hidden)]
+pub mod testing {
+    use super::*;
+
+    /// Leaves what a process killed halfway through creating its node leaves: the node's
+    /// monitor files without its details. Creates a node in `domain`, deletes every file
+    /// of the node but its monitor, and leaks the node (its drop never runs); the caller
+    /// is expected to exit without unwinding, as a killed process would.
+    pub fn leave_half_created_node(domain: &Domain) -> Result<(), TransportError> {
+        let node = iox::create_node::<Svc>(domain, "wc-half-born", None)?;
+        let id = node.id().value().to_string();
+        for path in fs::files_with_prefix(&domain.prefix) {
+            let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            if name.contains(&id) && !name.contains(".node_monitor") {
+                if path.is_dir() {
+                    let _ = std::fs::remove_dir_all(&path);
+                } else {
+                    let _ = std::fs::remove_file(&path);
+                }
+            }
+        }
+        std::mem::forget(node);
+        Ok(())
+    }
 }
 
 #[cfg(test)]

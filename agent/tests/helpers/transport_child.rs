@@ -51,6 +51,7 @@ fn main() {
             }
         }
         "orphan-owner" => run_orphan_owner(&tag, events_from_env()),
+        "half-born" => run_half_born(&tag, events_from_env()),
         other => panic!("unknown child mode {other}"),
     };
     std::process::exit(code);
@@ -150,6 +151,15 @@ fn run_chain_agent(
 }
 
 /// An orchestrator stand-in that dies with its services alive (the parent SIGKILLs it).
+/// A process killed while creating its node: leaves the node's monitor without details
+/// and exits without unwinding.
+fn run_half_born(tag: &str, events: EventMechanism) -> i32 {
+    let domain = Domain::with_events(tag, events).unwrap();
+    wavechain_agent::transport::testing::leave_half_created_node(&domain).unwrap();
+    println!("READY");
+    0
+}
+
 fn run_orphan_owner(tag: &str, events: EventMechanism) -> i32 {
     let domain = Domain::with_events(tag, events).unwrap();
     let mut services = ChainServices::create(&domain, 2).unwrap();

@@ -14,7 +14,7 @@ use wavechain_config::NeighborLoss;
 use wavechain_leader::End;
 
 use super::children::{describe_exit, Child};
-use super::{legs, LaunchOptions, RuntimeError, Swarm, TAG_BASE};
+use super::{LaunchOptions, RuntimeError, Swarm, TAG_BASE};
 use crate::setup::Setup;
 use crate::signals;
 
@@ -41,7 +41,7 @@ impl Swarm {
             .map_err(|source| BoardError::Io { path: opts.work_dir.display().to_string(), source })?;
         let board_path = opts.work_dir.join(format!("{}.board", domain.tag()));
         let replay: [Vec<Kinematics>; 2] =
-            [End::Left, End::Right].map(|end| legs::replay(&setup.plan, end, 0..=setup.steps, |k| setup.t_of(k)));
+            [End::Left, End::Right].map(|end| setup.replay(&setup.plan, 0, end, 0..=setup.steps));
         let start: Vec<Kinematics> = (0..n)
             .map(|j| Kinematics {
                 position: setup.start_position[j],

@@ -2,10 +2,7 @@
 //! the next leg's plan is made from the robots' states on the board (the simulator's
 //! `Setup::leg_plan`), and the leaders' replay is rewritten for the steps after it.
 
-use std::ops::RangeInclusive;
-
-use wavechain_agent::integrate::Kinematics;
-use wavechain_leader::{End, Plan};
+use wavechain_leader::End;
 
 use super::{RuntimeError, Swarm};
 use crate::setup::Setup;
@@ -31,26 +28,11 @@ impl Swarm {
                 reason: e.to_string(),
             })?;
             for (side, end) in [(0, End::Left), (1, End::Right)] {
-                let entries = replay(&plan, end, k + 1..=self.steps, |step| setup.leg_time(i, step));
+                let entries = setup.replay(&plan, i, end, k + 1..=self.steps);
                 self.board.write_replay(side, k + 1, &entries);
             }
             tracing::info!("leg {i}: re-planned from the chain's state at step {k}");
         }
         self.run_to_end(progress)
     }
-}
-
-/// A leader's replay entries for `steps`, `t_secs(k)` being the plan's clock at step k.
-pub(super) fn replay(
-    plan: &Plan,
-    end: End,
-    steps: RangeInclusive<u64>,
-    t_secs: impl Fn(u64) -> f64,
-) -> Vec<Kinematics> {
-    steps
-        .map(|k| {
-            let s = plan.leader(end, t_secs(k));
-            Kinematics { position: s.position, velocity: s.velocity, acceleration: s.acceleration }
-        })
-        .collect()
 }
