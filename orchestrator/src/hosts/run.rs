@@ -204,7 +204,7 @@ fn assemble(
     }
     let mut recording = Recording::new(setup);
     let replay: [Vec<Kinematics>; 2] =
-        [End::Left, End::Right].map(|end| crate::runtime::replay(&setup.plan, end, 0..=setup.steps, |k| setup.t_of(k)));
+        [End::Left, End::Right].map(|end| setup.replay(&setup.plan, 0, end, 0..=setup.steps));
     for (f, &step) in steps.iter().enumerate() {
         recording.push_leaders(replay[0][step as usize], replay[1][step as usize]);
         recording.push(

@@ -46,7 +46,6 @@ mod loss;
 mod supervise;
 
 pub use launch::{robots_speak, SliceLaunch};
-pub(crate) use legs::replay;
 
 /// Domain tags of wavechain runs start with this (stale ones are cleaned at launch).
 pub const TAG_BASE: &str = "wcrun-";
