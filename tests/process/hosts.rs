@@ -137,6 +137,12 @@ fn bad_hosts_are_refused_before_any_robot_starts() {
         let e = refused(&[ep(pa), ep(pd)], &[], &out);
         assert!(e.contains("not connected") && e.contains("--connect"), "{e}");
 
+        // What does not run across hosts yet is refused by name, before any host is asked.
+        let e = refused(&[ep(pa), ep(pb)], &["--fault", "crash:agent=5,at_step=10"], &out);
+        assert!(e.contains("faults") && e.contains("across hosts"), "{e}");
+        let e = refused(&[ep(pa), ep(pb)], &["--runtime.real-time-factor", "1"], &out);
+        assert!(e.contains("paced") && e.contains("across hosts"), "{e}");
+
         // A port in use: the daemon refuses to start, naming it.
         let held = TcpListener::bind("127.0.0.1:0").expect("bind");
         let busy = held.local_addr().expect("addr").port();

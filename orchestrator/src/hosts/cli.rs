@@ -22,6 +22,23 @@ fn before_start(e: HostError) -> CliError {
     }
 }
 
+/// What a scenario asks for that a chain across hosts cannot do yet, if anything. Each
+/// needs the hosts to share more than the cut robots' states: a fault's loss policy
+/// changes what the other side of a cut sees, a hand-over re-plans from every robot's
+/// state, pacing is a wall-clock schedule the hosts would have to share.
+fn not_across_hosts_yet(setup: &Setup) -> Option<&'static str> {
+    let s = &setup.scenario;
+    if !s.fault.is_empty() {
+        Some("faults (`[[fault]]`, `--fault`)")
+    } else if setup.legs.len() > 1 {
+        Some("re-formations (`[[legs]]`)")
+    } else if s.runtime.real_time_factor > 0.0 {
+        Some("paced runs (`runtime.real_time_factor` > 0)")
+    } else {
+        None
+    }
+}
+
 /// `wavechain host --listen tcp/ADDR:PORT [--connect ...] [--zenoh-config FILE]`.
 pub fn cmd_host(args: &HostArgs) -> Result<(), CliError> {
     let opts = DaemonOptions {
@@ -54,6 +71,11 @@ pub fn cmd_host(args: &HostArgs) -> Result<(), CliError> {
 /// (nothing is written and no robot starts before every check passed), then run to the
 /// end and written as one run directory, exactly as a one-host run writes it.
 pub fn cmd_run_hosts(setup: &Setup, args: &RunArgs) -> Result<(), CliError> {
+    if let Some(what) = not_across_hosts_yet(setup) {
+        return Err(CliError::bad_input(anyhow!(
+            "run --hosts: {what} do not run across hosts in this build (run them on one host)"
+        )));
+    }
     let req = HostsRequest {
         endpoints: args.hosts.clone(),
         sizes: args.slices.clone(),
