@@ -23,7 +23,10 @@
 
 use std::f64::consts::PI;
 
-use nalgebra::{Complex, DMatrix, DVector, SymmetricEigen};
+use std::ops::Range;
+use std::rc::Rc;
+
+use nalgebra::{Complex, DMatrix, Dyn, Matrix, RawStorage, SymmetricEigen};
 
 use crate::jet::{const3, mul3, Jet, Jet3};
 use crate::plan::{End, Plan};
@@ -50,8 +53,8 @@ impl Correction {
         let g = PI / ts;
         let x = g * t_secs;
         let mut sum = [Jet::ZERO; 3];
-        for (i, c) in self.coefficients.iter().enumerate() {
-            let b = harmonic((i + 1) as f64, g, x);
+        for ((i, c), (s, co)) in self.coefficients.iter().enumerate().zip(Harmonics::new(x)) {
+            let b = harmonic_jet((i + 1) as f64, g, s, co);
             for d in 0..3 {
                 sum[d] = sum[d] + b * c[d];
             }
@@ -65,9 +68,34 @@ fn window(g: f64, x: f64) -> Jet {
     Jet::new(x, g, 0.0).sin().powi(4)
 }
 
-/// `sin(m x)` with `x = g t`, on jets in t.
-fn harmonic(m: f64, g: f64, x: f64) -> Jet {
-    let (s, c) = (m * x).sin_cos();
+/// `(sin(m x), cos(m x))` for `m = 1, 2, ...` by the rotation recurrence: one `sin_cos`
+/// for all of them (the plan is evaluated, and the basis tabled, at every step with up to
+/// 300 harmonics per leader). The rounding grows about linearly in m, like that of the
+/// argument `m x` itself: below 1e-13 for m <= 300.
+struct Harmonics {
+    step: (f64, f64),
+    next: (f64, f64),
+}
+
+impl Harmonics {
+    fn new(x: f64) -> Harmonics {
+        let step = x.sin_cos();
+        Harmonics { step, next: step }
+    }
+}
+
+impl Iterator for Harmonics {
+    type Item = (f64, f64);
+    fn next(&mut self) -> Option<(f64, f64)> {
+        let (s, c) = self.next;
+        let (s1, c1) = self.step;
+        self.next = (s * c1 + c * s1, c * c1 - s * s1);
+        Some((s, c))
+    }
+}
+
+/// `sin(m x)` with `x = g t`, on jets in t, from `(sin(m x), cos(m x))`.
+fn harmonic_jet(m: f64, g: f64, s: f64, c: f64) -> Jet {
     let mg = m * g;
     Jet::new(s, mg * c, -mg * mg * s)
 }
@@ -207,46 +235,60 @@ pub fn refine(
         return Ok(plan.with_corrections([None, None], report));
     }
     let a = response_matrix(&modes, &bases, n_a, gain, dt);
-    let gram = a.tr_mul(&a);
+    // `a^T a` as a blocked product (`tr_mul` takes one dot product per entry: at N = 1000
+    // that was a third of the refinement).
+    let at = a.transpose();
+    let gram = &at * &a;
     let eig = SymmetricEigen::new(gram);
     let lambda: Vec<f64> = eig.eigenvalues.iter().map(|l| l.max(0.0)).collect();
     let lambda_max = lambda.iter().cloned().fold(0.0, f64::max);
     if lambda_max <= 0.0 {
         return Ok(plan.with_corrections([None, None], report));
     }
-    let projected: Vec<DVector<f64>> = r0.iter().map(|r| eig.eigenvectors.tr_mul(&a.tr_mul(r))).collect();
-    let accel_tables: Vec<DMatrix<f64>> = bases.iter().map(|b| b.accel_table(dt)).collect();
+    let projected = eig.eigenvectors.tr_mul(&(&at * &r0));
+    // The two-sided plan's leaders share one basis: sample it once.
+    let mut tables: Vec<Rc<BasisTables>> = Vec::new();
+    for b in &bases {
+        let same = bases.iter().zip(&tables).find(|(o, _)| o.same_samples(b)).map(|(_, t)| Rc::clone(t));
+        tables.push(same.unwrap_or_else(|| Rc::new(b.tables(dt))));
+    }
 
     // The ridge ladder: predicted residual and leader effort per rung (cheap), then the
     // follower effort and the model's own residual for the best rungs (one chain run each).
+    // Every rung's coefficients (3 columns per rung), predicted state and correction
+    // accelerations come out of one matrix product each.
+    let ridges: Vec<f64> = (-16..=-1).map(|e| 10f64.powf(f64::from(e))).collect();
+    let scaled = DMatrix::from_fn(lambda.len(), 3 * ridges.len(), |i, col| {
+        -projected[(i, col % 3)] / (lambda[i] + ridges[col / 3] * lambda_max)
+    });
+    let y_all = &eig.eigenvectors * scaled;
+    let predicted_all = &a * &y_all;
+    let accel_all: Vec<DMatrix<f64>> =
+        bases.iter().zip(&tables).map(|(b, t)| &t.accel * y_all.rows(b.offset, b.len)).collect();
     let mut rungs = Vec::new();
-    for e in (-16..=-1).map(f64::from) {
-        let ridge = 10f64.powf(e);
-        let mu = ridge * lambda_max;
-        let y: Vec<DVector<f64>> = projected
-            .iter()
-            .map(|p| {
-                let scaled = DVector::from_iterator(p.len(), p.iter().zip(&lambda).map(|(p, l)| -p / (l + mu)));
-                &eig.eigenvectors * scaled
-            })
-            .collect();
-        let predicted: Vec<DVector<f64>> = r0.iter().zip(&y).map(|(r, y)| r + &a * y).collect();
-        let corrections = corrections_of(&bases, &y);
-        let leader = base.accel_max_with(&bases, &accel_tables, &y);
+    for (i, &ridge) in ridges.iter().enumerate() {
+        let cols = 3 * i..3 * i + 3;
+        let leader = base.accel_max_with(&bases, &accel_all, cols.clone());
         if leader <= leader_before * (1.0 + opts.max_accel_growth) {
-            rungs.push((modes.bound(&predicted), ridge, corrections, leader));
+            let mut predicted = predicted_all.columns(cols.start, 3).into_owned();
+            predicted += &r0;
+            rungs.push((modes.bound(&predicted), ridge, cols, leader));
         }
     }
     rungs.sort_by(|x, y| x.0.total_cmp(&y.0));
-    for (_, ridge, corrections, leader) in rungs.into_iter().take(4) {
+    for (_, ridge, cols, leader) in rungs.into_iter().take(4) {
+        let y = y_all.columns(cols.start, 3);
+        // The corrections at the steps 1 ..= samples (zero at the others).
+        let values: Vec<DMatrix<f64>> =
+            bases.iter().zip(&tables).map(|(b, t)| &t.value * y.rows(b.offset, b.len)).collect();
         let deviation = |k: usize| {
             let (mut l, mut r) = base.deviation(k);
-            let t = k as f64 * dt;
-            for (b, corr) in bases.iter().zip(&corrections) {
-                let v = corr.eval(t);
-                let dst = if b.end == End::Left { &mut l } else { &mut r };
-                for d in 0..3 {
-                    dst[d] += v[d].v;
+            for (b, v) in bases.iter().zip(&values) {
+                if (1..=v.nrows()).contains(&k) {
+                    let dst = if b.end == End::Left { &mut l } else { &mut r };
+                    for d in 0..3 {
+                        dst[d] += v[(k - 1, d)];
+                    }
                 }
             }
             (l, r)
@@ -256,14 +298,8 @@ pub fn refine(
         if after.accel_max > before.accel_max * (1.0 + opts.max_accel_growth) || residual >= residual_before {
             continue;
         }
-        let (mut du, mut ddu) = (0.0f64, 0.0f64);
-        for corr in &corrections {
-            for k in 0..=n_a {
-                let j = corr.eval(k as f64 * dt);
-                du = du.max(norm([j[0].v, j[1].v, j[2].v]));
-                ddu = ddu.max(norm([j[0].dd, j[1].dd, j[2].dd]));
-            }
-        }
+        let du = values.iter().map(row_norm_max).fold(0.0, f64::max);
+        let ddu = accel_all.iter().map(|acc| row_norm_max(&acc.columns(cols.start, 3))).fold(0.0, f64::max);
         report.basis = [End::Left, End::Right].map(|end| bases.iter().find(|b| b.end == end).map_or(0, |b| b.len));
         report.residual_after = residual;
         report.correction_max = du;
@@ -272,7 +308,7 @@ pub fn refine(
         report.follower_accel_max[1] = after.accel_max;
         report.ridge = ridge;
         let mut slots = [None, None];
-        for (b, corr) in bases.iter().zip(corrections) {
+        for (b, corr) in bases.iter().zip(corrections_of(&bases, &y)) {
             slots[b.end as usize] = Some(corr);
         }
         return Ok(plan.with_corrections(slots, report));
@@ -290,7 +326,18 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 }
 
 fn norm(a: [f64; 3]) -> f64 {
-    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+    norm2(a).sqrt()
+}
+
+/// The squared norm: peaks are taken on it and rooted once (the root is monotone and
+/// correctly rounded, so the peak is the same number).
+fn norm2(a: [f64; 3]) -> f64 {
+    a[0] * a[0] + a[1] * a[1] + a[2] * a[2]
+}
+
+/// The largest norm of a row of an n x 3 matrix.
+fn row_norm_max<S: RawStorage<f64, Dyn, Dyn>>(m: &Matrix<f64, Dyn, Dyn, S>) -> f64 {
+    (0..m.nrows()).map(|k| norm2([m[(k, 0)], m[(k, 1)], m[(k, 2)]])).fold(0.0, f64::max).sqrt()
 }
 
 /// The continuum plan's leader deviations `u(t_k) - p_end` and accelerations at the steps
@@ -320,15 +367,13 @@ impl LeaderTables {
         self.accel.iter().flatten().map(|a| norm(*a)).fold(0.0, f64::max)
     }
 
-    /// Peak leader acceleration with the corrections `y` (scaled coefficients).
-    fn accel_max_with(&self, bases: &[Basis], tables: &[DMatrix<f64>], y: &[DVector<f64>]) -> f64 {
+    /// Peak leader acceleration with the corrections whose accelerations at the steps
+    /// `1 ..= samples` are the columns `cols` of `extra` (one matrix per basis).
+    fn accel_max_with(&self, bases: &[Basis], extra: &[DMatrix<f64>], cols: Range<usize>) -> f64 {
         let mut peak = 0.0f64;
         for end in [End::Left, End::Right] {
             let base = &self.accel[end as usize];
-            let extra = bases.iter().zip(tables).find(|(b, _)| b.end == end).map(|(b, table)| {
-                let coef = DMatrix::from_fn(b.len, 3, |m, d| y[d][b.offset + m]);
-                table * coef
-            });
+            let extra = bases.iter().zip(extra).find(|(b, _)| b.end == end).map(|(_, e)| e.columns(cols.start, 3));
             for (k, a) in base.iter().enumerate() {
                 let mut a = *a;
                 if let Some(extra) = &extra {
@@ -338,10 +383,10 @@ impl LeaderTables {
                         }
                     }
                 }
-                peak = peak.max(norm(a));
+                peak = peak.max(norm2(a));
             }
         }
-        peak
+        peak.sqrt()
     }
 }
 
@@ -378,7 +423,7 @@ fn run_chain(
     let mut peak = 0.0f64;
     for (j, aj) in a.iter_mut().enumerate().take(n - 1).skip(1) {
         *aj = law(&w, j);
-        peak = peak.max(norm(*aj));
+        peak = peak.max(norm2(*aj));
     }
     let mut vh = vec![[0.0; 3]; n];
     for k in 0..steps {
@@ -391,13 +436,13 @@ fn run_chain(
         (w[0], w[n - 1]) = leaders(k + 1);
         for j in 1..n - 1 {
             a[j] = law(&w, j);
-            peak = peak.max(norm(a[j]));
+            peak = peak.max(norm2(a[j]));
             for i in 0..3 {
                 v[j][i] = vh[j][i] + half * a[j][i];
             }
         }
     }
-    ChainRun { w, v, accel_max: peak }
+    ChainRun { w, v, accel_max: peak.sqrt() }
 }
 
 /// The normal modes of the M followers with both leaders held:
@@ -430,12 +475,12 @@ impl Modes {
         self.scale * self.sines[(j * k) % self.sines.len()]
     }
 
-    /// The followers' state in modal coordinates, per dimension.
-    fn state(&self, run: &ChainRun) -> [DVector<f64>; 3] {
+    /// The followers' state in modal coordinates: column d is dimension d.
+    fn state(&self, run: &ChainRun) -> DMatrix<f64> {
         let m = self.m;
         let dt_over_sin = |k: usize| self.dt / self.theta[k - 1].sin();
-        std::array::from_fn(|d| {
-            let mut r = DVector::zeros(2 * m);
+        let mut r = DMatrix::zeros(2 * m, 3);
+        for d in 0..3 {
             for k in 1..=m {
                 let (mut xi, mut eta) = (0.0, 0.0);
                 for j in 1..=m {
@@ -443,19 +488,19 @@ impl Modes {
                     xi += p * run.w[j][d];
                     eta += p * run.v[j][d];
                 }
-                r[2 * (k - 1)] = xi;
-                r[2 * (k - 1) + 1] = eta * dt_over_sin(k);
+                r[(2 * (k - 1), d)] = xi;
+                r[(2 * (k - 1) + 1, d)] = eta * dt_over_sin(k);
             }
-            r
-        })
+        }
+        r
     }
 
-    /// `sqrt(2/(M+1)) sum_k |mode k|` over the three dimensions: no follower strays
-    /// further from its target after arrival.
-    fn bound(&self, r: &[DVector<f64>]) -> f64 {
+    /// `sqrt(2/(M+1)) sum_k |mode k|` over the three dimensions (the columns of a
+    /// [`Modes::state`]): no follower strays further from its target after arrival.
+    fn bound(&self, r: &DMatrix<f64>) -> f64 {
         (0..self.m)
             .map(|k| {
-                let s: f64 = r.iter().map(|r| r[2 * k] * r[2 * k] + r[2 * k + 1] * r[2 * k + 1]).sum();
+                let s: f64 = r.column_iter().map(|r| r[2 * k] * r[2 * k] + r[2 * k + 1] * r[2 * k + 1]).sum();
                 s.sqrt()
             })
             .sum::<f64>()
@@ -486,6 +531,11 @@ impl Basis {
         (len > 0).then_some(Basis { end, settle, len, samples, offset: 0 })
     }
 
+    /// Whether `other` is the same functions at the same steps.
+    fn same_samples(&self, other: &Basis) -> bool {
+        (self.settle, self.len, self.samples) == (other.settle, other.len, other.samples)
+    }
+
     fn g(&self) -> f64 {
         PI / self.settle
     }
@@ -497,23 +547,51 @@ impl Basis {
         w * w
     }
 
-    /// Second derivatives of the basis functions (divided by their weights) at steps
-    /// `1 ..= samples`.
-    fn accel_table(&self, dt: f64) -> DMatrix<f64> {
+    /// The basis functions and their second derivatives (divided by their weights) at
+    /// the steps `1 ..= samples`, once: every rung and chain run reads them.
+    fn tables(&self, dt: f64) -> BasisTables {
         let g = self.g();
-        DMatrix::from_fn(self.samples, self.len, |k, m| {
-            let x = g * ((k + 1) as f64 * dt);
-            (window(g, x) * harmonic((m + 1) as f64, g, x)).dd / self.weight(m + 1)
-        })
+        let weights: Vec<f64> = (1..=self.len).map(|m| self.weight(m)).collect();
+        let mut value = DMatrix::zeros(self.samples, self.len);
+        let mut accel = DMatrix::zeros(self.samples, self.len);
+        // The harmonics come a step at a time (a row) but the tables are stored by column:
+        // a block of rows at a time keeps the writes in cache.
+        const BLOCK: usize = 32;
+        let mut block = vec![(0.0, 0.0); BLOCK * self.len];
+        for k0 in (0..self.samples).step_by(BLOCK) {
+            let rows = BLOCK.min(self.samples - k0);
+            for r in 0..rows {
+                let x = g * ((k0 + r + 1) as f64 * dt);
+                let win = window(g, x);
+                for (i, (s, c)) in Harmonics::new(x).take(self.len).enumerate() {
+                    let f = win * harmonic_jet((i + 1) as f64, g, s, c);
+                    block[i * BLOCK + r] = (f.v / weights[i], f.dd / weights[i]);
+                }
+            }
+            for i in 0..self.len {
+                for (r, &(v, a)) in block[i * BLOCK..i * BLOCK + rows].iter().enumerate() {
+                    value[(k0 + r, i)] = v;
+                    accel[(k0 + r, i)] = a;
+                }
+            }
+        }
+        BasisTables { value, accel }
     }
 }
 
-fn corrections_of(bases: &[Basis], y: &[DVector<f64>]) -> Vec<Correction> {
+/// A basis sampled at its steps `1 ..= samples` (rows), one column per function.
+struct BasisTables {
+    value: DMatrix<f64>,
+    accel: DMatrix<f64>,
+}
+
+/// The corrections whose scaled coefficients are the columns of `y` (one per dimension).
+fn corrections_of<S: RawStorage<f64, Dyn, Dyn>>(bases: &[Basis], y: &Matrix<f64, Dyn, Dyn, S>) -> Vec<Correction> {
     bases
         .iter()
         .map(|b| Correction {
             settle_secs: b.settle,
-            coefficients: (0..b.len).map(|m| std::array::from_fn(|d| y[d][b.offset + m] / b.weight(m + 1))).collect(),
+            coefficients: (0..b.len).map(|m| std::array::from_fn(|d| y[(b.offset + m, d)] / b.weight(m + 1))).collect(),
         })
         .collect()
 }
@@ -586,6 +664,56 @@ mod tests {
     }
 
     #[test]
+    fn harmonics_match_sin_cos() {
+        for x in [1e-3, 0.4, 1.0, 2.5, PI - 1e-3] {
+            for (i, (s, c)) in Harmonics::new(x).take(300).enumerate() {
+                let (s0, c0) = ((i + 1) as f64 * x).sin_cos();
+                assert!((s - s0).abs() < 1e-13 && (c - c0).abs() < 1e-13, "x {x} m {}: {s} {c} vs {s0} {c0}", i + 1);
+            }
+        }
+    }
+
+    /// The refinement models its corrections by tables of the basis; the plan evaluates
+    /// them with `Correction::eval`: the chain driven by the refined plan's own leaders
+    /// must leave the residual the report predicts.
+    #[test]
+    fn refined_plan_leaves_the_reported_residual() {
+        for (preset, method) in [("circle", "two-sided"), ("knot", "one-sided")] {
+            let n = 60;
+            let source = wavechain_config::Source {
+                preset: Some(preset.to_string()),
+                file: None,
+                overrides: vec![("agents".into(), n.to_string()), ("method".into(), method.into())],
+            };
+            let s = wavechain_config::load(&source).expect("preset loads");
+            let plan = crate::scenario::plan(&s).expect("preset plans");
+            let (positions, velocities) = plan.start_state(n);
+            let chain = Chain { n_agents: n, dt_secs: s.dt_secs() };
+            let plan = refine(plan, chain, &positions, &velocities, &Options::default()).expect("refines");
+            let report = plan.refinement().expect("a report").clone();
+            assert!(report.residual_after < 1e-2 * report.residual_before, "{preset}: {report:?}");
+            let (c, dt) = (plan.wave_speed(), chain.dt_secs);
+            let h = 1.0 / (n as f64 - 1.0);
+            let targets = plan.target_points(n);
+            let w0: Vec<[f64; 3]> = positions.iter().zip(&targets).map(|(z, p)| sub(*z, *p)).collect();
+            let leaders = |k: usize| {
+                let t = k as f64 * dt;
+                (
+                    sub(plan.leader(End::Left, t).position, targets[0]),
+                    sub(plan.leader(End::Right, t).position, targets[n - 1]),
+                )
+            };
+            let n_a = report.arrival_step as usize;
+            let run = run_chain((c / h) * (c / h), dt, n_a, &w0, &velocities, &leaders);
+            let modes = Modes::new(n - 2, dt * c / h, dt);
+            let residual = modes.bound(&modes.state(&run));
+            let diff = (residual - report.residual_after).abs();
+            assert!(diff <= 1e-6 * report.residual_after, "{preset}: {residual} vs {}", report.residual_after);
+            assert!((run.accel_max - report.follower_accel_max[1]).abs() <= 1e-9 * run.accel_max);
+        }
+    }
+
+    #[test]
     fn geometric_sum_matches_direct_sum() {
         for alpha in [0.0, 1e-13, 0.3, -2.0, 2.0 * PI, 3.1] {
             let direct: Complex<f64> = (1..=57).map(|j| Complex::from_polar(1.0, alpha * j as f64)).sum();
@@ -624,7 +752,8 @@ mod tests {
                     }
                 };
                 let run = run_chain(gain, dt, n_a, &vec![[0.0; 3]; n], &vec![[0.0; 3]; n], &leaders);
-                let r = &modes.state(&run)[0];
+                let state = modes.state(&run);
+                let r = state.column(0);
                 let col = a.column(b.offset + mm - 1);
                 let scale = r.norm().max(1e-300);
                 assert!((r - col).norm() < 1e-9 * scale, "{:?} m={mm}: {r} vs {col}", b.end);
