@@ -20,6 +20,10 @@
 //! rotation by `theta_k`, and a basis function is a sum of five complex exponentials, so
 //! its response is a sum of geometric series). The real simulator validates the model
 //! in the tests.
+//!
+//! The basis is sampled once into tables (values and accelerations at every step) that
+//! the whole ridge ladder and the chain runs share, as matrix products;
+//! `leader/examples/refine_time.rs` times the refinement on the issue-#12 scenarios.
 
 use std::f64::consts::PI;
 
@@ -619,30 +623,48 @@ fn response_matrix(modes: &Modes, bases: &[Basis], n_a: usize, gain: f64, dt: f6
     for k in 1..=m {
         let theta = modes.theta[k - 1];
         let turn = Complex::from_polar(1.0, n_a as f64 * theta);
-        for b in bases {
+        // `turn * sum` per basis function: the same for bases with the same samples (the
+        // two-sided plan's leaders), which differ only in `coef`.
+        let mut turned: Vec<Vec<Complex<f64>>> = Vec::with_capacity(bases.len());
+        for (i, b) in bases.iter().enumerate() {
+            let shared = bases[..i].iter().position(|o| o.same_samples(b)).map(|j| turned[j].clone());
+            turned.push(shared.unwrap_or_else(|| turned_sums(b, theta, turn, dt)));
+        }
+        for (b, turned) in bases.iter().zip(&turned) {
             let j_in = if b.end == End::Left { 1 } else { m };
             let coef = dt * dt * gain * modes.phi(k, j_in) / theta.sin();
-            let gamma = b.g() * dt;
-            // T(p) = sum_j sin(p gamma j) e^{-i j theta}, p = 0 ..= len + 4; T(-p) = -T(p).
-            let t: Vec<Complex<f64>> = (0..=b.len + 4)
-                .map(|p| {
-                    let pg = p as f64 * gamma;
-                    (geometric(pg - theta, b.samples) - geometric(-pg - theta, b.samples)) / Complex::new(0.0, 2.0)
-                })
-                .collect();
-            let tp = |p: i64| if p >= 0 { t[p as usize] } else { -t[(-p) as usize] };
-            for mm in 1..=b.len {
-                let q = mm as i64;
-                // sin^4 x sin(m x) = 3/8 sin(m x) - 1/4 (sin((m+2)x) + sin((m-2)x))
-                //                    + 1/16 (sin((m+4)x) + sin((m-4)x)).
-                let sum = tp(q) * 0.375 - (tp(q + 2) + tp(q - 2)) * 0.25 + (tp(q + 4) + tp(q - 4)) * 0.0625;
-                let s = turn * sum * (coef / b.weight(mm));
+            for (mm, ts) in (1..=b.len).zip(turned) {
+                let s = ts * (coef / b.weight(mm));
                 a[(2 * (k - 1), b.offset + mm - 1)] = s.im;
                 a[(2 * (k - 1) + 1, b.offset + mm - 1)] = s.re;
             }
         }
     }
     a
+}
+
+/// `e^{i n_a theta} sum_j u_j e^{-i j theta}` for each function u of the basis `b` (from
+/// rest: the mode's response up to `coef`), `turn = e^{i n_a theta}`.
+fn turned_sums(b: &Basis, theta: f64, turn: Complex<f64>, dt: f64) -> Vec<Complex<f64>> {
+    let gamma = b.g() * dt;
+    // T(p) = sum_j sin(p gamma j) e^{-i j theta}, p = 0 ..= len + 4; T(-p) = -T(p).
+    let t: Vec<Complex<f64>> = (0..=b.len + 4)
+        .map(|p| {
+            let pg = p as f64 * gamma;
+            // z / (2i) = (Im z - i Re z) / 2, exactly.
+            let z = geometric(pg - theta, b.samples) - geometric(-pg - theta, b.samples);
+            Complex::new(0.5 * z.im, -0.5 * z.re)
+        })
+        .collect();
+    let tp = |p: i64| if p >= 0 { t[p as usize] } else { -t[(-p) as usize] };
+    (1..=b.len as i64)
+        .map(|q| {
+            // sin^4 x sin(m x) = 3/8 sin(m x) - 1/4 (sin((m+2)x) + sin((m-2)x))
+            //                    + 1/16 (sin((m+4)x) + sin((m-4)x)).
+            let sum = tp(q) * 0.375 - (tp(q + 2) + tp(q - 2)) * 0.25 + (tp(q + 4) + tp(q - 4)) * 0.0625;
+            turn * sum
+        })
+        .collect()
 }
 
 #[cfg(test)]
