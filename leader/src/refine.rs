@@ -26,7 +26,6 @@
 //! `leader/examples/refine_time.rs` times the refinement on the issue-#12 scenarios.
 
 use std::f64::consts::PI;
-
 use std::ops::Range;
 use std::rc::Rc;
 
