@@ -21,9 +21,9 @@
 //! its response is a sum of geometric series). The real simulator validates the model
 //! in the tests.
 //!
-//! The basis is sampled once into tables (values and accelerations at every step) that
-//! the whole ridge ladder and the chain runs share, as matrix products;
-//! `leader/examples/refine_time.rs` times the refinement on the issue-#12 scenarios.
+//! The basis accelerations are tabled once and the whole ridge ladder is a few matrix
+//! products on them; `leader/examples/refine_time.rs` times the refinement on the
+//! issue-#12 scenarios.
 
 use std::f64::consts::PI;
 use std::ops::Range;
@@ -250,10 +250,10 @@ pub fn refine(
     }
     let projected = eig.eigenvectors.tr_mul(&(&at * &r0));
     // The two-sided plan's leaders share one basis: sample it once.
-    let mut tables: Vec<Rc<BasisTables>> = Vec::new();
+    let mut tables: Vec<Rc<DMatrix<f64>>> = Vec::new();
     for b in &bases {
         let same = bases.iter().zip(&tables).find(|(o, _)| o.same_samples(b)).map(|(_, t)| Rc::clone(t));
-        tables.push(same.unwrap_or_else(|| Rc::new(b.tables(dt))));
+        tables.push(same.unwrap_or_else(|| Rc::new(b.accel_table(dt))));
     }
 
     // The ridge ladder: predicted residual and leader effort per rung (cheap), then the
@@ -267,7 +267,7 @@ pub fn refine(
     let y_all = &eig.eigenvectors * scaled;
     let predicted_all = &a * &y_all;
     let accel_all: Vec<DMatrix<f64>> =
-        bases.iter().zip(&tables).map(|(b, t)| &t.accel * y_all.rows(b.offset, b.len)).collect();
+        bases.iter().zip(&tables).map(|(b, t)| t.as_ref() * y_all.rows(b.offset, b.len)).collect();
     let mut rungs = Vec::new();
     for (i, &ridge) in ridges.iter().enumerate() {
         let cols = 3 * i..3 * i + 3;
@@ -280,18 +280,16 @@ pub fn refine(
     }
     rungs.sort_by(|x, y| x.0.total_cmp(&y.0));
     for (_, ridge, cols, leader) in rungs.into_iter().take(4) {
-        let y = y_all.columns(cols.start, 3);
-        // The corrections at the steps 1 ..= samples (zero at the others).
-        let values: Vec<DMatrix<f64>> =
-            bases.iter().zip(&tables).map(|(b, t)| &t.value * y.rows(b.offset, b.len)).collect();
+        let corrections = corrections_of(&bases, &y_all.columns(cols.start, 3));
+        // The corrections as the plan will evaluate them, at the steps 0 ..= n_a.
+        let evals: Vec<Vec<Jet3>> =
+            corrections.iter().map(|c| (0..=n_a).map(|k| c.eval(k as f64 * dt)).collect()).collect();
         let deviation = |k: usize| {
             let (mut l, mut r) = base.deviation(k);
-            for (b, v) in bases.iter().zip(&values) {
-                if (1..=v.nrows()).contains(&k) {
-                    let dst = if b.end == End::Left { &mut l } else { &mut r };
-                    for d in 0..3 {
-                        dst[d] += v[(k - 1, d)];
-                    }
+            for (b, e) in bases.iter().zip(&evals) {
+                let dst = if b.end == End::Left { &mut l } else { &mut r };
+                for d in 0..3 {
+                    dst[d] += e[k][d].v;
                 }
             }
             (l, r)
@@ -301,8 +299,12 @@ pub fn refine(
         if after.accel_max > before.accel_max * (1.0 + opts.max_accel_growth) || residual >= residual_before {
             continue;
         }
-        let du = values.iter().map(row_norm_max).fold(0.0, f64::max);
-        let ddu = accel_all.iter().map(|acc| row_norm_max(&acc.columns(cols.start, 3))).fold(0.0, f64::max);
+        let (mut du, mut ddu) = (0.0f64, 0.0f64);
+        for j in evals.iter().flatten() {
+            du = du.max(norm2([j[0].v, j[1].v, j[2].v]));
+            ddu = ddu.max(norm2([j[0].dd, j[1].dd, j[2].dd]));
+        }
+        let (du, ddu) = (du.sqrt(), ddu.sqrt());
         report.basis = [End::Left, End::Right].map(|end| bases.iter().find(|b| b.end == end).map_or(0, |b| b.len));
         report.residual_after = residual;
         report.correction_max = du;
@@ -311,7 +313,7 @@ pub fn refine(
         report.follower_accel_max[1] = after.accel_max;
         report.ridge = ridge;
         let mut slots = [None, None];
-        for (b, corr) in bases.iter().zip(corrections_of(&bases, &y)) {
+        for (b, corr) in bases.iter().zip(corrections) {
             slots[b.end as usize] = Some(corr);
         }
         return Ok(plan.with_corrections(slots, report));
@@ -336,11 +338,6 @@ fn norm(a: [f64; 3]) -> f64 {
 /// correctly rounded, so the peak is the same number).
 fn norm2(a: [f64; 3]) -> f64 {
     a[0] * a[0] + a[1] * a[1] + a[2] * a[2]
-}
-
-/// The largest norm of a row of an n x 3 matrix.
-fn row_norm_max<S: RawStorage<f64, Dyn, Dyn>>(m: &Matrix<f64, Dyn, Dyn, S>) -> f64 {
-    (0..m.nrows()).map(|k| norm2([m[(k, 0)], m[(k, 1)], m[(k, 2)]])).fold(0.0, f64::max).sqrt()
 }
 
 /// The continuum plan's leader deviations `u(t_k) - p_end` and accelerations at the steps
@@ -550,17 +547,16 @@ impl Basis {
         w * w
     }
 
-    /// The basis functions and their second derivatives (divided by their weights) at
-    /// the steps `1 ..= samples`, once: every rung and chain run reads them.
-    fn tables(&self, dt: f64) -> BasisTables {
+    /// Second derivatives of the basis functions (divided by their weights) at steps
+    /// `1 ..= samples`.
+    fn accel_table(&self, dt: f64) -> DMatrix<f64> {
         let g = self.g();
         let weights: Vec<f64> = (1..=self.len).map(|m| self.weight(m)).collect();
-        let mut value = DMatrix::zeros(self.samples, self.len);
         let mut accel = DMatrix::zeros(self.samples, self.len);
         // The harmonics come a step at a time (a row) but the tables are stored by column:
         // a block of rows at a time keeps the writes in cache.
         const BLOCK: usize = 32;
-        let mut block = vec![(0.0, 0.0); BLOCK * self.len];
+        let mut block = vec![0.0; BLOCK * self.len];
         for k0 in (0..self.samples).step_by(BLOCK) {
             let rows = BLOCK.min(self.samples - k0);
             for r in 0..rows {
@@ -568,24 +564,17 @@ impl Basis {
                 let win = window(g, x);
                 for (i, (s, c)) in Harmonics::new(x).take(self.len).enumerate() {
                     let f = win * harmonic_jet((i + 1) as f64, g, s, c);
-                    block[i * BLOCK + r] = (f.v / weights[i], f.dd / weights[i]);
+                    block[i * BLOCK + r] = f.dd / weights[i];
                 }
             }
             for i in 0..self.len {
-                for (r, &(v, a)) in block[i * BLOCK..i * BLOCK + rows].iter().enumerate() {
-                    value[(k0 + r, i)] = v;
+                for (r, &a) in block[i * BLOCK..i * BLOCK + rows].iter().enumerate() {
                     accel[(k0 + r, i)] = a;
                 }
             }
         }
-        BasisTables { value, accel }
+        accel
     }
-}
-
-/// A basis sampled at its steps `1 ..= samples` (rows), one column per function.
-struct BasisTables {
-    value: DMatrix<f64>,
-    accel: DMatrix<f64>,
 }
 
 /// The corrections whose scaled coefficients are the columns of `y` (one per dimension).
@@ -694,9 +683,9 @@ mod tests {
         }
     }
 
-    /// The refinement models its corrections by tables of the basis; the plan evaluates
-    /// them with `Correction::eval`: the chain driven by the refined plan's own leaders
-    /// must leave the residual the report predicts.
+    /// The chain driven by the refined plan's own leaders (`Plan::leader`: the continuum
+    /// plan plus `Correction::eval`) must leave the residual and the follower peak the
+    /// report gives.
     #[test]
     fn refined_plan_leaves_the_reported_residual() {
         for (preset, method) in [("circle", "two-sided"), ("knot", "one-sided")] {
