@@ -7,9 +7,11 @@
 
 mod support;
 
+use std::io::{BufRead, BufReader, Write};
 use std::net::{TcpListener, TcpStream};
 use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use support::{all_gone_within, children_of, scratch, shm_files_with, watchdog, wavechain_exe};
@@ -192,8 +194,25 @@ fn across_hosts_is_simulate(tag: &str, n_hosts: usize, overrides: &[&str], slice
     let dir = scratch(tag);
     let ports: Vec<u16> = (0..n_hosts).map(|_| free_port()).collect();
     let work: Vec<std::path::PathBuf> = (0..n_hosts).map(|i| dir.join(format!("host{i}"))).collect();
+    let mut hosts = start_chain_of_hosts(&ports, &work);
+    let endpoints: Vec<String> = ports.iter().map(|p| ep(*p)).collect();
+    run_is_simulate(tag, &dir, &endpoints, overrides, slices);
+    for (h, w) in hosts.iter().zip(&work) {
+        assert_clean(h.child.id(), w);
+    }
+    for h in &mut hosts {
+        let s = h.stop();
+        assert!(s.success(), "{tag}: host on {} exited with {s}", h.port);
+        TcpListener::bind(("127.0.0.1", h.port)).unwrap_or_else(|e| panic!("{tag}: port {} still taken: {e}", h.port));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Host daemons on these ports of 127.0.0.1, each connected to the previous one, each
+/// with its own board directory.
+fn start_chain_of_hosts(ports: &[u16], work: &[std::path::PathBuf]) -> Vec<Host> {
     let mut hosts = Vec::new();
-    for i in 0..n_hosts {
+    for i in 0..ports.len() {
         std::fs::create_dir_all(&work[i]).expect("work dir");
         let mut extra = vec!["--work-dir".to_string(), work[i].display().to_string()];
         if i > 0 {
@@ -202,6 +221,13 @@ fn across_hosts_is_simulate(tag: &str, n_hosts: usize, overrides: &[&str], slice
         let extra: Vec<&str> = extra.iter().map(String::as_str).collect();
         hosts.push(Host::start(ports[i], &extra));
     }
+    hosts
+}
+
+/// `simulate` (into `dir/sim`) and `run --hosts endpoints` (into `dir/run`) of the same
+/// scenario; asserts that the run across hosts records what `simulate` records.
+fn run_is_simulate(tag: &str, dir: &Path, endpoints: &[String], overrides: &[&str], slices: Option<&str>) {
+    let n_hosts = endpoints.len();
     let (sim, run) = (dir.join("sim"), dir.join("run"));
     let mut common: Vec<&str> = overrides.to_vec();
     common.push("--no-mcap");
@@ -212,7 +238,6 @@ fn across_hosts_is_simulate(tag: &str, n_hosts: usize, overrides: &[&str], slice
     let o = wavechain(&args);
     assert!(o.status.success(), "{tag}: simulate: {}", stderr(&o));
 
-    let endpoints: Vec<String> = ports.iter().map(|p| ep(*p)).collect();
     let endpoints = endpoints.join(",");
     let run_s = run.display().to_string();
     let mut args = vec!["run"];
@@ -255,16 +280,6 @@ fn across_hosts_is_simulate(tag: &str, n_hosts: usize, overrides: &[&str], slice
         assert!(h["startup_secs"].as_f64().is_some_and(|v| v > 0.0), "{tag}: {h}");
     }
     assert_eq!(next, n, "{tag}: the slices cover the chain");
-
-    for (h, w) in hosts.iter().zip(&work) {
-        assert_clean(h.child.id(), w);
-    }
-    for h in &mut hosts {
-        let s = h.stop();
-        assert!(s.success(), "{tag}: host on {} exited with {s}", h.port);
-        TcpListener::bind(("127.0.0.1", h.port)).unwrap_or_else(|e| panic!("{tag}: port {} still taken: {e}", h.port));
-    }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -297,5 +312,381 @@ fn three_hosts_record_what_simulate_records_both_methods() {
             &["--preset", "knot", "--agents", "45", "--method", "two-sided"],
             None,
         );
+    });
+}
+
+/// A `wavechain run --hosts ...` in the background, its stderr collected as it comes.
+struct Orchestrator {
+    child: Child,
+    err: Arc<Mutex<String>>,
+}
+
+impl Orchestrator {
+    fn start(args: &[&str]) -> Orchestrator {
+        let mut child = Command::new(wavechain_exe())
+            .args(args)
+            .env("RUST_LOG", "warn")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn wavechain run");
+        let err = Arc::new(Mutex::new(String::new()));
+        let (pipe, sink) = (child.stderr.take().expect("stderr"), err.clone());
+        std::thread::spawn(move || {
+            for line in BufReader::new(pipe).lines().map_while(Result::ok) {
+                if let Ok(mut e) = sink.lock() {
+                    e.push_str(&line);
+                    e.push('\n');
+                }
+            }
+        });
+        Orchestrator { child, err }
+    }
+
+    fn stderr(&self) -> String {
+        self.err.lock().map(|e| e.clone()).unwrap_or_default()
+    }
+
+    /// Waits (bounded) until every host reported its slice's robots connected (the
+    /// orchestrator then releases step 0), then `settle` more: the run is under way.
+    fn wait_under_way(&mut self, n_hosts: usize, settle: Duration) {
+        let until = Instant::now() + Duration::from_secs(120);
+        while self.stderr().matches("robots connected").count() < n_hosts {
+            if let Ok(Some(s)) = self.child.try_wait() {
+                panic!("the run ended ({s}) before it was under way: {}", self.stderr());
+            }
+            assert!(Instant::now() < until, "the run never got under way: {}", self.stderr());
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        std::thread::sleep(settle);
+        if let Ok(Some(s)) = self.child.try_wait() {
+            panic!("the run ended ({s}) before the test could interfere: {}", self.stderr());
+        }
+    }
+
+    /// Its exit status if it exits within `within`.
+    fn exit_within(&mut self, within: Duration) -> Option<std::process::ExitStatus> {
+        let until = Instant::now() + within;
+        loop {
+            if let Ok(Some(s)) = self.child.try_wait() {
+                return Some(s);
+            }
+            if Instant::now() >= until {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Orchestrator {
+    fn drop(&mut self) {
+        if self.child.try_wait().ok().flatten().is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// A run long enough to be interfered with: 40 robots for 40 simulated seconds (several
+/// thousand steps, tens of seconds of wall time on this machine).
+fn long_run_args<'a>(hosts: &'a str, out: &'a str) -> Vec<&'a str> {
+    vec![
+        "run",
+        "--preset",
+        "line",
+        "--agents",
+        "40",
+        "--duration-secs",
+        "40",
+        "--no-mcap",
+        "--hosts",
+        hosts,
+        "--out",
+        out,
+    ]
+}
+
+/// The default `runtime.step_deadline_secs`, plus the orchestrator's control timeout: the
+/// longest a lost host may go unnoticed (the vanished token is normally seen at once).
+const LOSS_NOTICED_WITHIN: Duration = Duration::from_secs(5 + 10 + 10);
+
+#[test]
+fn a_host_killed_mid_run_aborts_the_run_and_nothing_of_it_remains() {
+    watchdog(300, "host killed mid-run", || {
+        let dir = scratch("hosts-killed");
+        let ports = [free_port(), free_port()];
+        let work = [dir.join("host0"), dir.join("host1")];
+        let mut hosts = start_chain_of_hosts(&ports, &work);
+        let endpoints = format!("{},{}", ep(ports[0]), ep(ports[1]));
+        let out = dir.join("run");
+        let out_s = out.display().to_string();
+        let mut orch = Orchestrator::start(&long_run_args(&endpoints, &out_s));
+        orch.wait_under_way(2, Duration::from_millis(1500));
+
+        let (a, b) = (hosts[0].child.id(), hosts[1].child.id());
+        let mut robots = children_of(a);
+        let robots_b = children_of(b);
+        assert_eq!((robots.len(), robots_b.len()), (20, 20), "robots per host");
+        robots.extend(&robots_b);
+        let _ = hosts[1].child.kill();
+        let _ = hosts[1].child.wait();
+        let killed = Instant::now();
+
+        let status = orch.exit_within(LOSS_NOTICED_WITHIN).unwrap_or_else(|| {
+            panic!("the orchestrator did not end within {LOSS_NOTICED_WITHIN:?} of losing a host: {}", orch.stderr())
+        });
+        let e = orch.stderr();
+        eprintln!("host lost: orchestrator ended {:.2} s after the kill", killed.elapsed().as_secs_f64());
+        assert_eq!(status.code(), Some(3), "a lost host aborts the run (exit 3): {e}");
+        let named = format!("host 127.0.0.1_{} (robots 20..=39)", ports[1]);
+        assert!(e.contains(&named) && e.contains("lost"), "stderr names the lost host and its slice: {e}");
+        // A run across hosts that fails keeps nothing (see the README).
+        assert!(!out.exists(), "{} was written by a failed run", out.display());
+
+        // The survivor's robots are stopped by their daemon (the orchestrator tells it);
+        // the killed daemon's robots are orphans: they see their parent gone (pidfd, parent
+        // check), stop, and the last one out removes the run's domain files and board.
+        if let Err(left) = all_gone_within(&robots, 30.0) {
+            panic!("robots {left:?} outlived the run");
+        }
+        eprintln!("host lost: every robot gone {:.2} s after the kill", killed.elapsed().as_secs_f64());
+        let until = Instant::now() + Duration::from_secs(30);
+        while !leftovers(b, &work[1]).is_empty() {
+            assert!(Instant::now() < until, "the killed host's run left {:?}", leftovers(b, &work[1]));
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        assert_clean(a, &work[0]);
+        let s = hosts[0].stop();
+        assert!(s.success(), "the surviving host exited with {s}");
+        let _ = std::fs::remove_dir_all(&dir);
+    });
+}
+
+#[test]
+fn an_orchestrator_killed_mid_run_stops_every_hosts_robots_and_the_hosts_serve_on() {
+    watchdog(300, "orchestrator killed mid-run", || {
+        let dir = scratch("hosts-orch-killed");
+        let ports = [free_port(), free_port()];
+        let work = [dir.join("host0"), dir.join("host1")];
+        let mut hosts = start_chain_of_hosts(&ports, &work);
+        let endpoints = format!("{},{}", ep(ports[0]), ep(ports[1]));
+        let out = dir.join("killed");
+        let out_s = out.display().to_string();
+        let mut orch = Orchestrator::start(&long_run_args(&endpoints, &out_s));
+        orch.wait_under_way(2, Duration::from_millis(1500));
+
+        let daemons: Vec<u32> = hosts.iter().map(|h| h.child.id()).collect();
+        let robots: Vec<u32> = daemons.iter().flat_map(|d| children_of(*d)).collect();
+        assert_eq!(robots.len(), 40, "robots of both hosts");
+        let _ = orch.child.kill();
+        let _ = orch.child.wait();
+        let killed = Instant::now();
+
+        // Each daemon sees the orchestrator's run token vanish and stops its slice.
+        if let Err(left) = all_gone_within(&robots, 10.0) {
+            panic!("robots {left:?} outlived their orchestrator by 10 s");
+        }
+        eprintln!("orchestrator lost: every robot gone {:.2} s after the kill", killed.elapsed().as_secs_f64());
+        for (h, w) in hosts.iter_mut().zip(&work) {
+            assert!(h.child.try_wait().expect("wait").is_none(), "host on {} died with its orchestrator", h.port);
+            assert_clean(h.child.id(), w);
+        }
+        assert!(!out.exists(), "{} was written by a killed run", out.display());
+
+        // The hosts are free again: the next run uses them and records what simulate does.
+        let endpoints = [ep(ports[0]), ep(ports[1])];
+        run_is_simulate("after a killed orchestrator", &dir, &endpoints, &["--preset", "line", "--agents", "20"], None);
+        for (h, w) in hosts.iter_mut().zip(&work) {
+            assert_clean(h.child.id(), w);
+            let s = h.stop();
+            assert!(s.success(), "host on {} exited with {s}", h.port);
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    });
+}
+
+/// Runs `prog args` (a network set-up command), panicking with its stderr if it fails.
+fn sh(prog: &str, args: &[&str]) {
+    let o = Command::new(prog)
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap_or_else(|e| panic!("{prog} {}: {e}", args.join(" ")));
+    assert!(o.status.success(), "{prog} {}: {}", args.join(" "), stderr(&o));
+}
+
+/// What the namespace test needs, or why it cannot run here. Not a skip: a test that
+/// silently passes where it cannot run would claim what nobody checked.
+fn namespaces_prerequisites() -> Result<(), String> {
+    // Safety: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        return Err("it must run as root (network namespaces, veth pairs, tmpfs mounts)".into());
+    }
+    for (prog, arg, pkg) in
+        [("ip", "-V", "iproute2"), ("unshare", "--version", "util-linux"), ("nsenter", "--version", "util-linux")]
+    {
+        let ok =
+            Command::new(prog).arg(arg).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
+        if !ok {
+            return Err(format!("`{prog}` ({pkg}) is not on PATH"));
+        }
+    }
+    Ok(())
+}
+
+/// Host daemons, each in its own network namespace and its own mount namespace with a
+/// private tmpfs on /dev/shm, and the veth pairs that link them. The namespaces are the
+/// daemons' own (`unshare`, no `ip netns add` name), so they end with the daemons' last
+/// process, and a veth pair ends with either of its namespaces: nothing outlives the
+/// test, even when the watchdog aborts it (it kills the daemons, this process's children).
+/// Dropping it kills what still runs and deletes the veths still in this namespace.
+struct Namespaced {
+    hosts: Vec<Host>,
+    veths: Vec<String>,
+}
+
+impl Namespaced {
+    /// A daemon held before its `exec` (it reads a line first), in fresh namespaces, so
+    /// that its links and addresses exist before it listens.
+    fn spawn_held(args: &[String]) -> Child {
+        let script = "mount -t tmpfs -o mode=1777 tmpfs /dev/shm && mkdir /dev/shm/work && ip link set lo up && read go && exec \"$@\"";
+        Command::new("unshare")
+            .args(["--net", "--mount", "--propagation", "private", "sh", "-c", script, "sh"])
+            .arg(wavechain_exe())
+            .arg("host")
+            .args(args)
+            .env("RUST_LOG", "warn")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("spawn unshare")
+    }
+
+    /// A veth pair `a`-`b`: `a` moved into the namespaces of process `pa` (or left here
+    /// if `None`) with address `ip_a`, `b` likewise.
+    fn link(&mut self, (a, pa, ip_a): (&str, Option<u32>, &str), (b, pb, ip_b): (&str, Option<u32>, &str)) {
+        sh("ip", &["link", "add", a, "type", "veth", "peer", "name", b]);
+        self.veths.extend([a.to_string(), b.to_string()]);
+        for (dev, pid, ip) in [(a, pa, ip_a), (b, pb, ip_b)] {
+            match pid {
+                Some(pid) => {
+                    let t = pid.to_string();
+                    sh("ip", &["link", "set", dev, "netns", &t]);
+                    sh("nsenter", &["--target", &t, "--net", "ip", "addr", "add", ip, "dev", dev]);
+                    sh("nsenter", &["--target", &t, "--net", "ip", "link", "set", dev, "up"]);
+                }
+                None => {
+                    sh("ip", &["addr", "add", ip, "dev", dev]);
+                    sh("ip", &["link", "set", dev, "up"]);
+                }
+            }
+        }
+    }
+}
+
+impl Drop for Namespaced {
+    fn drop(&mut self) {
+        self.hosts.clear(); // each is killed and reaped: its namespaces end
+        for v in &self.veths {
+            let _ = Command::new("ip").args(["link", "del", v]).stdout(Stdio::null()).stderr(Stdio::null()).status();
+        }
+    }
+}
+
+/// Every file (not directory) in the daemon's own /dev/shm, seen from inside its mount
+/// namespace.
+fn files_in_private_shm(daemon: u32) -> Vec<String> {
+    let o = Command::new("nsenter")
+        .args(["--target", &daemon.to_string(), "--mount", "find", "/dev/shm", "!", "-type", "d"])
+        .stdin(Stdio::null())
+        .output()
+        .expect("nsenter find");
+    assert!(o.status.success(), "looking into host {daemon}'s /dev/shm: {}", stderr(&o));
+    String::from_utf8_lossy(&o.stdout).lines().map(str::to_string).collect()
+}
+
+fn same_namespace(pid: u32, kind: &str) -> bool {
+    let of = |p: &str| std::fs::read_link(format!("/proc/{p}/ns/{kind}")).unwrap_or_else(|e| panic!("ns of {p}: {e}"));
+    of(&pid.to_string()) == of("self")
+}
+
+#[test]
+fn hosts_in_their_own_network_and_mount_namespaces_record_what_simulate_records() {
+    watchdog(300, "hosts in namespaces", || {
+        if let Err(why) = namespaces_prerequisites() {
+            panic!("this test runs two host daemons in network and mount namespaces of their own; {why}");
+        }
+        let me = std::process::id();
+        // Addresses of our own: 10.(200 + pid % 50).(pid / 50 % 256).0/28, cut into /30s.
+        let net = format!("10.{}.{}", 200 + me % 50, (me / 50) % 256);
+        let addr = |k: u32| format!("{net}.{k}");
+        let port = 7450; // each daemon has a network of its own
+        let endpoint = |k: u32| format!("tcp/{}:{port}", addr(k));
+        let mut ns = Namespaced { hosts: Vec::new(), veths: Vec::new() };
+        let dir = scratch("hosts-netns");
+
+        // Host A listens on its link to us (.2) and on its link to host B (.9); host B
+        // listens on its link to us (.6) and connects to A over theirs.
+        let a_args: Vec<String> =
+            ["--listen", &format!("{},{}", endpoint(2), endpoint(9)), "--work-dir", "/dev/shm/work"]
+                .map(String::from)
+                .into();
+        let b_args: Vec<String> = ["--listen", &endpoint(6), "--connect", &endpoint(9), "--work-dir", "/dev/shm/work"]
+            .map(String::from)
+            .into();
+        for args in [a_args, b_args] {
+            let child = Namespaced::spawn_held(&args);
+            ns.hosts.push(Host { child, port });
+        }
+        let (pa, pb) = (ns.hosts[0].child.id(), ns.hosts[1].child.id());
+        let v = |s: &str| format!("wc{me}{s}");
+        ns.link((&v("ra"), None, &format!("{}/30", addr(1))), (&v("a"), Some(pa), &format!("{}/30", addr(2))));
+        ns.link((&v("rb"), None, &format!("{}/30", addr(5))), (&v("b"), Some(pb), &format!("{}/30", addr(6))));
+        ns.link((&v("ab"), Some(pa), &format!("{}/30", addr(9))), (&v("ba"), Some(pb), &format!("{}/30", addr(10))));
+        for (pid, kind) in [(pa, "net"), (pa, "mnt"), (pb, "net"), (pb, "mnt")] {
+            assert!(!same_namespace(pid, kind), "host daemon {pid} shares our {kind} namespace");
+        }
+        // Release A, then B, each once it listens on its link to us (bounded).
+        for (i, k) in [(0, 2), (1, 6)] {
+            let h = &mut ns.hosts[i];
+            let mut stdin = h.child.stdin.take().expect("stdin");
+            stdin.write_all(b"go\n").expect("release the daemon");
+            drop(stdin);
+            let target: std::net::SocketAddr = format!("{}:{port}", addr(k)).parse().expect("addr");
+            let until = Instant::now() + Duration::from_secs(60);
+            while TcpStream::connect_timeout(&target, Duration::from_millis(500)).is_err() {
+                if let Ok(Some(s)) = h.child.try_wait() {
+                    panic!("host daemon at {target} exited early: {s}");
+                }
+                assert!(Instant::now() < until, "host daemon at {target} never listened");
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        }
+
+        run_is_simulate("namespaces", &dir, &[endpoint(2), endpoint(6)], &["--preset", "line", "--agents", "40"], None);
+
+        for pid in [pa, pb] {
+            if let Err(left) = all_gone_within(&children_of(pid), 30.0) {
+                panic!("robots {left:?} of host daemon {pid} outlived the run");
+            }
+            let until = Instant::now() + Duration::from_secs(30);
+            loop {
+                let left = files_in_private_shm(pid);
+                if left.is_empty() {
+                    break;
+                }
+                assert!(Instant::now() < until, "host daemon {pid} left in its /dev/shm: {left:?}");
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        }
+        for h in &mut ns.hosts {
+            let s = h.stop();
+            assert!(s.success(), "host daemon {} exited with {s}", h.child.id());
+        }
+        drop(ns);
+        let _ = std::fs::remove_dir_all(&dir);
     });
 }

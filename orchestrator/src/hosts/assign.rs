@@ -14,7 +14,7 @@ use super::protocol::{
     build_fingerprint, check_slices, plan_fingerprint, split_by_weight, Assignment, HostHello, Reply, Request, Slice,
 };
 use super::session::{check_endpoint, SessionSpec};
-use super::HostError;
+use super::{alive, keys, HostError};
 use crate::setup::Setup;
 
 /// How long a host may take to answer during start-up.
@@ -52,6 +52,9 @@ pub struct Assigned {
     pub session: Session,
     pub run: String,
     pub hosts: Vec<AssignedHost>,
+    /// `wc/run/<run>/alive`, for as long as this orchestrator runs the run: a host whose
+    /// orchestrator vanishes (SIGKILL, a lost network) stops its slice on its own.
+    _token: zenoh::liveliness::LivelinessToken,
 }
 
 /// The slices for `n` robots on these hosts.
@@ -114,6 +117,9 @@ pub fn assign(setup: &Setup, req: &HostsRequest, run: &str) -> Result<Assigned, 
         connect_deadline: Some(CONTROL_TIMEOUT),
     };
     let session = spec.open()?;
+    // Declared before any host is assigned: a host checks that it sees it before it
+    // starts a robot, and stops its slice when it vanishes.
+    let token = alive::declare(&session, &keys::run_alive(run))?;
     let answers = discover(&session, req.endpoints.len(), CONTROL_TIMEOUT)?;
     let mut hellos = Vec::new();
     for a in answers {
@@ -180,7 +186,7 @@ pub fn assign(setup: &Setup, req: &HostsRequest, run: &str) -> Result<Assigned, 
             }
         }
     }
-    Ok(Assigned { session, run: run.to_string(), hosts })
+    Ok(Assigned { session, run: run.to_string(), hosts, _token: token })
 }
 
 impl Assigned {
@@ -189,6 +195,7 @@ impl Assigned {
         for h in &self.hosts {
             let _ = h.client.call(&Request::Stop { run: self.run.clone() }, Duration::from_secs(20));
         }
+        drop(self._token);
         let _ = self.session.close().wait();
     }
 }

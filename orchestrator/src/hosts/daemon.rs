@@ -48,9 +48,17 @@ impl DaemonOptions {
     }
 }
 
+/// How long a host waits, when assigned, to see the orchestrator's run token (it was
+/// declared before the assignment was sent, on a session connected to this host).
+const ORCHESTRATOR_SEEN_WITHIN: Duration = Duration::from_secs(10);
+
 /// A run this host accepted.
 struct Hosted {
     assignment: Assignment,
+    /// The orchestrator's `wc/run/<run>/alive`: when it vanishes (the orchestrator was
+    /// killed or lost its network), no one will ever stop or collect the run, so the host
+    /// stops it itself and is free for the next one.
+    orchestrator: alive::Watch,
     phase: Phase,
     /// `None` once stopped (or if it failed to start).
     slice: Option<SliceRun>,
@@ -163,8 +171,16 @@ impl Daemon {
             Request::Hello { build, protocol } => {
                 refuse_other_build(&self.build, &build, protocol).unwrap_or_else(|| Reply::Hello(self.hello()))
             }
-            Request::Assign(a) => match self.accept(&a) {
-                Ok((fp, setup)) => match SliceRun::start(&self.session, &a, setup, &self.work_dir) {
+            Request::Assign(a) => {
+                let (fp, setup) = match self.accept(&a) {
+                    Ok(accepted) => accepted,
+                    Err(reply) => return reply,
+                };
+                let orchestrator = match self.watch_orchestrator(&a.run) {
+                    Ok(w) => w,
+                    Err(reply) => return reply,
+                };
+                match SliceRun::start(&self.session, &a, setup, &self.work_dir) {
                     Ok(slice) => {
                         let reply = Reply::Ready {
                             run: a.run.clone(),
@@ -172,14 +188,18 @@ impl Daemon {
                             startup_secs: slice.startup_secs(),
                         };
                         eprintln!("host {}: run {}: {} connected", self.name, a.run, a.slice);
-                        self.run =
-                            Some(Hosted { assignment: *a, phase: Phase::Ready, slice: Some(slice), error: None });
+                        self.run = Some(Hosted {
+                            assignment: *a,
+                            orchestrator,
+                            phase: Phase::Ready,
+                            slice: Some(slice),
+                            error: None,
+                        });
                         reply
                     }
                     Err(e) => failed(format!("host {}: {e}", self.name)),
-                },
-                Err(reply) => reply,
-            },
+                }
+            }
             Request::Status { run } => match &self.run {
                 Some(r) if r.assignment.run == run => {
                     let (step_min, step_max) = r.slice.as_ref().map_or((0, 0), SliceRun::steps_min_max);
@@ -243,6 +263,37 @@ impl Daemon {
         }
     }
 
+    /// Watches the orchestrator's token of `run`; refuses the run if it is not seen
+    /// (bounded): a run whose orchestrator this host cannot see could never be stopped.
+    #[allow(clippy::result_large_err)]
+    fn watch_orchestrator(&self, run: &str) -> Result<alive::Watch, Reply> {
+        let key = keys::run_alive(run);
+        let mut watch = alive::Watch::new(&self.session, &key).map_err(|e| error(ErrorKind::Failed, e.to_string()))?;
+        if !watch.wait_for(&key, true, ORCHESTRATOR_SEEN_WITHIN) {
+            return Err(error(
+                ErrorKind::Failed,
+                format!(
+                    "host {}: the orchestrator's token {key} is not seen here within {} s",
+                    self.name,
+                    ORCHESTRATOR_SEEN_WITHIN.as_secs()
+                ),
+            ));
+        }
+        Ok(watch)
+    }
+
+    /// Stops the run if its orchestrator's token vanished (whatever the run's phase: a
+    /// finished run nobody collects must not keep the host busy either).
+    fn check_orchestrator(&mut self) {
+        let Some(r) = self.run.as_mut() else { return };
+        let key = keys::run_alive(&r.assignment.run);
+        let gone = r.orchestrator.poll().into_iter().any(|c| c == alive::Change::Vanished(key.clone()));
+        if gone {
+            eprintln!("host {}: run {}: its orchestrator is gone; stopping the slice", self.name, r.assignment.run);
+            self.stop_run();
+        }
+    }
+
     /// Stops the run's robots and relays and forgets the run.
     fn stop_run(&mut self) {
         if let Some(r) = self.run.take() {
@@ -286,6 +337,7 @@ impl Daemon {
             let running = self.run.as_ref().is_some_and(|r| r.phase == Phase::Running);
             self.serve_one(if running { Duration::from_millis(5) } else { Duration::from_millis(250) })?;
             self.tick();
+            self.check_orchestrator();
         }
         Ok(())
     }

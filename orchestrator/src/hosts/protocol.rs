@@ -15,8 +15,10 @@ use wavechain_agent::metrics::{AgentMetrics, ErrorAcc};
 use super::HostError;
 use crate::setup::Setup;
 
-/// Bumped whenever a message changes shape or meaning.
-pub const PROTOCOL_VERSION: u32 = 2;
+/// Bumped whenever a message changes shape or meaning. 3: an assignment's orchestrator
+/// holds `wc/run/<run>/alive` for the whole run (a host refuses an assignment without it
+/// and stops its slice when it vanishes).
+pub const PROTOCOL_VERSION: u32 = 3;
 
 /// This build as a host sees it: the crate version, the robots' wire/board layout
 /// (`wavechain_agent::protocol::LAYOUT_VERSION`) and the host protocol version. Hosts that
