@@ -4,6 +4,11 @@
 //! exactly what `simulate` records, bit for bit; every start-up failure is a clear error
 //! (exit 2) before any robot starts, with nothing written; daemons stop on SIGTERM and
 //! leave no process, no shared-memory file, no board and no listening socket behind.
+//! The same across two daemons in network and mount namespaces of their own (a private
+//! /dev/shm each, veth pairs only: nothing can pass through shared memory or a shared
+//! file). Losses: a host SIGKILLed mid-run aborts the run (exit 3, naming it) and leaves
+//! nothing; an orchestrator SIGKILLed mid-run makes every host stop its robots and serve
+//! the next run.
 
 mod support;
 
