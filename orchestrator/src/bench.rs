@@ -7,9 +7,11 @@
 //! (spawn to step 0, with the CPU the robots and the orchestrator spent on it), memory
 //! (RSS and PSS per process), and the cost of the transport's own operations measured
 //! in-process ([`transport_costs`]). `--pinned` adds both chains pinned in contiguous
-//! slices per CPU.
+//! slices per CPU. `--hosts COUNT` instead compares one host with a chain cut across
+//! COUNT host daemons the bench starts itself ([`hosts`]).
 
 pub mod counters;
+pub mod hosts;
 pub mod transport_costs;
 
 use std::path::Path;
@@ -141,12 +143,12 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path, opts: Ben
     let sim = simulate(setup, &mut |_| {});
     let sim_plan_secs = plan_cost(setup);
     let exe = std::env::current_exe().context("locating the wavechain binary")?;
-    let run = run_runtime(setup, robot_bin, work_dir, false)?;
+    let run = run_runtime(setup, robot_bin, work_dir, Some(false))?;
     let pipe = crate::pipes::run_chain_measured(&exe, setup.n_agents, setup.steps, false)
         .context("running the pipe baseline")?;
     let (mut run_pinned, mut pipe_pinned) = (None, None);
     if opts.pinned {
-        run_pinned = Some(run_runtime(setup, robot_bin, work_dir, true)?);
+        run_pinned = Some(run_runtime(setup, robot_bin, work_dir, Some(true))?);
         pipe_pinned = Some(
             crate::pipes::run_chain_measured(&exe, setup.n_agents, setup.steps, true)
                 .context("running the pinned pipe baseline")?,
@@ -165,8 +167,10 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path, opts: Ben
     })
 }
 
-/// Launch, run and tear down the chain once, watching it from outside.
-fn run_runtime(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path, pin: bool) -> Result<RuntimeRun> {
+/// Launch, run and tear down the chain once, watching it from outside; `pin`: pinned in
+/// contiguous slices per CPU or not at all, `None`: as the scenario's `runtime.pin` says
+/// (what `run` does).
+fn run_runtime(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path, pin: Option<bool>) -> Result<RuntimeRun> {
     let opts =
         LaunchOptions { robot_bin: robot_bin.clone(), work_dir: work_dir.to_path_buf(), handle_interrupts: true };
     let cpu0 = own_cpu_secs();
@@ -176,10 +180,14 @@ fn run_runtime(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path, pin: bool) 
     let pids = swarm.pids();
     let startup_robots = Counters::of_pids(&pids);
     let memory_at_start = Memory::of_pids(&pids);
-    if pin {
-        crate::affinity::pin_chain(&pids);
-    } else {
-        crate::affinity::unpin_chain(&pids);
+    match pin {
+        Some(true) => {
+            crate::affinity::pin_chain(&pids);
+        }
+        Some(false) => {
+            crate::affinity::unpin_chain(&pids);
+        }
+        None => {}
     }
     let mut probe = Probe::new(pids, setup.steps);
     swarm.run_to_end(&mut |k| probe.observe(k as f64)).context("running the chain")?;

@@ -200,7 +200,8 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = Robots::Auto)]
     pub robots: Robots,
     /// Run the chain across hosts: each host's endpoint (tcp/ADDR:PORT of a running
-    /// `wavechain host`), in chain order.
+    /// `wavechain host`), in chain order. For `bench`: a COUNT of host daemons the bench
+    /// starts itself on 127.0.0.1 (`bench --hosts 2`).
     #[arg(long, value_delimiter = ',', value_name = "ENDPOINT,...")]
     pub hosts: Vec<String>,
     /// Slice sizes, one per host, adding up to the chain length [default: equal slices].
@@ -704,9 +705,7 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
         return crate::hosts::ping::print_link_bench(args.link_samples).map_err(CliError::from);
     }
     if !args.run.hosts.is_empty() {
-        return Err(CliError::bad_input(anyhow::anyhow!(
-            "bench --hosts: not available yet in this build (use `wavechain bench --link` for the cut link's round trip)"
-        )));
+        return cmd_bench_hosts(args);
     }
     let robot_bin = args.run.robot_bin()?;
     let dir = args.run.scenario.out_dir("bench");
@@ -728,6 +727,75 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
         Ok(c) => crate::bench::transport_costs::print(&c),
         Err(e) => eprintln!("bench: transport costs not measured: {e}"),
     }
+    let _ = std::fs::remove_dir(&dir);
+    Ok(())
+}
+
+/// The host daemons `bench --hosts COUNT` may start (each is a zenoh session and a relay
+/// per cut on this one machine: more only measures the machine's overload).
+const BENCH_HOSTS_MAX: usize = 8;
+
+/// `wavechain bench --hosts COUNT`: one host against a chain cut across COUNT host daemons
+/// the bench starts on 127.0.0.1, at each N; then the link's round trip.
+fn cmd_bench_hosts(args: &BenchArgs) -> Result<(), CliError> {
+    let count = match args.run.hosts.as_slice() {
+        [one] => one.trim().parse::<usize>().ok(),
+        _ => None,
+    };
+    let Some(count) = count.filter(|c| (2..=BENCH_HOSTS_MAX).contains(c)) else {
+        return Err(CliError::bad_input(anyhow::anyhow!(
+            "bench --hosts COUNT: the bench starts COUNT host daemons on 127.0.0.1 itself (2 to {BENCH_HOSTS_MAX}); got `{}`",
+            args.run.hosts.join(",")
+        )));
+    };
+    if args.pinned || args.run.slices.is_some() || args.run.slice_weights.is_some() || args.run.zenoh_config.is_some() {
+        return Err(CliError::bad_input(anyhow::anyhow!(
+            "bench --hosts: --pinned, --slices, --slice-weights and --zenoh-config do not apply (equal slices on 127.0.0.1)"
+        )));
+    }
+    let mut setups = Vec::new();
+    for &n in &args.sizes {
+        let mut a = args.run.scenario.clone();
+        a.fields.set("agents", n.to_string());
+        let probe = setup_of(&a)?;
+        a.fields.set("duration_secs", format!("{}", probe.dt_secs * args.bench_steps as f64));
+        let setup = setup_of(&a)?;
+        if let Some(what) = crate::hosts::cli::not_across_hosts_yet(&setup) {
+            return Err(CliError::bad_input(anyhow::anyhow!("bench --hosts: {what} do not run across hosts yet")));
+        }
+        if n < count {
+            return Err(CliError::bad_input(anyhow::anyhow!(
+                "bench --hosts {count}: N = {n} has fewer robots than hosts"
+            )));
+        }
+        setups.push(setup);
+    }
+    // Ctrl-C and SIGTERM end the runs cleanly (the daemons are stopped on the way out).
+    crate::signals::install_handlers(true);
+    let dir = args.run.scenario.out_dir("bench");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let exe = std::env::current_exe().context("locating the wavechain binary")?;
+    println!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
+    let hosts = crate::bench::hosts::LocalHosts::start(&exe, count, &dir).context("starting the host daemons")?;
+    eprintln!("bench: {count} host daemons at {}", hosts.endpoints().join(", "));
+    let mut rows = Vec::new();
+    for (i, setup) in setups.iter().enumerate() {
+        eprintln!("bench: N = {}, {} steps, 1 host then {count} hosts ...", setup.n_agents, setup.steps);
+        let row = crate::bench::hosts::bench_hosts_one(setup, &hosts, &dir, i == 0);
+        match row {
+            Ok(r) => rows.push(r),
+            Err(e) => {
+                let code = if crate::signals::interrupted().is_some() { EXIT_INTERRUPTED } else { EXIT_FAILURE };
+                drop(hosts);
+                let _ = std::fs::remove_dir(&dir);
+                return Err(CliError { code, error: e });
+            }
+        }
+    }
+    hosts.stop().map_err(CliError::from)?;
+    crate::bench::hosts::print_table(&rows, count);
+    println!();
+    crate::hosts::ping::print_link_bench(args.link_samples).map_err(CliError::from)?;
     let _ = std::fs::remove_dir(&dir);
     Ok(())
 }

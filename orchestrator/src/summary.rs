@@ -53,7 +53,9 @@ pub struct HostSummary {
     pub wall_secs: f64,
     /// From the assignment to every robot and relay of the slice connected.
     pub startup_secs: f64,
-    /// The cut links' per-step latencies as the host saw them (empty: not measured).
+    /// Per cut of the slice, how long the host's cut robot waited per step for its
+    /// remote neighbour's state (median, p99, max in us; see `LinkLatency`). Empty for a
+    /// host without a cut (a chain on one host).
     pub links: Vec<crate::hosts::protocol::LinkLatency>,
 }
 

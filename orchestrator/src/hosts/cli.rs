@@ -26,7 +26,7 @@ fn before_start(e: HostError) -> CliError {
 /// needs the hosts to share more than the cut robots' states: a fault's loss policy
 /// changes what the other side of a cut sees, a hand-over re-plans from every robot's
 /// state, pacing is a wall-clock schedule the hosts would have to share.
-fn not_across_hosts_yet(setup: &Setup) -> Option<&'static str> {
+pub(crate) fn not_across_hosts_yet(setup: &Setup) -> Option<&'static str> {
     let s = &setup.scenario;
     if !s.fault.is_empty() {
         Some("faults (`[[fault]]`, `--fault`)")

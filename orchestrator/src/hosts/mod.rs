@@ -17,6 +17,8 @@
 //!   the disappearance of its token.
 //! - [`link`]: `AgentState` across a cut, as fixed 72-byte little-endian samples on
 //!   `express` publications, validated on receipt.
+//! - [`latency`]: the cut's per-step wait, kept in a bounded reservoir by each relay and
+//!   reported in `summary.json`'s `hosts[i].links`.
 //! - [`ping`]: the link's round trip next to a raw TCP ping-pong (`wavechain bench --link`).
 
 pub mod alive;
@@ -25,6 +27,7 @@ pub mod cli;
 pub mod control;
 pub mod daemon;
 pub mod keys;
+pub mod latency;
 pub mod link;
 pub mod ping;
 pub mod protocol;

@@ -17,8 +17,9 @@ use crate::setup::Setup;
 
 /// Bumped whenever a message changes shape or meaning. 3: an assignment's orchestrator
 /// holds `wc/run/<run>/alive` for the whole run (a host refuses an assignment without it
-/// and stops its slice when it vanishes).
-pub const PROTOCOL_VERSION: u32 = 3;
+/// and stops its slice when it vanishes). 4: [`LinkLatency`] carries `max_us` and
+/// `mean_us`, and a slice's recording carries its cuts' measured waits.
+pub const PROTOCOL_VERSION: u32 = 4;
 
 /// This build as a host sees it: the crate version, the robots' wire/board layout
 /// (`wavechain_agent::protocol::LAYOUT_VERSION`) and the host protocol version. Hosts that
@@ -316,14 +317,25 @@ pub enum Phase {
     Failed,
 }
 
-/// Per-step latency of one cut link as seen by the receiving host (microseconds).
+/// Per-step wait of one cut as the host of robot `to` measured it (microseconds): for
+/// each step k, from the moment its relay forwarded `to`'s step-k state over the link to
+/// the moment it republished `from`'s step-k state to `to` (0 when `from`'s state was
+/// there first). Both instants are read from the one host's monotonic clock, so no clock
+/// is shared between hosts; it is the link's round trip plus whatever the other side
+/// took, i.e. what lockstep across the cut costs `to` per step. See `hosts::relay`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct LinkLatency {
+    /// The remote robot (on the other host).
     pub from: usize,
+    /// The local cut robot (on the measuring host).
     pub to: usize,
+    /// Steps measured (every step of the run; the quantiles come from a bounded
+    /// reservoir of them, `hosts::latency`).
     pub samples: u64,
     pub median_us: f64,
     pub p99_us: f64,
+    pub max_us: f64,
+    pub mean_us: f64,
 }
 
 /// A host's progress and state.
@@ -338,6 +350,7 @@ pub struct HostStatus {
     /// Robots of the slice that were lost (crashed, killed, hung).
     pub lost: Vec<usize>,
     pub error: Option<String>,
+    /// Not filled in by this build (the waits come with the recording, at `collect`).
     pub links: Vec<LinkLatency>,
 }
 
@@ -357,6 +370,8 @@ pub struct SliceRecording {
     /// Seconds from the host's release of step 0 to its slice's last step.
     pub wall_secs: f64,
     pub startup_secs: f64,
+    /// One per cut of the slice (none for a slice without a cut), in the slice's order of
+    /// relays: the left cut first.
     pub links: Vec<LinkLatency>,
 }
 

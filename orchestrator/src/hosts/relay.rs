@@ -15,7 +15,16 @@
 //! back, the next thing that can happen is a state on the link (the relay blocks on the
 //! link); otherwise it is `local`'s next publish (the relay blocks on its port's event).
 //! Either wait is sliced, so a stop is seen within a slice.
+//!
+//! What lockstep across the cut costs, measured here: per step k, the time from this
+//! relay forwarding `local`'s step-k state over the link to it republishing `remote`'s
+//! step-k state to `local` (0 when `remote`'s state came first). Both instants are read
+//! from this host's monotonic clock (no clock is shared with the other host); `local`
+//! cannot compute step k+1 before it has `remote`'s step k, so this is how long it waited
+//! at the cut, less the few microseconds between its publish and the relay seeing it.
+//! Kept in a bounded reservoir ([`super::latency`]), read by [`Relay::latency`].
 
+use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
@@ -26,7 +35,9 @@ use wavechain_agent::board::{status, wait, Board};
 use wavechain_agent::transport::{Domain, Port, Side, TransportError};
 use zenoh::Session;
 
+use super::latency::Reservoir;
 use super::link::Cut;
+use super::protocol::LinkLatency;
 
 /// How long one wait of the relay lasts before it looks at the stop flag.
 const SLICE: Duration = Duration::from_millis(50);
@@ -41,6 +52,42 @@ struct Shared {
     /// The other host's subscriber to our link is there (zenoh's matching status).
     connected: AtomicBool,
     failed: Mutex<Option<String>>,
+    /// `local`'s per-step wait for `remote`'s state (see the module doc).
+    waits: Mutex<Reservoir>,
+}
+
+/// Matches `local`'s forwarded states with `remote`'s states of the same step.
+struct WaitClock {
+    /// `local`'s states not yet answered: (step, when forwarded). Lockstep keeps one or
+    /// two here; the bound only guards against a peer that never answers.
+    forwarded: VecDeque<(u64, Instant)>,
+}
+
+impl WaitClock {
+    const BOUND: usize = 16;
+
+    fn forwarded(&mut self, step: u64) {
+        if self.forwarded.len() >= Self::BOUND {
+            self.forwarded.pop_front();
+        }
+        self.forwarded.push_back((step, Instant::now()));
+    }
+
+    /// `remote`'s state of `step` was republished: how long `local` has waited for it.
+    fn answered(&mut self, step: u64) -> f64 {
+        while self.forwarded.front().is_some_and(|(k, _)| *k < step) {
+            self.forwarded.pop_front();
+        }
+        match self.forwarded.front() {
+            Some((k, t)) if *k == step => {
+                let secs = t.elapsed().as_secs_f64();
+                self.forwarded.pop_front();
+                secs
+            }
+            // `remote` was ahead: its state was there before `local` asked for it.
+            _ => 0.0,
+        }
+    }
 }
 
 /// One relay (one cut seen from this host).
@@ -105,6 +152,14 @@ impl Relay {
         self.shared.failed.lock().ok().and_then(|f| f.clone())
     }
 
+    /// The cut's per-step waits so far (`from` the remote robot, `to` the local one).
+    pub fn latency(&self) -> LinkLatency {
+        match self.shared.waits.lock() {
+            Ok(w) => w.latency(self.remote, self.local),
+            Err(_) => LinkLatency { from: self.remote, to: self.local, ..LinkLatency::default() },
+        }
+    }
+
     /// Stops the thread (within a wait slice) and joins it. Idempotent.
     pub fn stop(&mut self) {
         self.shared.stop.store(true, Ordering::Release);
@@ -147,20 +202,29 @@ fn relay(
     shared.connected.store(true, Ordering::Release);
     let all = spec.steps + 1;
     let (mut sent, mut got) = (0u64, 0u64);
-    let republish = |port: &mut Port, s: &wavechain_agent::message::AgentState| -> Result<(), String> {
-        port.publish_quiet(s).map_err(|e| what(&e))?;
-        wavechain_agent::process::wake_after_publish(&board, port, &neighbour).map_err(|e| what(&e))
-    };
+    let mut clock = WaitClock { forwarded: VecDeque::with_capacity(WaitClock::BOUND) };
+    let republish =
+        |port: &mut Port, clock: &mut WaitClock, s: &wavechain_agent::message::AgentState| -> Result<(), String> {
+            port.publish_quiet(s).map_err(|e| what(&e))?;
+            wavechain_agent::process::wake_after_publish(&board, port, &neighbour).map_err(|e| what(&e))?;
+            let waited_secs = clock.answered(s.step);
+            if let Ok(mut w) = shared.waits.lock() {
+                w.record(waited_secs);
+            }
+            Ok(())
+        };
     while sent < all || got < all {
         if stopped() {
             return Ok(());
         }
         while let Some(s) = port.receive(towards).map_err(|e| what(&e))? {
+            // The clock starts as the state leaves, so the wait includes the send.
+            clock.forwarded(s.step);
             cut.tx.send(&s).map_err(|e| what(&e))?;
             sent += 1;
         }
         while let Some(s) = cut.rx.try_recv() {
-            republish(&mut port, &s)?;
+            republish(&mut port, &mut clock, &s)?;
             got += 1;
         }
         if sent >= all && got >= all {
@@ -169,7 +233,7 @@ fn relay(
         if sent > got {
             // `local` waits for the remote robot's state: it comes over the link.
             if let Some(s) = cut.rx.recv_timeout(SLICE) {
-                republish(&mut port, &s)?;
+                republish(&mut port, &mut clock, &s)?;
                 got += 1;
             }
         } else {

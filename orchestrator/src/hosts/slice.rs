@@ -160,7 +160,7 @@ impl SliceRun {
             metrics: self.swarm.local().map(|j| WireMetrics::from(&b.metrics(j))).collect(),
             wall_secs: self.wall_secs.unwrap_or_else(|| self.released_at.map_or(0.0, |t| t.elapsed().as_secs_f64())),
             startup_secs: self.startup_secs,
-            links: vec![],
+            links: self.relays.iter().map(Relay::latency).collect(),
         }
     }
 
