@@ -6,7 +6,8 @@
 //! leave no process, no shared-memory file, no board and no listening socket behind.
 //! The same across two daemons in network and mount namespaces of their own (a private
 //! /dev/shm each, veth pairs only: nothing can pass through shared memory or a shared
-//! file). Losses: a host SIGKILLed mid-run aborts the run (exit 3, naming it) and leaves
+//! file). Every host reports, per cut, its cut robot's per-step wait in `summary.json`.
+//! `bench --hosts 2` starts its own daemons and leaves none. Losses: a host SIGKILLed mid-run aborts the run (exit 3, naming it) and leaves
 //! nothing; an orchestrator SIGKILLed mid-run makes every host stop its robots and serve
 //! the next run.
 
@@ -283,6 +284,20 @@ fn run_is_simulate(tag: &str, dir: &Path, endpoints: &[String], overrides: &[&st
         next = h["last"].as_u64().expect("last") + 1;
         assert!(h["steps_per_sec"].as_f64().is_some_and(|v| v > 0.0), "{tag}: {h}");
         assert!(h["startup_secs"].as_f64().is_some_and(|v| v > 0.0), "{tag}: {h}");
+        // Every cut of the slice reports its robot's per-step wait, measured every step.
+        let (first, last) = (h["first"].as_u64().expect("first"), h["last"].as_u64().expect("last"));
+        let cuts = usize::from(first > 0) + usize::from(last + 1 < n);
+        let links = h["links"].as_array().unwrap_or_else(|| panic!("{tag}: no links: {h}"));
+        assert_eq!(links.len(), cuts, "{tag}: one link per cut: {h}");
+        for l in links {
+            let f = |k: &str| l[k].as_f64().unwrap_or_else(|| panic!("{tag}: link without {k}: {l}"));
+            let (median, p99, max) = (f("median_us"), f("p99_us"), f("max_us"));
+            assert!(median.is_finite() && p99.is_finite() && max.is_finite(), "{tag}: {l}");
+            assert!(0.0 <= median && median <= p99 && p99 <= max, "{tag}: median <= p99 <= max: {l}");
+            assert!(l["samples"].as_u64().is_some_and(|s| s > 0), "{tag}: no samples: {l}");
+            let to = l["to"].as_u64().expect("to");
+            assert!(to == first || to == last, "{tag}: the link's robot is a cut robot of the slice: {l}");
+        }
     }
     assert_eq!(next, n, "{tag}: the slices cover the chain");
 }
@@ -692,6 +707,68 @@ fn hosts_in_their_own_network_and_mount_namespaces_record_what_simulate_records(
             assert!(s.success(), "host daemon {} exited with {s}", h.child.id());
         }
         drop(ns);
+        let _ = std::fs::remove_dir_all(&dir);
+    });
+}
+
+/// Processes whose command line contains `needle` (this test's own excepted).
+fn processes_with(needle: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    let Ok(rd) = std::fs::read_dir("/proc") else { return out };
+    for e in rd.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let cmdline = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
+        let text = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+        if pid != std::process::id() && text.contains(needle) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+#[test]
+fn bench_across_hosts_starts_its_daemons_and_leaves_nothing() {
+    watchdog(600, "bench --hosts", || {
+        let dir = scratch("hosts-bench");
+        let out = dir.join("bench");
+        let out_s = out.display().to_string();
+        let o = wavechain(&[
+            "bench",
+            "--hosts",
+            "2",
+            "--sizes",
+            "12,24",
+            "--bench-steps",
+            "150",
+            "--link-samples",
+            "100",
+            "--out",
+            &out_s,
+        ]);
+        let (text, e) = (String::from_utf8_lossy(&o.stdout).into_owned(), stderr(&o));
+        assert!(o.status.success(), "bench --hosts 2: {e}\n{text}");
+        assert!(text.contains("1 host vs 2 host daemons") && text.contains("ratio"), "{text}");
+        // Both cut sides at both sizes, then the link bench.
+        let cut_lines = text.lines().filter(|l| l.contains(" <- ") && !l.contains("remote")).count();
+        assert_eq!(cut_lines, 4, "{text}");
+        assert!(text.contains("zenoh / TCP"), "{text}");
+        // The daemons are gone, their ports free, the bench's directory removed.
+        let line = e.lines().find(|l| l.contains("host daemons at")).unwrap_or_else(|| panic!("no endpoints: {e}"));
+        let endpoints: Vec<&str> = line.split("at ").nth(1).unwrap_or("").split(", ").collect();
+        assert_eq!(endpoints.len(), 2, "{line}");
+        for ep in endpoints {
+            assert!(processes_with(&format!("--listen {ep}")).is_empty(), "a daemon at {ep} outlived the bench");
+            let port: u16 = ep.rsplit(':').next().and_then(|p| p.trim().parse().ok()).expect("port");
+            TcpListener::bind(("127.0.0.1", port)).unwrap_or_else(|e| panic!("port {port} still taken: {e}"));
+        }
+        assert!(!out.exists(), "{} left behind", out.display());
+
+        // A count the bench cannot start, or endpoints, are refused as bad input.
+        for bad in ["1", "tcp/127.0.0.1:7450,tcp/127.0.0.1:7451", "many"] {
+            let o = wavechain(&["bench", "--hosts", bad, "--sizes", "12", "--out", &out_s]);
+            assert_eq!(o.status.code(), Some(2), "bench --hosts {bad}: {}", stderr(&o));
+            assert!(stderr(&o).contains("bench --hosts COUNT"), "{}", stderr(&o));
+        }
         let _ = std::fs::remove_dir_all(&dir);
     });
 }
