@@ -63,7 +63,8 @@ pub enum Command {
     Simulate(ScenarioArgs),
     /// Run the chain as one OS process per robot over shared memory (the default).
     Run(RunArgs),
-    /// Benchmark: simulator, runtime and a plain-pipes chain side by side, at each N.
+    /// Benchmark: simulator, runtime and a plain-pipes chain side by side, at each N
+    /// (`--hosts COUNT`: one host against the chain cut across COUNT local host daemons).
     Bench(BenchArgs),
     /// Feedback-after-arrival and planning studies on the simulator (markdown tables).
     Study(crate::study::StudyArgs),

@@ -27,6 +27,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
+use rustix::process::{kill_process, Pid, Signal};
 
 use super::RuntimeRun;
 use crate::hosts::assign::{assign, HostsRequest};
@@ -80,14 +81,12 @@ impl LocalHosts {
                 cmd.args(["--connect", &prev.endpoint]);
             }
             cmd.env("RUST_LOG", "warn").stdin(Stdio::null()).stdout(Stdio::null()).stderr(err);
-            // Safety: prctl is async-signal-safe; it makes the daemon get SIGTERM (a
-            // clean stop) if this process dies without stopping it (even by SIGKILL).
+            // Safety: one prctl between fork and exec (async-signal-safe, no allocation):
+            // the daemon gets SIGTERM (a clean stop) if this process dies without stopping
+            // it, even by SIGKILL.
             unsafe {
                 cmd.pre_exec(|| {
-                    if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                        return Err(std::io::Error::last_os_error());
-                    }
-                    Ok(())
+                    rustix::process::set_parent_process_death_signal(Some(Signal::TERM)).map_err(std::io::Error::from)
                 });
             }
             let child =
@@ -120,8 +119,10 @@ impl LocalHosts {
     fn stop_all(&mut self) -> Vec<String> {
         let mut left = Vec::new();
         for d in self.daemons.iter_mut().filter(|d| !d.exited) {
-            // Safety: the pid of our own child, not yet reaped.
-            unsafe { libc::kill(d.child.id() as i32, libc::SIGTERM) };
+            // Our own child, not yet reaped: the pid cannot have been reused.
+            if let Some(pid) = Pid::from_raw(d.child.id() as i32) {
+                let _ = kill_process(pid, Signal::TERM);
+            }
         }
         let until = Instant::now() + STOP_WITHIN;
         while self.daemons.iter_mut().any(|d| !d.reaped()) && Instant::now() < until {
