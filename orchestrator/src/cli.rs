@@ -713,12 +713,7 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
     let mut rows = Vec::new();
     println!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
     for &n in &args.sizes {
-        let mut a = args.run.scenario.clone();
-        a.fields.set("agents", n.to_string());
-        // Duration for the asked number of steps at this N (dt shrinks with N).
-        let probe = setup_of(&a)?;
-        a.fields.set("duration_secs", format!("{}", probe.dt_secs * args.bench_steps as f64));
-        let setup = setup_of(&a)?;
+        let setup = bench_setup(args, n)?;
         eprintln!("bench: N = {n}, {} steps ...", setup.steps);
         let opts = crate::bench::BenchOptions { pinned: args.pinned };
         rows.push(crate::bench::bench_one(&setup, &robot_bin, &dir, opts)?);
@@ -730,6 +725,16 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
     }
     let _ = std::fs::remove_dir(&dir);
     Ok(())
+}
+
+/// The bench's scenario at `n` robots, its duration set for `--bench-steps` steps at
+/// that N (dt shrinks with N, so the duration comes from a first setup's dt).
+fn bench_setup(args: &BenchArgs, n: usize) -> Result<Setup, CliError> {
+    let mut a = args.run.scenario.clone();
+    a.fields.set("agents", n.to_string());
+    let probe = setup_of(&a)?;
+    a.fields.set("duration_secs", format!("{}", probe.dt_secs * args.bench_steps as f64));
+    setup_of(&a)
 }
 
 /// The host daemons `bench --hosts COUNT` may start (each is a zenoh session and a relay
@@ -756,11 +761,7 @@ fn cmd_bench_hosts(args: &BenchArgs) -> Result<(), CliError> {
     }
     let mut setups = Vec::new();
     for &n in &args.sizes {
-        let mut a = args.run.scenario.clone();
-        a.fields.set("agents", n.to_string());
-        let probe = setup_of(&a)?;
-        a.fields.set("duration_secs", format!("{}", probe.dt_secs * args.bench_steps as f64));
-        let setup = setup_of(&a)?;
+        let setup = bench_setup(args, n)?;
         if let Some(what) = crate::hosts::cli::not_across_hosts_yet(&setup) {
             return Err(CliError::bad_input(anyhow::anyhow!("bench --hosts: {what} do not run across hosts yet")));
         }

@@ -9,14 +9,6 @@ use std::time::{Duration, Instant};
 
 use support::*;
 
-fn wavechain(args: &[&str]) -> std::process::Output {
-    Command::new(wavechain_exe())
-        .args(args)
-        .stdin(Stdio::null())
-        .output()
-        .unwrap_or_else(|e| panic!("running wavechain: {e}"))
-}
-
 fn json(path: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))

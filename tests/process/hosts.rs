@@ -20,7 +20,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use support::{all_gone_within, children_of, scratch, shm_files_with, watchdog, wavechain_exe};
+use support::{all_gone_within, children_of, scratch, shm_files_with, watchdog, wavechain, wavechain_exe};
 
 fn free_port() -> u16 {
     TcpListener::bind("127.0.0.1:0").expect("bind").local_addr().expect("addr").port()
@@ -85,10 +85,6 @@ impl Drop for Host {
             let _ = self.child.wait();
         }
     }
-}
-
-fn wavechain(args: &[&str]) -> Output {
-    Command::new(wavechain_exe()).args(args).stdin(Stdio::null()).output().expect("run wavechain")
 }
 
 fn stderr(o: &Output) -> String {

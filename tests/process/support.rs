@@ -3,7 +3,8 @@
 
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -26,6 +27,31 @@ pub fn setup(preset: &str, overrides: &[(&str, &str)]) -> Setup {
 }
 
 /// The `wavechain` binary cargo built for these tests.
+/// `wavechain ARGS` run to its end, stdin closed.
+pub fn wavechain(args: &[&str]) -> Output {
+    Command::new(wavechain_exe())
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap_or_else(|e| panic!("running wavechain: {e}"))
+}
+
+/// A path as an argument.
+pub fn s(p: &Path) -> &str {
+    p.to_str().unwrap_or_default()
+}
+
+/// Asserts that a command succeeded, showing its output if not.
+pub fn ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "exit {:?}\nstdout: {}\nstderr: {}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 pub fn wavechain_exe() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_wavechain"))
 }

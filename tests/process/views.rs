@@ -7,31 +7,13 @@ mod support;
 use std::io::{BufRead, BufReader};
 use std::net::TcpStream;
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use foxglove::messages::SceneUpdate;
 use foxglove::Decode;
 use support::*;
 use wavechain::record::Recording;
-
-fn wavechain(args: &[&str]) -> Output {
-    Command::new(wavechain_exe()).args(args).stdin(Stdio::null()).output().unwrap_or_else(|e| panic!("{e}"))
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap_or_default()
-}
-
-fn ok(out: &Output) {
-    assert!(
-        out.status.success(),
-        "exit {:?}\nstdout: {}\nstderr: {}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
 
 /// trajectory.npy as frames of positions.
 fn npy_frames(dir: &Path) -> Vec<Vec<[f64; 3]>> {

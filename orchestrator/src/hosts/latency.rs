@@ -53,21 +53,14 @@ impl Reservoir {
     /// The figures of the cut `from` (the remote robot) -> `to` (the local cut robot), in
     /// microseconds; all zero with no sample.
     pub fn latency(&self, from: usize, to: usize) -> LinkLatency {
-        let mut s = self.kept.clone();
-        s.sort_by(f64::total_cmp);
-        let at = |q: f64| {
-            if s.is_empty() {
-                0.0
-            } else {
-                s[((s.len() - 1) as f64 * q).round() as usize] * 1e6
-            }
-        };
+        // The quantile rule of the link bench's round trips (one copy of it).
+        let q = super::ping::RoundTrips::of(self.kept.clone());
         LinkLatency {
             from,
             to,
             samples: self.count,
-            median_us: at(0.5),
-            p99_us: at(0.99),
+            median_us: q.median_us,
+            p99_us: q.p99_us,
             max_us: self.max_secs * 1e6,
             mean_us: if self.count == 0 { 0.0 } else { self.sum_secs / self.count as f64 * 1e6 },
         }
