@@ -26,9 +26,11 @@ pub enum RunAcrossError {
     /// A host's slice failed (a robot died or hung, a link broke): the run is aborted.
     #[error("host {host} ({slice}) failed: {reason}")]
     HostFailed { host: String, slice: String, reason: String },
-    /// A host vanished (its liveliness token is gone: the daemon died or lost its network).
-    #[error("host {host} ({slice}) was lost at step {step}: its daemon is gone")]
-    HostLost { host: String, slice: String, step: u64 },
+    /// A host vanished (its liveliness token is gone: the daemon died or lost its network)
+    /// or stopped answering mid-run (its token can outlive it for a while when zenoh
+    /// learnt it over more than one peer).
+    #[error("host {host} ({slice}) was lost at step {step}: {why}")]
+    HostLost { host: String, slice: String, step: u64, why: &'static str },
     /// No host made progress for the step deadline.
     #[error("the chain is hung: host {host} ({slice}) made no progress past step {step} for {secs:.1} s")]
     Hung { host: String, slice: String, step: u64, secs: f64 },
@@ -103,6 +105,16 @@ pub fn run_to_end(
                 Err(_) if !watch.wait_for(&keys::host_alive(&h.hello.name), true, Duration::ZERO) => {
                     return Err(lost(h, steps[i]))
                 }
+                // Mid-run, a daemon that does not answer within the control timeout is as
+                // lost as one whose token vanished: the run cannot go on without it.
+                Err(HostError::NoReply { .. }) => {
+                    return Err(RunAcrossError::HostLost {
+                        host: h.hello.name.clone(),
+                        slice: h.slice.to_string(),
+                        step: steps[i],
+                        why: "its daemon does not answer",
+                    })
+                }
                 Err(e) => return Err(e.into()),
                 Ok(other) => {
                     return Err(HostError::Malformed {
@@ -168,7 +180,7 @@ pub fn run_to_end(
 }
 
 fn lost(h: &AssignedHost, step: u64) -> RunAcrossError {
-    RunAcrossError::HostLost { host: h.hello.name.clone(), slice: h.slice.to_string(), step }
+    RunAcrossError::HostLost { host: h.hello.name.clone(), slice: h.slice.to_string(), step, why: "its daemon is gone" }
 }
 
 /// The whole chain's recording from the slices' (in chain order), with the leaders' plan
