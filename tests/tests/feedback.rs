@@ -1,10 +1,9 @@
 //! Beyond the paper, on the reference simulator: feedback after arrival (math note,
 //! section 8) and re-formation through several targets.
 
-use wavechain::sim::simulate;
-use wavechain::summary::{PerfSummary, Summary};
-use wavechain::Setup;
+use wavechain::summary::Summary;
 use wavechain_config::{load, Scenario, Source};
+use wavechain_tests::{preset, setup, simulated};
 
 fn scenario(preset: Option<&str>, text: Option<&str>, overrides: &[(&str, &str)]) -> Result<Scenario, String> {
     let file = text.map(|t| {
@@ -22,16 +21,8 @@ fn scenario(preset: Option<&str>, text: Option<&str>, overrides: &[(&str, &str)]
     load(&source).map_err(|e| e.to_string())
 }
 
-fn preset(name: &str, overrides: &[(&str, &str)]) -> Scenario {
-    scenario(Some(name), None, overrides).unwrap_or_else(|e| panic!("{e}"))
-}
-
 fn run(s: Scenario) -> Summary {
-    let setup = Setup::new(s).unwrap_or_else(|e| panic!("{e}"));
-    let out = simulate(&setup, &mut |_| {});
-    let mut summary = Summary::new("simulate", &setup, &out.metrics, out.steps_done, PerfSummary::default());
-    summary.legs = out.legs;
-    summary
+    simulated(&setup(s))
 }
 
 /// T + 6/c with the paper's T = 2, c = 2.

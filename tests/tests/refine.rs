@@ -2,26 +2,17 @@
 //! on the discrete chain to the bounds, at the same effort, and stay there.
 
 use wavechain::sim::simulate;
-use wavechain::summary::{PerfSummary, Summary};
+use wavechain::summary::Summary;
 use wavechain::Setup;
-use wavechain_config::{load, Scenario, Source};
-
-fn preset(name: &str, overrides: &[(&str, &str)]) -> Scenario {
-    let source = Source {
-        preset: Some(name.into()),
-        file: None,
-        overrides: overrides.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
-    };
-    load(&source).unwrap_or_else(|e| panic!("{e}"))
-}
+use wavechain_config::Scenario;
+use wavechain_tests::{preset, setup, simulated};
 
 fn run(s: Scenario) -> Summary {
-    let setup = Setup::new(s).unwrap_or_else(|e| panic!("{e}"));
+    let setup = setup(s);
     if let Some(r) = setup.plan.refinement() {
         eprintln!("  {r:?}");
     }
-    let out = simulate(&setup, &mut |_| {});
-    Summary::new("simulate", &setup, &out.metrics, out.steps_done, PerfSummary::default())
+    simulated(&setup)
 }
 
 /// (none, discrete) summaries of one case, c = 2, T = 2, Courant 0.5, run to T + 4/c

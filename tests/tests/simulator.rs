@@ -1,23 +1,11 @@
 //! Oracles 2-5 of the math note on the reference simulator.
 
-use wavechain::sim::simulate;
-use wavechain::summary::{PerfSummary, Summary};
-use wavechain::Setup;
-use wavechain_config::{load, Scenario, Source};
-
-fn preset(name: &str, overrides: &[(&str, &str)]) -> Scenario {
-    let source = Source {
-        preset: Some(name.into()),
-        file: None,
-        overrides: overrides.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect(),
-    };
-    load(&source).unwrap_or_else(|e| panic!("{e}"))
-}
+use wavechain::summary::Summary;
+use wavechain_config::Scenario;
+use wavechain_tests::{preset, setup, simulated};
 
 fn run(s: Scenario) -> Summary {
-    let setup = Setup::new(s).unwrap_or_else(|e| panic!("{e}"));
-    let out = simulate(&setup, &mut |_| {});
-    Summary::new("simulate", &setup, &out.metrics, out.steps_done, PerfSummary::default())
+    simulated(&setup(s))
 }
 
 // Oracle 2: at the magic step (Courant 1) leapfrog reproduces d'Alembert exactly, so the
