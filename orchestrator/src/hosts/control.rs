@@ -135,30 +135,47 @@ impl Client {
 
 /// Asks every reachable host who it is; waits until `want` hosts answered or `timeout`.
 /// Hosts of another build answer with a refusal, returned as such.
+///
+/// A query is answered by the queryables the session knows *when it is sent*: just after
+/// the session connected, a host's queryable may not have reached it yet, and the query
+/// then ends without that host. So the question is asked again (bounded by `timeout`)
+/// until `want` different hosts answered.
 pub fn discover(
     session: &Session,
     want: usize,
     timeout: Duration,
 ) -> Result<Vec<Result<HostHello, HostError>>, HostError> {
+    const AGAIN_AFTER: Duration = Duration::from_millis(100);
     let request = Request::Hello { build: build_fingerprint(), protocol: PROTOCOL_VERSION };
-    let rx = replies(session, &keys::any_host_ctl(), &request, timeout)?;
     let deadline = Instant::now() + timeout;
-    let mut out = Vec::new();
-    while out.len() < want {
-        let Ok(Some(reply)) = rx.recv_deadline(deadline) else { break };
-        let host = reply
-            .result()
-            .ok()
-            .and_then(|s| s.key_expr().as_str().split('/').nth(2).map(str::to_string))
-            .unwrap_or_else(|| "?".into());
-        out.push(match reply_of(reply, &host) {
-            Ok(Reply::Hello(h)) => Ok(h),
-            Ok(Reply::Error { message, .. }) => Err(HostError::Refused { host, reason: message }),
-            Ok(other) => Err(HostError::Malformed { host, reason: format!("unexpected answer to hello: {other:?}") }),
-            Err(e) => Err(e),
-        });
+    let mut by_host: std::collections::BTreeMap<String, Result<HostHello, HostError>> = Default::default();
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        let rx = replies(session, &keys::any_host_ctl(), &request, left.max(AGAIN_AFTER))?;
+        while by_host.len() < want {
+            let Ok(Some(reply)) = rx.recv_deadline(deadline) else { break };
+            let host = reply
+                .result()
+                .ok()
+                .and_then(|s| s.key_expr().as_str().split('/').nth(2).map(str::to_string))
+                .unwrap_or_else(|| "?".into());
+            let answer = match reply_of(reply, &host) {
+                Ok(Reply::Hello(h)) => Ok(h),
+                Ok(Reply::Error { message, .. }) => Err(HostError::Refused { host: host.clone(), reason: message }),
+                Ok(other) => Err(HostError::Malformed {
+                    host: host.clone(),
+                    reason: format!("unexpected answer to hello: {other:?}"),
+                }),
+                Err(e) => Err(e),
+            };
+            by_host.insert(host, answer);
+        }
+        if by_host.len() >= want || Instant::now() + AGAIN_AFTER >= deadline {
+            break;
+        }
+        std::thread::sleep(AGAIN_AFTER);
     }
-    Ok(out)
+    Ok(by_host.into_values().collect())
 }
 
 #[cfg(test)]
