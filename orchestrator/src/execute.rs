@@ -131,19 +131,7 @@ pub fn run_multiprocess_with(
         rejected_samples: Some(fault_info.counters.rejected),
     };
     let mut summary = Summary::new("run", setup, &metrics, steps_done, perf);
-    let fault_report = (!setup.scenario.fault.is_empty()).then(|| {
-        // The fault-free reference, in-process: what the same chain does without faults.
-        let nominal = simulate(setup, &mut |_| {});
-        summary.faults = Some(crate::faults::blast(&setup.scenario, &metrics, &nominal.metrics, &fault_info.lost));
-        crate::faults::FaultReport {
-            on_neighbor_loss: format!("{:?}", setup.scenario.on_neighbor_loss).to_lowercase(),
-            faults: crate::faults::entries(&setup.scenario, &fault_info.chaos),
-            counters: fault_info.counters.clone(),
-            detections: fault_info.detections.clone(),
-            per_robot: fault_info.per_robot.clone(),
-            signals: crate::faults::signals_sent(&fault_info.chaos),
-        }
-    });
+    let fault_report = fault_report(setup, &metrics, &fault_info, &mut summary);
     // What was recorded is kept, whatever ended the run.
     write_run_dir(dir, setup, &recording, &summary)?;
     if let Some(report) = &fault_report {
@@ -158,18 +146,45 @@ pub fn run_multiprocess_with(
     Ok(Executed { summary, fault_report, result })
 }
 
-/// What the swarm knows about faults, taken before it shuts down.
-struct FaultInfo {
-    lost: Vec<usize>,
-    chaos: Vec<crate::faults::ChaosEvent>,
-    detections: Vec<crate::faults::Detection>,
-    counters: crate::faults::Counters,
-    per_robot: Vec<crate::faults::RobotCounters>,
+/// With faults in the scenario: the fault report of a run (`faults.json`), and its
+/// figures against the fault-free reference (simulated in-process) in the summary. One
+/// rule for a run on one host and across hosts.
+pub fn fault_report(
+    setup: &Setup,
+    metrics: &[wavechain_agent::metrics::AgentMetrics],
+    info: &FaultInfo,
+    summary: &mut Summary,
+) -> Option<FaultReport> {
+    if setup.scenario.fault.is_empty() {
+        return None;
+    }
+    let nominal = simulate(setup, &mut |_| {});
+    summary.faults = Some(crate::faults::blast(&setup.scenario, metrics, &nominal.metrics, &info.lost));
+    Some(FaultReport {
+        on_neighbor_loss: format!("{:?}", setup.scenario.on_neighbor_loss).to_lowercase(),
+        faults: crate::faults::entries(&setup.scenario, &info.chaos),
+        counters: info.counters.clone(),
+        detections: info.detections.clone(),
+        per_robot: info.per_robot.clone(),
+        signals: crate::faults::signals_sent(&info.chaos),
+    })
+}
+
+/// What a swarm knows about faults (its own robots': the whole chain on one host, a slice
+/// on a host of a chain across hosts), taken before it shuts down.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FaultInfo {
+    pub lost: Vec<usize>,
+    pub chaos: Vec<crate::faults::ChaosEvent>,
+    pub detections: Vec<crate::faults::Detection>,
+    pub counters: crate::faults::Counters,
+    pub per_robot: Vec<crate::faults::RobotCounters>,
 }
 
 impl FaultInfo {
-    fn of(swarm: &Swarm) -> FaultInfo {
-        let per_robot: Vec<crate::faults::RobotCounters> = (0..swarm.n_agents())
+    pub fn of(swarm: &Swarm) -> FaultInfo {
+        let per_robot: Vec<crate::faults::RobotCounters> = swarm
+            .local()
             .map(|j| {
                 let s = swarm.board().slot(j);
                 let load = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
@@ -182,17 +197,35 @@ impl FaultInfo {
             })
             .filter(|c| c.dropped + c.rejected + c.stale > 0)
             .collect();
-        let counters = crate::faults::Counters {
-            dropped: per_robot.iter().map(|c| c.dropped).sum(),
-            rejected: per_robot.iter().map(|c| c.rejected).sum(),
-            stale: per_robot.iter().map(|c| c.stale).sum(),
-        };
         FaultInfo {
             lost: swarm.lost_robots(),
             chaos: swarm.chaos().to_vec(),
             detections: swarm.detections().to_vec(),
-            counters,
+            counters: crate::faults::Counters::default(),
             per_robot,
         }
+        .totalled()
+    }
+
+    /// The slices' fault information as one chain's (slices in chain order).
+    pub fn merge(parts: impl IntoIterator<Item = FaultInfo>) -> FaultInfo {
+        let mut all = FaultInfo::default();
+        for p in parts {
+            all.lost.extend(p.lost);
+            all.chaos.extend(p.chaos);
+            all.detections.extend(p.detections);
+            all.per_robot.extend(p.per_robot);
+        }
+        all.chaos.sort_by(|a, b| a.at_secs.total_cmp(&b.at_secs));
+        all.totalled()
+    }
+
+    fn totalled(mut self) -> FaultInfo {
+        self.counters = crate::faults::Counters {
+            dropped: self.per_robot.iter().map(|c| c.dropped).sum(),
+            rejected: self.per_robot.iter().map(|c| c.rejected).sum(),
+            stale: self.per_robot.iter().map(|c| c.stale).sum(),
+        };
+        self
     }
 }

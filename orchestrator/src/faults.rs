@@ -2,7 +2,7 @@
 //! robots' step-exact records, the wall-clock chaos schedule (kill, freeze), and the
 //! report (`faults.json`, blast radius).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use wavechain_agent::fault::{corrupt, kind, split_seed, FaultRecord};
 use wavechain_agent::metrics::AgentMetrics;
 use wavechain_config::{CorruptValue, Fault, FaultKind, Noise, Scenario};
@@ -57,7 +57,7 @@ pub fn records(s: &Scenario) -> Vec<FaultRecord> {
 }
 
 /// One orchestrator action at a wall-clock time after release.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ChaosEvent {
     pub at_secs: f64,
     pub agent: usize,
@@ -95,7 +95,7 @@ pub fn chaos_schedule(s: &Scenario) -> Vec<ChaosEvent> {
 }
 
 /// A lost robot, as the supervisor saw it.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Detection {
     pub agent: usize,
     pub pid: u32,
@@ -119,7 +119,7 @@ pub struct FaultEntry {
     pub step_exact: bool,
 }
 
-#[derive(Debug, Clone, Serialize, Default)]
+#[derive(Debug, Clone, Serialize, Deserialize, Default, PartialEq)]
 pub struct Counters {
     /// Incoming messages lost to drop faults.
     pub dropped: u64,
@@ -177,7 +177,7 @@ pub fn signals_sent(chaos: &[ChaosEvent]) -> Vec<SignalSent> {
         .collect()
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct RobotCounters {
     pub agent: usize,
     pub dropped: u64,

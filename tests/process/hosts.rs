@@ -331,6 +331,91 @@ fn three_hosts_record_what_simulate_records_both_methods() {
     });
 }
 
+/// The scenario of `overrides` with `--fault` specs, as the CLI would load it.
+fn setup_of(overrides: &[(&str, &str)], faults: &[&str]) -> wavechain::Setup {
+    let mut o: Vec<(String, String)> = overrides.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+    for f in faults {
+        let table = wavechain_config::fault_flag_to_toml(f).unwrap_or_else(|e| panic!("{f}: {e}"));
+        o.push(("fault[]".into(), table));
+    }
+    let source = wavechain_config::Source { preset: Some("circle".into()), file: None, overrides: o };
+    wavechain::Setup::new(wavechain_config::load(&source).unwrap_or_else(|e| panic!("{e}")))
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// `run --hosts` of a 30-robot circle (slices 0..=14 and 15..=29) with `policy` and the
+/// crash `fault`; asserts that it records what the in-process simulator records with the
+/// same step-exact faults, bit for bit, that the lost robot is reported as on one host,
+/// and returns faults.json.
+fn crash_at_cut_is_simulate(tag: &str, dir: &Path, endpoints: &str, policy: &str, fault: &str) -> serde_json::Value {
+    let out = dir.join(tag);
+    let out_s = out.display().to_string();
+    let args =
+        ["run", "--preset", "circle", "--agents", "30", "--on-neighbor-loss", policy, "--fault", fault, "--no-mcap"];
+    let o = wavechain(&[&args[..], &["--hosts", endpoints, "--out", &out_s]].concat());
+    assert!(o.status.success(), "{tag}: run --hosts: {}", stderr(&o));
+    let setup = setup_of(&[("agents", "30"), ("on_neighbor_loss", policy)], &[fault]);
+    let sim = wavechain::sim::simulate_with_faults(&setup, &wavechain::faults::records(&setup.scenario), &mut |_| {});
+    assert_eq!(sim.steps_done, setup.steps, "{tag}: the simulation did not complete");
+    let (_, run) =
+        wavechain::record::Recording::read_npy(&out.join("trajectory.npy")).unwrap_or_else(|e| panic!("{tag}: {e}"));
+    let expected: Vec<f64> = sim.recording.positions.iter().flatten().copied().collect();
+    assert_eq!(run.len(), expected.len(), "{tag}: frames");
+    if let Some(i) = run.iter().zip(&expected).position(|(x, y)| x.to_bits() != y.to_bits()) {
+        let (f, j) = (i / 3 / setup.n_agents, i / 3 % setup.n_agents);
+        panic!("{tag}: frame {f} robot {j}: run {} simulate {}", run[i], expected[i]);
+    }
+    let read = |f: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join(f)).unwrap_or_else(|e| panic!("{tag}: {f}: {e}")))
+            .unwrap_or_else(|e| panic!("{tag}: {f}: {e}"))
+    };
+    let (summary, faults) = (read("summary.json"), read("faults.json"));
+    assert_eq!(summary["faults"]["lost"], serde_json::json!(sim.lost), "{tag}: {summary}");
+    assert_eq!(summary["steps_done"], summary["steps"], "{tag}: the rest of the chain ran to the end");
+    let reference = wavechain::summary::Summary::new(
+        "run",
+        &setup,
+        &sim.metrics,
+        setup.steps,
+        wavechain::summary::PerfSummary::default(),
+    );
+    let reference = serde_json::to_value(&reference).expect("summary as json");
+    assert_eq!(summary["error"], reference["error"], "{tag}: error figures");
+    // The neighbours across the cut counted the steps they held the lost robot.
+    let stale: u64 = sim.counters.iter().map(|c| c.stale).sum();
+    assert_eq!(faults["counters"]["stale"].as_u64(), Some(stale), "{tag}: {faults}");
+    faults
+}
+
+#[test]
+fn a_robot_at_a_cut_crashing_is_held_or_bridged_as_on_one_host() {
+    watchdog(600, "crash at a cut", || {
+        let dir = scratch("hosts-crash");
+        let ports = [free_port(), free_port()];
+        let work = [dir.join("host0"), dir.join("host1")];
+        let mut hosts = start_chain_of_hosts(&ports, &work);
+        let endpoints = format!("{},{}", ep(ports[0]), ep(ports[1]));
+        // Robot 14 is the left host's last, 15 the right host's first.
+        let f = crash_at_cut_is_simulate("hold-14", &dir, &endpoints, "hold", "crash:agent=14,at_step=150");
+        assert_eq!(f["detections"][0]["agent"], 14, "{f}");
+        assert_eq!(f["detections"][0]["last_published_step"], 150, "{f}");
+        let f = crash_at_cut_is_simulate("bridge-14", &dir, &endpoints, "bridge", "crash:agent=14,at_step=150");
+        assert!(f["detections"][0]["how"].as_str().unwrap_or("").contains("bridged 13 <-> 15"), "{f}");
+        let f = crash_at_cut_is_simulate("bridge-15", &dir, &endpoints, "bridge", "crash:agent=15,at_step=90");
+        assert!(f["detections"][0]["how"].as_str().unwrap_or("").contains("bridged 14 <-> 16"), "{f}");
+        // A loss next to a cut: bridged inside the left slice, beside its relay.
+        crash_at_cut_is_simulate("bridge-13", &dir, &endpoints, "bridge", "crash:agent=13,at_step=120");
+        for (h, w) in hosts.iter().zip(&work) {
+            assert_clean(h.child.id(), w);
+        }
+        for h in &mut hosts {
+            let s = h.stop();
+            assert!(s.success(), "host on {} exited with {s}", h.port);
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    });
+}
+
 /// A `wavechain run --hosts ...` in the background, its stderr collected as it comes.
 struct Orchestrator {
     child: Child,

@@ -23,14 +23,11 @@ fn before_start(e: HostError) -> CliError {
 }
 
 /// What a scenario asks for that a chain across hosts cannot do yet, if anything. Each
-/// needs the hosts to share more than the cut robots' states: a fault's loss policy
-/// changes what the other side of a cut sees, a hand-over re-plans from every robot's
-/// state, pacing is a wall-clock schedule the hosts would have to share.
+/// needs the hosts to share more than the cut robots' states: a hand-over re-plans from
+/// every robot's state, pacing is a wall-clock schedule the hosts would have to share.
 pub(crate) fn not_across_hosts_yet(setup: &Setup) -> Option<&'static str> {
     let s = &setup.scenario;
-    if !s.fault.is_empty() {
-        Some("faults (`[[fault]]`, `--fault`)")
-    } else if setup.legs.len() > 1 {
+    if setup.legs.len() > 1 {
         Some("re-formations (`[[legs]]`)")
     } else if s.runtime.real_time_factor > 0.0 {
         Some("paced runs (`runtime.real_time_factor` > 0)")
@@ -111,14 +108,20 @@ pub fn cmd_run_hosts(setup: &Setup, args: &RunArgs) -> Result<(), CliError> {
         steps_per_sec: steps as f64 / collected.wall_secs.max(1e-12),
         agent_steps_per_sec: steps as f64 * setup.n_agents as f64 / collected.wall_secs.max(1e-12),
         startup_secs: collected.hosts.iter().map(|h| h.startup_secs).reduce(f64::max),
+        stale_samples: Some(collected.faults.counters.stale),
+        rejected_samples: Some(collected.faults.counters.rejected),
         ..PerfSummary::default()
     };
     let mut summary = Summary::new("run", setup, &collected.metrics, steps, perf);
     summary.hosts = collected.hosts;
+    let fault_report = crate::execute::fault_report(setup, &collected.metrics, &collected.faults, &mut summary);
     write_run_dir(&dir, setup, &collected.recording, &summary).map_err(CliError::from)?;
+    if let Some(report) = &fault_report {
+        crate::output::write_json(&dir.join("faults.json"), report).map_err(CliError::from)?;
+    }
     crate::output::write_final_state(&dir, steps, setup.t_of(steps), &collected.final_state).map_err(CliError::from)?;
     if !args.scenario.no_mcap {
-        crate::view::mcap::write(&dir, setup, &collected.recording, None)
+        crate::view::mcap::write(&dir, setup, &collected.recording, fault_report.as_ref())
             .map_err(|e| CliError::from(anyhow!(e).context("writing trajectory.mcap")))?;
     }
     crate::cli::print_summary(&summary, &dir);

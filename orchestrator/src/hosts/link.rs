@@ -7,8 +7,16 @@
 //! under congestion (a lost sample would stall lockstep), at real-time priority.
 //!
 //! The link checks the framing only (length, and that the sample's sender is the robot
-//! the key names); whether a state may be used (run, step, finite, flags) is decided by
+//! at the other end); whether a state may be used (run, step, finite, flags) is decided by
 //! the receiving robot with `AgentState::validate`, exactly as for a local neighbour.
+//!
+//! Besides states a cut carries two notices ([`LinkMsg`], 24 bytes, told apart from a
+//! state by their length): a robot at the cut was lost (what the board says of it on the
+//! host that lost it, for the other host's board), and a bridge handshake's `bridged_at`.
+//! They go on the same publication as the states, so they arrive after every state the
+//! robot published: a notice never overtakes the last state before a loss. A bridge over
+//! a robot at a cut moves the robots at the link's ends, not its key: the key names the
+//! cut as assigned, [`LinkRx::from`] says who is at the other end now.
 
 use std::time::{Duration, Instant};
 
@@ -38,6 +46,78 @@ pub fn encode_state(s: &AgentState) -> [u8; STATE_BYTES] {
         b[24 + 8 * i..32 + 8 * i].copy_from_slice(&v.to_bits().to_le_bytes());
     }
     b
+}
+
+/// Bytes of a notice on the wire: kind, robot, two words.
+pub const NOTICE_BYTES: usize = 24;
+const LOST: u32 = 1;
+const BRIDGED: u32 = 2;
+
+/// What a cut carries.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LinkMsg {
+    State(AgentState),
+    /// The sender's cut robot `agent` is lost: its board's `lost_after` (steps it
+    /// published + 1), and under `bridge` the sender's robot that takes its place at the
+    /// cut (`bridge_to`: the lost robot's other neighbour).
+    Lost {
+        agent: usize,
+        after: u64,
+        bridge_to: Option<usize>,
+    },
+    /// The sender's cut robot `agent` linked to the receiver's at the bridge handshake:
+    /// its board's `bridged_at` towards the cut.
+    Bridged {
+        agent: usize,
+        at: u64,
+    },
+}
+
+impl LinkMsg {
+    /// The robot the message speaks for (the sender's robot at the cut).
+    pub fn agent(&self) -> usize {
+        match self {
+            LinkMsg::State(s) => s.agent as usize,
+            LinkMsg::Lost { agent, .. } | LinkMsg::Bridged { agent, .. } => *agent,
+        }
+    }
+
+    pub fn encode(&self) -> Vec<u8> {
+        let notice = |kind: u32, agent: usize, a: u64, b: u64| {
+            let mut v = Vec::with_capacity(NOTICE_BYTES);
+            v.extend_from_slice(&kind.to_le_bytes());
+            v.extend_from_slice(&(agent as u32).to_le_bytes());
+            v.extend_from_slice(&a.to_le_bytes());
+            v.extend_from_slice(&b.to_le_bytes());
+            v
+        };
+        match *self {
+            LinkMsg::State(s) => encode_state(&s).to_vec(),
+            LinkMsg::Lost { agent, after, bridge_to } => {
+                notice(LOST, agent, after, bridge_to.map_or(0, |p| p as u64 + 1))
+            }
+            LinkMsg::Bridged { agent, at } => notice(BRIDGED, agent, at, 0),
+        }
+    }
+
+    pub fn decode(b: &[u8]) -> Result<LinkMsg, String> {
+        if b.len() == STATE_BYTES {
+            return decode_state(b).map(LinkMsg::State);
+        }
+        if b.len() != NOTICE_BYTES {
+            return Err(format!("{} bytes, expected {STATE_BYTES} or {NOTICE_BYTES}", b.len()));
+        }
+        let u32_at = |o: usize| u32::from_le_bytes(b[o..o + 4].try_into().unwrap_or([0; 4]));
+        let u64_at = |o: usize| u64::from_le_bytes(b[o..o + 8].try_into().unwrap_or([0; 8]));
+        let agent = u32_at(4) as usize;
+        match u32_at(0) {
+            LOST => {
+                Ok(LinkMsg::Lost { agent, after: u64_at(8), bridge_to: u64_at(16).checked_sub(1).map(|p| p as usize) })
+            }
+            BRIDGED => Ok(LinkMsg::Bridged { agent, at: u64_at(8) }),
+            k => Err(format!("notice of unknown kind {k}")),
+        }
+    }
 }
 
 /// A state from the wire, or why the bytes are not one.
@@ -80,7 +160,11 @@ impl LinkTx {
     }
 
     pub fn send(&self, state: &AgentState) -> Result<(), HostError> {
-        self.publisher.put(encode_state(state).to_vec()).wait().map_err(|e| HostError::zenoh("link put", e))
+        self.send_msg(&LinkMsg::State(*state))
+    }
+
+    pub fn send_msg(&self, msg: &LinkMsg) -> Result<(), HostError> {
+        self.publisher.put(msg.encode()).wait().map_err(|e| HostError::zenoh("link put", e))
     }
 
     /// Whether the other end's subscriber is there (zenoh's matching status).
@@ -122,9 +206,9 @@ impl LinkRx {
         Ok(LinkRx { subscriber, from, to, malformed: 0 })
     }
 
-    fn take(&mut self, sample: Sample) -> Option<AgentState> {
-        match decode_state(&sample.payload().to_bytes()) {
-            Ok(s) if s.agent as usize == self.from => Some(s),
+    fn take(&mut self, sample: Sample) -> Option<LinkMsg> {
+        match LinkMsg::decode(&sample.payload().to_bytes()) {
+            Ok(m) if m.agent() == self.from => Some(m),
             _ => {
                 self.malformed += 1;
                 None
@@ -132,25 +216,37 @@ impl LinkRx {
         }
     }
 
-    /// The next well-formed state, waiting at most `timeout`.
-    pub fn recv_timeout(&mut self, timeout: Duration) -> Option<AgentState> {
+    /// The next well-formed message, waiting at most `timeout`.
+    pub fn recv_timeout(&mut self, timeout: Duration) -> Option<LinkMsg> {
         let deadline = Instant::now() + timeout;
         loop {
             let sample = self.subscriber.recv_deadline(deadline).ok().flatten()?;
-            if let Some(s) = self.take(sample) {
-                return Some(s);
+            if let Some(m) = self.take(sample) {
+                return Some(m);
             }
         }
     }
 
-    /// The next well-formed state if one is there.
-    pub fn try_recv(&mut self) -> Option<AgentState> {
+    /// The next well-formed message if one is there.
+    pub fn try_recv(&mut self) -> Option<LinkMsg> {
         while let Ok(Some(sample)) = self.subscriber.try_recv() {
-            if let Some(s) = self.take(sample) {
-                return Some(s);
+            if let Some(m) = self.take(sample) {
+                return Some(m);
             }
         }
         None
+    }
+
+    /// The next state, waiting at most `timeout` (a notice is malformed here: for links
+    /// that carry states only, e.g. the link bench).
+    pub fn recv_state_timeout(&mut self, timeout: Duration) -> Option<AgentState> {
+        match self.recv_timeout(timeout)? {
+            LinkMsg::State(s) => Some(s),
+            _ => {
+                self.malformed += 1;
+                None
+            }
+        }
     }
 }
 
@@ -212,8 +308,8 @@ mod tests {
             stray.send(&AgentState::new(2, 49, k, [9.0; 3], [9.0; 3])).expect("stray send");
             left.tx.send(&AgentState::new(1, 49, k, [x, 0.0, 0.0], [0.0; 3])).expect("send a");
             right.tx.send(&AgentState::new(1, 50, k, [-x, 0.0, 0.0], [0.0; 3])).expect("send b");
-            let got_b = right.rx.recv_timeout(t).expect("b receives");
-            let got_a = left.rx.recv_timeout(t).expect("a receives");
+            let got_b = right.rx.recv_state_timeout(t).expect("b receives");
+            let got_a = left.rx.recv_state_timeout(t).expect("a receives");
             assert_eq!((got_b.agent, got_b.step, got_b.position[0].to_bits(), got_b.run_id), (49, k, x.to_bits(), 1));
             assert_eq!((got_a.agent, got_a.step, got_a.position[0].to_bits()), (50, k, (-x).to_bits()));
         }
@@ -222,5 +318,31 @@ mod tests {
         assert!(right.rx.recv_timeout(Duration::from_millis(500)).is_none());
         assert_eq!(right.rx.malformed, 1);
         assert!(left.rx.try_recv().is_none());
+        // Notices come in order with the states, from the robot at the other end.
+        let lost = LinkMsg::Lost { agent: 49, after: 201, bridge_to: Some(48) };
+        left.tx.send(&AgentState::new(1, 49, 200, [0.0; 3], [0.0; 3])).expect("send");
+        left.tx.send_msg(&lost).expect("send lost");
+        assert_eq!(right.rx.recv_state_timeout(t).map(|s| s.step), Some(200));
+        assert_eq!(right.rx.recv_timeout(t), Some(lost));
+        right.rx.from = 48;
+        left.tx.send_msg(&LinkMsg::Bridged { agent: 48, at: 201 }).expect("send bridged");
+        assert_eq!(right.rx.recv_timeout(t), Some(LinkMsg::Bridged { agent: 48, at: 201 }));
+    }
+
+    #[test]
+    fn notices_round_trip_and_bad_bytes_are_refused() {
+        for m in [
+            LinkMsg::Lost { agent: 7, after: 151, bridge_to: None },
+            LinkMsg::Lost { agent: 0, after: u64::MAX, bridge_to: Some(0) },
+            LinkMsg::Bridged { agent: 1999, at: 3 },
+        ] {
+            let b = m.encode();
+            assert_eq!(b.len(), NOTICE_BYTES);
+            assert_eq!(LinkMsg::decode(&b), Ok(m));
+        }
+        let mut b = LinkMsg::Bridged { agent: 1, at: 3 }.encode();
+        b[0] = 9;
+        assert!(LinkMsg::decode(&b).is_err());
+        assert!(LinkMsg::decode(&[0u8; 23]).is_err());
     }
 }

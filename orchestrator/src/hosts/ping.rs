@@ -54,7 +54,7 @@ pub fn zenoh_round_trips(samples: usize) -> Result<RoundTrips, HostError> {
     let total = samples + WARMUP;
     let echo = std::thread::spawn(move || -> Result<(), HostError> {
         for _ in 0..total {
-            let mut s = far.rx.recv_timeout(TIMEOUT).ok_or_else(|| HostError::zenoh("bench echo", "no ping"))?;
+            let mut s = far.rx.recv_state_timeout(TIMEOUT).ok_or_else(|| HostError::zenoh("bench echo", "no ping"))?;
             s.agent = 1;
             far.tx.send(&s)?;
         }
@@ -64,7 +64,7 @@ pub fn zenoh_round_trips(samples: usize) -> Result<RoundTrips, HostError> {
     for k in 0..total as u64 {
         let t0 = Instant::now();
         near.tx.send(&AgentState::new(1, 0, k, [k as f64; 3], [0.0; 3]))?;
-        let back = near.rx.recv_timeout(TIMEOUT).ok_or_else(|| HostError::zenoh("bench ping", "no pong"))?;
+        let back = near.rx.recv_state_timeout(TIMEOUT).ok_or_else(|| HostError::zenoh("bench ping", "no pong"))?;
         let dt = t0.elapsed().as_secs_f64();
         if back.step != k {
             return Err(HostError::zenoh("bench ping", format!("pong of step {} for ping {k}", back.step)));

@@ -19,7 +19,7 @@ use crate::setup::Setup;
 /// holds `wc/run/<run>/alive` for the whole run (a host refuses an assignment without it
 /// and stops its slice when it vanishes). 4: [`LinkLatency`] carries `max_us` and
 /// `mean_us`, and a slice's recording carries its cuts' measured waits.
-pub const PROTOCOL_VERSION: u32 = 4;
+pub const PROTOCOL_VERSION: u32 = 5;
 
 /// This build as a host sees it: the crate version, the robots' wire/board layout
 /// (`wavechain_agent::protocol::LAYOUT_VERSION`) and the host protocol version. Hosts that
@@ -373,6 +373,9 @@ pub struct SliceRecording {
     /// One per cut of the slice (none for a slice without a cut), in the slice's order of
     /// relays: the left cut first.
     pub links: Vec<LinkLatency>,
+    /// What the slice's supervisor saw of faults: its lost robots, detections, the
+    /// signals it sent, its robots' counters.
+    pub faults: crate::execute::FaultInfo,
 }
 
 /// One window's accumulator of `wavechain_agent::metrics::ErrorAcc`, on the wire.
@@ -487,6 +490,7 @@ mod tests {
             wall_secs: 1.5,
             startup_secs: 0.25,
             links: vec![],
+            faults: Default::default(),
         };
         let back: Reply = decode(&encode(&Reply::Recording(Box::new(rec.clone()))), "test").expect("decode");
         let Reply::Recording(b) = back else { panic!("wrong variant") };

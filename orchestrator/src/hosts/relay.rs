@@ -36,7 +36,7 @@ use wavechain_agent::transport::{Domain, Port, Side, TransportError};
 use zenoh::Session;
 
 use super::latency::Reservoir;
-use super::link::Cut;
+use super::link::{Cut, LinkMsg};
 use super::protocol::LinkLatency;
 
 /// How long one wait of the relay lasts before it looks at the stop flag.
@@ -175,7 +175,52 @@ impl Drop for Relay {
     }
 }
 
+/// Who is at each end of the cut now: a loss at the cut changes it (see [`relay`]).
+struct Ends {
+    local: usize,
+    remote: usize,
+    /// `local`'s side (LEFT/RIGHT index) facing the cut; `remote`'s is the other.
+    ls: usize,
+    /// `local` is lost and held (no bridge): nothing more to forward or republish.
+    local_lost: bool,
+    /// `remote` is lost and held: nothing more will come over the link.
+    remote_lost: bool,
+    /// The last `bridged_at` of `local` sent over the link.
+    bridged_sent: u64,
+}
+
+impl Ends {
+    /// The side of the relay's port (it plays `remote`) that faces `local`.
+    fn towards(&self) -> Side {
+        if self.ls == 1 {
+            Side::Left
+        } else {
+            Side::Right
+        }
+    }
+
+    /// `remote`'s neighbours as `wake_after_publish` wants them: `local` only.
+    fn neighbour(&self) -> [Option<usize>; 2] {
+        let mut nb = [None, None];
+        nb[1 - self.ls] = Some(self.local);
+        nb
+    }
+}
+
 /// The relay thread's body.
+///
+/// A loss at the cut, on the host that saw it (its supervisor marked the cut robot
+/// `local` lost on the board, `runtime::loss`): the relay forwards what `local` published,
+/// then a [`LinkMsg::Lost`] with the board's `lost_after`; the other host's relay writes
+/// it on its board as `remote`'s `lost_after`, so the robot there applies the loss policy
+/// from the same step as a neighbour on one host would. Under `hold` that is all. Under
+/// `bridge` the lost robot's other neighbour `p` (on the host that lost it) takes its
+/// place at the cut: this relay listens to `p` instead (`Port::rebind`), the other one
+/// plays `p` instead of the lost robot (a port opened as `p`, linked to its robot), and
+/// the two relays carry each robot's `bridged_at` to the other board
+/// ([`LinkMsg::Bridged`]), so that the handshake of `agent::process::bridge` runs across
+/// the cut as on one host: each robot re-sends its step after seeing the other's, and the
+/// re-sent states cross the link like any other.
 fn relay(
     session: &Session,
     spec: &RelaySpec,
@@ -190,8 +235,8 @@ fn relay(
     // Wake me after every publish: `local` checks this before it decides to wake us.
     board.slot(remote).wait_mask.store(wait::ANY, Ordering::SeqCst);
     let mut port = Port::open(&domain, remote, spec.n_agents).map_err(|e| what(&e))?;
-    let towards = if local < remote { Side::Left } else { Side::Right };
-    let neighbour = if local < remote { [Some(local), None] } else { [None, Some(local)] };
+    let mut ends =
+        Ends { local, remote, ls: usize::from(local < remote), local_lost: false, remote_lost: false, bridged_sent: 0 };
     let _ = opened.try_send(Ok(()));
     let stopped = || shared.stop.load(Ordering::Acquire);
     while !cut.tx.wait_connected(SLICE) {
@@ -201,53 +246,112 @@ fn relay(
     }
     shared.connected.store(true, Ordering::Release);
     let all = spec.steps + 1;
+    // Steps forwarded / republished so far (a re-sent step counts once).
     let (mut sent, mut got) = (0u64, 0u64);
     let mut clock = WaitClock { forwarded: VecDeque::with_capacity(WaitClock::BOUND) };
-    let republish =
-        |port: &mut Port, clock: &mut WaitClock, s: &wavechain_agent::message::AgentState| -> Result<(), String> {
-            port.publish_quiet(s).map_err(|e| what(&e))?;
-            wavechain_agent::process::wake_after_publish(&board, port, &neighbour).map_err(|e| what(&e))?;
-            let waited_secs = clock.answered(s.step);
-            if let Ok(mut w) = shared.waits.lock() {
-                w.record(waited_secs);
-            }
-            Ok(())
-        };
-    while sent < all || got < all {
+    loop {
         if stopped() {
             return Ok(());
         }
-        while let Some(s) = port.receive(towards).map_err(|e| what(&e))? {
-            // The clock starts as the state leaves, so the wait includes the send.
-            clock.forwarded(s.step);
-            cut.tx.send(&s).map_err(|e| what(&e))?;
-            sent += 1;
-        }
-        while let Some(s) = cut.rx.try_recv() {
-            republish(&mut port, &mut clock, &s)?;
-            got += 1;
-        }
-        if sent >= all && got >= all {
-            break;
-        }
-        if sent > got {
-            // `local` waits for the remote robot's state: it comes over the link.
-            if let Some(s) = cut.rx.recv_timeout(SLICE) {
-                republish(&mut port, &mut clock, &s)?;
-                got += 1;
+        // `local`'s states first: before a loss notice, every state it published.
+        if !ends.local_lost {
+            while let Some(s) = port.receive(ends.towards()).map_err(|e| what(&e))? {
+                // The clock starts as the state leaves, so the wait includes the send.
+                clock.forwarded(s.step);
+                cut.tx.send(&s).map_err(|e| what(&e))?;
+                sent = sent.max(s.step + 1);
             }
-        } else {
-            match port.wait(SLICE) {
-                Ok(_) | Err(TransportError::Interrupted { .. }) => {}
-                Err(e) => return Err(what(&e)),
+            let after = board.slot(ends.local).lost_after.load(Ordering::Acquire);
+            if after != 0 {
+                // Written before `lost_after` by the supervisor, as a bridge is.
+                let to = board.slot(ends.remote).bridge_to[1 - ends.ls].load(Ordering::Acquire);
+                let bridge_to = to.checked_sub(1).map(|p| p as usize);
+                let notice = LinkMsg::Lost { agent: ends.local, after, bridge_to };
+                cut.tx.send_msg(&notice).map_err(|e| what(&e))?;
+                match bridge_to {
+                    Some(p) => {
+                        port.rebind(ends.towards(), p).map_err(|e| what(&e))?;
+                        ends.local = p;
+                        ends.bridged_sent = 0;
+                    }
+                    None => ends.local_lost = true,
+                }
+                continue;
+            }
+            let at = board.slot(ends.local).bridged_at[ends.ls].load(Ordering::SeqCst);
+            if at != 0 && at != ends.bridged_sent {
+                cut.tx.send_msg(&LinkMsg::Bridged { agent: ends.local, at }).map_err(|e| what(&e))?;
+                ends.bridged_sent = at;
+            }
+        }
+        let mut incoming = cut.rx.try_recv();
+        if incoming.is_none() {
+            let sent_done = ends.local_lost || sent >= all;
+            let got_done = ends.remote_lost || got >= all;
+            if sent_done && got_done {
+                break;
+            }
+            if !got_done && (sent_done || sent > got) {
+                // `local` waits for the remote robot's state: it comes over the link.
+                incoming = cut.rx.recv_timeout(SLICE);
+            } else {
+                match port.wait(SLICE) {
+                    Ok(_) | Err(TransportError::Interrupted { .. }) => {}
+                    Err(e) => return Err(what(&e)),
+                }
+            }
+        }
+        let Some(msg) = incoming else { continue };
+        match msg {
+            LinkMsg::State(s) => {
+                got = got.max(s.step + 1);
+                if ends.local_lost {
+                    // Nobody here listens any more; the link is drained all the same.
+                    continue;
+                }
+                port.publish_quiet(&s).map_err(|e| what(&e))?;
+                wavechain_agent::process::wake_after_publish(&board, &mut port, &ends.neighbour())
+                    .map_err(|e| what(&e))?;
+                let waited_secs = clock.answered(s.step);
+                if let Ok(mut w) = shared.waits.lock() {
+                    w.record(waited_secs);
+                }
+            }
+            LinkMsg::Lost { agent, after, bridge_to } => {
+                if let Some(p) = bridge_to {
+                    // Play `p` from now on: its port, linked to our robot, is there before
+                    // our robot can see the loss and rebind to it.
+                    let mut p_port = Port::open(&domain, p, spec.n_agents).map_err(|e| what(&e))?;
+                    p_port.rebind(ends.towards(), ends.local).map_err(|e| what(&e))?;
+                    board.slot(p).wait_mask.store(wait::ANY, Ordering::SeqCst);
+                    port = p_port;
+                    board.slot(ends.local).bridge_to[ends.ls].store(p as u64 + 1, Ordering::SeqCst);
+                    ends.remote = p;
+                    cut.rx.from = p;
+                } else {
+                    ends.remote_lost = true;
+                }
+                board.slot(agent).lost_after.store(after, Ordering::SeqCst);
+                if !ends.local_lost {
+                    port.wake(ends.towards()).map_err(|e| what(&e))?;
+                }
+            }
+            LinkMsg::Bridged { agent, at } => {
+                board.slot(agent).bridged_at[1 - ends.ls].store(at, Ordering::SeqCst);
+                if !ends.local_lost {
+                    port.wake(ends.towards()).map_err(|e| what(&e))?;
+                }
             }
         }
     }
+    if ends.local_lost {
+        return Ok(());
+    }
     // Our part is done; stay until `local` has read our last state (dropping the port
     // could take it away), as a robot lingers for its neighbours.
-    board.slot(remote).status.store(status::DONE, Ordering::Release);
+    board.slot(ends.remote).status.store(status::DONE, Ordering::Release);
     let until = Instant::now() + LINGER;
-    while board.slot(local).status.load(Ordering::Acquire) < status::DONE && Instant::now() < until && !stopped() {
+    while board.slot(ends.local).status.load(Ordering::Acquire) < status::DONE && Instant::now() < until && !stopped() {
         match port.wait(SLICE) {
             Ok(_) | Err(TransportError::Interrupted { .. }) => {}
             Err(e) => return Err(what(&e)),

@@ -13,6 +13,7 @@ use super::alive::Watch;
 use super::assign::{Assigned, AssignedHost, CONTROL_TIMEOUT};
 use super::protocol::{Phase, Reply, Request, SliceRecording};
 use super::{keys, HostError};
+use crate::execute::FaultInfo;
 use crate::record::Recording;
 use crate::setup::Setup;
 use crate::summary::HostSummary;
@@ -56,6 +57,8 @@ pub struct Collected {
     pub metrics: Vec<AgentMetrics>,
     pub final_state: Vec<Kinematics>,
     pub hosts: Vec<HostSummary>,
+    /// Every slice's fault information, as one chain's.
+    pub faults: FaultInfo,
     /// From the first release to the last host's end.
     pub wall_secs: f64,
 }
@@ -250,5 +253,6 @@ fn assemble(
             links: s.links.clone(),
         })
         .collect();
-    Ok(Collected { recording, metrics, final_state, hosts: host_summaries, wall_secs })
+    let faults = FaultInfo::merge(slices.iter().map(|s| s.faults.clone()));
+    Ok(Collected { recording, metrics, final_state, hosts: host_summaries, faults, wall_secs })
 }

@@ -139,7 +139,7 @@ impl SliceRun {
     pub fn recording(&self, run: &str) -> SliceRecording {
         let b = self.swarm.board();
         let done = self.swarm.progress();
-        let records: Vec<Vec<[f64; 3]>> = self.swarm.local().map(|j| b.records(j)).collect();
+        let records = self.swarm.local_records(&self.setup);
         let mut steps = Vec::new();
         let mut positions = Vec::new();
         for (f, step) in self.setup.recorded_steps().into_iter().enumerate() {
@@ -161,6 +161,7 @@ impl SliceRun {
             wall_secs: self.wall_secs.unwrap_or_else(|| self.released_at.map_or(0.0, |t| t.elapsed().as_secs_f64())),
             startup_secs: self.startup_secs,
             links: self.relays.iter().map(Relay::latency).collect(),
+            faults: crate::execute::FaultInfo::of(&self.swarm),
         }
     }
 

@@ -143,7 +143,11 @@ impl Swarm {
             bridge: setup.scenario.on_neighbor_loss == NeighborLoss::Bridge,
             lost: vec![false; n],
             detections: Vec::new(),
-            chaos: crate::faults::chaos_schedule(&setup.scenario),
+            // A host signals its own robots only.
+            chaos: crate::faults::chaos_schedule(&setup.scenario)
+                .into_iter()
+                .filter(|e| local.contains(&e.agent))
+                .collect(),
             last_tick: Instant::now(),
             paced_target: 0,
             law: setup.law.clone(),

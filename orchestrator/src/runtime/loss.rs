@@ -26,7 +26,12 @@ impl Swarm {
         // loss is published, so they see it together with it). A lost leader, or a gap of
         // two or more, is held instead.
         let mut how = how;
-        if self.bridge && j > 0 && j + 1 < self.n && !self.lost[j - 1] && !self.lost[j + 1] {
+        // On a host's slice, a neighbour across a cut may have been lost on its own host
+        // (its relay wrote `lost_after` here); and a robot alone in its slice has both
+        // neighbours on other hosts, which no relay of this host can link: held.
+        let gone = |r: usize| self.lost[r] || self.board.slot(r).lost_after.load(Ordering::Acquire) != 0;
+        let linkable = |l: usize, r: usize| self.local.contains(&l) || self.local.contains(&r);
+        if self.bridge && j > 0 && j + 1 < self.n && !gone(j - 1) && !gone(j + 1) && linkable(j - 1, j + 1) {
             let (l, r) = (j - 1, j + 1);
             let left_bridged = self.board.slot(l).bridge_to[1].load(Ordering::Acquire) != 0;
             let right_bridged = self.board.slot(r).bridge_to[0].load(Ordering::Acquire) != 0;

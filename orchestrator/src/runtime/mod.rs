@@ -237,20 +237,8 @@ impl Swarm {
     pub fn recording(&self, setup: &Setup) -> (Recording, u64) {
         let done = self.progress();
         let mut rec = Recording::new(setup);
-        let mut per_agent: Vec<Vec<[f64; 3]>> = (0..self.n).map(|j| self.board.records(j)).collect();
+        let per_agent = self.local_records(setup);
         let steps = setup.recorded_steps();
-        // A lost robot is recorded at its last recorded position from then on (where its
-        // neighbours hold it under the hold policy).
-        for (j, r) in per_agent.iter_mut().enumerate().filter(|(j, _)| self.lost[*j]) {
-            let done_j = self.board.slot(j).progress.load(Ordering::Acquire);
-            let have = steps.iter().take_while(|&&k| k < done_j).count();
-            if have > 0 {
-                let last = r[have - 1];
-                for x in r.iter_mut().skip(have) {
-                    *x = last;
-                }
-            }
-        }
         for (f, step) in steps.into_iter().enumerate() {
             if step >= done {
                 break;
@@ -259,6 +247,30 @@ impl Swarm {
             rec.push(step, per_agent.iter().map(|r| r[f]));
         }
         (rec, done.saturating_sub(1))
+    }
+
+    /// Every recorded frame of each robot of this host (the whole chain on one host), a
+    /// lost robot at its last recorded position from then on (where its neighbours hold
+    /// it under the hold policy).
+    pub fn local_records(&self, setup: &Setup) -> Vec<Vec<[f64; 3]>> {
+        let steps = setup.recorded_steps();
+        self.local
+            .clone()
+            .map(|j| {
+                let mut r = self.board.records(j);
+                if self.lost[j] {
+                    let done_j = self.board.slot(j).progress.load(Ordering::Acquire);
+                    let have = steps.iter().take_while(|&&k| k < done_j).count();
+                    if have > 0 {
+                        let last = r[have - 1];
+                        for x in r.iter_mut().skip(have) {
+                            *x = last;
+                        }
+                    }
+                }
+                r
+            })
+            .collect()
     }
 }
 
