@@ -146,7 +146,8 @@ pub fn run_multiprocess_with(
     Ok(Executed { summary, fault_report, result })
 }
 
-/// With faults in the scenario: the fault report of a run (`faults.json`), and its
+/// With faults in the scenario, or robots lost without one (a robot or a whole host
+/// killed from outside under `hold`): the fault report of a run (`faults.json`), and its
 /// figures against the fault-free reference (simulated in-process) in the summary. One
 /// rule for a run on one host and across hosts.
 pub fn fault_report(
@@ -155,7 +156,7 @@ pub fn fault_report(
     info: &FaultInfo,
     summary: &mut Summary,
 ) -> Option<FaultReport> {
-    if setup.scenario.fault.is_empty() {
+    if setup.scenario.fault.is_empty() && info.lost.is_empty() {
         return None;
     }
     let nominal = simulate(setup, &mut |_| {});

@@ -57,6 +57,9 @@ pub struct HostSummary {
     /// remote neighbour's state (median, p99, max in us; see `LinkLatency`). Empty for a
     /// host without a cut (a chain on one host).
     pub links: Vec<crate::hosts::protocol::LinkLatency>,
+    /// Set when the host was lost mid-run (its slice then held as a block under `hold`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lost: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]

@@ -513,55 +513,118 @@ fn long_run_args<'a>(hosts: &'a str, out: &'a str) -> Vec<&'a str> {
 /// longest a lost host may go unnoticed (the vanished token is normally seen at once).
 const LOSS_NOTICED_WITHIN: Duration = Duration::from_secs(5 + 10 + 10);
 
+/// Two hosts run the long run (with `extra` flags); the right one's daemon is SIGKILLed
+/// once it is under way. Returns the orchestrator's exit status and stderr and the run
+/// directory's path, after checking that no robot, file or board of the run remains on
+/// either host; `within`: how long the orchestrator may take to end after the kill.
+fn kill_a_host_mid_run(tag: &str, extra: &[&str], within: Duration) -> (std::process::ExitStatus, String, TestDir) {
+    let dir = scratch(tag);
+    let ports = [free_port(), free_port()];
+    let work = [dir.join("host0"), dir.join("host1")];
+    let mut hosts = start_chain_of_hosts(&ports, &work);
+    let endpoints = format!("{},{}", ep(ports[0]), ep(ports[1]));
+    let out = dir.join("run");
+    let out_s = out.display().to_string();
+    let mut orch = Orchestrator::start(&[&long_run_args(&endpoints, &out_s)[..], extra].concat());
+    orch.wait_under_way(2, Duration::from_millis(1500));
+
+    let (a, b) = (hosts[0].child.id(), hosts[1].child.id());
+    let mut robots = children_of(a);
+    let robots_b = children_of(b);
+    assert_eq!((robots.len(), robots_b.len()), (20, 20), "{tag}: robots per host");
+    robots.extend(&robots_b);
+    let _ = hosts[1].child.kill();
+    let _ = hosts[1].child.wait();
+    let killed = Instant::now();
+
+    let status = orch.exit_within(within).unwrap_or_else(|| {
+        panic!("{tag}: the orchestrator did not end within {within:?} of losing a host: {}", orch.stderr())
+    });
+    let e = orch.stderr();
+    eprintln!("{tag}: orchestrator ended {:.2} s after the kill", killed.elapsed().as_secs_f64());
+    let named = format!("host 127.0.0.1_{} (robots 20..=39)", ports[1]);
+    assert!(e.contains(&named) && e.contains("lost"), "{tag}: stderr names the lost host and its slice: {e}");
+
+    // The survivor's robots are stopped by their daemon (or finished); the killed daemon's
+    // robots are orphans: they see their parent gone (pidfd, parent check), stop, and the
+    // last one out removes the run's domain files and board.
+    if let Err(left) = all_gone_within(&robots, 30.0) {
+        panic!("{tag}: robots {left:?} outlived the run");
+    }
+    let until = Instant::now() + Duration::from_secs(30);
+    while !leftovers(b, &work[1]).is_empty() {
+        assert!(Instant::now() < until, "{tag}: the killed host's run left {:?}", leftovers(b, &work[1]));
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert_clean(a, &work[0]);
+    let s = hosts[0].stop();
+    assert!(s.success(), "{tag}: the surviving host exited with {s}");
+    (status, e, TestDir { dir, out })
+}
+
+/// A test's scratch directory (removed on drop) and the run directory in it.
+struct TestDir {
+    dir: std::path::PathBuf,
+    out: std::path::PathBuf,
+}
+
+impl TestDir {
+    fn json(&self, f: &str) -> serde_json::Value {
+        let text = std::fs::read_to_string(self.out.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        serde_json::from_str(&text).unwrap_or_else(|e| panic!("{f}: {e}"))
+    }
+
+    /// Per frame, every robot's position (from trajectory.npy).
+    fn frames(&self, n: usize) -> Vec<Vec<[f64; 3]>> {
+        let (_, flat) =
+            wavechain::record::Recording::read_npy(&self.out.join("trajectory.npy")).unwrap_or_else(|e| panic!("{e}"));
+        flat.chunks(3 * n).map(|f| f.chunks(3).map(|p| [p[0], p[1], p[2]]).collect()).collect()
+    }
+}
+
+impl Drop for TestDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
 #[test]
-fn a_host_killed_mid_run_aborts_the_run_and_nothing_of_it_remains() {
+fn a_host_killed_mid_run_aborts_the_run_and_keeps_what_was_recorded() {
     watchdog(300, "host killed mid-run", || {
-        let dir = scratch("hosts-killed");
-        let ports = [free_port(), free_port()];
-        let work = [dir.join("host0"), dir.join("host1")];
-        let mut hosts = start_chain_of_hosts(&ports, &work);
-        let endpoints = format!("{},{}", ep(ports[0]), ep(ports[1]));
-        let out = dir.join("run");
-        let out_s = out.display().to_string();
-        let mut orch = Orchestrator::start(&long_run_args(&endpoints, &out_s));
-        orch.wait_under_way(2, Duration::from_millis(1500));
-
-        let (a, b) = (hosts[0].child.id(), hosts[1].child.id());
-        let mut robots = children_of(a);
-        let robots_b = children_of(b);
-        assert_eq!((robots.len(), robots_b.len()), (20, 20), "robots per host");
-        robots.extend(&robots_b);
-        let _ = hosts[1].child.kill();
-        let _ = hosts[1].child.wait();
-        let killed = Instant::now();
-
-        let status = orch.exit_within(LOSS_NOTICED_WITHIN).unwrap_or_else(|| {
-            panic!("the orchestrator did not end within {LOSS_NOTICED_WITHIN:?} of losing a host: {}", orch.stderr())
-        });
-        let e = orch.stderr();
-        eprintln!("host lost: orchestrator ended {:.2} s after the kill", killed.elapsed().as_secs_f64());
+        let (status, e, run) = kill_a_host_mid_run("hosts-killed", &[], LOSS_NOTICED_WITHIN);
         assert_eq!(status.code(), Some(3), "a lost host aborts the run (exit 3): {e}");
-        let named = format!("host 127.0.0.1_{} (robots 20..=39)", ports[1]);
-        assert!(e.contains(&named) && e.contains("lost"), "stderr names the lost host and its slice: {e}");
-        // A run across hosts that fails keeps nothing (see the README).
-        assert!(!out.exists(), "{} was written by a failed run", out.display());
+        // What was recorded up to the loss is kept, as on one host.
+        let s = run.json("summary.json");
+        let (done, steps) = (s["steps_done"].as_u64().unwrap_or(0), s["steps"].as_u64().unwrap_or(0));
+        assert!(0 < done && done < steps, "steps done {done} of {steps}: {s}");
+        assert!(s["hosts"][1]["lost"].is_null(), "lost under abort is an error, not a held block: {s}");
+        let frames = run.frames(40);
+        assert!(frames.len() > 1, "frames recorded before the loss: {}", frames.len());
+        assert!(!run.out.join("final_state.bin").exists(), "a final state of an unfinished run");
+    });
+}
 
-        // The survivor's robots are stopped by their daemon (the orchestrator tells it);
-        // the killed daemon's robots are orphans: they see their parent gone (pidfd, parent
-        // check), stop, and the last one out removes the run's domain files and board.
-        if let Err(left) = all_gone_within(&robots, 30.0) {
-            panic!("robots {left:?} outlived the run");
-        }
-        eprintln!("host lost: every robot gone {:.2} s after the kill", killed.elapsed().as_secs_f64());
-        let until = Instant::now() + Duration::from_secs(30);
-        while !leftovers(b, &work[1]).is_empty() {
-            assert!(Instant::now() < until, "the killed host's run left {:?}", leftovers(b, &work[1]));
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        assert_clean(a, &work[0]);
-        let s = hosts[0].stop();
-        assert!(s.success(), "the surviving host exited with {s}");
-        let _ = std::fs::remove_dir_all(&dir);
+#[test]
+fn a_host_killed_mid_run_under_hold_is_held_as_a_block_and_the_chain_runs_on() {
+    watchdog(300, "host killed, hold", || {
+        let (status, e, run) =
+            kill_a_host_mid_run("hosts-killed-hold", &["--on-neighbor-loss", "hold"], Duration::from_secs(240));
+        assert_eq!(status.code(), Some(0), "the rest of the chain runs to the end: {e}");
+        assert!(e.contains("held as a block"), "{e}");
+        let s = run.json("summary.json");
+        assert_eq!(s["steps_done"], s["steps"], "{s}");
+        let lost: Vec<u64> = (20..40).collect();
+        assert_eq!(s["faults"]["lost"], serde_json::json!(lost), "the whole slice is lost: {s}");
+        assert!(s["hosts"][1]["lost"].as_str().is_some_and(|l| l.contains("its daemon")), "{s}");
+        let f = run.json("faults.json");
+        assert_eq!(f["detections"].as_array().map(Vec::len), Some(20), "one detection per robot: {f}");
+        // Every frame is there; the lost block stands still from some frame on, while the
+        // surviving slice keeps moving to the end, its cut robot holding its neighbour.
+        let frames = run.frames(40);
+        let last = frames.len() - 1;
+        let still_from = (0..=last).rev().take_while(|&f| frames[f][20..] == frames[last][20..]).last().unwrap_or(last);
+        assert!(still_from > 0 && still_from < last, "the block is held from frame {still_from} of {last}");
+        assert_ne!(frames[still_from][..20], frames[last][..20], "the survivors ran on after the loss");
     });
 }
 

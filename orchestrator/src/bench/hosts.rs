@@ -294,7 +294,7 @@ fn run_across(setup: &Setup, hosts: &LocalHosts, first: bool) -> Result<AcrossRu
     let outcome = run_to_end(setup, &assigned, &mut |_| {});
     // Every host's robots stop and its resources go, whatever happened.
     assigned.release_all();
-    let c = outcome.map_err(|e| anyhow!(e))?;
+    let c = outcome.finished().map_err(|e| anyhow!(e))?;
     Ok(AcrossRun {
         steps_per_sec: setup.steps as f64 / c.wall_secs.max(1e-12),
         startup_secs: c.hosts.iter().map(|h| h.startup_secs).fold(0.0, f64::max),

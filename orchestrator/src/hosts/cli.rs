@@ -90,19 +90,23 @@ pub fn cmd_run_hosts(setup: &Setup, args: &RunArgs) -> Result<(), CliError> {
     }
     let dir = args.scenario.out_dir("run");
     let bar = crate::progress::bar(setup, "run");
-    let outcome = run_to_end(setup, &assigned, &mut |k| bar.set_position(k));
+    let ended = run_to_end(setup, &assigned, &mut |k| bar.set_position(k));
     bar.finish_and_clear();
     // Every host's robots stop and its resources go, whatever happened.
     assigned.release_all();
-    let collected = outcome.map_err(|e| {
+    let failure = ended.result.err().map(|e| {
         let code = match &e {
             RunAcrossError::Interrupted { .. } => EXIT_INTERRUPTED,
             e if e.is_host_failure() => EXIT_ABORTED,
             _ => EXIT_FAILURE,
         };
         CliError { code, error: anyhow!(e).context("running the chain across hosts") }
-    })?;
-    let steps = setup.steps;
+    });
+    // What was recorded is kept, whatever ended the run (as on one host).
+    let Some(collected) = ended.collected else {
+        return Err(failure.unwrap_or_else(|| CliError::from(anyhow!("no recording came back from the hosts"))));
+    };
+    let steps = collected.steps_done;
     let perf = PerfSummary {
         wall_secs: collected.wall_secs,
         steps_per_sec: steps as f64 / collected.wall_secs.max(1e-12),
@@ -119,10 +123,16 @@ pub fn cmd_run_hosts(setup: &Setup, args: &RunArgs) -> Result<(), CliError> {
     if let Some(report) = &fault_report {
         crate::output::write_json(&dir.join("faults.json"), report).map_err(CliError::from)?;
     }
-    crate::output::write_final_state(&dir, steps, setup.t_of(steps), &collected.final_state).map_err(CliError::from)?;
+    if let Some(states) = &collected.final_state {
+        crate::output::write_final_state(&dir, steps, setup.t_of(steps), states).map_err(CliError::from)?;
+    }
     if !args.scenario.no_mcap {
         crate::view::mcap::write(&dir, setup, &collected.recording, fault_report.as_ref())
             .map_err(|e| CliError::from(anyhow!(e).context("writing trajectory.mcap")))?;
+    }
+    if let Some(f) = failure {
+        eprintln!("what was recorded up to the failure is in {}", dir.display());
+        return Err(f);
     }
     crate::cli::print_summary(&summary, &dir);
     Ok(())

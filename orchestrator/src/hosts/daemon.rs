@@ -253,9 +253,19 @@ impl Daemon {
                 ),
                 _ => unknown(&run),
             },
-            Request::Collect { run } => match &self.run {
+            Request::Collect { run, from_frame } => match &self.run {
                 Some(r) if r.assignment.run == run => match &r.slice {
-                    Some(s) => Reply::Recording(Box::new(s.recording(&run))),
+                    Some(s) => Reply::Recording(Box::new(s.recording(&run, from_frame))),
+                    None => failed(format!("run {run} is stopped")),
+                },
+                _ => unknown(&run),
+            },
+            Request::Lost { run, first, last } => match &self.run {
+                Some(r) if r.assignment.run == run => match &r.slice {
+                    Some(s) => {
+                        s.remote_host_lost(first, last);
+                        Reply::Ok
+                    }
                     None => failed(format!("run {run} is stopped")),
                 },
                 _ => unknown(&run),

@@ -207,8 +207,17 @@ pub enum Request {
     Pacing { run: String, real_time_factor: f64 },
     /// Progress and state.
     Status { run: String },
-    /// The slice's recording (after the run, or what was recorded so far).
-    Collect { run: String },
+    /// The slice's recording from frame `from_frame` on (the frames the orchestrator
+    /// does not hold yet): polled during the run, so that what was recorded survives a
+    /// host that dies, and asked once more at the end.
+    Collect {
+        run: String,
+        #[serde(default)]
+        from_frame: u64,
+    },
+    /// Robots `first..=last` (a lost host's slice) are lost: a cut robot of this host
+    /// next to them holds its remote neighbour from the last state its relay republished.
+    Lost { run: String, first: usize, last: usize },
     /// Stop the slice's robots, clean up, forget the run.
     Stop { run: String },
 }
@@ -224,6 +233,7 @@ impl Request {
             Request::Pacing { .. } => "pacing",
             Request::Status { .. } => "status",
             Request::Collect { .. } => "collect",
+            Request::Lost { .. } => "lost",
             Request::Stop { .. } => "stop",
         }
     }
@@ -359,7 +369,8 @@ pub struct HostStatus {
 pub struct SliceRecording {
     pub run: String,
     pub slice: Slice,
-    /// The recorded steps, and per step the slice's positions (frame-major, then robot).
+    /// The recorded steps (from the frame asked for on), and per step the slice's
+    /// positions (frame-major, then robot).
     pub steps: Vec<u64>,
     pub positions: Vec<[f64; 3]>,
     /// Each robot's position and velocity at its last step.

@@ -52,6 +52,8 @@ struct Shared {
     /// The other host's subscriber to our link is there (zenoh's matching status).
     connected: AtomicBool,
     failed: Mutex<Option<String>>,
+    /// The other host was lost (the orchestrator says so): hold `remote` from what came.
+    remote_host_lost: AtomicBool,
     /// `local`'s per-step wait for `remote`'s state (see the module doc).
     waits: Mutex<Reservoir>,
 }
@@ -150,6 +152,11 @@ impl Relay {
     /// Why the relay failed, if it did.
     pub fn failure(&self) -> Option<String> {
         self.shared.failed.lock().ok().and_then(|f| f.clone())
+    }
+
+    /// The remote robot's host was lost: `local` holds it from the last state relayed.
+    pub fn remote_host_lost(&self) {
+        self.shared.remote_host_lost.store(true, Ordering::Release);
     }
 
     /// The cut's per-step waits so far (`from` the remote robot, `to` the local one).
@@ -282,6 +289,15 @@ fn relay(
             if at != 0 && at != ends.bridged_sent {
                 cut.tx.send_msg(&LinkMsg::Bridged { agent: ends.local, at }).map_err(|e| what(&e))?;
                 ends.bridged_sent = at;
+            }
+        }
+        if !ends.remote_lost && shared.remote_host_lost.load(Ordering::Acquire) {
+            // As a supervisor marks a lost robot: `lost_after` is (steps it published) + 1,
+            // here the steps of it that reached this host.
+            board.slot(ends.remote).lost_after.store(got + 1, Ordering::SeqCst);
+            ends.remote_lost = true;
+            if !ends.local_lost {
+                port.wake(ends.towards()).map_err(|e| what(&e))?;
             }
         }
         let mut incoming = cut.rx.try_recv();

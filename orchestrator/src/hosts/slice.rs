@@ -135,14 +135,22 @@ impl SliceRun {
         (p.iter().copied().min().unwrap_or(0), p.iter().copied().max().unwrap_or(0))
     }
 
-    /// What the slice's robots recorded: every frame the whole slice completed.
-    pub fn recording(&self, run: &str) -> SliceRecording {
+    /// Robots `first..=last` of another host are lost: the relays next to them hold them.
+    pub fn remote_host_lost(&self, first: usize, last: usize) {
+        for r in self.relays.iter().filter(|r| (first..=last).contains(&r.remote)) {
+            r.remote_host_lost();
+        }
+    }
+
+    /// What the slice's robots recorded: every frame from `from_frame` on that the whole
+    /// slice completed.
+    pub fn recording(&self, run: &str, from_frame: u64) -> SliceRecording {
         let b = self.swarm.board();
         let done = self.swarm.progress();
         let records = self.swarm.local_records(&self.setup);
         let mut steps = Vec::new();
         let mut positions = Vec::new();
-        for (f, step) in self.setup.recorded_steps().into_iter().enumerate() {
+        for (f, step) in self.setup.recorded_steps().into_iter().enumerate().skip(from_frame as usize) {
             if step >= done {
                 break;
             }
