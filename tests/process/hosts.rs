@@ -7,7 +7,9 @@
 //! The same across two daemons in network and mount namespaces of their own (a private
 //! /dev/shm each, veth pairs only: nothing can pass through shared memory or a shared
 //! file). Every host reports, per cut, its cut robot's per-step wait in `summary.json`.
-//! `bench --hosts 2` starts its own daemons and leaves none. Losses: a host SIGKILLed mid-run aborts the run (exit 3, naming it) and leaves
+//! Re-formations (`[[legs]]`) across hosts equal `simulate` too; paced runs across hosts
+//! behave as paced runs on one host. `bench --hosts 2` starts its own daemons and leaves
+//! none. Losses: a host SIGKILLed mid-run aborts the run (exit 3, naming it) and leaves
 //! nothing; an orchestrator SIGKILLed mid-run makes every host stop its robots and serve
 //! the next run.
 
@@ -144,8 +146,6 @@ fn bad_hosts_are_refused_before_any_robot_starts() {
         // What does not run across hosts yet is refused by name, before any host is asked.
         let e = refused(&[ep(pa), ep(pb)], &["--fault", "crash:agent=5,at_step=10"], &out);
         assert!(e.contains("faults") && e.contains("across hosts"), "{e}");
-        let e = refused(&[ep(pa), ep(pb)], &["--runtime.real-time-factor", "1"], &out);
-        assert!(e.contains("paced") && e.contains("across hosts"), "{e}");
 
         // A port in use: the daemon refuses to start, naming it.
         let held = TcpListener::bind("127.0.0.1:0").expect("bind");
@@ -328,6 +328,67 @@ fn three_hosts_record_what_simulate_records_both_methods() {
             &["--preset", "knot", "--agents", "45", "--method", "two-sided"],
             None,
         );
+    });
+}
+
+/// `[[legs]]` across hosts: at each hand-over the orchestrator pauses every slice,
+/// gathers the chain's states from the hosts, re-plans, and the leaders' hosts rewrite
+/// their replay; the trajectory and the plan are `simulate`'s byte for byte (both
+/// methods, the leaders on different hosts).
+#[test]
+fn two_hosts_run_a_reformation_as_simulate_does() {
+    watchdog(600, "2 hosts, legs", || {
+        let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/reformation.toml");
+        let example = example.display().to_string();
+        across_hosts_is_simulate("hosts2-legs-one", 2, &[&example, "--agents", "20"], Some("7,13"));
+        across_hosts_is_simulate("hosts2-legs-two", 2, &[&example, "--agents", "24", "--method", "two-sided"], None);
+    });
+}
+
+/// Paced runs across hosts: each host paces its slice from its own release, lockstep
+/// across the cut keeps them together. As on one host (`tests/process/runtime.rs`): slow
+/// pacing cannot end before duration / factor, uses no stale sample and gives the
+/// lockstep trajectory bit for bit; absurdly fast pacing uses stale samples.
+#[test]
+fn two_hosts_pace_their_slices_and_slow_pacing_reproduces_lockstep() {
+    watchdog(300, "2 hosts, paced", || {
+        let dir = scratch("hosts2-paced");
+        let ports = [free_port(), free_port()];
+        let work = [dir.join("host0"), dir.join("host1")];
+        let mut hosts = start_chain_of_hosts(&ports, &work);
+        let endpoints = [ep(ports[0]), ep(ports[1])];
+        let (duration, factor) = (1.0, 0.25);
+        let slow =
+            ["--preset", "circle", "--agents", "10", "--duration-secs", "1", "--runtime.real-time-factor", "0.25"];
+        run_is_simulate("paced across hosts", &dir, &endpoints, &slow, Some("4,6"));
+        let summary = |run: &Path| -> serde_json::Value {
+            serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).expect("summary")).expect("json")
+        };
+        let s = summary(&dir.join("run"));
+        for h in s["hosts"].as_array().expect("hosts") {
+            let wall = h["wall_secs"].as_f64().expect("wall_secs");
+            assert!(wall >= 0.95 * duration / factor, "a paced slice took only {wall} s: {h}");
+        }
+        assert_eq!(s["perf"]["stale_samples"].as_u64(), Some(0), "stale samples under slow pacing: {}", s["perf"]);
+        for (h, w) in hosts.iter().zip(&work) {
+            assert_clean(h.child.id(), w);
+        }
+
+        // Absurdly fast pacing: every deadline has passed, robots use what they have.
+        let fast = dir.join("fast");
+        let (hosts_s, fast_s) = (endpoints.join(","), fast.display().to_string());
+        let args = ["run", "--preset", "circle", "--agents", "10", "--runtime.real-time-factor", "1e6", "--no-mcap"];
+        let o = wavechain(&[&args[..], &["--hosts", &hosts_s, "--out", &fast_s]].concat());
+        assert!(o.status.success(), "fast paced run across hosts: {}", stderr(&o));
+        let stale = summary(&fast)["perf"]["stale_samples"].as_u64();
+        assert!(stale.is_some_and(|v| v > 0), "no stale samples at a real-time factor of 1e6: {stale:?}");
+
+        for (h, w) in hosts.iter_mut().zip(&work) {
+            assert_clean(h.child.id(), w);
+            let st = h.stop();
+            assert!(st.success(), "host on {} exited with {st}", h.port);
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     });
 }
 

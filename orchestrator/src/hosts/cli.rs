@@ -22,18 +22,13 @@ fn before_start(e: HostError) -> CliError {
     }
 }
 
-/// What a scenario asks for that a chain across hosts cannot do yet, if anything. Each
-/// needs the hosts to share more than the cut robots' states: a fault's loss policy
-/// changes what the other side of a cut sees, a hand-over re-plans from every robot's
-/// state, pacing is a wall-clock schedule the hosts would have to share.
+/// What a scenario asks for that a chain across hosts cannot do yet, if anything: faults
+/// (a loss policy changes what the other side of a cut sees). Re-formations and paced
+/// runs do run across hosts (`hosts::legs`; each host paces its slice from its release).
 pub(crate) fn not_across_hosts_yet(setup: &Setup) -> Option<&'static str> {
     let s = &setup.scenario;
     if !s.fault.is_empty() {
         Some("faults (`[[fault]]`, `--fault`)")
-    } else if setup.legs.len() > 1 {
-        Some("re-formations (`[[legs]]`)")
-    } else if s.runtime.real_time_factor > 0.0 {
-        Some("paced runs (`runtime.real_time_factor` > 0)")
     } else {
         None
     }
@@ -111,6 +106,8 @@ pub fn cmd_run_hosts(setup: &Setup, args: &RunArgs) -> Result<(), CliError> {
         steps_per_sec: steps as f64 / collected.wall_secs.max(1e-12),
         agent_steps_per_sec: steps as f64 * setup.n_agents as f64 / collected.wall_secs.max(1e-12),
         startup_secs: collected.hosts.iter().map(|h| h.startup_secs).reduce(f64::max),
+        stale_samples: Some(collected.stale_samples),
+        rejected_samples: Some(collected.rejected_samples),
         ..PerfSummary::default()
     };
     let mut summary = Summary::new("run", setup, &collected.metrics, steps, perf);

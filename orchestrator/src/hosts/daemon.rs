@@ -246,12 +246,30 @@ impl Daemon {
                 },
                 _ => unknown(&run),
             },
+            // The pace is fixed at assignment (the scenario's runtime.real_time_factor, on
+            // the board before any robot starts), as on one host: a clear refusal.
             Request::Pacing { run, .. } => match &self.run {
-                Some(r) if r.assignment.run == run => failed(
-                    "pacing a chain across hosts is not built yet (set runtime.real_time_factor in the scenario)"
-                        .into(),
+                Some(r) if r.assignment.run == run => error(
+                    ErrorKind::BadRequest,
+                    "the pace of a run cannot change once it is assigned: set runtime.real_time_factor in the scenario",
                 ),
                 _ => unknown(&run),
+            },
+            Request::States { run, step } => match &self.run {
+                Some(r) if r.assignment.run == run => match r.slice.as_ref().map(|s| s.states(&run, step)) {
+                    Some(Ok(states)) => Reply::States(Box::new(states)),
+                    Some(Err(e)) => failed(format!("host {}: {e}", self.name)),
+                    None => failed(format!("run {run} is stopped")),
+                },
+                _ => unknown(&run),
+            },
+            Request::Handover(h) => match &self.run {
+                Some(r) if r.assignment.run == h.run => match r.slice.as_ref().map(|s| s.hand_over(&h)) {
+                    Some(Ok(())) => Reply::Ok,
+                    Some(Err(e)) => failed(format!("host {}: {e}", self.name)),
+                    None => failed(format!("run {} is stopped", h.run)),
+                },
+                _ => unknown(&h.run),
             },
             Request::Collect { run } => match &self.run {
                 Some(r) if r.assignment.run == run => match &r.slice {

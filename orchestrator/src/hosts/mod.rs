@@ -19,6 +19,9 @@
 //!   `express` publications, validated on receipt.
 //! - [`latency`]: the cut's per-step wait, kept in a bounded reservoir by each relay and
 //!   reported in `summary.json`'s `hosts[i].links`.
+//! - [`legs`]: re-formations across hosts, the orchestrator's side: pause every slice at
+//!   a hand-over, gather the chain's states, re-plan, have the leaders' hosts rewrite
+//!   their replay, go on.
 //! - [`ping`]: the link's round trip next to a raw TCP ping-pong (`wavechain bench --link`).
 
 pub mod alive;
@@ -28,6 +31,7 @@ pub mod control;
 pub mod daemon;
 pub mod keys;
 pub mod latency;
+mod legs;
 pub mod link;
 pub mod ping;
 pub mod protocol;

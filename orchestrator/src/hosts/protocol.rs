@@ -6,7 +6,9 @@
 //! `Hello` (build and protocol must match) -> `Assign` (the scenario and the slice; the
 //! host computes the plan itself and refuses a plan fingerprint other than the
 //! orchestrator's) -> `Ready` -> `Release` -> `Budget` / `Pacing` / `Status` ... ->
-//! `Collect` (the slice's recording) -> `Stop`.
+//! `Collect` (the slice's recording) -> `Stop`. With `[[legs]]`, at each hand-over step
+//! k: `Budget` to k -> (every slice completed k) `States` -> `Handover` to the hosts of
+//! the leaders -> `Budget` on.
 
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
@@ -18,8 +20,10 @@ use crate::setup::Setup;
 /// Bumped whenever a message changes shape or meaning. 3: an assignment's orchestrator
 /// holds `wc/run/<run>/alive` for the whole run (a host refuses an assignment without it
 /// and stops its slice when it vanishes). 4: [`LinkLatency`] carries `max_us` and
-/// `mean_us`, and a slice's recording carries its cuts' measured waits.
-pub const PROTOCOL_VERSION: u32 = 4;
+/// `mean_us`, and a slice's recording carries its cuts' measured waits. 5: `States` and
+/// `Handover` (re-formations across hosts), and a slice's recording carries its robots'
+/// stale and rejected sample counts (paced runs across hosts).
+pub const PROTOCOL_VERSION: u32 = 5;
 
 /// This build as a host sees it: the crate version, the robots' wire/board layout
 /// (`wavechain_agent::protocol::LAYOUT_VERSION`) and the host protocol version. Hosts that
@@ -87,6 +91,20 @@ pub fn plan_fingerprint(setup: &Setup) -> String {
         for end in [wavechain_leader::End::Left, wavechain_leader::End::Right] {
             let s = setup.plan.leader(end, setup.t_of(k));
             h.vec3s(&[s.position, s.velocity, s.acceleration]);
+        }
+    }
+    format!("{:016x}", h.0)
+}
+
+/// A fingerprint of both leaders' replay entries of a hand-over (left, right; every bit of
+/// position, velocity and acceleration): what a host computed from the states it was
+/// sent, compared with what the orchestrator computed, before the host writes its board.
+pub fn replay_fingerprint(replay: &[Vec<wavechain_agent::integrate::Kinematics>; 2]) -> String {
+    let mut h = Fnv::new();
+    for side in replay {
+        h.u64(side.len() as u64);
+        for e in side {
+            h.vec3s(&[e.position, e.velocity, e.acceleration]);
         }
     }
     format!("{:016x}", h.0)
@@ -203,8 +221,16 @@ pub enum Request {
     Release { run: String },
     /// Robots may step up to `to_step` (a pause is a budget at the current step).
     Budget { run: String, to_step: u64 },
-    /// Pace the slice at this real-time factor (0 = as fast as the chain goes).
+    /// Pace the slice at this real-time factor (0 = as fast as the chain goes). Refused by
+    /// this build's hosts: the pace is the scenario's `runtime.real_time_factor`, fixed at
+    /// assignment (each host paces its slice from its own release), as on one host.
     Pacing { run: String, real_time_factor: f64 },
+    /// The slice's robots' states at `step` (answered only when every robot of the slice
+    /// completed `step` and no more: paused there by the budget).
+    States { run: String, step: u64 },
+    /// A re-formation hand-over: re-plan from the whole chain's states and rewrite the
+    /// leaders' replay on this host's board (see [`Handover`]).
+    Handover(Box<Handover>),
     /// Progress and state.
     Status { run: String },
     /// The slice's recording (after the run, or what was recorded so far).
@@ -222,6 +248,8 @@ impl Request {
             Request::Release { .. } => "release",
             Request::Budget { .. } => "budget",
             Request::Pacing { .. } => "pacing",
+            Request::States { .. } => "states",
+            Request::Handover(_) => "handover",
             Request::Status { .. } => "status",
             Request::Collect { .. } => "collect",
             Request::Stop { .. } => "stop",
@@ -245,6 +273,35 @@ pub struct Assignment {
     /// The hosts of the slices to the left and right (for the cut links), by name.
     pub left_host: Option<String>,
     pub right_host: Option<String>,
+}
+
+/// A hand-over across hosts. The whole chain's states cross, not the replay entries: a
+/// host of the leader computes the leg's plan itself (the one copy of the rule,
+/// `runtime::handover_replay`), as it computed the first plan at assignment, and writes
+/// its board only if its entries have the orchestrator's fingerprint. That is N robots'
+/// position and velocity per hand-over instead of 2 x 9 f64 for every remaining step, and
+/// a host that would replay other numbers than the orchestrator records refuses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Handover {
+    pub run: String,
+    /// The leg that starts (`>= 1`) and its hand-over step (the chain is paused there).
+    pub leg: usize,
+    pub step: u64,
+    /// Every robot's position and velocity at `step`, in chain order.
+    pub positions: Vec<[f64; 3]>,
+    pub velocities: Vec<[f64; 3]>,
+    /// The orchestrator's [`replay_fingerprint`] of the entries from `step + 1` on.
+    pub replay_fingerprint: String,
+}
+
+/// A slice's robots' states at a step (the answer to `States`), in slice order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SliceStates {
+    pub run: String,
+    pub slice: Slice,
+    pub step: u64,
+    pub positions: Vec<[f64; 3]>,
+    pub velocities: Vec<[f64; 3]>,
 }
 
 /// Why a host refused or failed a request.
@@ -283,6 +340,7 @@ pub enum Reply {
     Ok,
     Status(HostStatus),
     Recording(Box<SliceRecording>),
+    States(Box<SliceStates>),
     Error {
         kind: ErrorKind,
         message: String,
@@ -373,6 +431,12 @@ pub struct SliceRecording {
     /// One per cut of the slice (none for a slice without a cut), in the slice's order of
     /// relays: the left cut first.
     pub links: Vec<LinkLatency>,
+    /// Neighbour samples the slice's robots used although not of the step they wanted
+    /// (paced mode), and samples they refused at the receive boundary.
+    #[serde(default)]
+    pub stale_samples: u64,
+    #[serde(default)]
+    pub rejected_samples: u64,
 }
 
 /// One window's accumulator of `wavechain_agent::metrics::ErrorAcc`, on the wire.
@@ -487,6 +551,8 @@ mod tests {
             wall_secs: 1.5,
             startup_secs: 0.25,
             links: vec![],
+            stale_samples: 0,
+            rejected_samples: 0,
         };
         let back: Reply = decode(&encode(&Reply::Recording(Box::new(rec.clone()))), "test").expect("decode");
         let Reply::Recording(b) = back else { panic!("wrong variant") };

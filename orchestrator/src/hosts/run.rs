@@ -7,10 +7,10 @@ use std::time::{Duration, Instant};
 
 use wavechain_agent::integrate::Kinematics;
 use wavechain_agent::metrics::AgentMetrics;
-use wavechain_leader::End;
 
 use super::alive::Watch;
 use super::assign::{Assigned, AssignedHost, CONTROL_TIMEOUT};
+use super::legs::Handovers;
 use super::protocol::{Phase, Reply, Request, SliceRecording};
 use super::{keys, HostError};
 use crate::record::Recording;
@@ -38,6 +38,9 @@ pub enum RunAcrossError {
     Interrupted { signal: i32, step: u64 },
     #[error(transparent)]
     Control(#[from] HostError),
+    /// A re-formation's plan could not be made from the chain's state.
+    #[error(transparent)]
+    Replan(#[from] crate::runtime::RuntimeError),
 }
 
 impl RunAcrossError {
@@ -58,6 +61,10 @@ pub struct Collected {
     pub hosts: Vec<HostSummary>,
     /// From the first release to the last host's end.
     pub wall_secs: f64,
+    /// Summed over every slice's robots (`summary.json`'s `stale_samples`,
+    /// `rejected_samples`, as a one-host run counts them).
+    pub stale_samples: u64,
+    pub rejected_samples: u64,
 }
 
 /// Releases every host, supervises the run to its end and collects every slice.
@@ -73,15 +80,22 @@ pub fn run_to_end(
             return Err(lost(h, 0));
         }
     }
-    // The orchestrator owns the budget: the whole scenario, released on every host.
+    // The orchestrator owns the budget: the whole scenario (or up to the first
+    // re-formation's hand-over), released on every host.
+    let mut handovers = Handovers::new(setup);
     for h in &assigned.hosts {
-        h.client.call(&Request::Budget { run: run.clone(), to_step: setup.steps }, CONTROL_TIMEOUT)?;
+        h.client.call(&Request::Budget { run: run.clone(), to_step: handovers.budget() }, CONTROL_TIMEOUT)?;
     }
     let t0 = Instant::now();
     for h in &assigned.hosts {
         h.client.call(&Request::Release { run: run.clone() }, CONTROL_TIMEOUT)?;
     }
-    let deadline = Duration::from_secs_f64(setup.scenario.runtime.step_deadline_secs);
+    let mut deadline = Duration::from_secs_f64(setup.scenario.runtime.step_deadline_secs);
+    let rtf = setup.scenario.runtime.real_time_factor;
+    if rtf > 0.0 {
+        // Paced: a step may take its wall-clock period before anything moves.
+        deadline += Duration::from_secs_f64((setup.dt_secs / rtf).min(3600.0));
+    }
     let mut steps = vec![0u64; assigned.hosts.len()];
     let mut last_change = (0u64, Instant::now());
     loop {
@@ -141,6 +155,10 @@ pub fn run_to_end(
             break;
         }
         let slowest = steps.iter().copied().min().unwrap_or(0);
+        if handovers.due(&steps) {
+            handovers.hand_over(setup, &assigned.hosts, run)?;
+            last_change = (slowest, Instant::now());
+        }
         progress(slowest);
         if slowest != last_change.0 {
             last_change = (slowest, Instant::now());
@@ -176,7 +194,7 @@ pub fn run_to_end(
             }
         }
     }
-    assemble(setup, &assigned.hosts, &slices, wall_secs)
+    assemble(setup, &assigned.hosts, &slices, &handovers.replay, wall_secs)
 }
 
 fn lost(h: &AssignedHost, step: u64) -> RunAcrossError {
@@ -189,6 +207,7 @@ fn assemble(
     setup: &Setup,
     hosts: &[AssignedHost],
     slices: &[SliceRecording],
+    replay: &[Vec<Kinematics>; 2],
     wall_secs: f64,
 ) -> Result<Collected, RunAcrossError> {
     let bad = |h: &AssignedHost, reason: String| {
@@ -215,8 +234,6 @@ fn assemble(
         }
     }
     let mut recording = Recording::new(setup);
-    let replay: [Vec<Kinematics>; 2] =
-        [End::Left, End::Right].map(|end| setup.replay(&setup.plan, 0, end, 0..=setup.steps));
     for (f, &step) in steps.iter().enumerate() {
         recording.push_leaders(replay[0][step as usize], replay[1][step as usize]);
         recording.push(
@@ -250,5 +267,13 @@ fn assemble(
             links: s.links.clone(),
         })
         .collect();
-    Ok(Collected { recording, metrics, final_state, hosts: host_summaries, wall_secs })
+    Ok(Collected {
+        recording,
+        metrics,
+        final_state,
+        hosts: host_summaries,
+        wall_secs,
+        stale_samples: slices.iter().map(|s| s.stale_samples).sum(),
+        rejected_samples: slices.iter().map(|s| s.rejected_samples).sum(),
+    })
 }

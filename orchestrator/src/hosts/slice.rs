@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use zenoh::Session;
 
-use super::protocol::{Assignment, Slice, SliceRecording, WireMetrics};
+use super::protocol::{replay_fingerprint, Assignment, Handover, Slice, SliceRecording, SliceStates, WireMetrics};
 use super::relay::{Relay, RelaySpec};
 use crate::runtime::{LaunchOptions, RobotBin, SliceLaunch, Swarm};
 use crate::setup::Setup;
@@ -135,6 +135,67 @@ impl SliceRun {
         (p.iter().copied().min().unwrap_or(0), p.iter().copied().max().unwrap_or(0))
     }
 
+    /// The slice's robots' states at `step`, if every one of them completed `step` and
+    /// none went further (the budget paused them there: the states are consistent).
+    pub fn states(&self, run: &str, step: u64) -> Result<SliceStates, String> {
+        let (lo, hi) = self.steps_min_max();
+        if self.swarm.progress() != step + 1 || lo != step || hi != step {
+            return Err(format!("{} is not paused at step {step} (its robots are at steps {lo}..={hi})", self.slice));
+        }
+        let b = self.swarm.board();
+        let states: Vec<_> = self.swarm.local().map(|j| b.state(j)).collect();
+        Ok(SliceStates {
+            run: run.to_string(),
+            slice: self.slice,
+            step,
+            positions: states.iter().map(|s| s.position).collect(),
+            velocities: states.iter().map(|s| s.velocity).collect(),
+        })
+    }
+
+    /// A hand-over (`[[legs]]`): a slice holding a leader re-plans the leg from the
+    /// chain's states (the one-host rule, `runtime::handover_replay`) and rewrites its
+    /// board's replay from the step after the hand-over, as a one-host run does; only if
+    /// its entries have the orchestrator's fingerprint. A slice without a leader has
+    /// nothing of the plan on its board that its robots read, so it only checks the step.
+    pub fn hand_over(&self, h: &Handover) -> Result<(), String> {
+        let n = self.setup.n_agents;
+        let here = self.states(&h.run, h.step)?;
+        if h.leg == 0 || h.leg >= self.setup.legs.len() || self.setup.legs[h.leg].handover_step != h.step {
+            return Err(format!("leg {} does not hand over at step {} in this scenario", h.leg, h.step));
+        }
+        if h.positions.len() != n || h.velocities.len() != n {
+            return Err(format!("{} states sent for a chain of {n} robots", h.positions.len()));
+        }
+        // The states sent for this slice's robots must be the ones its board holds.
+        let ours = self.slice.first..=self.slice.last;
+        let bits = |v: &[[f64; 3]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+        if bits(&h.positions[ours.clone()]) != bits(&here.positions)
+            || bits(&h.velocities[ours]) != bits(&here.velocities)
+        {
+            return Err(format!(
+                "the states sent for {} are not the ones of its robots at step {}",
+                self.slice, h.step
+            ));
+        }
+        if !self.slice.contains(0) && !self.slice.contains(n - 1) {
+            return Ok(());
+        }
+        let replay = crate::runtime::handover_replay(&self.setup, h.leg, &h.positions, &h.velocities)
+            .map_err(|e| e.to_string())?;
+        let mine = replay_fingerprint(&replay);
+        if mine != h.replay_fingerprint {
+            return Err(format!(
+                "leg {}: this host's replay from step {} is {mine}, the orchestrator's {}: the same states gave different numbers",
+                h.leg,
+                h.step + 1,
+                h.replay_fingerprint
+            ));
+        }
+        self.swarm.write_replay_from(h.step + 1, &replay);
+        Ok(())
+    }
+
     /// What the slice's robots recorded: every frame the whole slice completed.
     pub fn recording(&self, run: &str) -> SliceRecording {
         let b = self.swarm.board();
@@ -161,6 +222,8 @@ impl SliceRun {
             wall_secs: self.wall_secs.unwrap_or_else(|| self.released_at.map_or(0.0, |t| t.elapsed().as_secs_f64())),
             startup_secs: self.startup_secs,
             links: self.relays.iter().map(Relay::latency).collect(),
+            stale_samples: self.swarm.counters().1,
+            rejected_samples: self.swarm.counters().0,
         }
     }
 

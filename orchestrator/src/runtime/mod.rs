@@ -46,6 +46,7 @@ mod loss;
 mod supervise;
 
 pub use launch::{robots_speak, SliceLaunch};
+pub use legs::{handover_replay, handovers};
 
 /// Domain tags of wavechain runs start with this (stale ones are cleaned at launch).
 pub const TAG_BASE: &str = "wcrun-";
