@@ -565,6 +565,36 @@ mod tests {
     }
 
     #[test]
+    fn a_handover_crosses_with_exact_floats_and_its_replay_fingerprint_sees_every_bit() {
+        let h = Handover {
+            run: "r".into(),
+            leg: 1,
+            step: 70,
+            positions: vec![[0.1 + 0.2, -0.0, 1e-310], [f64::MAX, 1.0 / 3.0, -2.5]],
+            velocities: vec![[5.551115123125783e-17, 0.0, -1e300], [1.0, 2.0, 3.0]],
+            replay_fingerprint: "0123456789abcdef".into(),
+        };
+        let back: Request = decode(&encode(&Request::Handover(Box::new(h.clone()))), "test").expect("decode");
+        let Request::Handover(b) = back else { panic!("wrong variant") };
+        let bits = |v: &[[f64; 3]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&b.positions), bits(&h.positions));
+        assert_eq!(bits(&b.velocities), bits(&h.velocities));
+        assert_eq!(*b, h);
+
+        let here = setup(&[("agents", "12")]);
+        let replay = [wavechain_leader::End::Left, wavechain_leader::End::Right]
+            .map(|end| here.replay(&here.plan, 0, end, 3..=here.steps));
+        let fp = replay_fingerprint(&replay);
+        assert_eq!(fp, replay_fingerprint(&replay), "the same entries, the same fingerprint");
+        let mut other = replay.clone();
+        other[1][5].velocity[2] = f64::from_bits(other[1][5].velocity[2].to_bits() ^ 1);
+        assert_ne!(fp, replay_fingerprint(&other), "one bit of one entry");
+        let mut shorter = replay.clone();
+        shorter[0].pop();
+        assert_ne!(fp, replay_fingerprint(&shorter));
+    }
+
+    #[test]
     fn a_host_planning_from_the_json_scenario_gets_the_same_fingerprint() {
         let here = setup(&[("agents", "40"), ("method", "two-sided")]);
         let json = serde_json::to_value(&here.scenario).expect("to json");
