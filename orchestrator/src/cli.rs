@@ -762,9 +762,6 @@ fn cmd_bench_hosts(args: &BenchArgs) -> Result<(), CliError> {
     let mut setups = Vec::new();
     for &n in &args.sizes {
         let setup = bench_setup(args, n)?;
-        if let Some(what) = crate::hosts::cli::not_across_hosts_yet(&setup) {
-            return Err(CliError::bad_input(anyhow::anyhow!("bench --hosts: {what} do not run across hosts yet")));
-        }
         if n < count {
             return Err(CliError::bad_input(anyhow::anyhow!(
                 "bench --hosts {count}: N = {n} has fewer robots than hosts"

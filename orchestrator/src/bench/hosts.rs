@@ -266,9 +266,6 @@ impl HostsRow {
 /// The scenario at one N: once on one host (as `run` would, pinning as the scenario says),
 /// once across the daemons.
 pub fn bench_hosts_one(setup: &Setup, hosts: &LocalHosts, work_dir: &Path, first: bool) -> Result<HostsRow> {
-    if let Some(what) = crate::hosts::cli::not_across_hosts_yet(setup) {
-        bail!("bench --hosts: {what} do not run across hosts in this build");
-    }
     let one_host =
         super::run_runtime(setup, &RobotBin::SelfExe, work_dir, None).context("the one-host run of the bench")?;
     let across = run_across(setup, hosts, first).context("the run across hosts of the bench")?;

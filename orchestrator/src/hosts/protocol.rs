@@ -6,7 +6,9 @@
 //! `Hello` (build and protocol must match) -> `Assign` (the scenario and the slice; the
 //! host computes the plan itself and refuses a plan fingerprint other than the
 //! orchestrator's) -> `Ready` -> `Release` -> `Budget` / `Pacing` / `Status` ... ->
-//! `Collect` (the slice's recording) -> `Stop`.
+//! `Collect` (the slice's recording) -> `Stop`. With `[[legs]]`, at each hand-over step
+//! k: `Budget` to k -> (every slice completed k) `States` -> `Handover` to the hosts of
+//! the leaders -> `Budget` on.
 
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
@@ -18,8 +20,11 @@ use crate::setup::Setup;
 /// Bumped whenever a message changes shape or meaning. 3: an assignment's orchestrator
 /// holds `wc/run/<run>/alive` for the whole run (a host refuses an assignment without it
 /// and stops its slice when it vanishes). 4: [`LinkLatency`] carries `max_us` and
-/// `mean_us`, and a slice's recording carries its cuts' measured waits.
-pub const PROTOCOL_VERSION: u32 = 5;
+/// `mean_us`, and a slice's recording carries its cuts' measured waits. 5: `States` and
+/// `Handover` (re-formations across hosts). 6: loss and bridge notices on a cut's link,
+/// `Lost`, `Collect` from a frame (collected during the run), a slice's recording
+/// carries its fault information.
+pub const PROTOCOL_VERSION: u32 = 6;
 
 /// This build as a host sees it: the crate version, the robots' wire/board layout
 /// (`wavechain_agent::protocol::LAYOUT_VERSION`) and the host protocol version. Hosts that
@@ -87,6 +92,20 @@ pub fn plan_fingerprint(setup: &Setup) -> String {
         for end in [wavechain_leader::End::Left, wavechain_leader::End::Right] {
             let s = setup.plan.leader(end, setup.t_of(k));
             h.vec3s(&[s.position, s.velocity, s.acceleration]);
+        }
+    }
+    format!("{:016x}", h.0)
+}
+
+/// A fingerprint of both leaders' replay entries of a hand-over (left, right; every bit of
+/// position, velocity and acceleration): what a host computed from the states it was
+/// sent, compared with what the orchestrator computed, before the host writes its board.
+pub fn replay_fingerprint(replay: &[Vec<wavechain_agent::integrate::Kinematics>; 2]) -> String {
+    let mut h = Fnv::new();
+    for side in replay {
+        h.u64(side.len() as u64);
+        for e in side {
+            h.vec3s(&[e.position, e.velocity, e.acceleration]);
         }
     }
     format!("{:016x}", h.0)
@@ -203,8 +222,16 @@ pub enum Request {
     Release { run: String },
     /// Robots may step up to `to_step` (a pause is a budget at the current step).
     Budget { run: String, to_step: u64 },
-    /// Pace the slice at this real-time factor (0 = as fast as the chain goes).
+    /// Pace the slice at this real-time factor (0 = as fast as the chain goes). Refused by
+    /// this build's hosts: the pace is the scenario's `runtime.real_time_factor`, fixed at
+    /// assignment (each host paces its slice from its own release), as on one host.
     Pacing { run: String, real_time_factor: f64 },
+    /// The slice's robots' states at `step` (answered only when every robot of the slice
+    /// completed `step` and no more: paused there by the budget).
+    States { run: String, step: u64 },
+    /// A re-formation hand-over: re-plan from the whole chain's states and rewrite the
+    /// leaders' replay on this host's board (see [`Handover`]).
+    Handover(Box<Handover>),
     /// Progress and state.
     Status { run: String },
     /// The slice's recording from frame `from_frame` on (the frames the orchestrator
@@ -231,6 +258,8 @@ impl Request {
             Request::Release { .. } => "release",
             Request::Budget { .. } => "budget",
             Request::Pacing { .. } => "pacing",
+            Request::States { .. } => "states",
+            Request::Handover(_) => "handover",
             Request::Status { .. } => "status",
             Request::Collect { .. } => "collect",
             Request::Lost { .. } => "lost",
@@ -255,6 +284,35 @@ pub struct Assignment {
     /// The hosts of the slices to the left and right (for the cut links), by name.
     pub left_host: Option<String>,
     pub right_host: Option<String>,
+}
+
+/// A hand-over across hosts. The whole chain's states cross, not the replay entries: a
+/// host of the leader computes the leg's plan itself (the one copy of the rule,
+/// `runtime::handover_replay`), as it computed the first plan at assignment, and writes
+/// its board only if its entries have the orchestrator's fingerprint. That is N robots'
+/// position and velocity per hand-over instead of 2 x 9 f64 for every remaining step, and
+/// a host that would replay other numbers than the orchestrator records refuses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Handover {
+    pub run: String,
+    /// The leg that starts (`>= 1`) and its hand-over step (the chain is paused there).
+    pub leg: usize,
+    pub step: u64,
+    /// Every robot's position and velocity at `step`, in chain order.
+    pub positions: Vec<[f64; 3]>,
+    pub velocities: Vec<[f64; 3]>,
+    /// The orchestrator's [`replay_fingerprint`] of the entries from `step + 1` on.
+    pub replay_fingerprint: String,
+}
+
+/// A slice's robots' states at a step (the answer to `States`), in slice order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SliceStates {
+    pub run: String,
+    pub slice: Slice,
+    pub step: u64,
+    pub positions: Vec<[f64; 3]>,
+    pub velocities: Vec<[f64; 3]>,
 }
 
 /// Why a host refused or failed a request.
@@ -293,6 +351,7 @@ pub enum Reply {
     Ok,
     Status(HostStatus),
     Recording(Box<SliceRecording>),
+    States(Box<SliceStates>),
     Error {
         kind: ErrorKind,
         message: String,
@@ -511,6 +570,36 @@ mod tests {
         assert_eq!(b.final_velocity[0][1].to_bits(), (-0.0f64).to_bits());
         let e = decode::<Request>(b"{\"request\":\"fly\"}", "h1").expect_err("unknown request").to_string();
         assert!(e.contains("h1"), "{e}");
+    }
+
+    #[test]
+    fn a_handover_crosses_with_exact_floats_and_its_replay_fingerprint_sees_every_bit() {
+        let h = Handover {
+            run: "r".into(),
+            leg: 1,
+            step: 70,
+            positions: vec![[0.1 + 0.2, -0.0, 1e-310], [f64::MAX, 1.0 / 3.0, -2.5]],
+            velocities: vec![[5.551115123125783e-17, 0.0, -1e300], [1.0, 2.0, 3.0]],
+            replay_fingerprint: "0123456789abcdef".into(),
+        };
+        let back: Request = decode(&encode(&Request::Handover(Box::new(h.clone()))), "test").expect("decode");
+        let Request::Handover(b) = back else { panic!("wrong variant") };
+        let bits = |v: &[[f64; 3]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&b.positions), bits(&h.positions));
+        assert_eq!(bits(&b.velocities), bits(&h.velocities));
+        assert_eq!(*b, h);
+
+        let here = setup(&[("agents", "12")]);
+        let replay = [wavechain_leader::End::Left, wavechain_leader::End::Right]
+            .map(|end| here.replay(&here.plan, 0, end, 3..=here.steps));
+        let fp = replay_fingerprint(&replay);
+        assert_eq!(fp, replay_fingerprint(&replay), "the same entries, the same fingerprint");
+        let mut other = replay.clone();
+        other[1][5].velocity[2] = f64::from_bits(other[1][5].velocity[2].to_bits() ^ 1);
+        assert_ne!(fp, replay_fingerprint(&other), "one bit of one entry");
+        let mut shorter = replay.clone();
+        shorter[0].pop();
+        assert_ne!(fp, replay_fingerprint(&shorter));
     }
 
     #[test]

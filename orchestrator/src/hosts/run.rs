@@ -7,10 +7,10 @@ use std::time::{Duration, Instant};
 
 use wavechain_agent::integrate::Kinematics;
 use wavechain_agent::metrics::AgentMetrics;
-use wavechain_leader::End;
 
 use super::alive::Watch;
 use super::assign::{Assigned, AssignedHost, CONTROL_TIMEOUT};
+use super::legs::Handovers;
 use super::protocol::{HostStatus, Phase, Reply, Request, SliceRecording};
 use super::{keys, HostError};
 use crate::execute::FaultInfo;
@@ -39,6 +39,9 @@ pub enum RunAcrossError {
     Interrupted { signal: i32, step: u64 },
     #[error(transparent)]
     Control(#[from] HostError),
+    /// A re-formation's plan could not be made from the chain's state.
+    #[error(transparent)]
+    Replan(#[from] crate::runtime::RuntimeError),
 }
 
 impl RunAcrossError {
@@ -105,7 +108,8 @@ pub fn run_to_end(setup: &Setup, assigned: &Assigned, progress: &mut dyn FnMut(u
     let mut held: Vec<Held> =
         assigned.hosts.iter().map(|_| Held { positions: Vec::new(), frames: 0, last: None, lost: None }).collect();
     let mut t0 = None;
-    let result = supervise(setup, assigned, &mut held, &mut t0, progress);
+    let mut handovers = Handovers::new(setup);
+    let result = supervise(setup, assigned, &mut held, &mut handovers, &mut t0, progress);
     let wall_secs = t0.map_or(0.0, |t: Instant| t.elapsed().as_secs_f64());
     // The last frames of every host that still answers (after a failure as well: what was
     // recorded is kept).
@@ -117,7 +121,7 @@ pub fn run_to_end(setup: &Setup, assigned: &Assigned, progress: &mut dyn FnMut(u
             }
         }
     }
-    let collected = assemble(setup, &assigned.hosts, &held, wall_secs, result.is_ok());
+    let collected = assemble(setup, &assigned.hosts, &held, &handovers.replay, wall_secs, result.is_ok());
     match collected {
         Ok(c) => Ended { collected: c, result },
         Err(e) => Ended { collected: None, result: result.and(Err(e)) },
@@ -154,6 +158,7 @@ fn supervise(
     setup: &Setup,
     assigned: &Assigned,
     held: &mut [Held],
+    handovers: &mut Handovers,
     t0: &mut Option<Instant>,
     progress: &mut dyn FnMut(u64),
 ) -> Result<(), RunAcrossError> {
@@ -165,15 +170,21 @@ fn supervise(
             return Err(lost(h, 0, "its daemon is gone"));
         }
     }
-    // The orchestrator owns the budget: the whole scenario, released on every host.
+    // The orchestrator owns the budget: the whole scenario (or up to the first
+    // re-formation's hand-over), released on every host.
     for h in &assigned.hosts {
-        h.client.call(&Request::Budget { run: run.clone(), to_step: setup.steps }, CONTROL_TIMEOUT)?;
+        h.client.call(&Request::Budget { run: run.clone(), to_step: handovers.budget() }, CONTROL_TIMEOUT)?;
     }
     *t0 = Some(Instant::now());
     for h in &assigned.hosts {
         h.client.call(&Request::Release { run: run.clone() }, CONTROL_TIMEOUT)?;
     }
-    let deadline = Duration::from_secs_f64(setup.scenario.runtime.step_deadline_secs);
+    let mut deadline = Duration::from_secs_f64(setup.scenario.runtime.step_deadline_secs);
+    let rtf = setup.scenario.runtime.real_time_factor;
+    if rtf > 0.0 {
+        // Paced: a step may take its wall-clock period before anything moves.
+        deadline += Duration::from_secs_f64((setup.dt_secs / rtf).min(3600.0));
+    }
     let mut steps = vec![0u64; assigned.hosts.len()];
     let mut last_change = (0u64, Instant::now());
     // Collected right away once: every host's accounting exists from the start.
@@ -243,6 +254,10 @@ fn supervise(
             last_collect = Instant::now();
         }
         let slowest = alive.iter().map(|&i| steps[i]).min().unwrap_or(0);
+        if handovers.due(&steps) {
+            handovers.hand_over(setup, &assigned.hosts, run)?;
+            last_change = (slowest, Instant::now());
+        }
         progress(slowest);
         if slowest != last_change.0 {
             last_change = (slowest, Instant::now());
@@ -298,6 +313,7 @@ fn assemble(
     setup: &Setup,
     hosts: &[AssignedHost],
     held: &[Held],
+    replay: &[Vec<Kinematics>; 2],
     wall_secs: f64,
     finished: bool,
 ) -> Result<Option<Collected>, RunAcrossError> {
@@ -329,8 +345,6 @@ fn assemble(
         k.positions[g * m..(g + 1) * m].to_vec()
     };
     let mut recording = Recording::new(setup);
-    let replay: [Vec<Kinematics>; 2] =
-        [End::Left, End::Right].map(|end| setup.replay(&setup.plan, 0, end, 0..=setup.steps));
     for (f, &step) in steps.iter().enumerate().take(frames) {
         recording.push_leaders(replay[0][step as usize], replay[1][step as usize]);
         recording.push(step, hosts.iter().zip(held).flat_map(|(h, k)| at(h, k, f)));
