@@ -43,8 +43,8 @@ pub use presets::{preset_names, preset_toml};
 pub use schema::{Field, FIELDS};
 pub use state_file::{read as read_state, write as write_state, ChainState};
 pub use types::{
-    ClosedCurve, InitialSpec, Integrator, Method, Plane, Refine, RuntimeSpec, Scenario, SmoothStep, TargetSpec,
-    DEFAULT_COURANT, INITIAL_KINDS, TARGET_KINDS,
+    ClosedCurve, HostsSpec, InitialSpec, Integrator, Method, Plane, Refine, RuntimeSpec, Scenario, SmoothStep,
+    TargetSpec, DEFAULT_COURANT, INITIAL_KINDS, TARGET_KINDS,
 };
 pub use validate::{
     AGENTS_RANGE, MAX_AGENT_STEPS, MAX_RECORDED_SAMPLES, MAX_SINE_ROWS, MAX_SINE_TERMS, MAX_STEPS, MIN_POINTS,

@@ -60,6 +60,25 @@ pub struct Scenario {
     pub legs: Vec<crate::LegSpec>,
     /// The followers' law (`[law]`: `kind` and its parameters), see [`crate::LawTable`].
     pub law: crate::LawTable,
+    /// A chain across hosts (`[hosts]`): which `wavechain host` daemons run its slices.
+    /// Used by `run` and `experiment`; the `--hosts`, `--slices`, `--slice-weights` and
+    /// `--zenoh-config` flags override it.
+    pub hosts: HostsSpec,
+}
+
+/// `[hosts]`: the hosts of a chain across hosts, in chain order (README "Across hosts").
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HostsSpec {
+    /// Each host daemon's endpoint (`tcp/ADDR:PORT`); empty: the chain runs on this host.
+    pub endpoints: Vec<String>,
+    /// Slice sizes, one per host, adding up to `agents` [default: equal slices].
+    pub slices: Option<Vec<usize>>,
+    /// Slice weights, one per host (sizes proportional to them); not with `slices`.
+    pub slice_weights: Option<Vec<f64>>,
+    /// A zenoh configuration file (JSON5) for the orchestrator's session, passed as is
+    /// (relative to the working directory).
+    pub zenoh_config: Option<PathBuf>,
 }
 
 impl Default for Scenario {
@@ -89,6 +108,7 @@ impl Default for Scenario {
             post_arrival: crate::PostArrivalSpec::default(),
             legs: Vec::new(),
             law: crate::LawTable::default(),
+            hosts: HostsSpec::default(),
         }
     }
 }

@@ -127,6 +127,45 @@ impl Checker {
     }
 }
 
+/// `[hosts]`: slices that fit the hosts and the chain (the endpoints themselves are
+/// checked when the orchestrator reaches them).
+fn hosts(c: &mut Checker, s: &Scenario) {
+    let h = &s.hosts;
+    let k = h.endpoints.len();
+    if k == 0 {
+        for (key, set) in [("hosts.slices", h.slices.is_some()), ("hosts.slice_weights", h.slice_weights.is_some())] {
+            if set {
+                c.push(key, "needs hosts.endpoints (the hosts the slices go to)".into());
+            }
+        }
+        return;
+    }
+    if h.slices.is_some() && h.slice_weights.is_some() {
+        c.push("hosts.slice_weights", "give hosts.slices or hosts.slice_weights, not both".into());
+    }
+    if let Some(sizes) = &h.slices {
+        let sum: usize = sizes.iter().sum();
+        if sizes.len() != k {
+            c.push("hosts.slices", format!("{} sizes for {k} hosts", sizes.len()));
+        } else if sizes.contains(&0) {
+            c.push("hosts.slices", "every host's slice needs at least one robot".into());
+        } else if sum != s.agents {
+            c.push("hosts.slices", format!("the sizes add up to {sum}, the chain has {} robots", s.agents));
+        }
+    }
+    if let Some(w) = &h.slice_weights {
+        if w.len() != k {
+            c.push("hosts.slice_weights", format!("{} weights for {k} hosts", w.len()));
+        }
+        for (i, x) in w.iter().enumerate() {
+            c.positive(&format!("hosts.slice_weights[{i}]"), *x);
+        }
+    }
+    if k > s.agents {
+        c.push("hosts.endpoints", format!("{k} hosts for a chain of {} robots", s.agents));
+    }
+}
+
 /// Validate a scenario; see [`Scenario::validate`].
 pub fn validate(s: &Scenario) -> Vec<Problem> {
     validate_with(s, &crate::faults::indexed(s))
@@ -148,6 +187,7 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
         );
     }
     c.problems.extend(crate::law::problems(&s.law));
+    hosts(&mut c, s);
     if let Some(d) = s.dims {
         if !(1..=3).contains(&d) {
             c.push("dims", format!("must be 1, 2 or 3, got {d}"));

@@ -157,6 +157,9 @@ pub struct PaperArgs {
     /// Which executable the robots run (as for `run`).
     #[arg(long, value_enum, default_value_t = Robots::Auto)]
     pub robots: Robots,
+    /// Every run of the sweep across these hosts (as for `run`).
+    #[command(flatten)]
+    pub across: HostsArgs,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -169,6 +172,9 @@ pub struct ExperimentArgs {
     /// Which executable the robots run (as for `run`).
     #[arg(long, value_enum, default_value_t = Robots::Auto)]
     pub robots: Robots,
+    /// Every run of the sweep across these hosts (as for `run`).
+    #[command(flatten)]
+    pub across: HostsArgs,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -200,9 +206,16 @@ pub struct RunArgs {
     /// Which executable the robots run.
     #[arg(long, value_enum, default_value_t = Robots::Auto)]
     pub robots: Robots,
+    #[command(flatten)]
+    pub across: HostsArgs,
+}
+
+/// A chain across hosts: the flags that override the scenario's `[hosts]` table.
+#[derive(Args, Debug, Clone, Default)]
+pub struct HostsArgs {
     /// Run the chain across hosts: each host's endpoint (tcp/ADDR:PORT of a running
-    /// `wavechain host`), in chain order. For `bench`: a COUNT of host daemons the bench
-    /// starts itself on 127.0.0.1 (`bench --hosts 2`).
+    /// `wavechain host`), in chain order (overrides `hosts.endpoints`). For `bench`: a
+    /// COUNT of host daemons the bench starts itself on 127.0.0.1 (`bench --hosts 2`).
     #[arg(long, value_delimiter = ',', value_name = "ENDPOINT,...")]
     pub hosts: Vec<String>,
     /// Slice sizes, one per host, adding up to the chain length [default: equal slices].
@@ -214,6 +227,29 @@ pub struct RunArgs {
     /// A zenoh configuration file (JSON5) for the orchestrator's session, passed as is.
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
+}
+
+impl HostsArgs {
+    /// The hosts of a run: the scenario's `[hosts]` table, each key overridden by its flag
+    /// when given (slice sizes and weights together: either flag replaces both keys).
+    /// `None`: the chain runs on this host.
+    pub fn request(&self, spec: &wavechain_config::HostsSpec) -> Option<crate::hosts::assign::HostsRequest> {
+        let endpoints = if self.hosts.is_empty() { spec.endpoints.clone() } else { self.hosts.clone() };
+        if endpoints.is_empty() {
+            return None;
+        }
+        let (sizes, weights) = if self.slices.is_some() || self.slice_weights.is_some() {
+            (self.slices.clone(), self.slice_weights.clone())
+        } else {
+            (spec.slices.clone(), spec.slice_weights.clone())
+        };
+        Some(crate::hosts::assign::HostsRequest {
+            endpoints,
+            sizes,
+            weights,
+            zenoh_config: self.zenoh_config.clone().or_else(|| spec.zenoh_config.clone()),
+        })
+    }
 }
 
 /// `--robots`: which executable the robot processes run.
@@ -617,8 +653,8 @@ fn cmd_replay(args: &ReplayArgs) -> Result<(), CliError> {
 fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     let setup = setup_of(&args.scenario)?;
     crate::execute::check_runtime_support(&setup).map_err(|e| CliError::bad_input(anyhow::anyhow!(e)))?;
-    if !args.hosts.is_empty() {
-        return crate::hosts::cli::cmd_run_hosts(&setup, args);
+    if let Some(req) = args.across.request(&setup.scenario.hosts) {
+        return crate::hosts::cli::cmd_run_hosts(&setup, args, &req);
     }
     let robot_bin = args.robot_bin()?;
     let dir = args.scenario.out_dir("run");
@@ -641,17 +677,22 @@ fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     match result {
         Ok(()) => Ok(()),
         Err(e) => {
-            let code = match &e {
-                RuntimeError::Interrupted { .. } => EXIT_INTERRUPTED,
-                e if e.is_robot_failure() => EXIT_ABORTED,
-                _ => EXIT_FAILURE,
-            };
-            Err(CliError {
-                code,
-                error: anyhow::Error::new(e).context(format!("run aborted; recorded steps kept in {}", dir.display())),
-            })
+            let (interrupted, aborted) = (matches!(e, RuntimeError::Interrupted { .. }), e.is_robot_failure());
+            Err(ended_early(interrupted, aborted, anyhow::Error::new(e), &dir))
         }
     }
+}
+
+/// A run that ended early (its directory holds what was recorded), as its exit code: an
+/// interruption, an abort by what happened to a robot or a host (exit 3), or a failure.
+/// One rule for runs on one host and across hosts.
+pub(crate) fn ended_early(interrupted: bool, aborted: bool, e: anyhow::Error, dir: &Path) -> CliError {
+    let code = match (interrupted, aborted) {
+        (true, _) => EXIT_INTERRUPTED,
+        (false, true) => EXIT_ABORTED,
+        (false, false) => EXIT_FAILURE,
+    };
+    CliError { code, error: e.context(format!("run aborted; recorded steps kept in {}", dir.display())) }
 }
 
 /// `wavechain conform`: short chains (N = 12 unless `--agents` says otherwise).
@@ -696,7 +737,7 @@ fn cmd_experiment(args: &ExperimentArgs) -> Result<(), CliError> {
     crate::experiment::plan(&args.sweep).map_err(CliError::bad_input)?;
     let name = args.sweep.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "sweep".into());
     let out = args.out.clone().unwrap_or_else(|| Path::new("runs").join(format!("experiment-{name}")));
-    crate::experiment::run(&args.sweep, &out, &robot_bin)?;
+    crate::experiment::run(&args.sweep, &out, &robot_bin, &args.across)?;
     Ok(())
 }
 
@@ -705,7 +746,7 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
         println!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
         return crate::hosts::ping::print_link_bench(args.link_samples).map_err(CliError::from);
     }
-    if !args.run.hosts.is_empty() {
+    if !args.run.across.hosts.is_empty() {
         return cmd_bench_hosts(args);
     }
     let robot_bin = args.run.robot_bin()?;
@@ -744,17 +785,21 @@ const BENCH_HOSTS_MAX: usize = 8;
 /// `wavechain bench --hosts COUNT`: one host against a chain cut across COUNT host daemons
 /// the bench starts on 127.0.0.1, at each N; then the link's round trip.
 fn cmd_bench_hosts(args: &BenchArgs) -> Result<(), CliError> {
-    let count = match args.run.hosts.as_slice() {
+    let count = match args.run.across.hosts.as_slice() {
         [one] => one.trim().parse::<usize>().ok(),
         _ => None,
     };
     let Some(count) = count.filter(|c| (2..=BENCH_HOSTS_MAX).contains(c)) else {
         return Err(CliError::bad_input(anyhow::anyhow!(
             "bench --hosts COUNT: the bench starts COUNT host daemons on 127.0.0.1 itself (2 to {BENCH_HOSTS_MAX}); got `{}`",
-            args.run.hosts.join(",")
+            args.run.across.hosts.join(",")
         )));
     };
-    if args.pinned || args.run.slices.is_some() || args.run.slice_weights.is_some() || args.run.zenoh_config.is_some() {
+    if args.pinned
+        || args.run.across.slices.is_some()
+        || args.run.across.slice_weights.is_some()
+        || args.run.across.zenoh_config.is_some()
+    {
         return Err(CliError::bad_input(anyhow::anyhow!(
             "bench --hosts: --pinned, --slices, --slice-weights and --zenoh-config do not apply (equal slices on 127.0.0.1)"
         )));
@@ -800,7 +845,7 @@ fn cmd_bench_hosts(args: &BenchArgs) -> Result<(), CliError> {
 }
 
 /// `wavechain report DIR` (and `--plots`): bad or missing files are bad input (exit 2).
-fn cmd_report(dir: &Path) -> Result<(), CliError> {
+pub(crate) fn cmd_report(dir: &Path) -> Result<(), CliError> {
     let written = crate::report::report(dir).map_err(|e| {
         if e.is_bad_input() {
             CliError::bad_input(e)
@@ -819,7 +864,7 @@ fn available_cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-fn print_fault_summary(s: &Summary, r: &crate::faults::FaultReport) {
+pub(crate) fn print_fault_summary(s: &Summary, r: &crate::faults::FaultReport) {
     let Some(f) = &s.faults else { return };
     println!(
         "  faults: {} declared; window error faulty {:.3e} vs nominal {:.3e}; blast radius {} robots (extent {}, tolerance {})",

@@ -149,8 +149,23 @@ pub fn plan(path: &Path) -> Result<(Vec<String>, Vec<PlannedRun>), SweepError> {
     Ok((keys, runs))
 }
 
-/// Run the experiment; write `OUT/experiment.csv` and `OUT/runs/NNN/`.
-pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin) -> anyhow::Result<usize> {
+/// How one run of a sweep ended.
+enum Ending {
+    Ok,
+    Aborted,
+    Failed(String),
+    Interrupted,
+}
+
+/// What a sweep's row is made of.
+struct Row {
+    summary: crate::summary::Summary,
+    fault_report: Option<crate::faults::FaultReport>,
+}
+
+/// Run the experiment; write `OUT/experiment.csv` and `OUT/runs/NNN/`. With hosts (the
+/// flags, or the scenario's `[hosts]`), every run goes across them.
+pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin, across: &crate::cli::HostsArgs) -> anyhow::Result<usize> {
     let (keys, runs) = plan(path)?;
     std::fs::create_dir_all(out)?;
     let mut csv = String::new();
@@ -175,17 +190,42 @@ pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin) -> anyhow::Result<usiz
         let seed = scenario.seed;
         let setup = Setup::new(scenario)?;
         let dir = out.join("runs").join(format!("{i:03}"));
-        let ex = run_multiprocess(&setup, &dir, robot_bin.clone(), true)?;
-        let status = match &ex.result {
-            Ok(()) => "ok".to_string(),
-            Err(RuntimeError::Interrupted { .. }) => {
+        // One ending per run, whichever way it ran: ok, aborted (a robot or a host was
+        // lost under `abort`), failed, or interrupted (which ends the sweep).
+        let (summary, fault_report, ending) = match across.request(&setup.scenario.hosts) {
+            None => {
+                let ex = run_multiprocess(&setup, &dir, robot_bin.clone(), true)?;
+                let ending = match &ex.result {
+                    Ok(()) => Ending::Ok,
+                    Err(RuntimeError::Interrupted { .. }) => Ending::Interrupted,
+                    Err(e) if e.is_robot_failure() => Ending::Aborted,
+                    Err(e) => Ending::Failed(e.to_string()),
+                };
+                (ex.summary, ex.fault_report, ending)
+            }
+            Some(req) => {
+                let ex = crate::hosts::cli::execute_across(&setup, &req, &dir, true, &mut |_| {})
+                    .map_err(|e| e.error.context(format!("run {i} across hosts")))?;
+                let ending = match &ex.result {
+                    Ok(()) => Ending::Ok,
+                    Err(crate::hosts::run::RunAcrossError::Interrupted { .. }) => Ending::Interrupted,
+                    Err(e) if e.is_host_failure() => Ending::Aborted,
+                    Err(e) => Ending::Failed(e.to_string()),
+                };
+                (ex.summary, ex.fault_report, ending)
+            }
+        };
+        let status = match ending {
+            Ending::Ok => "ok".to_string(),
+            Ending::Interrupted => {
                 bar.abandon();
                 std::fs::write(&csv_path, &csv)?;
                 anyhow::bail!("interrupted after {i} runs; rows so far in {}", csv_path.display());
             }
-            Err(e) if e.is_robot_failure() => "aborted".to_string(),
-            Err(e) => format!("failed: {e}"),
+            Ending::Aborted => "aborted".to_string(),
+            Ending::Failed(e) => format!("failed: {e}"),
         };
+        let ex = Row { summary, fault_report };
         let s = &ex.summary;
         let _ = write!(csv, "{i}");
         for (_, v) in &r.values {

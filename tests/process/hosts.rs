@@ -412,6 +412,81 @@ fn a_robot_at_a_cut_crashing_is_held_or_bridged_as_on_one_host() {
     });
 }
 
+/// A scenario's `[hosts]` table runs it across hosts without a flag; `experiment` then
+/// runs every run of a sweep across them (here: a crash at either side of the cut);
+/// a `[hosts]` table that does not fit the chain is refused naming its file, line and key.
+#[test]
+fn a_hosts_table_runs_a_scenario_and_a_sweep_across_hosts() {
+    watchdog(600, "hosts table and experiment", || {
+        let dir = scratch("hosts-table");
+        let ports = [free_port(), free_port()];
+        let work = [dir.join("host0"), dir.join("host1")];
+        let mut hosts = start_chain_of_hosts(&ports, &work);
+        let chain = dir.join("chain.toml");
+        let table = format!(
+            "agents = 30\n[hosts]\nendpoints = [\"{}\", \"{}\"]\nslices = [14, 16]\n",
+            ep(ports[0]),
+            ep(ports[1])
+        );
+        std::fs::write(&chain, &table).expect("scenario");
+        let out = dir.join("run");
+        let (chain_s, out_s) = (chain.display().to_string(), out.display().to_string());
+        let o = wavechain(&["run", &chain_s, "--no-mcap", "--out", &out_s]);
+        assert!(o.status.success(), "run with a [hosts] table: {}", stderr(&o));
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary")).expect("json");
+        let slices: Vec<(u64, u64)> = s["hosts"]
+            .as_array()
+            .map(|hs| {
+                hs.iter().map(|h| (h["first"].as_u64().unwrap_or(99), h["last"].as_u64().unwrap_or(99))).collect()
+            })
+            .unwrap_or_default();
+        assert_eq!(slices, vec![(0, 13), (14, 29)], "the table's slices: {s}");
+
+        let sweep = dir.join("sweep.toml");
+        std::fs::write(
+            &sweep,
+            "scenario = \"chain.toml\"\nset = { on_neighbor_loss = \"hold\" }\nfault = \"crash:at_step=100\"\n[vary]\n\"fault.agent\" = [13, 14]\n",
+        )
+        .expect("sweep");
+        let exp = dir.join("exp");
+        let (sweep_s, exp_s) = (sweep.display().to_string(), exp.display().to_string());
+        let o = wavechain(&["experiment", &sweep_s, "--out", &exp_s]);
+        assert!(o.status.success(), "experiment across hosts: {}", stderr(&o));
+        let csv = std::fs::read_to_string(exp.join("experiment.csv")).expect("experiment.csv");
+        let rows: Vec<&str> = csv.lines().skip(1).collect();
+        assert_eq!(rows.len(), 2, "{csv}");
+        for (row, lost) in rows.iter().zip(["13", "14"]) {
+            let cells: Vec<&str> = row.split(',').collect();
+            assert!(cells.contains(&"ok") && cells.contains(&lost), "a row per crash, held: {row}");
+        }
+        for i in 0..2 {
+            let run = exp.join("runs").join(format!("{i:03}")).join("summary.json");
+            let s: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&run).expect("summary")).expect("json");
+            assert_eq!(s["hosts"].as_array().map(Vec::len), Some(2), "run {i} across both hosts: {s}");
+        }
+
+        // A table that does not fit: refused before anything runs, with file, line and key.
+        let bad = dir.join("bad.toml");
+        std::fs::write(&bad, table.replace("slices = [14, 16]", "slices = [14, 15]")).expect("bad scenario");
+        let bad_out = dir.join("bad-run");
+        let (bad_s, bad_out_s) = (bad.display().to_string(), bad_out.display().to_string());
+        let o = wavechain(&["run", &bad_s, "--out", &bad_out_s]);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{e}");
+        assert!(e.contains("bad.toml") && e.contains(":4") && e.contains("hosts.slices") && e.contains("29"), "{e}");
+        assert!(!bad_out.exists(), "written on bad input");
+
+        for (h, w) in hosts.iter_mut().zip(&work) {
+            assert_clean(h.child.id(), w);
+            let st = h.stop();
+            assert!(st.success(), "host on {} exited with {st}", h.port);
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    });
+}
+
 /// `[[legs]]` across hosts: at each hand-over the orchestrator pauses every slice,
 /// gathers the chain's states from the hosts, re-plans, and the leaders' hosts rewrite
 /// their replay; the trajectory and the plan are `simulate`'s byte for byte (both

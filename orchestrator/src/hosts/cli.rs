@@ -9,7 +9,7 @@ use super::protocol::build_fingerprint;
 use super::run::{run_to_end, RunAcrossError};
 use super::session::SessionSpec;
 use super::HostError;
-use crate::cli::{CliError, HostArgs, RunArgs, EXIT_ABORTED, EXIT_FAILURE, EXIT_INTERRUPTED};
+use crate::cli::{CliError, HostArgs, RunArgs};
 use crate::output::write_run_dir;
 use crate::setup::Setup;
 use crate::summary::{PerfSummary, Summary};
@@ -50,42 +50,42 @@ pub fn cmd_host(args: &HostArgs) -> Result<(), CliError> {
     Ok(())
 }
 
-/// `wavechain run --hosts A,B,...`: every host reached, checked and assigned its slice
-/// (nothing is written and no robot starts before every check passed), then run to the
-/// end and written as one run directory, exactly as a one-host run writes it.
-pub fn cmd_run_hosts(setup: &Setup, args: &RunArgs) -> Result<(), CliError> {
-    let req = HostsRequest {
-        endpoints: args.hosts.clone(),
-        sizes: args.slices.clone(),
-        weights: args.slice_weights.clone(),
-        zenoh_config: args.zenoh_config.clone(),
-    };
+/// A run across hosts, recorded: what `execute::Executed` is for a one-host run.
+pub struct ExecutedAcross {
+    pub summary: Summary,
+    pub fault_report: Option<crate::faults::FaultReport>,
+    /// `Err` when a host failed or was lost (`abort`), or on interruption; the run
+    /// directory was written all the same.
+    pub result: Result<(), RunAcrossError>,
+}
+
+/// Every host reached, checked and assigned its slice (nothing is written and no robot
+/// starts before every check passed: an `Err` of exit code 2), then run to the end (or
+/// its failure) and written to `dir` as one run directory, exactly as a one-host run
+/// writes it. `Err` otherwise only when nothing could be recorded or written.
+pub fn execute_across(
+    setup: &Setup,
+    req: &HostsRequest,
+    dir: &std::path::Path,
+    no_mcap: bool,
+    progress: &mut dyn FnMut(u64),
+) -> Result<ExecutedAcross, CliError> {
     let run = format!(
         "wchosts-{}-{}",
         std::process::id(),
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis())
     );
-    let assigned = assign(setup, &req, &run).map_err(before_start)?;
+    let assigned = assign(setup, req, &run).map_err(before_start)?;
     for h in &assigned.hosts {
         eprintln!("  host {} at {}: {} (plan checked, robots connected)", h.hello.name, h.endpoint, h.slice);
     }
-    let dir = args.scenario.out_dir("run");
-    let bar = crate::progress::bar(setup, "run");
-    let ended = run_to_end(setup, &assigned, &mut |k| bar.set_position(k));
-    bar.finish_and_clear();
+    let ended = run_to_end(setup, &assigned, progress);
     // Every host's robots stop and its resources go, whatever happened.
     assigned.release_all();
-    let failure = ended.result.err().map(|e| {
-        let code = match &e {
-            RunAcrossError::Interrupted { .. } => EXIT_INTERRUPTED,
-            e if e.is_host_failure() => EXIT_ABORTED,
-            _ => EXIT_FAILURE,
-        };
-        CliError { code, error: anyhow!(e).context("running the chain across hosts") }
-    });
     // What was recorded is kept, whatever ended the run (as on one host).
     let Some(collected) = ended.collected else {
-        return Err(failure.unwrap_or_else(|| CliError::from(anyhow!("no recording came back from the hosts"))));
+        let e = ended.result.err().map_or_else(|| anyhow!("no recording came back from the hosts"), |e| anyhow!(e));
+        return Err(CliError::from(e.context("running the chain across hosts")));
     };
     let steps = collected.steps_done;
     let perf = PerfSummary {
@@ -100,21 +100,42 @@ pub fn cmd_run_hosts(setup: &Setup, args: &RunArgs) -> Result<(), CliError> {
     let mut summary = Summary::new("run", setup, &collected.metrics, steps, perf);
     summary.hosts = collected.hosts;
     let fault_report = crate::execute::fault_report(setup, &collected.metrics, &collected.faults, &mut summary);
-    write_run_dir(&dir, setup, &collected.recording, &summary).map_err(CliError::from)?;
+    write_run_dir(dir, setup, &collected.recording, &summary).map_err(CliError::from)?;
     if let Some(report) = &fault_report {
         crate::output::write_json(&dir.join("faults.json"), report).map_err(CliError::from)?;
     }
     if let Some(states) = &collected.final_state {
-        crate::output::write_final_state(&dir, steps, setup.t_of(steps), states).map_err(CliError::from)?;
+        crate::output::write_final_state(dir, steps, setup.t_of(steps), states).map_err(CliError::from)?;
     }
-    if !args.scenario.no_mcap {
-        crate::view::mcap::write(&dir, setup, &collected.recording, fault_report.as_ref())
+    if !no_mcap {
+        crate::view::mcap::write(dir, setup, &collected.recording, fault_report.as_ref())
             .map_err(|e| CliError::from(anyhow!(e).context("writing trajectory.mcap")))?;
     }
-    if let Some(f) = failure {
-        eprintln!("what was recorded up to the failure is in {}", dir.display());
-        return Err(f);
+    Ok(ExecutedAcross { summary, fault_report, result: ended.result })
+}
+
+/// `wavechain run --hosts A,B,...` (or a scenario's `[hosts]`): [`execute_across`], then
+/// the summary printed as for a one-host run, and the run's end as the exit code.
+pub fn cmd_run_hosts(setup: &Setup, args: &RunArgs, req: &HostsRequest) -> Result<(), CliError> {
+    if args.scenario.live.is_some() {
+        return Err(CliError::bad_input(anyhow!(
+            "--live watches the run board of a chain on this host; a chain across hosts has one board per host"
+        )));
     }
-    crate::cli::print_summary(&summary, &dir);
-    Ok(())
+    let dir = args.scenario.out_dir("run");
+    let bar = crate::progress::bar(setup, "run");
+    let ex = execute_across(setup, req, &dir, args.scenario.no_mcap, &mut |k| bar.set_position(k));
+    bar.finish_and_clear();
+    let ex = ex?;
+    if let Some(report) = &ex.fault_report {
+        crate::cli::print_fault_summary(&ex.summary, report);
+    }
+    crate::cli::print_summary(&ex.summary, &dir);
+    if args.scenario.plots {
+        crate::cli::cmd_report(&dir)?;
+    }
+    ex.result.map_err(|e| {
+        let (interrupted, aborted) = (matches!(e, RunAcrossError::Interrupted { .. }), e.is_host_failure());
+        crate::cli::ended_early(interrupted, aborted, anyhow!(e).context("running the chain across hosts"), &dir)
+    })
 }
