@@ -298,6 +298,24 @@ fn run_is_simulate(tag: &str, dir: &Path, endpoints: &[String], overrides: &[&st
 fn two_hosts_record_what_simulate_records_one_sided() {
     watchdog(600, "2 hosts, one-sided", || {
         across_hosts_is_simulate("hosts2-one", 2, &["--preset", "line", "--agents", "40"], None);
+        // Post-arrival feedback: damping and the absorbing leader across the cut.
+        across_hosts_is_simulate(
+            "hosts2-feedback",
+            2,
+            &[
+                "--preset",
+                "circle",
+                "--agents",
+                "30",
+                "--post-arrival.damping",
+                "0.02",
+                "--post-arrival.damping-substeps",
+                "1",
+                "--post-arrival.absorbing-leader",
+                "true",
+            ],
+            None,
+        );
     });
 }
 
