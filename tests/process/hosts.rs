@@ -9,9 +9,12 @@
 //! file). Every host reports, per cut, its cut robot's per-step wait in `summary.json`.
 //! Re-formations (`[[legs]]`) across hosts equal `simulate` too; paced runs across hosts
 //! behave as paced runs on one host. `bench --hosts 2` starts its own daemons and leaves
-//! none. Losses: a host SIGKILLed mid-run aborts the run (exit 3, naming it) and leaves
-//! nothing; an orchestrator SIGKILLed mid-run makes every host stop its robots and serve
-//! the next run.
+//! none. Faults: a robot at a cut crashing under `hold` and `bridge` records what the
+//! in-process simulator records with the same faults. Losses: a host SIGKILLed mid-run
+//! aborts the run under `abort` (exit 3, naming it, what was recorded kept) and is held
+//! as a block under `hold`; an orchestrator SIGKILLed mid-run makes every host stop its
+//! robots and serve the next run. Post-arrival feedback, a scenario's `[hosts]` table
+//! and `experiment` across hosts.
 
 mod support;
 

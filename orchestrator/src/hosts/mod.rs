@@ -16,7 +16,12 @@
 //! - [`alive`]: liveliness tokens and watches: a lost host (or orchestrator) is seen as
 //!   the disappearance of its token.
 //! - [`link`]: `AgentState` across a cut, as fixed 72-byte little-endian samples on
-//!   `express` publications, validated on receipt.
+//!   `express` publications, validated on receipt; and the cut's loss and bridge notices.
+//! - [`relay`]: one thread per cut in the host daemon, playing the remote robot on the
+//!   host's iceoryx2 domain; it carries a loss at the cut to the other host.
+//! - [`slice`], [`daemon`]: a host's run of its slice, and `wavechain host`.
+//! - [`run`]: the orchestrator's run across hosts (budget, release, status, collection
+//!   during the run, a lost host held as a block or aborting, the one recording).
 //! - [`latency`]: the cut's per-step wait, kept in a bounded reservoir by each relay and
 //!   reported in `summary.json`'s `hosts[i].links`.
 //! - [`legs`]: re-formations across hosts, the orchestrator's side: pause every slice at
