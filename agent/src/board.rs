@@ -334,7 +334,12 @@ impl Board {
 
     /// Robot j's recorded positions, one per frame (frames not reached are zero).
     pub fn records(&self, j: usize) -> Vec<[f64; 3]> {
-        self.records_of(j).iter().map(RecordEntry::load).collect()
+        self.records_from(j, 0)
+    }
+
+    /// Robot j's recorded frames from frame `from` on (none past the last frame).
+    pub fn records_from(&self, j: usize, from: usize) -> Vec<[f64; 3]> {
+        self.records_of(j).iter().skip(from).map(RecordEntry::load).collect()
     }
 
     pub fn frames(&self) -> usize {

@@ -272,7 +272,8 @@ fn relay(
             if after != 0 {
                 // Written before `lost_after` by the supervisor, as a bridge is.
                 let to = board.slot(ends.remote).bridge_to[1 - ends.ls].load(Ordering::Acquire);
-                let bridge_to = to.checked_sub(1).map(|p| p as usize);
+                // (A bridge partner lost in turn leaves the old `bridge_to`: it is held.)
+                let bridge_to = to.checked_sub(1).map(|p| p as usize).filter(|&p| p != ends.local);
                 let notice = LinkMsg::Lost { agent: ends.local, after, bridge_to };
                 cut.tx.send_msg(&notice).map_err(|e| what(&e))?;
                 match bridge_to {

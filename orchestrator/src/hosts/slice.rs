@@ -208,15 +208,16 @@ impl SliceRun {
     pub fn recording(&self, run: &str, from_frame: u64) -> SliceRecording {
         let b = self.swarm.board();
         let done = self.swarm.progress();
-        let records = self.swarm.local_records(&self.setup);
+        let from = from_frame as usize;
+        let records = self.swarm.local_records(&self.setup, from);
         let mut steps = Vec::new();
         let mut positions = Vec::new();
-        for (f, step) in self.setup.recorded_steps().into_iter().enumerate().skip(from_frame as usize) {
+        for (f, step) in self.setup.recorded_steps().into_iter().enumerate().skip(from) {
             if step >= done {
                 break;
             }
             steps.push(step);
-            positions.extend(records.iter().map(|r| r[f]));
+            positions.extend(records.iter().map(|r| r[f - from]));
         }
         let states: Vec<_> = self.swarm.local().map(|j| b.state(j)).collect();
         SliceRecording {

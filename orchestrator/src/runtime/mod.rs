@@ -238,7 +238,7 @@ impl Swarm {
     pub fn recording(&self, setup: &Setup) -> (Recording, u64) {
         let done = self.progress();
         let mut rec = Recording::new(setup);
-        let per_agent = self.local_records(setup);
+        let per_agent = self.local_records(setup, 0);
         let steps = setup.recorded_steps();
         for (f, step) in steps.into_iter().enumerate() {
             if step >= done {
@@ -250,21 +250,25 @@ impl Swarm {
         (rec, done.saturating_sub(1))
     }
 
-    /// Every recorded frame of each robot of this host (the whole chain on one host), a
-    /// lost robot at its last recorded position from then on (where its neighbours hold
-    /// it under the hold policy).
-    pub fn local_records(&self, setup: &Setup) -> Vec<Vec<[f64; 3]>> {
+    /// Each robot of this host's recorded frames from frame `from` on (the whole chain on
+    /// one host), a lost robot at its last recorded position from then on (where its
+    /// neighbours hold it under the hold policy).
+    pub fn local_records(&self, setup: &Setup, from: usize) -> Vec<Vec<[f64; 3]>> {
         let steps = setup.recorded_steps();
         self.local
             .clone()
             .map(|j| {
-                let mut r = self.board.records(j);
+                let mut r = self.board.records_from(j, from);
                 if self.lost[j] {
                     let done_j = self.board.slot(j).progress.load(Ordering::Acquire);
                     let have = steps.iter().take_while(|&&k| k < done_j).count();
-                    if have > 0 {
-                        let last = r[have - 1];
-                        for x in r.iter_mut().skip(have) {
+                    let last = match have.checked_sub(1) {
+                        Some(f) if f >= from => r.get(f - from).copied(),
+                        Some(f) => self.board.records_from(j, f).first().copied(),
+                        None => None,
+                    };
+                    if let Some(last) = last {
+                        for x in r.iter_mut().skip(have.saturating_sub(from)) {
                             *x = last;
                         }
                     }
