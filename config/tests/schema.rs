@@ -6,8 +6,10 @@ use std::collections::BTreeSet;
 
 use wavechain_config::{load, Field, Scenario, Source, FIELDS};
 
-/// Tables (and arrays of tables) of the schema: not scalar fields, no entry.
-const TABLES: &[&str] = &["target", "initial", "fault", "legs", "runtime", "post_arrival", "law"];
+/// Tables (and arrays of tables) of the schema: not scalar fields, no entry. (`[hosts]`
+/// holds lists; `run`'s `--hosts`, `--slices`, `--slice-weights`, `--zenoh-config`
+/// override its keys.)
+const TABLES: &[&str] = &["target", "initial", "fault", "legs", "runtime", "post_arrival", "law", "hosts"];
 /// Nested tables whose scalar fields are entries (`runtime.step_deadline_secs`).
 const NESTED: &[&str] = &["runtime", "post_arrival"];
 

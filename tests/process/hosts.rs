@@ -192,21 +192,51 @@ fn assert_clean(daemon: u32, work_dir: &Path) {
 /// byte for byte (the CSV prints every f64 in its shortest round-trip form, so equal
 /// text is equal bits), and so must the plans.
 fn across_hosts_is_simulate(tag: &str, n_hosts: usize, overrides: &[&str], slices: Option<&str>) {
-    let dir = scratch(tag);
-    let ports: Vec<u16> = (0..n_hosts).map(|_| free_port()).collect();
-    let work: Vec<std::path::PathBuf> = (0..n_hosts).map(|i| dir.join(format!("host{i}"))).collect();
-    let mut hosts = start_chain_of_hosts(&ports, &work);
-    let endpoints: Vec<String> = ports.iter().map(|p| ep(*p)).collect();
-    run_is_simulate(tag, &dir, &endpoints, overrides, slices);
-    for (h, w) in hosts.iter().zip(&work) {
-        assert_clean(h.child.id(), w);
+    let chain = HostChain::start(tag, n_hosts);
+    run_is_simulate(tag, &chain.dir, &chain.endpoints(), overrides, slices);
+    chain.finish(tag);
+}
+
+/// `n` host daemons on free ports of 127.0.0.1 for one test, each connected to the
+/// previous one, each with its own board directory in the test's scratch directory.
+struct HostChain {
+    dir: std::path::PathBuf,
+    work: Vec<std::path::PathBuf>,
+    hosts: Vec<Host>,
+}
+
+impl HostChain {
+    fn start(tag: &str, n: usize) -> HostChain {
+        let dir = scratch(tag);
+        let ports: Vec<u16> = (0..n).map(|_| free_port()).collect();
+        let work: Vec<std::path::PathBuf> = (0..n).map(|i| dir.join(format!("host{i}"))).collect();
+        let hosts = start_chain_of_hosts(&ports, &work);
+        HostChain { dir, work, hosts }
     }
-    for h in &mut hosts {
-        let s = h.stop();
-        assert!(s.success(), "{tag}: host on {} exited with {s}", h.port);
-        TcpListener::bind(("127.0.0.1", h.port)).unwrap_or_else(|e| panic!("{tag}: port {} still taken: {e}", h.port));
+
+    fn endpoints(&self) -> Vec<String> {
+        self.hosts.iter().map(|h| ep(h.port)).collect()
     }
-    let _ = std::fs::remove_dir_all(&dir);
+
+    /// No host has a robot, a shared-memory file or a board of a run left.
+    fn assert_clean(&self) {
+        for (h, w) in self.hosts.iter().zip(&self.work) {
+            assert_clean(h.child.id(), w);
+        }
+    }
+
+    /// Every host is clean, then stopped: it exits 0 and frees its port; the scratch
+    /// directory goes.
+    fn finish(mut self, tag: &str) {
+        self.assert_clean();
+        for h in &mut self.hosts {
+            let s = h.stop();
+            assert!(s.success(), "{tag}: host on {} exited with {s}", h.port);
+            TcpListener::bind(("127.0.0.1", h.port))
+                .unwrap_or_else(|e| panic!("{tag}: port {} still taken: {e}", h.port));
+        }
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
 }
 
 /// Host daemons on these ports of 127.0.0.1, each connected to the previous one, each
@@ -407,29 +437,19 @@ fn crash_at_cut_is_simulate(tag: &str, dir: &Path, endpoints: &str, policy: &str
 #[test]
 fn a_robot_at_a_cut_crashing_is_held_or_bridged_as_on_one_host() {
     watchdog(600, "crash at a cut", || {
-        let dir = scratch("hosts-crash");
-        let ports = [free_port(), free_port()];
-        let work = [dir.join("host0"), dir.join("host1")];
-        let mut hosts = start_chain_of_hosts(&ports, &work);
-        let endpoints = format!("{},{}", ep(ports[0]), ep(ports[1]));
+        let chain = HostChain::start("hosts-crash", 2);
+        let (dir, endpoints) = (&chain.dir, chain.endpoints().join(","));
         // Robot 14 is the left host's last, 15 the right host's first.
-        let f = crash_at_cut_is_simulate("hold-14", &dir, &endpoints, "hold", "crash:agent=14,at_step=150");
+        let f = crash_at_cut_is_simulate("hold-14", dir, &endpoints, "hold", "crash:agent=14,at_step=150");
         assert_eq!(f["detections"][0]["agent"], 14, "{f}");
         assert_eq!(f["detections"][0]["last_published_step"], 150, "{f}");
-        let f = crash_at_cut_is_simulate("bridge-14", &dir, &endpoints, "bridge", "crash:agent=14,at_step=150");
+        let f = crash_at_cut_is_simulate("bridge-14", dir, &endpoints, "bridge", "crash:agent=14,at_step=150");
         assert!(f["detections"][0]["how"].as_str().unwrap_or("").contains("bridged 13 <-> 15"), "{f}");
-        let f = crash_at_cut_is_simulate("bridge-15", &dir, &endpoints, "bridge", "crash:agent=15,at_step=90");
+        let f = crash_at_cut_is_simulate("bridge-15", dir, &endpoints, "bridge", "crash:agent=15,at_step=90");
         assert!(f["detections"][0]["how"].as_str().unwrap_or("").contains("bridged 14 <-> 16"), "{f}");
         // A loss next to a cut: bridged inside the left slice, beside its relay.
-        crash_at_cut_is_simulate("bridge-13", &dir, &endpoints, "bridge", "crash:agent=13,at_step=120");
-        for (h, w) in hosts.iter().zip(&work) {
-            assert_clean(h.child.id(), w);
-        }
-        for h in &mut hosts {
-            let s = h.stop();
-            assert!(s.success(), "host on {} exited with {s}", h.port);
-        }
-        let _ = std::fs::remove_dir_all(&dir);
+        crash_at_cut_is_simulate("bridge-13", dir, &endpoints, "bridge", "crash:agent=13,at_step=120");
+        chain.finish("crash at a cut");
     });
 }
 
@@ -439,15 +459,12 @@ fn a_robot_at_a_cut_crashing_is_held_or_bridged_as_on_one_host() {
 #[test]
 fn a_hosts_table_runs_a_scenario_and_a_sweep_across_hosts() {
     watchdog(600, "hosts table and experiment", || {
-        let dir = scratch("hosts-table");
-        let ports = [free_port(), free_port()];
-        let work = [dir.join("host0"), dir.join("host1")];
-        let mut hosts = start_chain_of_hosts(&ports, &work);
+        let hosts = HostChain::start("hosts-table", 2);
+        let (dir, endpoints) = (hosts.dir.clone(), hosts.endpoints());
         let chain = dir.join("chain.toml");
         let table = format!(
             "agents = 30\n[hosts]\nendpoints = [\"{}\", \"{}\"]\nslices = [14, 16]\n",
-            ep(ports[0]),
-            ep(ports[1])
+            endpoints[0], endpoints[1]
         );
         std::fs::write(&chain, &table).expect("scenario");
         let out = dir.join("run");
@@ -498,13 +515,7 @@ fn a_hosts_table_runs_a_scenario_and_a_sweep_across_hosts() {
         assert_eq!(o.status.code(), Some(2), "{e}");
         assert!(e.contains("bad.toml") && e.contains(":4") && e.contains("hosts.slices") && e.contains("29"), "{e}");
         assert!(!bad_out.exists(), "written on bad input");
-
-        for (h, w) in hosts.iter_mut().zip(&work) {
-            assert_clean(h.child.id(), w);
-            let st = h.stop();
-            assert!(st.success(), "host on {} exited with {st}", h.port);
-        }
-        let _ = std::fs::remove_dir_all(&dir);
+        hosts.finish("hosts table");
     });
 }
 
@@ -529,11 +540,8 @@ fn two_hosts_run_a_reformation_as_simulate_does() {
 #[test]
 fn two_hosts_pace_their_slices_and_slow_pacing_reproduces_lockstep() {
     watchdog(300, "2 hosts, paced", || {
-        let dir = scratch("hosts2-paced");
-        let ports = [free_port(), free_port()];
-        let work = [dir.join("host0"), dir.join("host1")];
-        let mut hosts = start_chain_of_hosts(&ports, &work);
-        let endpoints = [ep(ports[0]), ep(ports[1])];
+        let chain = HostChain::start("hosts2-paced", 2);
+        let (dir, endpoints) = (chain.dir.clone(), chain.endpoints());
         let (duration, factor) = (1.0, 0.25);
         let slow =
             ["--preset", "circle", "--agents", "10", "--duration-secs", "1", "--runtime.real-time-factor", "0.25"];
@@ -547,9 +555,7 @@ fn two_hosts_pace_their_slices_and_slow_pacing_reproduces_lockstep() {
             assert!(wall >= 0.95 * duration / factor, "a paced slice took only {wall} s: {h}");
         }
         assert_eq!(s["perf"]["stale_samples"].as_u64(), Some(0), "stale samples under slow pacing: {}", s["perf"]);
-        for (h, w) in hosts.iter().zip(&work) {
-            assert_clean(h.child.id(), w);
-        }
+        chain.assert_clean();
 
         // Absurdly fast pacing: every deadline has passed, robots use what they have.
         let fast = dir.join("fast");
@@ -559,13 +565,7 @@ fn two_hosts_pace_their_slices_and_slow_pacing_reproduces_lockstep() {
         assert!(o.status.success(), "fast paced run across hosts: {}", stderr(&o));
         let stale = summary(&fast)["perf"]["stale_samples"].as_u64();
         assert!(stale.is_some_and(|v| v > 0), "no stale samples at a real-time factor of 1e6: {stale:?}");
-
-        for (h, w) in hosts.iter_mut().zip(&work) {
-            assert_clean(h.child.id(), w);
-            let st = h.stop();
-            assert!(st.success(), "host on {} exited with {st}", h.port);
-        }
-        let _ = std::fs::remove_dir_all(&dir);
+        chain.finish("paced");
     });
 }
 
