@@ -282,6 +282,10 @@ fn noise_and_delay_with_the_same_seed_give_the_same_trajectory() {
 /// Bad fault specs are refused before anything starts, naming the key and line.
 #[test]
 fn bad_fault_specs_are_refused_with_key_and_line() {
+    watchdog(120, "bad fault specs", bad_fault_specs);
+}
+
+fn bad_fault_specs() {
     let dir = scratch("badfault");
     let cases: &[(&str, &str, &[&str])] = &[
         ("kind", "[[fault]]\nkind = \"explode\"\nagent = 3\n", &["fault[0].kind", ":2:", "explode"]),

@@ -60,7 +60,21 @@ pub fn wavechain_exe() -> PathBuf {
 pub fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("wavechain-test-{}-{name}-{}", std::process::id(), nanos()));
     std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    SCRATCH.with(|s| s.borrow_mut().push(dir.clone()));
     dir
+}
+
+thread_local! {
+    /// The scratch directories this test thread made: removed by [`watchdog`] when the
+    /// test body returns, kept (for a look) when it panics.
+    static SCRATCH: std::cell::RefCell<Vec<PathBuf>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Removes the scratch directories this thread made so far.
+fn remove_scratch() {
+    for dir in SCRATCH.with(|s| std::mem::take(&mut *s.borrow_mut())) {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
 
 fn nanos() -> u128 {
@@ -72,7 +86,8 @@ pub fn options(dir: &std::path::Path) -> LaunchOptions {
 }
 
 /// Runs `f`; if it has not returned after `secs`, kills every process whose parent is
-/// this test process (the robots) and aborts: a hung test is a failed test.
+/// this test process (the robots) and aborts: a hung test is a failed test. When `f`
+/// returns, the scratch directories it made are removed (a panic keeps them).
 pub fn watchdog<T>(secs: u64, what: &str, f: impl FnOnce() -> T) -> T {
     let done = Arc::new(AtomicBool::new(false));
     let flag = done.clone();
@@ -95,6 +110,7 @@ pub fn watchdog<T>(secs: u64, what: &str, f: impl FnOnce() -> T) -> T {
     let out = f();
     done.store(true, Ordering::SeqCst);
     let _ = guard.join();
+    remove_scratch();
     out
 }
 
