@@ -207,7 +207,7 @@ fn supervise(
             let why = if vanished.contains(&i) {
                 Some("its daemon is gone")
             } else {
-                match status(assigned, h, &mut watch)? {
+                match status(assigned, h, &mut watch, deadline.min(CONTROL_TIMEOUT))? {
                     Ok(status) => {
                         steps[i] = status.step_min;
                         match status.phase {
@@ -278,19 +278,22 @@ fn supervise(
 }
 
 /// A host's status, or why it counts as lost (`Ok(Err(why))`).
+/// `timeout`: the step deadline (at most the control timeout), so a mute host is lost
+/// within the step deadline, as a hung robot is.
 fn status(
     assigned: &Assigned,
     h: &AssignedHost,
     watch: &mut Watch,
+    timeout: Duration,
 ) -> Result<Result<HostStatus, &'static str>, RunAcrossError> {
-    match h.client.call(&Request::Status { run: assigned.run.clone() }, CONTROL_TIMEOUT) {
+    match h.client.call(&Request::Status { run: assigned.run.clone() }, timeout) {
         Ok(Reply::Status(s)) => Ok(Ok(s)),
         // A host that vanished meanwhile is lost, not mute.
         Err(_) if !watch.wait_for(&keys::host_alive(&h.hello.name), true, Duration::ZERO) => {
             Ok(Err("its daemon is gone"))
         }
-        // Mid-run, a daemon that does not answer within the control timeout is as lost as
-        // one whose token vanished: the run cannot go on with it.
+        // Mid-run, a daemon that does not answer within the step deadline is as lost as one
+        // whose token vanished: the run cannot go on with it.
         Err(HostError::NoReply { .. }) => Ok(Err("its daemon does not answer")),
         Err(e) => Err(e.into()),
         Ok(other) => {
