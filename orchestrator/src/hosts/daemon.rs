@@ -209,9 +209,9 @@ impl Daemon {
                         phase: r.phase,
                         step_min,
                         step_max,
-                        lost: vec![],
+                        lost: r.slice.as_ref().map(SliceRun::lost).unwrap_or_default(),
                         error: r.error.clone(),
-                        links: vec![],
+                        links: r.slice.as_ref().map(SliceRun::links).unwrap_or_default(),
                     })
                 }
                 _ => unknown(&run),

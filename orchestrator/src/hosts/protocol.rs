@@ -419,7 +419,7 @@ pub struct HostStatus {
     /// Robots of the slice that were lost (crashed, killed, hung).
     pub lost: Vec<usize>,
     pub error: Option<String>,
-    /// Not filled in by this build (the waits come with the recording, at `collect`).
+    /// Each cut's per-step waits so far (as the recording's `links`).
     pub links: Vec<LinkLatency>,
 }
 

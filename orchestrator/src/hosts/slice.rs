@@ -135,6 +135,16 @@ impl SliceRun {
         (p.iter().copied().min().unwrap_or(0), p.iter().copied().max().unwrap_or(0))
     }
 
+    /// The slice's robots lost so far (under `hold`/`bridge`).
+    pub fn lost(&self) -> Vec<usize> {
+        self.swarm.lost_robots()
+    }
+
+    /// Each cut's per-step waits so far, the left cut first.
+    pub fn links(&self) -> Vec<super::protocol::LinkLatency> {
+        self.relays.iter().map(Relay::latency).collect()
+    }
+
     /// Robots `first..=last` of another host are lost: the relays next to them hold them.
     pub fn remote_host_lost(&self, first: usize, last: usize) {
         for r in self.relays.iter().filter(|r| (first..=last).contains(&r.remote)) {
@@ -230,7 +240,7 @@ impl SliceRun {
             metrics: self.swarm.local().map(|j| WireMetrics::from(&b.metrics(j))).collect(),
             wall_secs: self.wall_secs.unwrap_or_else(|| self.released_at.map_or(0.0, |t| t.elapsed().as_secs_f64())),
             startup_secs: self.startup_secs,
-            links: self.relays.iter().map(Relay::latency).collect(),
+            links: self.links(),
             faults: crate::execute::FaultInfo::of(&self.swarm),
         }
     }
