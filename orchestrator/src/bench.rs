@@ -131,6 +131,60 @@ pub struct BenchRow {
     pub pipe_pinned: Option<ChainRun>,
 }
 
+/// The bare loop and the simulator at one N (`bench --only sim`, and the first columns
+/// of every bench row).
+#[derive(Debug, Clone, Copy)]
+pub struct SimRow {
+    pub agents: usize,
+    pub steps: u64,
+    pub plain_steps_per_sec: f64,
+    pub sim_steps_per_sec: f64,
+    pub sim_plan_secs: f64,
+}
+
+/// The bare loop, then the simulator, then the plan's cost alone.
+pub fn bench_sim(setup: &Setup) -> SimRow {
+    let plain_steps_per_sec = plain_loop(setup);
+    let sim = simulate(setup, &mut |_| {});
+    SimRow {
+        agents: setup.n_agents,
+        steps: setup.steps,
+        plain_steps_per_sec,
+        sim_steps_per_sec: setup.steps as f64 / sim.wall_secs.max(1e-12),
+        sim_plan_secs: plan_cost(setup),
+    }
+}
+
+/// `bench --only sim`: the speed table's first columns.
+pub fn print_sim_table(rows: &[SimRow]) {
+    println!();
+    println!("== speed (ag-st/s = agent-steps/s; ns = per agent-step) ==");
+    println!(
+        "{:>6} {:>6} | {:>13} {:>8} | {:>12} {:>8} | {:>9} {:>8}",
+        "N", "steps", "plain ag-st/s", "ns", "sim ag-st/s", "ns", "sim/plain", "plan %"
+    );
+    for r in rows {
+        let n = r.agents as f64;
+        let sim_secs = r.steps as f64 / r.sim_steps_per_sec;
+        println!(
+            "{:>6} {:>6} | {:>13.3e} {:>8.1} | {:>12.3e} {:>8.1} | {:>8.2}x {:>7.0}%",
+            r.agents,
+            r.steps,
+            r.plain_steps_per_sec * n,
+            1e9 / (r.plain_steps_per_sec * n),
+            r.sim_steps_per_sec * n,
+            1e9 / (r.sim_steps_per_sec * n),
+            r.plain_steps_per_sec / r.sim_steps_per_sec,
+            100.0 * r.sim_plan_secs / sim_secs,
+        );
+    }
+    print_sim_notes();
+}
+
+fn print_sim_notes() {
+    println!("  plan %: the leaders' plan evaluated on jets at every step, alone, against the simulator's time");
+}
+
 /// What `bench_one` measures besides the defaults.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct BenchOptions {
@@ -139,9 +193,7 @@ pub struct BenchOptions {
 
 /// Bench one scenario: the steps come from the scenario (set its duration to taste).
 pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path, opts: BenchOptions) -> Result<BenchRow> {
-    let plain = plain_loop(setup);
-    let sim = simulate(setup, &mut |_| {});
-    let sim_plan_secs = plan_cost(setup);
+    let sim = bench_sim(setup);
     let exe = std::env::current_exe().context("locating the wavechain binary")?;
     let run = run_runtime(setup, robot_bin, work_dir, Some(false))?;
     let pipe = crate::pipes::run_chain_measured(&exe, setup.n_agents, setup.steps, false)
@@ -157,9 +209,9 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path, opts: Ben
     Ok(BenchRow {
         agents: setup.n_agents,
         steps: setup.steps,
-        plain_steps_per_sec: plain,
-        sim_steps_per_sec: setup.steps as f64 / sim.wall_secs.max(1e-12),
-        sim_plan_secs,
+        plain_steps_per_sec: sim.plain_steps_per_sec,
+        sim_steps_per_sec: sim.sim_steps_per_sec,
+        sim_plan_secs: sim.sim_plan_secs,
         run,
         pipe,
         run_pinned,
@@ -327,7 +379,7 @@ pub fn print_table(rows: &[BenchRow]) {
             );
         }
     }
-    println!("  plan %: share of the simulator's time spent evaluating the leaders' plan on jets");
+    print_sim_notes();
     println!("  steady: steps/s between 10 % and 80 % of the steps (no start wave, no tail)");
 
     println!();

@@ -184,6 +184,10 @@ pub struct BenchArgs {
     /// Also run the runtime and the pipe chain pinned in contiguous slices per CPU.
     #[arg(long)]
     pub pinned: bool,
+    /// Run only some of the chains: `sim` runs the bare loop and the simulator (no robot
+    /// processes, no pipe chain).
+    #[arg(long, value_enum, value_name = "PART")]
+    pub only: Option<BenchOnly>,
     /// Measure only the cross-host link: zenoh round trips next to a raw TCP ping-pong on
     /// 127.0.0.1.
     #[arg(long)]
@@ -191,6 +195,13 @@ pub struct BenchArgs {
     /// Round trips per link measurement.
     #[arg(long, default_value_t = 5000)]
     pub link_samples: usize,
+}
+
+/// `bench --only`: the part of the bench to run.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BenchOnly {
+    /// The bare array loop and the simulator.
+    Sim,
 }
 
 #[derive(Args, Debug, Clone, Default)]
@@ -708,6 +719,17 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
     if !args.run.hosts.is_empty() {
         return cmd_bench_hosts(args);
     }
+    if args.only == Some(BenchOnly::Sim) {
+        println!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
+        let mut rows = Vec::new();
+        for &n in &args.sizes {
+            let setup = bench_setup(args, n)?;
+            eprintln!("bench: N = {n}, {} steps, bare loop and simulator ...", setup.steps);
+            rows.push(crate::bench::bench_sim(&setup));
+        }
+        crate::bench::print_sim_table(&rows);
+        return Ok(());
+    }
     let robot_bin = args.run.robot_bin()?;
     let dir = args.run.scenario.out_dir("bench");
     let mut rows = Vec::new();
@@ -754,9 +776,9 @@ fn cmd_bench_hosts(args: &BenchArgs) -> Result<(), CliError> {
             args.run.hosts.join(",")
         )));
     };
-    if args.pinned || args.run.slices.is_some() || args.run.slice_weights.is_some() || args.run.zenoh_config.is_some() {
+    if args.pinned || args.only.is_some() || args.run.slices.is_some() || args.run.slice_weights.is_some() || args.run.zenoh_config.is_some() {
         return Err(CliError::bad_input(anyhow::anyhow!(
-            "bench --hosts: --pinned, --slices, --slice-weights and --zenoh-config do not apply (equal slices on 127.0.0.1)"
+            "bench --hosts: --pinned, --only, --slices, --slice-weights and --zenoh-config do not apply (equal slices on 127.0.0.1)"
         )));
     }
     let mut setups = Vec::new();
