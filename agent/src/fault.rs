@@ -32,6 +32,8 @@ pub struct RobotFaults {
     /// delay: past published positions/velocities, newest last.
     history: std::collections::VecDeque<([f64; 3], [f64; 3])>,
     max_delay: u64,
+    /// Whether any record is sensor noise (asked every step).
+    sensor_noise: bool,
 }
 
 /// How this robot's outgoing message at a step is altered.
@@ -53,9 +55,11 @@ impl RobotFaults {
             records: records.iter().map(|r| (*r, ChaCha8Rng::seed_from_u64(r.seed))).collect(),
             history: std::collections::VecDeque::with_capacity(max_delay as usize + 1),
             max_delay,
+            sensor_noise: records.iter().any(|r| r.kind == kind::SENSOR_NOISE),
         }
     }
 
+    #[inline]
     pub fn is_empty(&self) -> bool {
         self.records.is_empty()
     }
@@ -156,8 +160,9 @@ impl RobotFaults {
         a
     }
 
+    #[inline]
     pub fn has_sensor_noise(&self) -> bool {
-        self.records.iter().any(|(r, _)| r.kind == kind::SENSOR_NOISE)
+        self.sensor_noise
     }
 }
 

@@ -18,12 +18,14 @@ pub struct State {
 }
 
 impl From<Kinematics> for State {
+    #[inline]
     fn from(k: Kinematics) -> State {
         State { x: k.position.into(), v: k.velocity.into(), a: k.acceleration.into() }
     }
 }
 
 impl From<State> for Kinematics {
+    #[inline]
     fn from(s: State) -> Kinematics {
         Kinematics { position: s.x.into(), velocity: s.v.into(), acceleration: s.a.into() }
     }

@@ -60,6 +60,12 @@ pub trait FollowerLaw {
     fn half_step_velocity(&self, s: &Sensed) -> Vec3 {
         s.v_half
     }
+    /// This law as the reference law, if it is that law (the same numbers for every
+    /// input): the kernel then calls it directly instead of through the trait object.
+    /// A custom law keeps the default, `None`.
+    fn as_reference(&self) -> Option<ReferenceLaw> {
+        None
+    }
 }
 
 /// `a_j = K ((z_{j+1} - z_j) - (z_j - z_{j-1})) + f_j`.
@@ -106,6 +112,12 @@ impl FollowerLaw for SpacedLaw {
             spaced(s.gain, l.spacing, r.spacing, l.position, s.position, r.position, s.forcing)
         }
     }
+
+    /// The reference law without damping (`lambda` = 0 returns `v_half` unchanged, as
+    /// this law's default half-step velocity does).
+    fn as_reference(&self) -> Option<ReferenceLaw> {
+        Some(ReferenceLaw::reference(crate::feedback::Damping { lambda: 0.0, from_step: u64::MAX }))
+    }
 }
 
 /// Post-arrival damping ([`crate::feedback::Damping`]) around any law: the inner law's
@@ -125,6 +137,12 @@ impl<L: FollowerLaw> FollowerLaw for Damped<L> {
     #[inline]
     fn half_step_velocity(&self, s: &Sensed) -> Vec3 {
         self.damping.apply(s)
+    }
+
+    /// The reference law if the inner law's acceleration is the reference one (only
+    /// the inner law's acceleration is used here; the damping is this wrapper's).
+    fn as_reference(&self) -> Option<ReferenceLaw> {
+        self.inner.as_reference().map(|_| ReferenceLaw::reference(self.damping))
     }
 }
 

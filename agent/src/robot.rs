@@ -31,7 +31,7 @@
 use crate::fault::{RobotFaults, PLAUSIBLE_ABS};
 use crate::feedback::{absorbing_step, Damping, Settings};
 use crate::integrate::{drift, kick, Kinematics, State};
-use crate::law::{BoxedLaw, NeighbourView, ReferenceLaw, Sensed};
+use crate::law::{BoxedLaw, FollowerLaw, NeighbourView, ReferenceLaw, Sensed};
 use crate::message::{flags, AgentState};
 use crate::metrics::{AgentMetrics, Windows};
 use crate::protocol::layout::{FaultRecord, LegParams};
@@ -115,15 +115,53 @@ pub struct Published {
 }
 
 /// Whether a sample's content may reach the law: finite, plausible, not flagged corrupt.
+#[inline]
 pub fn usable(s: &AgentState) -> bool {
-    s.flags & flags::CORRUPT == 0
-        && s.position.iter().chain(&s.velocity).all(|v| v.is_finite() && v.abs() <= PLAUSIBLE_ABS)
+    // `|v| <= PLAUSIBLE_ABS` is false for NaN and the infinities: one test a component,
+    // all six without branching.
+    let plausible =
+        |v: &[f64; 3]| (v[0].abs() <= PLAUSIBLE_ABS) & (v[1].abs() <= PLAUSIBLE_ABS) & (v[2].abs() <= PLAUSIBLE_ABS);
+    (s.flags & flags::CORRUPT == 0) & plausible(&s.position) & plausible(&s.velocity)
 }
 
-/// One robot's state and step. The follower law is a trait object: the kernel's code is
-/// compiled once, in this crate, whoever steps it (and a law can be chosen at run time).
+/// The law as the kernel calls it: the reference law directly (its calls inline into the
+/// step), any other law through its trait object. Both are the same code as the law's
+/// own [`FollowerLaw`] methods, so the numbers do not depend on the dispatch.
+enum KernelLaw {
+    Reference(ReferenceLaw),
+    Custom(BoxedLaw),
+}
+
+impl KernelLaw {
+    fn new(law: BoxedLaw) -> KernelLaw {
+        match law.as_reference() {
+            Some(r) => KernelLaw::Reference(r),
+            None => KernelLaw::Custom(law),
+        }
+    }
+
+    #[inline(always)]
+    fn acceleration(&self, s: &Sensed) -> Vec3 {
+        match self {
+            KernelLaw::Reference(l) => l.acceleration(s),
+            KernelLaw::Custom(l) => l.acceleration(s),
+        }
+    }
+
+    #[inline(always)]
+    fn half_step_velocity(&self, s: &Sensed) -> Vec3 {
+        match self {
+            KernelLaw::Reference(l) => l.half_step_velocity(s),
+            KernelLaw::Custom(l) => l.half_step_velocity(s),
+        }
+    }
+}
+
+/// One robot's state and step. The kernel's code is compiled once, in this crate,
+/// whoever steps it; the follower law is chosen at run time (the reference law is
+/// called directly, any other through its trait object).
 pub struct Robot {
-    law: BoxedLaw,
+    law: KernelLaw,
     role: Role,
     index: usize,
     run_id: u64,
@@ -132,9 +170,11 @@ pub struct Robot {
     gain: f64,
     windows: Windows,
     legs: Vec<(u64, LegParams)>,
-    bridge_forcing: [Vec3; 3],
-    feedback: Settings,
-    faults: RobotFaults,
+    /// Whether this robot has any step-exact fault (else the fault hooks are skipped).
+    faulty: bool,
+    /// What a nominal follower's step does not touch, out of the way of what it does:
+    /// a chain of robots stepped in one loop (the simulator) keeps its working set small.
+    cold: Box<Cold>,
     state: State,
     /// A follower's undamped half-step velocity `v_{k-1/2}` (what it publishes).
     v_half: Vec3,
@@ -146,7 +186,17 @@ pub struct Robot {
     spacing: [f64; 2],
     /// Each neighbour's last valid position and its step (the hold value).
     last_valid: [Option<(u64, Vec3)>; 2],
-    /// What the last `sense` measured (the absorbing leader steps from `left.position`).
+    /// The left neighbour's position as last measured (the absorbing leader steps from it).
+    left_seen: Vec3,
+}
+
+/// The rarely used part of a [`Robot`].
+struct Cold {
+    bridge_forcing: [Vec3; 3],
+    feedback: Settings,
+    faults: RobotFaults,
+    /// What the last [`Robot::sense`] measured (for the damping sub-steps and
+    /// [`Robot::finish`]; [`Robot::complete`] measures into a local).
     sensed: Sensed,
 }
 
@@ -176,7 +226,8 @@ impl Robot {
             legs.push((0, LegParams::default()));
         }
         Robot {
-            law,
+            law: KernelLaw::new(law),
+            left_seen: state.x,
             role: Role::of(p.index, p.n_agents),
             index: p.index,
             run_id: p.run_id,
@@ -184,23 +235,26 @@ impl Robot {
             dt: p.dt_secs,
             gain: p.gain,
             windows: p.windows,
-            sensed: Sensed {
-                index: p.index,
-                step: 0,
-                t_secs: 0.0,
-                h,
-                gain: p.gain,
-                forcing: legs[0].1.forcing.into(),
-                target: legs[0].1.target.into(),
-                position: state.x,
-                v_half: state.v,
-                left: none,
-                right: none,
-            },
+            faulty: !p.faults.is_empty(),
+            cold: Box::new(Cold {
+                bridge_forcing: p.bridge_forcing.map(Vec3::from),
+                feedback: p.feedback,
+                faults: RobotFaults::new(&p.faults),
+                sensed: Sensed {
+                    index: p.index,
+                    step: 0,
+                    t_secs: 0.0,
+                    h,
+                    gain: p.gain,
+                    forcing: legs[0].1.forcing.into(),
+                    target: legs[0].1.target.into(),
+                    position: state.x,
+                    v_half: state.v,
+                    left: none,
+                    right: none,
+                },
+            }),
             legs,
-            bridge_forcing: p.bridge_forcing.map(Vec3::from),
-            feedback: p.feedback,
-            faults: RobotFaults::new(&p.faults),
             v_half: state.v,
             state,
             metrics: AgentMetrics::new(),
@@ -211,6 +265,7 @@ impl Robot {
         }
     }
 
+    #[inline]
     pub fn role(&self) -> Role {
         self.role
     }
@@ -218,6 +273,7 @@ impl Robot {
         self.index
     }
     /// The state of the last completed step (`x_k`, `v_k`, `a_k`).
+    #[inline]
     pub fn state(&self) -> Kinematics {
         self.state.into()
     }
@@ -237,7 +293,11 @@ impl Robot {
     }
 
     /// The leg in charge at `step` (the last one whose hand-over is at or before it).
+    #[inline]
     pub fn leg_at(&self, step: u64) -> usize {
+        if self.legs.len() == 1 {
+            return 0;
+        }
         self.legs.iter().rposition(|l| l.0 <= step).unwrap_or(0)
     }
 
@@ -251,14 +311,14 @@ impl Robot {
     /// a follower drifts, the absorbing leader steps, a replaying leader takes its plan's
     /// step-k state from `replay` (called only then).
     pub fn outgoing(&mut self, k: u64, replay: impl FnOnce() -> Kinematics) -> Published {
-        let fb = self.feedback;
         if k > 0 {
             match self.role {
                 Role::Follower => (self.state.x, self.v_half) = drift(&self.state, self.dt),
                 // From its own and its neighbour's step-(k-1) positions only, once step
                 // k-1 >= the switch step.
-                Role::Leader { side: RIGHT } if fb.absorbing && k > fb.from_step => {
-                    let left = self.sensed.left.position;
+                Role::Leader { side: RIGHT } if self.cold.feedback.absorbing && k > self.cold.feedback.from_step => {
+                    let fb = &self.cold.feedback;
+                    let left = self.left_seen;
                     self.state = absorbing_step(fb.c_over_h, self.dt, &self.state, left, fb.absorb_offset.into());
                 }
                 Role::Leader { .. } => self.state = replay().into(),
@@ -268,7 +328,11 @@ impl Robot {
             Role::Leader { .. } => self.state.v,
             Role::Follower => self.v_half,
         };
-        let out = self.faults.outgoing(k, self.state.x.into(), velocity.into());
+        if !self.faulty {
+            let msg = AgentState::new(self.run_id, self.index as u32, k, self.state.x.into(), velocity.into());
+            return Published { msg, crash_after: false };
+        }
+        let out = self.cold.faults.outgoing(k, self.state.x.into(), velocity.into());
         let mut msg = AgentState::new(self.run_id, self.index as u32, k, out.position, out.velocity);
         if out.drop_left {
             msg.flags |= flags::DROP_LEFT;
@@ -282,28 +346,43 @@ impl Robot {
     /// The content of a neighbour's sample (on `side`) that passed the wire checks, or
     /// `None` when it is lost to a drop (counted `dropped`) or unusable (`rejected`).
     pub fn admit(&mut self, side: usize, sample: &AgentState) -> Option<AgentState> {
+        self.admits(side, sample).then_some(*sample)
+    }
+
+    /// [`Robot::admit`] without the copy: whether the sample's content may reach the law.
+    #[inline]
+    pub fn admits(&mut self, side: usize, sample: &AgentState) -> bool {
         // The sender flags the link to its right neighbour for our left side, and vice versa.
         let drop_flag = if side == LEFT { flags::DROP_RIGHT } else { flags::DROP_LEFT };
-        if sample.flags & drop_flag != 0 || self.faults.drops_incoming(sample.step, side) {
+        if sample.flags & drop_flag != 0 || (self.faulty && self.cold.faults.drops_incoming(sample.step, side)) {
             self.counters.dropped += 1;
-            return None;
+            return false;
         }
         if !usable(sample) {
             self.counters.rejected += 1;
-            return None;
+            return false;
         }
-        Some(*sample)
+        true
     }
 
     /// Complete step k from this step's usable neighbour content (`None`: lost, dropped,
     /// rejected, or the neighbour is gone: the last valid state is held).
+    #[inline]
     pub fn complete(&mut self, k: u64, left: Option<&AgentState>, right: Option<&AgentState>) -> Kinematics {
-        self.sense(k, left, right);
-        self.finish(k, None)
+        let s = self.measure(k, left, right);
+        self.finish_with(&s, k, None)
     }
 
-    /// The first half of [`Robot::complete`]: measure the neighbours.
+    /// The first half of [`Robot::complete`]: measure the neighbours (kept for
+    /// [`Robot::half_step_velocity`], [`Robot::damp_again`] and [`Robot::finish`]).
     pub fn sense(&mut self, k: u64, left: Option<&AgentState>, right: Option<&AgentState>) {
+        self.cold.sensed = self.measure(k, left, right);
+    }
+
+    /// What the law knows at step k: this step's neighbour content or the held one,
+    /// the leg's forcing and target, sensor noise.
+    #[inline]
+    fn measure(&mut self, k: u64, left: Option<&AgentState>, right: Option<&AgentState>) -> Sensed {
         let me = self.state.x;
         let mut view = [NeighbourView { position: me, velocity: None, staleness: 0, spacing: 1.0 }; 2];
         for (s, heard) in [left, right].into_iter().enumerate() {
@@ -332,11 +411,11 @@ impl Robot {
         let forcing = match (self.spacing[LEFT] > 1.0, self.spacing[RIGHT] > 1.0) {
             (false, false) => self.legs[leg_prev].1.forcing.into(),
             // Bridged over a lost neighbour (the bridge policy refuses legs).
-            (true, false) => self.bridge_forcing[0],
-            (false, true) => self.bridge_forcing[1],
-            (true, true) => self.bridge_forcing[2],
+            (true, false) => self.cold.bridge_forcing[0],
+            (false, true) => self.cold.bridge_forcing[1],
+            (true, true) => self.cold.bridge_forcing[2],
         };
-        self.sensed = Sensed {
+        let mut sensed = Sensed {
             index: self.index,
             step: k,
             t_secs: k as f64 * self.dt,
@@ -349,23 +428,25 @@ impl Robot {
             left: view[LEFT],
             right: view[RIGHT],
         };
-        if self.role == Role::Follower && self.faults.has_sensor_noise() {
+        if self.role == Role::Follower && self.faulty && self.cold.faults.has_sensor_noise() {
             let noisy = |f: &mut RobotFaults, nb: Vec3| Vec3::from(f.sense(k, me.into(), nb.into()));
-            self.sensed.left.position = noisy(&mut self.faults, view[LEFT].position);
-            self.sensed.right.position = noisy(&mut self.faults, view[RIGHT].position);
+            sensed.left.position = noisy(&mut self.cold.faults, view[LEFT].position);
+            sensed.right.position = noisy(&mut self.cold.faults, view[RIGHT].position);
         }
+        self.left_seen = sensed.left.position;
+        sensed
     }
 
     /// The law's half-step velocity from what [`Robot::sense`] measured (the first
     /// damping sub-step, from this step's messages).
     pub fn half_step_velocity(&self) -> Vec3 {
-        self.law.half_step_velocity(&self.sensed)
+        self.law.half_step_velocity(&self.cold.sensed)
     }
 
     /// A further damping sub-step (simulator only: each is one more velocity exchange),
     /// from the neighbours' velocities after the previous one.
     pub fn damp_again(&self, left: Vec3, me: Vec3, right: Vec3) -> Vec3 {
-        let mut s = self.sensed;
+        let mut s = self.cold.sensed;
         (s.v_half, s.left.velocity, s.right.velocity) = (me, Some(left), Some(right));
         self.law.half_step_velocity(&s)
     }
@@ -374,21 +455,28 @@ impl Robot {
     /// `v_half`: the damped half-step velocity if the caller sub-stepped it, else the
     /// law's own ([`Robot::half_step_velocity`]).
     pub fn finish(&mut self, k: u64, v_half: Option<Vec3>) -> Kinematics {
+        let s = self.cold.sensed;
+        self.finish_with(&s, k, v_half)
+    }
+
+    #[inline]
+    fn finish_with(&mut self, sensed: &Sensed, k: u64, v_half: Option<Vec3>) -> Kinematics {
+        let (leg_prev, leg_now) = (self.leg_at(k.saturating_sub(1)), self.leg_at(k));
         if self.role == Role::Follower {
-            let a = Vec3::from(self.faults.actuate(k, self.law.acceleration(&self.sensed).into()));
+            let a = self.law.acceleration(sensed);
+            let a = if self.faulty { Vec3::from(self.cold.faults.actuate(k, a.into())) } else { a };
             if k > 0 {
-                let vh = v_half.unwrap_or_else(|| self.law.half_step_velocity(&self.sensed));
+                let vh = v_half.unwrap_or_else(|| self.law.half_step_velocity(sensed));
                 self.state.v = kick(vh, a, self.dt);
             }
-            let (leg_prev, leg_now) = (self.leg_at(k.saturating_sub(1)), self.leg_at(k));
             self.state.a = if leg_now == leg_prev {
                 a
             } else {
-                let s = Sensed { forcing: self.legs[leg_now].1.forcing.into(), ..self.sensed };
+                let s = Sensed { forcing: self.legs[leg_now].1.forcing.into(), ..*sensed };
                 self.law.acceleration(&s)
             };
         }
-        let target = self.legs[self.leg_at(k)].1.target;
+        let target = self.legs[leg_now].1.target;
         self.metrics.observe(&self.windows, k, self.state.x.into(), target, self.state.a.into());
         self.state.into()
     }

@@ -776,7 +776,12 @@ fn cmd_bench_hosts(args: &BenchArgs) -> Result<(), CliError> {
             args.run.hosts.join(",")
         )));
     };
-    if args.pinned || args.only.is_some() || args.run.slices.is_some() || args.run.slice_weights.is_some() || args.run.zenoh_config.is_some() {
+    if args.pinned
+        || args.only.is_some()
+        || args.run.slices.is_some()
+        || args.run.slice_weights.is_some()
+        || args.run.zenoh_config.is_some()
+    {
         return Err(CliError::bad_input(anyhow::anyhow!(
             "bench --hosts: --pinned, --only, --slices, --slice-weights and --zenoh-config do not apply (equal slices on 127.0.0.1)"
         )));

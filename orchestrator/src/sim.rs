@@ -321,10 +321,19 @@ impl Chain {
     }
 
     /// What robot j receives of its neighbour on `side` at step k (admitted by it).
-    fn heard(&mut self, j: usize, side: usize) -> Option<AgentState> {
-        let i = self.links[j][side]?;
-        let m = self.msgs[i]?;
-        self.robots[j].admit(side, &m)
+    #[inline(always)]
+    fn heard(robot: &mut Robot, msgs: &[Option<AgentState>], link: Option<usize>, side: usize) -> Option<usize> {
+        let i = link?;
+        let m = msgs[i].as_ref()?;
+        robot.admits(side, m).then_some(i)
+    }
+
+    /// Robot j's two neighbours' admitted messages of this step, by index into `msgs`.
+    #[inline]
+    fn hear(&mut self, j: usize) -> [Option<usize>; 2] {
+        let (robot, links) = (&mut self.robots[j], self.links[j]);
+        let left = Self::heard(robot, &self.msgs, links[LEFT], LEFT);
+        [left, Self::heard(robot, &self.msgs, links[RIGHT], RIGHT)]
     }
 
     /// Every live robot that did not just crash completes step k.
@@ -335,16 +344,18 @@ impl Chain {
         live.extend((0..n).map(|j| self.alive[j] && !crashed.contains(&j)));
         if self.substeps <= 1 {
             for j in (0..n).filter(|&j| live[j]) {
-                let (l, r) = (self.heard(j, LEFT), self.heard(j, RIGHT));
-                self.robots[j].complete(k, l.as_ref(), r.as_ref());
+                let [l, r] = self.hear(j);
+                let msg = |i: Option<usize>| i.and_then(|i| self.msgs[i].as_ref());
+                self.robots[j].complete(k, msg(l), msg(r));
             }
             self.live = live;
             return;
         }
         // Damping sub-steps (simulator only): measure, damp s times, then kick.
         for j in (0..n).filter(|&j| live[j]) {
-            let (l, r) = (self.heard(j, LEFT), self.heard(j, RIGHT));
-            self.robots[j].sense(k, l.as_ref(), r.as_ref());
+            let [l, r] = self.hear(j);
+            let msg = |i: Option<usize>| i.and_then(|i| self.msgs[i].as_ref());
+            self.robots[j].sense(k, msg(l), msg(r));
             self.v[j] = match self.robots[j].role() {
                 Role::Follower => self.robots[j].half_step_velocity(),
                 Role::Leader { .. } => self.robots[j].state().velocity.into(),

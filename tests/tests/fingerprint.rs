@@ -117,7 +117,13 @@ fn simulator_fingerprints() {
             feedback.to_vec(),
             vec!["drop:agent=5,p=0.2", "sensor-noise:agent=9,sigma=0.001"],
         ),
-        ("substeps", Some("knot"), None, vec![("agents", "40"), ("duration_secs", "4"), ("post_arrival.damping", "0.05")], vec![]),
+        (
+            "substeps",
+            Some("knot"),
+            None,
+            vec![("agents", "40"), ("duration_secs", "4"), ("post_arrival.damping", "0.05")],
+            vec![],
+        ),
         (
             "absorbing",
             Some("line"),
@@ -125,7 +131,13 @@ fn simulator_fingerprints() {
             vec![("agents", "30"), ("duration_secs", "4"), ("post_arrival.absorbing_leader", "true")],
             vec![],
         ),
-        ("legs-faults", None, Some("../examples/reformation.toml"), vec![("agents", "14")], vec!["actuator-noise:agent=4,sigma=0.02"]),
+        (
+            "legs-faults",
+            None,
+            Some("../examples/reformation.toml"),
+            vec![("agents", "14")],
+            vec!["actuator-noise:agent=4,sigma=0.02"],
+        ),
         ("legs", None, Some("../examples/reformation.toml"), vec![("agents", "50")], vec![]),
         (
             "legs-damped",
@@ -140,6 +152,9 @@ fn simulator_fingerprints() {
         let records = wavechain::faults::records(&s.scenario);
         let o = simulate_with_faults(&s, &records, &mut |_| {});
         let [a, b, c, d] = fingerprint(&o);
-        println!("fingerprint {tag:>16}: steps {:>5} rec {a:016x} metrics {b:016x} final {c:016x} counters {d:016x}", o.steps_done);
+        println!(
+            "fingerprint {tag:>16}: steps {:>5} rec {a:016x} metrics {b:016x} final {c:016x} counters {d:016x}",
+            o.steps_done
+        );
     }
 }
