@@ -182,6 +182,9 @@ pub fn print_sim_table(rows: &[SimRow]) {
 }
 
 fn print_sim_notes() {
+    println!("  plain: the same Verlet chain and law over bare arrays, leaders held fixed; it skips what the");
+    println!("    simulator does per agent-step: the robot kernel's messages and receiver checks, held states,");
+    println!("    leader replay, fault and damping hooks, error windows and effort, recording every stride");
     println!("  plan %: the leaders' plan evaluated on jets at every step, alone, against the simulator's time");
 }
 
