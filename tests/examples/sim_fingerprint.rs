@@ -1,8 +1,9 @@
 //! The simulator's results as bits, for refactors of the step path that must not change
-//! a single floating-point operation (`cargo test -p wavechain-tests --test fingerprint
-//! -- --ignored --nocapture`, before and after, and compare the lines). Ignored by
-//! default: the figures depend on the platform's libm (the planner's sin/cos), so they
-//! are compared between two builds on one machine, not against constants.
+//! a single floating-point operation: `cargo run --release -p wavechain-tests --example
+//! sim_fingerprint`, before and after, and compare the lines. A tool, not a test: the
+//! figures depend on the platform's libm (the planner's sin/cos), so they are compared
+//! between two builds on one machine, not against constants (the bit-identity tests
+//! compare the simulator with the runtime in one build).
 
 use wavechain::sim::{simulate_with_faults, Outcome};
 use wavechain::Setup;
@@ -70,9 +71,7 @@ fn fingerprint(o: &Outcome) -> [u64; 4] {
     [rec.0, met.0, fin.0, cnt.0]
 }
 
-#[test]
-#[ignore = "prints bits to compare between two builds"]
-fn simulator_fingerprints() {
+fn main() {
     let short: &[(&str, &str)] = &[("agents", "20"), ("duration_secs", "2.5")];
     let with = |extra: &[(&'static str, &'static str)]| -> Vec<(&'static str, &'static str)> {
         let mut o = vec![("agents", "20"), ("duration_secs", "2.5")];
