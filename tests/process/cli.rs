@@ -58,6 +58,10 @@ fn simulate_circle_1000_writes_the_run_directory() {
 /// Bad input exits 2, names the key and the line, and writes nothing.
 #[test]
 fn bad_scenarios_are_refused_with_key_and_line() {
+    watchdog(120, "bad scenarios", bad_scenarios);
+}
+
+fn bad_scenarios() {
     let dir = scratch("bad");
     let cases: &[(&str, &str, &[&str])] = &[
         ("typo", "agents = 10\nagnets = 100\n", &["agnets", ":2"]),
