@@ -157,12 +157,6 @@ enum Ending {
     Interrupted,
 }
 
-/// What a sweep's row is made of.
-struct Row {
-    summary: crate::summary::Summary,
-    fault_report: Option<crate::faults::FaultReport>,
-}
-
 /// Run the experiment; write `OUT/experiment.csv` and `OUT/runs/NNN/`. With hosts (the
 /// flags, or the scenario's `[hosts]`), every run goes across them.
 pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin, across: &crate::cli::HostsArgs) -> anyhow::Result<usize> {
@@ -225,8 +219,7 @@ pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin, across: &crate::cli::H
             Ending::Aborted => "aborted".to_string(),
             Ending::Failed(e) => format!("failed: {e}"),
         };
-        let ex = Row { summary, fault_report };
-        let s = &ex.summary;
+        let s = &summary;
         let _ = write!(csv, "{i}");
         for (_, v) in &r.values {
             let _ = write!(csv, ",{}", v.replace(',', ";"));
@@ -241,7 +234,7 @@ pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin, across: &crate::cli::H
             None => (s.error.window_max.to_string(), "0".into(), "0".into(), String::new()),
         };
         let (d, rj, st) =
-            ex.fault_report.as_ref().map_or((0, 0, 0), |f| (f.counters.dropped, f.counters.rejected, f.counters.stale));
+            fault_report.as_ref().map_or((0, 0, 0), |f| (f.counters.dropped, f.counters.rejected, f.counters.stale));
         let _ = writeln!(
             csv,
             ",{seed},{status},{},{nominal},{radius},{extent},{lost},{d},{rj},{st},{}",
