@@ -784,17 +784,14 @@ fn a_host_killed_mid_run_under_hold_is_held_as_a_block_and_the_chain_runs_on() {
 #[test]
 fn an_orchestrator_killed_mid_run_stops_every_hosts_robots_and_the_hosts_serve_on() {
     watchdog(300, "orchestrator killed mid-run", || {
-        let dir = scratch("hosts-orch-killed");
-        let ports = [free_port(), free_port()];
-        let work = [dir.join("host0"), dir.join("host1")];
-        let mut hosts = start_chain_of_hosts(&ports, &work);
-        let endpoints = format!("{},{}", ep(ports[0]), ep(ports[1]));
+        let mut chain = HostChain::start("hosts-orch-killed", 2);
+        let (dir, endpoints) = (chain.dir.clone(), chain.endpoints());
         let out = dir.join("killed");
         let out_s = out.display().to_string();
-        let mut orch = Orchestrator::start(&long_run_args(&endpoints, &out_s));
+        let mut orch = Orchestrator::start(&long_run_args(&endpoints.join(","), &out_s));
         orch.wait_under_way(2, Duration::from_millis(1500));
 
-        let daemons: Vec<u32> = hosts.iter().map(|h| h.child.id()).collect();
+        let daemons: Vec<u32> = chain.hosts.iter().map(|h| h.child.id()).collect();
         let robots: Vec<u32> = daemons.iter().flat_map(|d| children_of(*d)).collect();
         assert_eq!(robots.len(), 40, "robots of both hosts");
         let _ = orch.child.kill();
@@ -806,21 +803,15 @@ fn an_orchestrator_killed_mid_run_stops_every_hosts_robots_and_the_hosts_serve_o
             panic!("robots {left:?} outlived their orchestrator by 10 s");
         }
         eprintln!("orchestrator lost: every robot gone {:.2} s after the kill", killed.elapsed().as_secs_f64());
-        for (h, w) in hosts.iter_mut().zip(&work) {
+        for h in &mut chain.hosts {
             assert!(h.child.try_wait().expect("wait").is_none(), "host on {} died with its orchestrator", h.port);
-            assert_clean(h.child.id(), w);
         }
+        chain.assert_clean();
         assert!(!out.exists(), "{} was written by a killed run", out.display());
 
         // The hosts are free again: the next run uses them and records what simulate does.
-        let endpoints = [ep(ports[0]), ep(ports[1])];
         run_is_simulate("after a killed orchestrator", &dir, &endpoints, &["--preset", "line", "--agents", "20"], None);
-        for (h, w) in hosts.iter_mut().zip(&work) {
-            assert_clean(h.child.id(), w);
-            let s = h.stop();
-            assert!(s.success(), "host on {} exited with {s}", h.port);
-        }
-        let _ = std::fs::remove_dir_all(&dir);
+        chain.finish("after a killed orchestrator");
     });
 }
 
