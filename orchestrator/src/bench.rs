@@ -14,7 +14,6 @@ pub mod counters;
 pub mod hosts;
 pub mod transport_costs;
 
-use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -195,15 +194,15 @@ pub struct BenchOptions {
 }
 
 /// Bench one scenario: the steps come from the scenario (set its duration to taste).
-pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path, opts: BenchOptions) -> Result<BenchRow> {
+pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, opts: BenchOptions) -> Result<BenchRow> {
     let sim = bench_sim(setup);
     let exe = std::env::current_exe().context("locating the wavechain binary")?;
-    let run = run_runtime(setup, robot_bin, work_dir, Some(false))?;
+    let run = run_runtime(setup, robot_bin, Some(false))?;
     let pipe = crate::pipes::run_chain_measured(&exe, setup.n_agents, setup.steps, false)
         .context("running the pipe baseline")?;
     let (mut run_pinned, mut pipe_pinned) = (None, None);
     if opts.pinned {
-        run_pinned = Some(run_runtime(setup, robot_bin, work_dir, Some(true))?);
+        run_pinned = Some(run_runtime(setup, robot_bin, Some(true))?);
         pipe_pinned = Some(
             crate::pipes::run_chain_measured(&exe, setup.n_agents, setup.steps, true)
                 .context("running the pinned pipe baseline")?,
@@ -224,10 +223,13 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path, opts: Ben
 
 /// Launch, run and tear down the chain once, watching it from outside; `pin`: pinned in
 /// contiguous slices per CPU or not at all, `None`: as the scenario's `runtime.pin` says
-/// (what `run` does).
-fn run_runtime(setup: &Setup, robot_bin: &RobotBin, work_dir: &Path, pin: Option<bool>) -> Result<RuntimeRun> {
-    let opts =
-        LaunchOptions { robot_bin: robot_bin.clone(), work_dir: work_dir.to_path_buf(), handle_interrupts: true };
+/// (what `run` does). The board is where `run` puts it.
+fn run_runtime(setup: &Setup, robot_bin: &RobotBin, pin: Option<bool>) -> Result<RuntimeRun> {
+    let opts = LaunchOptions {
+        robot_bin: robot_bin.clone(),
+        board_dir: crate::runtime::BOARD_DIR.into(),
+        handle_interrupts: true,
+    };
     let cpu0 = own_cpu_secs();
     let mut swarm = Swarm::launch(setup, &opts).context("starting the robots")?;
     let startup_orchestrator_cpu_secs = own_cpu_secs() - cpu0;

@@ -128,10 +128,10 @@ pub struct HostArgs {
     /// Tests only: pose as a host of another build.
     #[arg(long, hide = true)]
     pub pretend_build: Option<String>,
-    /// Directory for the run boards of the slices this host runs [default: the system's
-    /// temporary directory]; each board is removed when its run ends.
+    /// Directory for the run boards of the slices this host runs [default: /dev/shm, a
+    /// tmpfs: see `runtime::BOARD_DIR`]; each board is removed when its run ends.
     #[arg(long, value_name = "DIR")]
-    pub work_dir: Option<PathBuf>,
+    pub board_dir: Option<PathBuf>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -772,21 +772,19 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
         return Ok(());
     }
     let robot_bin = args.run.robot_bin()?;
-    let dir = args.run.scenario.out_dir("bench");
     let mut rows = Vec::new();
     println!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
     for &n in &args.sizes {
         let setup = bench_setup(args, n)?;
         eprintln!("bench: N = {n}, {} steps ...", setup.steps);
         let opts = crate::bench::BenchOptions { pinned: args.pinned };
-        rows.push(crate::bench::bench_one(&setup, &robot_bin, &dir, opts)?);
+        rows.push(crate::bench::bench_one(&setup, &robot_bin, opts)?);
     }
     crate::bench::print_table(&rows);
     match crate::bench::transport_costs::measure(100_000) {
         Ok(c) => crate::bench::transport_costs::print(&c),
         Err(e) => eprintln!("bench: transport costs not measured: {e}"),
     }
-    let _ = std::fs::remove_dir(&dir);
     Ok(())
 }
 
@@ -848,7 +846,7 @@ fn cmd_bench_hosts(args: &BenchArgs) -> Result<(), CliError> {
     let mut rows = Vec::new();
     for (i, setup) in setups.iter().enumerate() {
         eprintln!("bench: N = {}, {} steps, 1 host then {count} hosts ...", setup.n_agents, setup.steps);
-        let row = crate::bench::hosts::bench_hosts_one(setup, &hosts, &dir, i == 0);
+        let row = crate::bench::hosts::bench_hosts_one(setup, &hosts, i == 0);
         match row {
             Ok(r) => rows.push(r),
             Err(e) => {

@@ -87,14 +87,14 @@ fn base_steps(s: &Scenario) -> u64 {
 }
 
 fn options(bin: RobotBin, dir: &Path) -> LaunchOptions {
-    LaunchOptions { robot_bin: bin, work_dir: dir.to_path_buf(), handle_interrupts: false }
+    LaunchOptions { robot_bin: bin, board_dir: dir.to_path_buf(), handle_interrupts: false }
 }
 
 /// No robot process, iceoryx2 file or board of the swarm is left.
 fn leftovers(swarm: &Swarm, pids: &[u32], board_dir: &Path) -> Option<String> {
     let alive: Vec<u32> = pids.iter().copied().filter(|&p| crate::runtime::pid_alive(p)).collect();
     let files = swarm.domain().leftover_files();
-    let boards = crate::runtime::board_files(board_dir);
+    let boards = crate::runtime::board_files(board_dir, "");
     if alive.is_empty() && files.is_empty() && boards.is_empty() {
         None
     } else {

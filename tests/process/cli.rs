@@ -187,8 +187,11 @@ fn sigkill_of_the_orchestrator_leaves_no_process_no_shared_memory_and_no_board()
         let dir = scratch("sigkill").join("out");
         let (mut child, robots, tag) = start_long_run(&dir, "200");
         // Mid-run: every robot has completed some steps (read on the run board).
-        let boards = wavechain::runtime::board_files(&dir);
+        // The board is the run's, in /dev/shm (not in its output directory).
+        let board_dir = Path::new(wavechain::runtime::BOARD_DIR);
+        let boards = wavechain::runtime::board_files(board_dir, &tag);
         assert_eq!(boards.len(), 1, "{boards:?}");
+        assert!(wavechain::runtime::board_files(&dir, "").is_empty(), "a board in the run directory");
         let until = Instant::now() + Duration::from_secs(120);
         loop {
             let board = wavechain_agent::board::Board::open(&boards[0]).unwrap_or_else(|e| panic!("{e}"));
@@ -212,7 +215,7 @@ fn sigkill_of_the_orchestrator_leaves_no_process_no_shared_memory_and_no_board()
         loop {
             let procs: Vec<u32> = robots.iter().copied().filter(|p| alive(*p)).collect();
             let files = shm_files_with(&tag);
-            let boards = wavechain::runtime::board_files(&dir);
+            let boards = wavechain::runtime::board_files(board_dir, &tag);
             if procs.is_empty() && files.is_empty() && boards.is_empty() {
                 break;
             }

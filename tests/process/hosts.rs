@@ -167,7 +167,7 @@ fn bad_hosts_are_refused_before_any_robot_starts() {
 /// Iceoryx2 files and boards a daemon's runs left (its domains are tagged with its pid).
 fn leftovers(daemon: u32, work_dir: &Path) -> Vec<String> {
     let mut left = shm_files_with(&format!("wcrun-{daemon}-"));
-    left.extend(wavechain::runtime::board_files(work_dir).into_iter().map(|p| p.display().to_string()));
+    left.extend(wavechain::runtime::board_files(work_dir, "").into_iter().map(|p| p.display().to_string()));
     left
 }
 
@@ -245,7 +245,7 @@ fn start_chain_of_hosts(ports: &[u16], work: &[std::path::PathBuf]) -> Vec<Host>
     let mut hosts = Vec::new();
     for i in 0..ports.len() {
         std::fs::create_dir_all(&work[i]).expect("work dir");
-        let mut extra = vec!["--work-dir".to_string(), work[i].display().to_string()];
+        let mut extra = vec!["--board-dir".to_string(), work[i].display().to_string()];
         if i > 0 {
             extra.extend(["--connect".to_string(), ep(ports[i - 1])]);
         }
@@ -939,10 +939,10 @@ fn hosts_in_their_own_network_and_mount_namespaces_record_what_simulate_records(
         // Host A listens on its link to us (.2) and on its link to host B (.9); host B
         // listens on its link to us (.6) and connects to A over theirs.
         let a_args: Vec<String> =
-            ["--listen", &format!("{},{}", endpoint(2), endpoint(9)), "--work-dir", "/dev/shm/work"]
+            ["--listen", &format!("{},{}", endpoint(2), endpoint(9)), "--board-dir", "/dev/shm/work"]
                 .map(String::from)
                 .into();
-        let b_args: Vec<String> = ["--listen", &endpoint(6), "--connect", &endpoint(9), "--work-dir", "/dev/shm/work"]
+        let b_args: Vec<String> = ["--listen", &endpoint(6), "--connect", &endpoint(9), "--board-dir", "/dev/shm/work"]
             .map(String::from)
             .into();
         for args in [a_args, b_args] {

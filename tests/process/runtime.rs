@@ -271,6 +271,6 @@ fn a_launch_that_cannot_spawn_fails_cleanly() {
         let err = Swarm::launch(&s, &opts).expect_err("a missing robot binary must fail the launch");
         let msg = err.to_string();
         assert!(msg.contains("no-such-wavechain") && msg.contains("robot 0"), "{msg}");
-        assert!(wavechain::runtime::board_files(&dir).is_empty(), "the board was left behind");
+        assert!(wavechain::runtime::board_files(&dir, "").is_empty(), "the board was left behind");
     });
 }

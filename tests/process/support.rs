@@ -82,7 +82,7 @@ fn nanos() -> u128 {
 }
 
 pub fn options(dir: &std::path::Path) -> LaunchOptions {
-    LaunchOptions { robot_bin: RobotBin::Exe(wavechain_exe()), work_dir: dir.to_path_buf(), handle_interrupts: false }
+    LaunchOptions { robot_bin: RobotBin::Exe(wavechain_exe()), board_dir: dir.to_path_buf(), handle_interrupts: false }
 }
 
 /// Runs `f`; if it has not returned after `secs`, kills every process whose parent is

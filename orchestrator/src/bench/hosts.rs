@@ -76,7 +76,7 @@ impl LocalHosts {
             let log = work_dir.join("daemon.log");
             let err = File::create(&log).with_context(|| format!("creating {}", log.display()))?;
             let mut cmd = Command::new(exe);
-            cmd.args(["host", "--listen", &endpoint, "--work-dir"]).arg(&work_dir);
+            cmd.args(["host", "--listen", &endpoint]);
             if let Some(prev) = hosts.daemons.last() {
                 cmd.args(["--connect", &prev.endpoint]);
             }
@@ -139,17 +139,11 @@ impl LocalHosts {
         let tags: Vec<String> =
             self.daemons.iter().map(|d| format!("{}{}-", crate::runtime::TAG_BASE, d.child.id())).collect();
         let until = Instant::now() + CLEAN_WITHIN;
-        let leftovers = |hosts: &LocalHosts| {
-            let mut files = shm_files_with(&tags);
-            for d in &hosts.daemons {
-                files.extend(crate::runtime::board_files(&d.work_dir));
-            }
-            files
-        };
-        let mut files = leftovers(self);
+        // The boards are in /dev/shm too (`wc_<tag>.board`).
+        let mut files = shm_files_with(&tags);
         while !files.is_empty() && Instant::now() < until {
             std::thread::sleep(Duration::from_millis(100));
-            files = leftovers(self);
+            files = shm_files_with(&tags);
         }
         for f in files {
             let removed = if f.is_dir() { std::fs::remove_dir_all(&f) } else { std::fs::remove_file(&f) };
@@ -265,9 +259,8 @@ impl HostsRow {
 
 /// The scenario at one N: once on one host (as `run` would, pinning as the scenario says),
 /// once across the daemons.
-pub fn bench_hosts_one(setup: &Setup, hosts: &LocalHosts, work_dir: &Path, first: bool) -> Result<HostsRow> {
-    let one_host =
-        super::run_runtime(setup, &RobotBin::SelfExe, work_dir, None).context("the one-host run of the bench")?;
+pub fn bench_hosts_one(setup: &Setup, hosts: &LocalHosts, first: bool) -> Result<HostsRow> {
+    let one_host = super::run_runtime(setup, &RobotBin::SelfExe, None).context("the one-host run of the bench")?;
     let across = run_across(setup, hosts, first).context("the run across hosts of the bench")?;
     Ok(HostsRow { agents: setup.n_agents, steps: setup.steps, one_host, across })
 }

@@ -34,7 +34,7 @@ pub fn cmd_host(args: &HostArgs) -> Result<(), CliError> {
         },
         name: args.name.clone(),
         pretend_build: args.pretend_build.clone(),
-        work_dir: args.work_dir.clone(),
+        board_dir: args.board_dir.clone(),
     };
     crate::signals::install_handlers(true);
     let mut daemon = Daemon::start(&opts).map_err(before_start)?;

@@ -26,8 +26,8 @@ pub struct DaemonOptions {
     pub name: Option<String>,
     /// Tests only: answer as a host of this build fingerprint.
     pub pretend_build: Option<String>,
-    /// Where slices' run boards go [default: the system's temporary directory].
-    pub work_dir: Option<std::path::PathBuf>,
+    /// Where slices' run boards go [default: `runtime::BOARD_DIR`].
+    pub board_dir: Option<std::path::PathBuf>,
 }
 
 impl DaemonOptions {
@@ -74,7 +74,7 @@ pub struct Daemon {
     server: Server,
     _token: zenoh::liveliness::LivelinessToken,
     run: Option<Hosted>,
-    work_dir: std::path::PathBuf,
+    board_dir: std::path::PathBuf,
 }
 
 fn error(kind: ErrorKind, message: impl Into<String>) -> Reply {
@@ -90,7 +90,7 @@ impl Daemon {
         let token = alive::declare(&session, &keys::host_alive(&name))?;
         let server = Server::new(&session, &name)?;
         let build = opts.pretend_build.clone().unwrap_or_else(build_fingerprint);
-        let work_dir = opts.work_dir.clone().unwrap_or_else(std::env::temp_dir);
+        let board_dir = opts.board_dir.clone().unwrap_or_else(|| crate::runtime::BOARD_DIR.into());
         Ok(Daemon {
             session,
             name,
@@ -99,7 +99,7 @@ impl Daemon {
             server,
             _token: token,
             run: None,
-            work_dir,
+            board_dir,
         })
     }
 
@@ -180,7 +180,7 @@ impl Daemon {
                     Ok(w) => w,
                     Err(reply) => return reply,
                 };
-                match SliceRun::start(&self.session, &a, setup, &self.work_dir) {
+                match SliceRun::start(&self.session, &a, setup, &self.board_dir) {
                     Ok(slice) => {
                         let reply = Reply::Ready {
                             run: a.run.clone(),

@@ -67,9 +67,9 @@ impl Swarm {
         let domain = Domain::new(&Domain::unique_tag(TAG_BASE))?;
         let services = ChainServices::create(&domain, n)?;
         tracing::info!("{n} robots' services created in {:.3} s", t0.elapsed().as_secs_f64());
-        std::fs::create_dir_all(&opts.work_dir)
-            .map_err(|source| BoardError::Io { path: opts.work_dir.display().to_string(), source })?;
-        let board_path = opts.work_dir.join(format!("{}.board", domain.tag()));
+        std::fs::create_dir_all(&opts.board_dir)
+            .map_err(|source| BoardError::Io { path: opts.board_dir.display().to_string(), source })?;
+        let board_path = super::board_path(&opts.board_dir, domain.tag());
         let replay: [Vec<Kinematics>; 2] =
             [End::Left, End::Right].map(|end| setup.replay(&setup.plan, 0, end, 0..=setup.steps));
         let start: Vec<Kinematics> = (0..n)

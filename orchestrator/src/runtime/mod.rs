@@ -69,11 +69,24 @@ pub enum RobotBin {
     Mixed { dir: PathBuf, at: Vec<usize> },
 }
 
+/// Where a run's board lives: tmpfs. Every robot writes the board every step; in a
+/// disk-backed file the kernel's writeback write-protects those pages, and a robot's next
+/// write can then block in the filesystem (state D) past the step deadline under heavy
+/// IO: a 2000-robot run on this machine stopped so with the board in its run directory.
+pub const BOARD_DIR: &str = "/dev/shm";
+
+/// The board file of the run tagged `tag` in `dir` (`wc_<tag>.board`: under `/dev/shm`
+/// it is one of the run's `wc_*` files).
+pub fn board_path(dir: &Path, tag: &str) -> PathBuf {
+    dir.join(format!("wc_{tag}.board"))
+}
+
 #[derive(Debug, Clone)]
 pub struct LaunchOptions {
     pub robot_bin: RobotBin,
-    /// Directory for the run board (the run's output directory).
-    pub work_dir: PathBuf,
+    /// Directory for the run board: [`BOARD_DIR`] but in tests that keep it in their
+    /// scratch directory.
+    pub board_dir: PathBuf,
     /// Install SIGINT/SIGTERM handlers that stop the run (the CLI does; tests need not).
     pub handle_interrupts: bool,
 }
@@ -287,9 +300,17 @@ pub fn pid_alive(pid: u32) -> bool {
     }
 }
 
-/// Where the board of a run in `dir` would be (for tests checking cleanup).
-pub fn board_files(dir: &Path) -> Vec<PathBuf> {
+/// The boards in `dir` whose run tag starts with `tag_prefix` ("" for any; for checks
+/// that a run left none).
+pub fn board_files(dir: &Path, tag_prefix: &str) -> Vec<PathBuf> {
+    let wanted = format!("wc_{tag_prefix}");
     std::fs::read_dir(dir)
-        .map(|rd| rd.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "board")).collect())
+        .map(|rd| {
+            rd.flatten()
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|x| x == "board"))
+                .filter(|p| p.file_name().is_some_and(|f| f.to_string_lossy().starts_with(&wanted)))
+                .collect()
+        })
         .unwrap_or_default()
 }
