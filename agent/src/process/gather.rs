@@ -42,6 +42,15 @@ pub struct Links {
     /// A neighbour lost under the hold policy: a fixed point from then on.
     lost: [bool; 2],
     inbox: [Inbox; 2],
+    /// Per side, the neighbour's steps received so far, judged against its board counter
+    /// `published`: a receive is tried only when the neighbour has published a step not
+    /// yet received, and "has a sample arrived" before sleeping is the same comparison.
+    /// (An empty iceoryx2 receive costs as much as a full one: it re-checks the
+    /// service's connections; this saves two receives and two `has_pending` a step.)
+    /// `None` on a link the counter does not describe: after a bridge rebind (the partner
+    /// re-sends a step it counted before we subscribed) and in paced mode (the latest
+    /// sample is wanted, whatever arrived): those drain and look as the transport says.
+    got: [Option<u64>; 2],
     policy: u64,
     paced: Option<Paced>,
 }
@@ -53,6 +62,7 @@ impl Links {
             neighbour: [io.j.checked_sub(1), (io.j + 1 < io.n).then_some(io.j + 1)],
             lost: [false; 2],
             inbox: [Inbox::default(), Inbox::default()],
+            got: if h.paced_ns_per_step > 0 { [None; 2] } else { [Some(0); 2] },
             policy: h.on_neighbor_loss,
             paced: (h.paced_ns_per_step > 0).then(|| Paced::new(h.paced_ns_per_step)),
         }
@@ -116,6 +126,7 @@ impl Links {
                         robot.bridge(s, other);
                         self.neighbour[s] = Some(other);
                         self.inbox[s] = Inbox::default();
+                        self.got[s] = None;
                     } else {
                         self.lost[s] = true;
                         continue;
@@ -131,7 +142,9 @@ impl Links {
             }
             // Tell the neighbours what we still lack, then look once more before sleeping.
             let missing = [LEFT, RIGHT].into_iter().filter(|&s| self.lacks(s, k)).map(wake::bit).fold(0, |a, b| a | b);
-            if wake::announce_missing(io, missing) {
+            wake::announce_missing(io, missing);
+            if [LEFT, RIGHT].into_iter().any(|s| self.lacks(s, k) && self.arrived(io, s)) {
+                // Its sender may have read the old mask: do not sleep.
                 continue;
             }
             let mut wait_for = io.slice();
@@ -160,9 +173,33 @@ impl Links {
         Ok(None)
     }
 
+    /// Whether a sample is waiting on side `s` (see `got`).
+    fn arrived(&self, io: &Io, s: usize) -> bool {
+        match (self.got[s], self.neighbour[s]) {
+            (Some(got), Some(nb)) => io.board.slot(nb).published.load(Ordering::Acquire) > got,
+            _ => io.port.has_pending(side(s)),
+        }
+    }
+
     /// Take every sample waiting on side `s` (neighbour `nb`).
     fn drain(&mut self, io: &mut Io, robot: &mut Robot, s: usize, nb: usize, k: u64) -> Result<(), RobotError> {
-        while let Some(sample) = io.port.receive(side(s))? {
+        loop {
+            let published = match self.got[s] {
+                Some(got) => {
+                    let published = io.board.slot(nb).published.load(Ordering::Acquire);
+                    if published <= got {
+                        break;
+                    }
+                    Some(published)
+                }
+                None => None,
+            };
+            let Some(sample) = io.port.receive(side(s))? else { break };
+            if let (Some(got), Some(published)) = (&mut self.got[s], published) {
+                // A re-sent step (the sender bridged on its other side) is not a new one;
+                // a step field beyond the counter is not believed.
+                *got = (*got).max((sample.step + 1).min(published));
+            }
             if let Some(p) = &mut self.paced {
                 p.offer(s, &sample, io.run_id, nb, robot);
                 continue;

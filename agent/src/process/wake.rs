@@ -48,7 +48,14 @@ pub fn wake_after_publish(board: &Board, port: &mut Port, neighbour: &[Option<us
         let Some(nb) = *nb else { continue };
         // We are the right neighbour of our left neighbour, and vice versa.
         let ours = bit(1 - s);
-        let prev = board.slot(nb).wait_mask.fetch_and(!ours, Ordering::SeqCst);
+        let mask = &board.slot(nb).wait_mask;
+        // Not waiting for us: nothing to clear, and its look after announcing will see
+        // our sample. A load leaves the sleeper's cache line shared; the read-modify-write
+        // only when there is a bit to clear.
+        if mask.load(Ordering::SeqCst) & (ours | wait::ANY) == 0 {
+            continue;
+        }
+        let prev = mask.fetch_and(!ours, Ordering::SeqCst);
         let completes = prev & ours != 0 && prev & (wait::FROM_LEFT | wait::FROM_RIGHT) & !ours == 0;
         if completes || prev & wait::ANY != 0 {
             port.wake(side(s))?;
@@ -57,12 +64,12 @@ pub fn wake_after_publish(board: &Board, port: &mut Port, neighbour: &[Option<us
     Ok(())
 }
 
-/// Before sleeping: say which neighbours' samples we still lack. Returns whether a
-/// sample arrived meanwhile (then do not sleep: its sender may have read the old mask).
-pub fn announce_missing(io: &mut Io, missing: u64) -> bool {
+/// Before sleeping: say which neighbours' samples we still lack. The caller then looks
+/// once more whether one arrived meanwhile (then it must not sleep: its sender may have
+/// read the old mask); the fence orders that look after this store.
+pub fn announce_missing(io: &Io, missing: u64) {
     io.slot().wait_mask.store(missing, Ordering::SeqCst);
     fence(Ordering::SeqCst);
-    io.port.has_pending(Side::Left) || io.port.has_pending(Side::Right)
 }
 
 /// Not waiting any more.

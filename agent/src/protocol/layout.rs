@@ -300,6 +300,10 @@ pub struct Slot {
     /// Incoming messages lost to a drop fault (this robot's or the sender's).
     pub dropped: AtomicU64,
     /// Steps published: the message of step `published - 1` is out (0: none yet).
+    /// Stored (Release) after the sample is in its subscribers' queues, so a neighbour
+    /// that reads it (Acquire) finds the sample: neighbours try a receive only when it
+    /// says there is one (`process::gather`). A cut's relay stores it for the remote
+    /// robot it plays.
     pub published: AtomicU64,
     /// Written by the orchestrator when this robot is lost: `published + 1` (0: not
     /// lost). Its neighbours apply the loss policy from its first unpublished step on.

@@ -327,6 +327,8 @@ fn relay(
                     continue;
                 }
                 port.publish_quiet(&s).map_err(|e| what(&e))?;
+                // As the robot itself would: `local` receives only what this counts.
+                board.slot(ends.remote).published.fetch_max(s.step + 1, Ordering::Release);
                 wavechain_agent::process::wake_after_publish(&board, &mut port, &ends.neighbour())
                     .map_err(|e| what(&e))?;
                 let waited_secs = clock.answered(s.step);
