@@ -365,27 +365,37 @@ fn in_process_ports(events: EventMechanism) {
     assert_eq!(b.receive(Side::Left).unwrap(), None, "nothing sent yet");
     assert!(!b.wait(Duration::from_millis(10)).unwrap(), "times out");
 
-    // Up to the buffer size, samples arrive oldest first, none lost.
-    for k in 0..4 {
+    // The last two steps a neighbour wrote (one each parity) arrive oldest first, each once.
+    for k in 0..2 {
         a.publish(&AgentState::new(RUN_ID, 0, k, [k as f64; 3], [0.0; 3])).unwrap();
     }
     assert!(b.wait(Duration::from_secs(1)).unwrap(), "woken");
     assert!(!b.try_wait().unwrap(), "one wait drains all notifications");
-    for k in 0..4 {
+    assert!(b.has_pending(Side::Left));
+    for k in 0..2 {
         let s = b.receive(Side::Left).unwrap().expect("sample");
         assert_eq!(s.step, k);
+        assert_eq!(s.position, [k as f64; 3]);
         s.validate(RUN_ID, 0, k..=k).unwrap();
     }
-    assert_eq!(b.receive(Side::Left).unwrap(), None);
-    assert_eq!(a.stats().undelivered, 0);
+    assert_eq!(b.receive(Side::Left).unwrap(), None, "each step once");
+    assert!(!b.has_pending(Side::Left));
 
-    // A full buffer is never overwritten: the new sample is discarded and counted.
-    for k in 10..15 {
-        a.publish(&AgentState::new(RUN_ID, 0, k, [0.0; 3], [0.0; 3])).unwrap();
+    // Lockstep one step at a time: each step arrives as it is written.
+    for k in 2..6 {
+        a.publish_quiet(&AgentState::new(RUN_ID, 0, k, [k as f64; 3], [0.0; 3])).unwrap();
+        assert_eq!(b.receive(Side::Left).unwrap().map(|s| s.step), Some(k));
+        assert_eq!(b.receive(Side::Left).unwrap(), None);
     }
-    assert_eq!(a.stats().undelivered, 1);
+
+    // A writer two steps ahead overwrites the entry of the step's parity: the reader
+    // gets the two newest (lockstep never runs that far ahead; paced mode wants the
+    // newest).
+    for k in 10..15 {
+        a.publish_quiet(&AgentState::new(RUN_ID, 0, k, [0.0; 3], [0.0; 3])).unwrap();
+    }
     let steps: Vec<u64> = std::iter::from_fn(|| b.receive(Side::Left).unwrap()).map(|s| s.step).collect();
-    assert_eq!(steps, vec![10, 11, 12, 13]);
+    assert_eq!(steps, vec![13, 14]);
 
     // The orchestrator's notify wakes a robot.
     services.notify(1).unwrap();

@@ -13,7 +13,7 @@ use crate::message::{flags, AgentState};
 
 /// Link side `s` to robot `other` at step k and re-send `msg` (our step-k state).
 pub fn link(io: &mut Io, s: usize, other: usize, k: u64, msg: &AgentState) -> Result<Option<RobotEnd>, RobotError> {
-    io.port.rebind(side(s), other)?;
+    io.port.rebind(side(s), other, k)?;
     io.slot().bridged_at[s].store(k + 1, Ordering::SeqCst);
     io.port.wake(side(s))?;
     // The partner's side facing us is the other one.

@@ -18,7 +18,8 @@ use message::AgentState;
 use crate::metrics::{AgentMetrics, ErrorAcc, Windows};
 
 /// Bumped by hand when a field's meaning changes but no size or offset does.
-pub const REVISION: u64 = 7;
+/// 8: the state services are blackboards (two entries by step parity), not pub-sub.
+pub const REVISION: u64 = 8;
 
 /// `[size, align, offset of each field...]` of a `#[repr(C)]` type.
 macro_rules! shape {

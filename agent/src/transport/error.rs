@@ -77,16 +77,6 @@ pub enum TransportError {
         /// Free bytes in /dev/shm.
         free_bytes: u64,
     },
-    /// Publishing a sample failed.
-    #[error("agent {agent}: publishing step {step} failed: {detail}")]
-    Send {
-        /// The publishing robot.
-        agent: usize,
-        /// The step of the sample.
-        step: u64,
-        /// iceoryx2's error.
-        detail: String,
-    },
     /// Receiving from a neighbour failed.
     #[error("agent {agent}: receiving from the {side:?} neighbour failed: {detail}")]
     Receive {

@@ -7,12 +7,12 @@ use std::time::Duration;
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::reader::{EntryHandle, Reader};
+use iceoryx2::port::writer::{EntryHandleMut, Writer};
 use iceoryx2::prelude::SignalHandlingMode;
-use iceoryx2::prelude::{BackpressureStrategy, EventId, NodeBuilder, NodeName, ServiceName};
+use iceoryx2::prelude::{EventId, NodeBuilder, NodeName, ServiceName};
+use iceoryx2::service::port_factory::blackboard::PortFactory as BlackboardFactory;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
-use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::service::Service;
 
 use super::{error, fs, limits, names, neighbour_of, Domain, Side, TransportError};
@@ -32,19 +32,31 @@ pub(super) trait ChainBackend {
     fn drain_ready(&mut self, timeout: Option<Duration>, mark: &mut dyn FnMut(usize)) -> Result<(), TransportError>;
 }
 
+/// A robot's state service is a blackboard with two entries, the keys of the step
+/// parities: entry `k % 2` holds its latest state of an even or odd step. A reader copies
+/// an entry out of shared memory (a seqlock-style read, no queue, no allocation, no
+/// connection bookkeeping); the writer overwrites one in place. Lockstep keeps a robot at
+/// most one step ahead of each neighbour, so the entry it overwrites with step k+2 holds
+/// step k, which both neighbours have read before (they published k+1, which it needed).
+pub(super) const STATE_KEYS: [u64; 2] = [0, 1];
+
+/// An entry's value before its robot wrote it: no step.
+pub(super) const NO_STEP: u64 = u64::MAX;
+
 /// What `Port` needs from a backend.
 pub(super) trait PortBackend {
     fn has_neighbour(&self, side: Side) -> bool;
-    /// Sends the sample; returns how many subscribers received it.
-    fn send(&mut self, state: &AgentState) -> Result<usize, String>;
+    /// Writes the sample into this robot's state entries.
+    fn send(&mut self, state: &AgentState);
     /// Wakes both neighbours.
     fn notify_neighbours(&mut self) -> Result<(), String>;
     /// Wakes the neighbour on one side (no-op without one).
     fn notify_side(&mut self, side: Side) -> Result<(), String>;
     /// Whether the neighbour on `side` has unread samples.
     fn has_samples(&self, side: Side) -> bool;
-    /// Re-point the `side` ports at robot `other` (bridging over a lost neighbour).
-    fn rebind(&mut self, side: Side, other: usize) -> Result<(), TransportError>;
+    /// Re-point the `side` ports at robot `other` (bridging over a lost neighbour); its
+    /// steps from `from_step` on are received.
+    fn rebind(&mut self, side: Side, other: usize, from_step: u64) -> Result<(), TransportError>;
     fn receive(&mut self, side: Side) -> Result<Option<AgentState>, String>;
     /// One wait on the listener: `Ok(true)` if any event was consumed.
     fn timed_wait(&mut self, timeout: Duration) -> Result<bool, WaitError>;
@@ -117,7 +129,7 @@ pub(super) struct IoxChain<S: Service> {
     ready_listener: Listener<S>,
     wake_notifiers: Vec<Option<Notifier<S>>>,
     wake: Vec<EventFactory<S>>,
-    _state: Vec<PubSubFactory<S, AgentState, ()>>,
+    _state: Vec<BlackboardFactory<S, u64>>,
     _ready: EventFactory<S>,
     _node: Node<S>,
 }
@@ -130,15 +142,13 @@ impl<S: Service> IoxChain<S> {
         let mut wake = Vec::with_capacity(n_agents);
         for j in 0..n_agents {
             let name = names::state_service(j);
+            let nothing = AgentState { step: NO_STEP, ..AgentState::new(0, j as u32, 0, [0.0; 3], [0.0; 3]) };
             let service = node
                 .service_builder(&service_name(&name)?)
-                .publish_subscribe::<AgentState>()
-                .max_publishers(limits::STATE_MAX_PUBLISHERS)
-                .max_subscribers(limits::STATE_MAX_SUBSCRIBERS)
-                .subscriber_max_buffer_size(limits::STATE_BUFFER)
-                .history_size(limits::STATE_HISTORY)
-                .subscriber_max_borrowed_samples(limits::STATE_MAX_BORROWED)
-                .enable_safe_overflow(false)
+                .blackboard_creator::<u64>()
+                .add::<AgentState>(STATE_KEYS[0], nothing)
+                .add::<AgentState>(STATE_KEYS[1], nothing)
+                .max_readers(limits::STATE_MAX_READERS)
                 .max_nodes(limits::STATE_MAX_NODES)
                 .create()
                 .map_err(|e| create_err(&name)(format!("{e:?}")))?;
@@ -214,9 +224,10 @@ impl<S: Service> ChainBackend for IoxChain<S> {
 
 /// One robot's iceoryx2 ports.
 pub(super) struct IoxPort<S: Service> {
-    // Field order is drop order: ports first, the node last.
-    publisher: Publisher<S, AgentState, ()>,
-    subscribers: [Option<Subscriber<S, AgentState, ()>>; 2],
+    // Field order is drop order: entries and ports first, the node last.
+    own: [EntryHandleMut<S, u64, AgentState>; 2],
+    _writer: Writer<S, u64>,
+    links: [Option<Link<S>>; 2],
     listener: Listener<S>,
     notifiers: [Option<Notifier<S>>; 2],
     agent: usize,
@@ -228,12 +239,55 @@ fn open_state<S: Service>(
     node: &Node<S>,
     of: usize,
     agent: usize,
-) -> Result<PubSubFactory<S, AgentState, ()>, TransportError> {
+) -> Result<BlackboardFactory<S, u64>, TransportError> {
     let name = names::state_service(of);
     node.service_builder(&service_name(&name)?)
-        .publish_subscribe::<AgentState>()
+        .blackboard_opener::<u64>()
         .open()
         .map_err(|e| open_err(&name, agent)(format!("{e:?}")))
+}
+
+/// The read side of one neighbour's state service, as a queue of its steps: `receive`
+/// hands out each step once, oldest first, from `next` on.
+struct Link<S: Service> {
+    entries: [EntryHandle<S, u64, AgentState>; 2],
+    _reader: Reader<S, u64>,
+    /// The next step to hand out.
+    next: u64,
+}
+
+impl<S: Service> Link<S> {
+    fn open(node: &Node<S>, other: usize, agent: usize, next: u64) -> Result<Link<S>, TransportError> {
+        let name = names::state_service(other);
+        let reader = open_state(node, other, agent)?
+            .reader_builder()
+            .create()
+            .map_err(|e| port_err("reader", &name, Some(agent))(format!("{e:?}")))?;
+        let entry = |key: u64| {
+            reader.entry::<AgentState>(&key).map_err(|e| port_err("reader entry", &name, Some(agent))(format!("{e:?}")))
+        };
+        let entries = [entry(STATE_KEYS[0])?, entry(STATE_KEYS[1])?];
+        Ok(Link { entries, _reader: reader, next })
+    }
+
+    /// The oldest step from `next` on that the entries hold.
+    fn peek(&self) -> Option<AgentState> {
+        // Lockstep: the entry of `next`'s parity holds `next` or, not yet written, an
+        // older step. Else (paced mode, where a neighbour runs ahead) the older of the
+        // two new ones.
+        let first = *self.entries[(self.next % 2) as usize].get();
+        if first.step == self.next {
+            return Some(first);
+        }
+        let second = *self.entries[((self.next + 1) % 2) as usize].get();
+        [first, second].into_iter().filter(|s| s.step != NO_STEP && s.step >= self.next).min_by_key(|s| s.step)
+    }
+
+    fn take(&mut self) -> Option<AgentState> {
+        let s = self.peek()?;
+        self.next = s.step + 1;
+        Some(s)
+    }
 }
 
 fn open_event<S: Service>(node: &Node<S>, name: &str, agent: usize) -> Result<EventFactory<S>, TransportError> {
@@ -245,31 +299,30 @@ impl<S: Service> IoxPort<S> {
         let events = domain.events;
         let node = create_node::<S>(domain, &format!("wc-agent-{agent}"), Some(agent))?;
 
-        let own_state = open_state(&node, agent, agent)?;
-        let publisher = own_state
-            .publisher_builder()
-            .max_loaned_samples(1)
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
+        let own_name = names::state_service(agent);
+        let writer = open_state(&node, agent, agent)?
+            .writer_builder()
             .create()
-            .map_err(|e| port_err("publisher", &names::state_service(agent), Some(agent))(format!("{e:?}")))?;
+            .map_err(|e| port_err("writer", &own_name, Some(agent))(format!("{e:?}")))?;
+        let entry = |key: u64| {
+            writer
+                .entry::<AgentState>(&key)
+                .map_err(|e| port_err("writer entry", &own_name, Some(agent))(format!("{e:?}")))
+        };
+        let own = [entry(STATE_KEYS[0])?, entry(STATE_KEYS[1])?];
         let own_wake_name = names::wake_service(agent, events);
         let listener = open_event(&node, &own_wake_name, agent)?
             .listener_builder()
             .create()
             .map_err(|e| port_err("listener", &own_wake_name, Some(agent))(format!("{e:?}")))?;
 
-        let mut subscribers = [None, None];
+        let mut links = [None, None];
         let mut notifiers = [None, None];
         for side in [Side::Left, Side::Right] {
             let Some(other) = neighbour_of(agent, n_agents, side) else {
                 continue;
             };
-            let subscriber = open_state(&node, other, agent)?
-                .subscriber_builder()
-                .buffer_size(limits::STATE_BUFFER)
-                .create()
-                .map_err(|e| port_err("subscriber", &names::state_service(other), Some(agent))(format!("{e:?}")))?;
-            subscribers[side.index()] = Some(subscriber);
+            links[side.index()] = Some(Link::open(&node, other, agent, 0)?);
 
             // The neighbour learns from the id which side woke it: we are its right
             // neighbour if it is our left one.
@@ -290,7 +343,7 @@ impl<S: Service> IoxPort<S> {
         // A robot spawns nothing today, but must not leak the run's descriptors if it does.
         fs::set_cloexec_on_domain_fds(&domain.prefix);
 
-        Ok(IoxPort { publisher, subscribers, listener, notifiers, agent, events, _node: node })
+        Ok(IoxPort { own, _writer: writer, links, listener, notifiers, agent, events, _node: node })
     }
 }
 
@@ -310,11 +363,11 @@ fn report_ready<S: Service>(node: &Node<S>, agent: usize, events: super::EventMe
 
 impl<S: Service> PortBackend for IoxPort<S> {
     fn has_neighbour(&self, side: Side) -> bool {
-        self.subscribers[side.index()].is_some()
+        self.links[side.index()].is_some()
     }
 
-    fn send(&mut self, state: &AgentState) -> Result<usize, String> {
-        self.publisher.send_copy(*state).map_err(|e| format!("{e:?}"))
+    fn send(&mut self, state: &AgentState) {
+        self.own[(state.step % 2) as usize].update_with_copy(*state);
     }
 
     fn notify_neighbours(&mut self) -> Result<(), String> {
@@ -324,13 +377,9 @@ impl<S: Service> PortBackend for IoxPort<S> {
         Ok(())
     }
 
-    fn rebind(&mut self, side: Side, other: usize) -> Result<(), TransportError> {
+    fn rebind(&mut self, side: Side, other: usize, from_step: u64) -> Result<(), TransportError> {
         let agent = self.agent;
-        let subscriber = open_state(&self._node, other, agent)?
-            .subscriber_builder()
-            .buffer_size(limits::STATE_BUFFER)
-            .create()
-            .map_err(|e| port_err("subscriber", &names::state_service(other), Some(agent))(format!("{e:?}")))?;
+        let link = Link::open(&self._node, other, agent, from_step)?;
         let id = match side {
             Side::Left => WAKE_FROM_RIGHT,
             Side::Right => WAKE_FROM_LEFT,
@@ -341,13 +390,13 @@ impl<S: Service> PortBackend for IoxPort<S> {
             .default_event_id(id)
             .create()
             .map_err(|e| port_err("notifier", &wake_name, Some(agent))(format!("{e:?}")))?;
-        self.subscribers[side.index()] = Some(subscriber);
+        self.links[side.index()] = Some(link);
         self.notifiers[side.index()] = Some(notifier);
         Ok(())
     }
 
     fn has_samples(&self, side: Side) -> bool {
-        self.subscribers[side.index()].as_ref().is_some_and(|s| s.has_samples().unwrap_or(true))
+        self.links[side.index()].as_ref().is_some_and(|l| l.peek().is_some())
     }
 
     fn notify_side(&mut self, side: Side) -> Result<(), String> {
@@ -358,14 +407,7 @@ impl<S: Service> PortBackend for IoxPort<S> {
     }
 
     fn receive(&mut self, side: Side) -> Result<Option<AgentState>, String> {
-        let Some(subscriber) = &self.subscribers[side.index()] else {
-            return Ok(None);
-        };
-        match subscriber.receive() {
-            Ok(Some(sample)) => Ok(Some(*sample.payload())),
-            Ok(None) => Ok(None),
-            Err(e) => Err(format!("{e:?}")),
-        }
+        Ok(self.links[side.index()].as_mut().and_then(Link::take))
     }
 
     fn timed_wait(&mut self, timeout: Duration) -> Result<bool, WaitError> {

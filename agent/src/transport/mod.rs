@@ -7,7 +7,7 @@
 //! * [`ChainServices`]: created by the orchestrator *before* any robot process is spawned;
 //!   owns every service of the run, receives the robots' readiness reports
 //!   ([`ChainServices::wait_ready`]) and wakes robots ([`ChainServices::notify`]).
-//! * [`Port`]: one robot's ports: its state publisher, subscribers to both neighbours'
+//! * [`Port`]: one robot's ports: the writer of its state, readers of both neighbours'
 //!   states, a listener on its own wake event and notifiers to its neighbours' wake events.
 //! * [`cleanup_dead_nodes`] / [`cleanup_stale_domains`] / [`remove_domain_if_last`]:
 //!   removal of what dead processes left, through iceoryx2's own dead-node cleanup (never
@@ -17,12 +17,26 @@
 //!
 //! | service name         | pattern | used by                                                    |
 //! |----------------------|---------|------------------------------------------------------------|
-//! | `wc/state/<j>`       | pub-sub | robot j publishes, j-1 and j+1 subscribe                   |
+//! | `wc/state/<j>`       | blackboard | robot j writes, j-1 and j+1 read                        |
 //! | `wc/wake[-sem]/<j>`  | event   | robot j listens; j-1, j+1 and the orchestrator notify      |
 //! | `wc/ready[-sem]`     | event   | orchestrator listens; robot j notifies once, event id = j  |
 //!
 //! All are created by [`ChainServices::create`]; `-sem` marks the semaphore flavour (see
 //! [`EventMechanism`]), so that processes disagreeing about it fail with `DoesNotExist`.
+//!
+//! # Why the states are blackboards, not publish-subscribe
+//!
+//! A state service is an iceoryx2 blackboard with two entries, one per step parity
+//! (`iox::STATE_KEYS`): the writer copies its state into the entry of its step's parity,
+//! a reader copies it out (iceoryx2's lock-free single-writer cell, a seqlock-style read).
+//! With publish-subscribe every step cost a sample loan (an allocation), the
+//! subscribers' connection checks on every `receive` (also an empty one), chunk
+//! reclamation and per-connection queues, all in cold caches after a context switch:
+//! most of a robot's user-space time per step (profile in the README, issue #11). Two
+//! entries suffice because lockstep keeps a robot at most one step ahead of each
+//! neighbour: it overwrites the entry of step k (with k+2) only after it had the
+//! neighbours' step k+1, which they published after reading its step k. [`Port::receive`]
+//! still hands out each step once, oldest first, so the callers see a queue of depth two.
 //!
 //! # Start-up protocol (no polling, no race)
 //!
@@ -30,15 +44,10 @@
 //! 2. It spawns the robots; each calls [`Port::open`], which only *opens* services, creates
 //!    all of the robot's ports and then reports "ready" (event id = robot index).
 //! 3. The orchestrator blocks in [`ChainServices::wait_ready`] until every robot reported.
-//!    From then on every sample that is published reaches its subscribers: a publisher
-//!    connects to all registered subscribers on each send (iceoryx2 calls
-//!    `update_connections` inside `send`), a notifier to all registered listeners on each
-//!    notify, so no explicit `update_connections` is needed.
+//!    From then on every notify reaches its listener (a notifier connects to all
+//!    registered listeners on each notify). A state entry is readable as soon as it is
+//!    written, whoever opened the service when.
 //! 4. It releases the chain with [`ChainServices::notify`].
-//!
-//! Samples published *before* both neighbours' ports exist are lost (the state services
-//! keep no history, on purpose: a late subscriber must never see a stale step). This is
-//! what the ready barrier is for.
 //!
 //! # Files (all named `<prefix>...`, prefix `wc_<tag>_`; root `/dev/shm/wc-iox2/`, see `names::ROOT_DIR`)
 //!
@@ -47,8 +56,8 @@
 //! * per node: `nodes/<prefix><node-id>.node_monitor{,_owner_lock,_context}` (liveness
 //!   lock files) and a directory `nodes/<node-id>/` holding `<prefix>node.details`, one
 //!   `.service_tag` per opened service and one `.port_tag` per port;
-//! * per publisher: `/dev/shm/<prefix>..._<port-id>.data` (sample pool); per connected
-//!   publisher/subscriber pair: `/dev/shm/<prefix>..._<pub>_<sub>.connection`;
+//! * per state service (created with it by the orchestrator, mapped by its readers and
+//!   writer): the blackboard's entry management and payload segments in `/dev/shm`;
 //! * per listener: `/dev/shm/<prefix>..._<id>.event_mgmt` (event state, and for the
 //!   semaphore flavour the semaphore) plus, socket flavour only, a unix socket
 //!   `<prefix><listener-id>.event` directly in the root;
@@ -59,9 +68,8 @@
 //! # File descriptors
 //!
 //! iceoryx2 keeps about two descriptors per opened service (static file, dynamic shm),
-//! one per port (port tag), four per node, plus one per data segment, connection,
-//! listener state and socket. Measured: an interior robot holds about 33 after the first
-//! exchange, the orchestrator about `4 n + 6` (+2 per robot it notifies). iceoryx2 opens most of them *without*
+//! one per port (port tag), four per node, plus one per blackboard segment, listener
+//! state and socket. iceoryx2 opens most of them *without*
 //! `O_CLOEXEC`; this module marks them close-on-exec (see `fs::set_cloexec_on_domain_fds`)
 //! so that robots do not inherit the orchestrator's `4 n` descriptors.
 
@@ -111,27 +119,16 @@ impl EventMechanism {
 }
 
 /// The limits every service of a run is created with. They are derived from the chain
-/// structure: each state has one publisher (its robot) and two readers (the neighbours),
-/// each wake event one listener (its robot) and three notifiers (the neighbours and the
-/// orchestrator); one spare port and node each for a supervisor or recorder.
+/// structure: each state has one writer (its robot; blackboards allow one) and two readers
+/// (the neighbours), each wake event one listener (its robot) and three notifiers (the
+/// neighbours and the orchestrator); spares for a bridge partner, a cut's relay, and a
+/// dead robot's ports until they are cleaned up.
 pub mod limits {
-    /// Publishers per state service: the robot itself.
-    pub const STATE_MAX_PUBLISHERS: usize = 1;
-    /// Subscribers per state service: two neighbours and one spare (recorder).
-    pub const STATE_MAX_SUBSCRIBERS: usize = 4;
-    /// Samples a subscriber can hold unread. Lockstep keeps neighbours at most one step
-    /// apart, so at most two samples are ever unread per link; four leaves margin. The
-    /// buffer never overflows silently: safe overflow is off and the publisher discards the
-    /// *new* sample for a full subscriber (counted in [`super::PortStats::undelivered`]),
-    /// so a neighbour that stopped reading shows up as a wait timeout, not as a step it
-    /// never saw.
-    pub const STATE_BUFFER: usize = 4;
-    /// No history: a late subscriber must not get a stale step (see the ready barrier).
-    pub const STATE_HISTORY: usize = 0;
-    /// [`super::Port::receive`] copies the payload out and releases the sample at once.
-    pub const STATE_MAX_BORROWED: usize = 2;
-    /// Nodes per state service: orchestrator, robot, two neighbours, one spare.
-    pub const STATE_MAX_NODES: usize = 6;
+    /// Readers per state service: two neighbours, a bridge partner, spares.
+    pub const STATE_MAX_READERS: usize = 6;
+    /// Nodes per state service: orchestrator, robot, two neighbours, bridge partners and
+    /// a relay, one spare.
+    pub const STATE_MAX_NODES: usize = 8;
     /// Listeners per wake service: the robot itself.
     pub const WAKE_MAX_LISTENERS: usize = 1;
     /// Notifiers per wake service: two neighbours, the orchestrator, one spare.
@@ -414,10 +411,6 @@ fn neighbour_of(agent: usize, n_agents: usize, side: Side) -> Option<usize> {
 pub struct PortStats {
     /// Samples published.
     pub published: u64,
-    /// Publishes that reached fewer subscribers than this robot has neighbours (a
-    /// neighbour is not connected, has exited, or has a full buffer because it stopped
-    /// reading). Expected only for the last step(s) of a run, when neighbours finish.
-    pub undelivered: u64,
     /// Samples received from both sides.
     pub received: u64,
     /// [`Port::wait`] calls that were woken by a notification.
@@ -433,7 +426,6 @@ pub struct PortStats {
 pub struct Port {
     agent: usize,
     n_agents: usize,
-    neighbours: usize,
     stats: PortStats,
     backend: Box<dyn PortBackend>,
 }
@@ -460,9 +452,7 @@ impl Port {
             EventMechanism::UnixDatagram => Box::new(IoxPort::<Svc>::open(domain, agent, n_agents)?),
             EventMechanism::Semaphore => Box::new(IoxPort::<SemaphoreService>::open(domain, agent, n_agents)?),
         };
-        let neighbours =
-            [Side::Left, Side::Right].into_iter().filter(|&s| neighbour_of(agent, n_agents, s).is_some()).count();
-        Ok(Port { agent, n_agents, neighbours, stats: PortStats::default(), backend })
+        Ok(Port { agent, n_agents, stats: PortStats::default(), backend })
     }
 
     /// This robot's index.
@@ -487,10 +477,9 @@ impl Port {
 
     /// Publishes this robot's state, then wakes both neighbours.
     ///
-    /// A sample that cannot be delivered to a neighbour (it is gone, or its buffer is full
-    /// because it stopped reading) is not an error here (the neighbour of a robot that
-    /// finished its run is gone by design); it is counted in [`PortStats::undelivered`],
-    /// and the robot that misses it fails its own bounded wait.
+    /// The state goes into the entry of its step's parity (see `iox::STATE_KEYS`):
+    /// neighbours read it whenever they look, also after this robot exited. A neighbour
+    /// that fell two steps behind would miss a step, which lockstep rules out.
     pub fn publish(&mut self, state: &AgentState) -> Result<(), TransportError> {
         self.publish_quiet(state)?;
         self.backend.notify_neighbours().map_err(|detail| TransportError::Notify { agent: self.agent, detail })
@@ -500,15 +489,8 @@ impl Port {
     /// neighbour needs a wake (see `agent::process`: a neighbour is woken only when this
     /// sample completes what it is waiting for).
     pub fn publish_quiet(&mut self, state: &AgentState) -> Result<(), TransportError> {
-        let delivered = self.backend.send(state).map_err(|detail| TransportError::Send {
-            agent: self.agent,
-            step: state.step,
-            detail,
-        })?;
+        self.backend.send(state);
         self.stats.published += 1;
-        if delivered < self.neighbours {
-            self.stats.undelivered += 1;
-        }
         Ok(())
     }
 
@@ -517,14 +499,14 @@ impl Port {
         self.backend.has_samples(side)
     }
 
-    /// Re-point this robot's `side` ports (subscriber and notifier) at robot `other`: the
-    /// `bridge` loss policy links the two robots around a lost one. Samples `other`
-    /// published before this call are not received (the caller re-synchronises).
-    pub fn rebind(&mut self, side: Side, other: usize) -> Result<(), TransportError> {
+    /// Re-point this robot's `side` ports (reader and notifier) at robot `other`: the
+    /// `bridge` loss policy links the two robots around a lost one. `other`'s steps from
+    /// `from_step` on are received (the step the two re-synchronise at).
+    pub fn rebind(&mut self, side: Side, other: usize, from_step: u64) -> Result<(), TransportError> {
         if other >= self.n_agents {
             return Err(TransportError::NoSuchAgent { agent: other, n_agents: self.n_agents });
         }
-        self.backend.rebind(side, other)
+        self.backend.rebind(side, other, from_step)
     }
 
     /// Wakes the neighbour on `side` (no-op if there is none).
@@ -532,8 +514,9 @@ impl Port {
         self.backend.notify_side(side).map_err(|detail| TransportError::Notify { agent: self.agent, detail })
     }
 
-    /// The oldest unread sample from the neighbour on `side`; `Ok(None)` if there is none
-    /// or the robot has no neighbour there. Samples are copied out; nothing is borrowed.
+    /// The oldest unread step from the neighbour on `side` (each step once, in order, of
+    /// the last two it wrote); `Ok(None)` if there is none or the robot has no neighbour
+    /// there. Samples are copied out; nothing is borrowed.
     pub fn receive(&mut self, side: Side) -> Result<Option<AgentState>, TransportError> {
         let r =
             self.backend.receive(side).map_err(|detail| TransportError::Receive { agent: self.agent, side, detail })?;

@@ -137,15 +137,8 @@ fn run_chain_agent(
     let stats = port.stats();
     let bits: Vec<String> =
         state.position.iter().chain(&state.velocity).map(|v| format!("{:016x}", v.to_bits())).collect();
-    let line = format!(
-        "{} {} {} wakes={} timeouts={} undelivered={}\n",
-        agent,
-        state.step,
-        bits.join(" "),
-        stats.wakes,
-        stats.timeouts,
-        stats.undelivered
-    );
+    let line =
+        format!("{} {} {} wakes={} timeouts={}\n", agent, state.step, bits.join(" "), stats.wakes, stats.timeouts);
     std::fs::write(out, line).map_err(|e| ChildError::Other(e.to_string()))?;
     Ok(())
 }

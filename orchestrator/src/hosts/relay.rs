@@ -278,7 +278,8 @@ fn relay(
                 cut.tx.send_msg(&notice).map_err(|e| what(&e))?;
                 match bridge_to {
                     Some(p) => {
-                        port.rebind(ends.towards(), p).map_err(|e| what(&e))?;
+                        // From the step the two bridge at: `local`'s first unpublished one.
+                        port.rebind(ends.towards(), p, after - 1).map_err(|e| what(&e))?;
                         ends.local = p;
                         ends.bridged_sent = 0;
                     }
@@ -341,7 +342,8 @@ fn relay(
                     // Play `p` from now on: its port, linked to our robot, is there before
                     // our robot can see the loss and rebind to it.
                     let mut p_port = Port::open(&domain, p, spec.n_agents).map_err(|e| what(&e))?;
-                    p_port.rebind(ends.towards(), ends.local).map_err(|e| what(&e))?;
+                    // From the bridge step: the remote robot's first unpublished one.
+                    p_port.rebind(ends.towards(), ends.local, after.saturating_sub(1)).map_err(|e| what(&e))?;
                     board.slot(p).wait_mask.store(wait::ANY, Ordering::SeqCst);
                     port = p_port;
                     board.slot(ends.local).bridge_to[ends.ls].store(p as u64 + 1, Ordering::SeqCst);
