@@ -29,6 +29,15 @@ pub struct NeighbourView {
     pub spacing: f64,
 }
 
+impl NeighbourView {
+    /// A neighbour whose content of this step was heard: its position and published
+    /// velocity, on a link `spacing` long.
+    #[inline(always)]
+    pub fn heard(position: Vec3, velocity: Vec3, spacing: f64) -> NeighbourView {
+        NeighbourView { position, velocity: Some(velocity), staleness: 0, spacing }
+    }
+}
+
 /// Everything a follower law may use at step k: no IO, no clock, no global state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sensed {

@@ -29,6 +29,13 @@ impl Windows {
         });
         Windows { arrive_step: (t_arrive_secs / dt_secs).round() as u64, bounds }
     }
+
+    /// Whether the error at `step` is accounted: the arrival step, or a step inside a
+    /// window (the same at every agent: a chain stepped in one loop asks once a step).
+    #[inline]
+    pub fn wants(&self, step: u64) -> bool {
+        step == self.arrive_step || self.bounds.iter().any(|b| step >= b[0] && step <= b[1])
+    }
 }
 
 /// Max and sum of squares over the samples of one window.
@@ -82,6 +89,18 @@ impl AgentMetrics {
     /// Account for the agent's state at `step`.
     #[inline]
     pub fn observe(&mut self, w: &Windows, step: u64, position: [f64; 3], target: [f64; 3], accel: [f64; 3]) {
+        self.observe_error(w, step, position, target);
+        self.accel_max = self.accel_max.max(norm(accel));
+        self.last_step = step;
+    }
+
+    /// The error part of [`AgentMetrics::observe`]: at the arrival step and in the
+    /// windows (nothing at any other step, see [`Windows::wants`]).
+    #[inline]
+    pub fn observe_error(&mut self, w: &Windows, step: u64, position: [f64; 3], target: [f64; 3]) {
+        if !w.wants(step) {
+            return;
+        }
         let e = norm(std::array::from_fn(|i| position[i] - target[i]));
         if step == w.arrive_step {
             self.at_arrival = e;
@@ -91,14 +110,47 @@ impl AgentMetrics {
                 acc.add(e);
             }
         }
-        self.accel_max = self.accel_max.max(norm(accel));
-        self.last_step = step;
+    }
+
+    /// The effort part of [`AgentMetrics::observe`] over a stretch of steps at once,
+    /// `peak` being the [`PeakSq`] of their accelerations, and `last_step` the stretch's
+    /// last step: the same numbers as observing each step.
+    #[inline]
+    pub fn observe_effort(&mut self, peak: PeakSq, last_step: u64) {
+        self.accel_max = self.accel_max.max(peak.peak());
+        self.last_step = last_step;
+    }
+}
+
+/// The peak `|a|` over a stretch of steps, kept as the peak of `|a|^2`: one square root
+/// at the end instead of one a step, and the same bits as `max` over the norms, since the
+/// square root is monotone and correctly rounded (`sqrt(max(p, q)) = max(sqrt p, sqrt q)`,
+/// NaNs ignored by `max` alike).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PeakSq(f64);
+
+impl PeakSq {
+    #[inline(always)]
+    pub fn add(&mut self, v: [f64; 3]) {
+        self.0 = self.0.max(norm_sq(v));
+    }
+
+    /// `max |a|` so far (0 before any sample).
+    #[inline]
+    pub fn peak(self) -> f64 {
+        self.0.sqrt()
     }
 }
 
 #[inline]
 pub fn norm(v: [f64; 3]) -> f64 {
-    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+    norm_sq(v).sqrt()
+}
+
+/// `|v|^2`, the square [`norm`] takes the root of.
+#[inline(always)]
+pub fn norm_sq(v: [f64; 3]) -> f64 {
+    v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
 }
 
 /// The chain's figures, combined from per-agent accounting in agent order.

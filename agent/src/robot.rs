@@ -117,11 +117,95 @@ pub struct Published {
 /// Whether a sample's content may reach the law: finite, plausible, not flagged corrupt.
 #[inline]
 pub fn usable(s: &AgentState) -> bool {
-    // `|v| <= PLAUSIBLE_ABS` is false for NaN and the infinities: one test a component,
-    // all six without branching.
-    let plausible =
-        |v: &[f64; 3]| (v[0].abs() <= PLAUSIBLE_ABS) & (v[1].abs() <= PLAUSIBLE_ABS) & (v[2].abs() <= PLAUSIBLE_ABS);
     (s.flags & flags::CORRUPT == 0) & plausible(&s.position) & plausible(&s.velocity)
+}
+
+/// The content part of [`usable`]: every component finite and plausible.
+/// `|v| <= PLAUSIBLE_ABS` is false for NaN and the infinities: one test a component,
+/// all three without branching.
+#[inline(always)]
+pub fn plausible(v: &[f64; 3]) -> bool {
+    (v[0].abs() <= PLAUSIBLE_ABS) & (v[1].abs() <= PLAUSIBLE_ABS) & (v[2].abs() <= PLAUSIBLE_ABS)
+}
+
+/// A robot's constants as its law sees them; [`LawFrame::sensed`] puts a step's
+/// [`Sensed`] together.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LawFrame {
+    pub index: usize,
+    pub dt: f64,
+    /// `h = 1/(N-1)`.
+    pub h: f64,
+    /// `K = (c/h)^2`.
+    pub gain: f64,
+}
+
+impl LawFrame {
+    pub fn new(index: usize, n_agents: usize, dt_secs: f64, gain: f64) -> LawFrame {
+        LawFrame { index, dt: dt_secs, h: 1.0 / (n_agents as f64 - 1.0), gain }
+    }
+
+    /// What the law knows at step k (the one place a [`Sensed`] is made): `forcing` of
+    /// the leg in charge at k-1 (or of the bridged link), `target` of the leg at k (see
+    /// [`step_legs`]), own position `x_k` and undamped half-step velocity, the neighbours.
+    #[inline(always)]
+    pub fn sensed(
+        &self,
+        k: u64,
+        forcing: Vec3,
+        target: Vec3,
+        me: Vec3,
+        v_half: Vec3,
+        nb: [NeighbourView; 2],
+    ) -> Sensed {
+        Sensed {
+            index: self.index,
+            step: k,
+            t_secs: k as f64 * self.dt,
+            h: self.h,
+            gain: self.gain,
+            forcing,
+            target,
+            position: me,
+            v_half,
+            left: nb[LEFT],
+            right: nb[RIGHT],
+        }
+    }
+}
+
+/// The legs of step k, `(leg in charge at k-1, leg in charge at k)`, from `leg_at`: the
+/// kick into `v_k` uses the first's forcing, the accounting the second's target, and when
+/// they differ (a hand-over at k) the acceleration kept for the next drift is the
+/// second's ([`complete_follower`]).
+#[inline(always)]
+pub fn step_legs(k: u64, leg_at: impl Fn(u64) -> usize) -> (usize, usize) {
+    (leg_at(k.saturating_sub(1)), leg_at(k))
+}
+
+/// A follower's completion of step k from what it measured (`s`), the one copy of it:
+/// the law's acceleration `a_k`, through `actuate` (actuator faults; the identity
+/// without), the kick into `v_k` (k > 0; `v` is kept at step 0) from `damped` if the
+/// caller sub-stepped the damping, else from the law's half-step velocity, and at a
+/// hand-over (`next_forcing`: the new leg's forcing) the acceleration the next drift
+/// uses. Returns `(v_k, a)`.
+#[inline(always)]
+pub fn complete_follower<L: FollowerLaw + ?Sized>(
+    law: &L,
+    s: &Sensed,
+    v: Vec3,
+    dt: f64,
+    damped: Option<Vec3>,
+    actuate: impl FnOnce(Vec3) -> Vec3,
+    next_forcing: Option<Vec3>,
+) -> (Vec3, Vec3) {
+    let a = actuate(law.acceleration(s));
+    let v = if s.step > 0 { kick(damped.unwrap_or_else(|| law.half_step_velocity(s)), a, dt) } else { v };
+    let kept = match next_forcing {
+        None => a,
+        Some(forcing) => law.acceleration(&Sensed { forcing, ..*s }),
+    };
+    (v, kept)
 }
 
 /// The law as the kernel calls it: the reference law directly (its calls inline into the
@@ -139,7 +223,9 @@ impl KernelLaw {
             None => KernelLaw::Custom(law),
         }
     }
+}
 
+impl FollowerLaw for KernelLaw {
     #[inline(always)]
     fn acceleration(&self, s: &Sensed) -> Vec3 {
         match self {
@@ -163,11 +249,8 @@ impl KernelLaw {
 pub struct Robot {
     law: KernelLaw,
     role: Role,
-    index: usize,
+    frame: LawFrame,
     run_id: u64,
-    h: f64,
-    dt: f64,
-    gain: f64,
     windows: Windows,
     legs: Vec<(u64, LegParams)>,
     /// Whether this robot has any step-exact fault (else the fault hooks are skipped).
@@ -203,7 +286,7 @@ struct Cold {
 impl std::fmt::Debug for Robot {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Robot")
-            .field("index", &self.index)
+            .field("index", &self.frame.index)
             .field("role", &self.role)
             .field("state", &self.state)
             .finish()
@@ -219,7 +302,8 @@ impl Robot {
 
     pub fn with_law(p: RobotParams, law: BoxedLaw) -> Robot {
         let state = State::from(p.start);
-        let h = 1.0 / (p.n_agents as f64 - 1.0);
+        let frame = LawFrame::new(p.index, p.n_agents, p.dt_secs, p.gain);
+        let h = frame.h;
         let none = NeighbourView { position: state.x, velocity: None, staleness: 0, spacing: 1.0 };
         let mut legs = p.legs;
         if legs.is_empty() {
@@ -229,11 +313,8 @@ impl Robot {
             law: KernelLaw::new(law),
             left_seen: state.x,
             role: Role::of(p.index, p.n_agents),
-            index: p.index,
+            frame,
             run_id: p.run_id,
-            h,
-            dt: p.dt_secs,
-            gain: p.gain,
             windows: p.windows,
             faulty: !p.faults.is_empty(),
             cold: Box::new(Cold {
@@ -270,7 +351,7 @@ impl Robot {
         self.role
     }
     pub fn index(&self) -> usize {
-        self.index
+        self.frame.index
     }
     /// The state of the last completed step (`x_k`, `v_k`, `a_k`).
     #[inline]
@@ -304,7 +385,7 @@ impl Robot {
     /// Bridge policy: from now on the neighbour on `side` is robot `other` (over a lost
     /// one): the link is `|other - index|` long, and the law becomes the spaced one.
     pub fn bridge(&mut self, side: usize, other: usize) {
-        self.spacing[side] = other.abs_diff(self.index) as f64;
+        self.spacing[side] = other.abs_diff(self.frame.index) as f64;
     }
 
     /// Step k's message. For k > 0 this first moves the robot from step k-1 to step k:
@@ -313,13 +394,13 @@ impl Robot {
     pub fn outgoing(&mut self, k: u64, replay: impl FnOnce() -> Kinematics) -> Published {
         if k > 0 {
             match self.role {
-                Role::Follower => (self.state.x, self.v_half) = drift(&self.state, self.dt),
+                Role::Follower => (self.state.x, self.v_half) = drift(&self.state, self.frame.dt),
                 // From its own and its neighbour's step-(k-1) positions only, once step
                 // k-1 >= the switch step.
                 Role::Leader { side: RIGHT } if self.cold.feedback.absorbing && k > self.cold.feedback.from_step => {
                     let fb = &self.cold.feedback;
                     let left = self.left_seen;
-                    self.state = absorbing_step(fb.c_over_h, self.dt, &self.state, left, fb.absorb_offset.into());
+                    self.state = absorbing_step(fb.c_over_h, self.frame.dt, &self.state, left, fb.absorb_offset.into());
                 }
                 Role::Leader { .. } => self.state = replay().into(),
             }
@@ -329,11 +410,11 @@ impl Robot {
             Role::Follower => self.v_half,
         };
         if !self.faulty {
-            let msg = AgentState::new(self.run_id, self.index as u32, k, self.state.x.into(), velocity.into());
+            let msg = AgentState::new(self.run_id, self.frame.index as u32, k, self.state.x.into(), velocity.into());
             return Published { msg, crash_after: false };
         }
         let out = self.cold.faults.outgoing(k, self.state.x.into(), velocity.into());
-        let mut msg = AgentState::new(self.run_id, self.index as u32, k, out.position, out.velocity);
+        let mut msg = AgentState::new(self.run_id, self.frame.index as u32, k, out.position, out.velocity);
         if out.drop_left {
             msg.flags |= flags::DROP_LEFT;
         }
@@ -394,8 +475,7 @@ impl Robot {
                 Some(m) => {
                     let p = Vec3::from(m.position);
                     self.last_valid[s] = Some((k, p));
-                    view[s].position = p;
-                    view[s].velocity = Some(m.velocity.into());
+                    view[s] = NeighbourView::heard(p, m.velocity.into(), self.spacing[s]);
                 }
                 None => {
                     // Hold the last valid position (before any valid one: zero offset).
@@ -405,7 +485,7 @@ impl Robot {
                 }
             }
         }
-        let (leg_prev, leg_now) = (self.leg_at(k.saturating_sub(1)), self.leg_at(k));
+        let (leg_prev, leg_now) = step_legs(k, |k| self.leg_at(k));
         // The kick into v_k uses the forcing of the leg in charge at k-1 (at a hand-over
         // the acceleration kept for the next drift is the new leg's, in `finish`).
         let forcing = match (self.spacing[LEFT] > 1.0, self.spacing[RIGHT] > 1.0) {
@@ -415,19 +495,7 @@ impl Robot {
             (false, true) => self.cold.bridge_forcing[1],
             (true, true) => self.cold.bridge_forcing[2],
         };
-        let mut sensed = Sensed {
-            index: self.index,
-            step: k,
-            t_secs: k as f64 * self.dt,
-            h: self.h,
-            gain: self.gain,
-            forcing,
-            target: self.legs[leg_now].1.target.into(),
-            position: me,
-            v_half: self.v_half,
-            left: view[LEFT],
-            right: view[RIGHT],
-        };
+        let mut sensed = self.frame.sensed(k, forcing, self.legs[leg_now].1.target.into(), me, self.v_half, view);
         if self.role == Role::Follower && self.faulty && self.cold.faults.has_sensor_noise() {
             let noisy = |f: &mut RobotFaults, nb: Vec3| Vec3::from(f.sense(k, me.into(), nb.into()));
             sensed.left.position = noisy(&mut self.cold.faults, view[LEFT].position);
@@ -461,20 +529,14 @@ impl Robot {
 
     #[inline]
     fn finish_with(&mut self, sensed: &Sensed, k: u64, v_half: Option<Vec3>) -> Kinematics {
-        let (leg_prev, leg_now) = (self.leg_at(k.saturating_sub(1)), self.leg_at(k));
+        debug_assert_eq!(sensed.step, k, "finish the step that was sensed");
+        let (leg_prev, leg_now) = step_legs(k, |k| self.leg_at(k));
         if self.role == Role::Follower {
-            let a = self.law.acceleration(sensed);
-            let a = if self.faulty { Vec3::from(self.cold.faults.actuate(k, a.into())) } else { a };
-            if k > 0 {
-                let vh = v_half.unwrap_or_else(|| self.law.half_step_velocity(sensed));
-                self.state.v = kick(vh, a, self.dt);
-            }
-            self.state.a = if leg_now == leg_prev {
-                a
-            } else {
-                let s = Sensed { forcing: self.legs[leg_now].1.forcing.into(), ..*sensed };
-                self.law.acceleration(&s)
-            };
+            let next_forcing = (leg_now != leg_prev).then(|| Vec3::from(self.legs[leg_now].1.forcing));
+            let (faulty, faults) = (self.faulty, &mut self.cold.faults);
+            let actuate = |a: Vec3| if faulty { Vec3::from(faults.actuate(k, a.into())) } else { a };
+            (self.state.v, self.state.a) =
+                complete_follower(&self.law, sensed, self.state.v, self.frame.dt, v_half, actuate, next_forcing);
         }
         let target = self.legs[leg_now].1.target;
         self.metrics.observe(&self.windows, k, self.state.x.into(), target, self.state.a.into());
