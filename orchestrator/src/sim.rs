@@ -23,6 +23,8 @@ use wavechain_leader::{End, Plan};
 use crate::record::Recording;
 use crate::setup::Setup;
 
+mod nominal;
+
 /// What a run produced.
 #[derive(Debug)]
 pub struct Outcome {
@@ -161,26 +163,87 @@ pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
 /// lost follower link to each other at that step; under `abort` the run ends before the
 /// crash step. As in the runtime's recording, a lost robot stays at its last recorded
 /// position and keeps the accounting of its last recorded frame.
+///
+/// Two ways of stepping, the same numbers: a run [`nominal::Nominal`] covers (see
+/// [`nominal::law_for`]: no faults, the reference law, at most one damping sub-step)
+/// steps the chain as arrays through the kernel's own functions; every other run, and a
+/// nominal run in which a robot publishes a state its neighbours would refuse (not
+/// finite, not plausible), steps one [`Robot`] per agent with their messages
+/// ([`Chain`]), the latter from step 0 again.
 pub fn simulate_with_faults(setup: &Setup, faults: &[FaultRecord], progress: &mut dyn FnMut(u64)) -> Outcome {
     if setup.scenario.integrator == Integrator::Rk4 {
         return simulate_rk4(setup, progress);
     }
     let started = Instant::now();
-    let mut chain = Chain::new(setup, faults);
+    // A run started again reports only the steps past those it reached.
+    let mut reached = 0;
+    let mut progress = |k: u64| {
+        if k > reached {
+            reached = k;
+            progress(k);
+        }
+    };
+    if let Some(law) = nominal::law_for(setup, faults) {
+        let (outcome, diverged) = run(setup, nominal::Nominal::new(setup, law), started, &mut progress);
+        match diverged {
+            None => return outcome,
+            Some(k) => tracing::debug!("step {k}: a robot publishes an unusable state; the chain of robots runs"),
+        }
+    }
+    run(setup, Chain::new(setup, faults), started, &mut progress).0
+}
+
+/// What a step of a [`Stepper`] leads to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Flow {
+    /// Step done.
+    Go,
+    /// The run ends before this step (a robot crashed under `abort`).
+    Abort,
+    /// The stepper does not cover what happened at this step (its results stop here).
+    Diverged,
+}
+
+/// A way of stepping the chain: the robots of [`Chain`], or the arrays of
+/// [`nominal::Nominal`].
+trait Stepper {
+    /// Step k (every robot publishes, receives and completes it).
+    fn step(&mut self, k: u64, leaders: &Leaders) -> Flow;
+    /// Keep step k's frame if it is recorded.
+    fn observe(&mut self, setup: &Setup, rec: &mut Recording, k: u64);
+    /// Every robot's state at the last step done, in agent order.
+    fn states(&self) -> impl Iterator<Item = Kinematics> + Clone + '_;
+    /// The accounting, per-robot counters and the robots lost, in their order.
+    fn into_parts(self) -> (Vec<AgentMetrics>, Vec<Counters>, Vec<usize>);
+}
+
+/// The run's outer loop around a stepper: recording, leg windows, progress, hand-overs.
+/// The second value is the step a stepper did not cover, if any.
+fn run(
+    setup: &Setup,
+    mut chain: impl Stepper,
+    started: Instant,
+    progress: &mut dyn FnMut(u64),
+) -> (Outcome, Option<u64>) {
     let mut rec = Recording::new(setup);
     let mut leg_windows = LegWindows::new(setup);
     let mut leaders = Leaders::new(setup);
     let every = (setup.steps / 100).max(1);
     let mut steps_done = setup.steps;
+    let mut diverged = None;
     for k in 0..=setup.steps {
-        let crashed = chain.publish(k, &leaders);
-        if !crashed.is_empty() && setup.scenario.on_neighbor_loss == NeighborLoss::Abort {
-            // The runtime ends the run on the death; what every robot completed stays.
-            steps_done = k.saturating_sub(1);
-            break;
+        match chain.step(k, &leaders) {
+            Flow::Go => {}
+            Flow::Abort => {
+                // The runtime ends the run on the death; what every robot completed stays.
+                steps_done = k.saturating_sub(1);
+                break;
+            }
+            Flow::Diverged => {
+                diverged = Some(k);
+                break;
+            }
         }
-        chain.complete(k, &crashed);
-        chain.lose(&crashed, setup.scenario.on_neighbor_loss == NeighborLoss::Bridge);
         chain.observe(setup, &mut rec, k);
         // plan.csv: the plan the leaders replayed at step k (at a hand-over step the new
         // plan only starts with the next step).
@@ -189,16 +252,15 @@ pub fn simulate_with_faults(setup: &Setup, faults: &[FaultRecord], progress: &mu
         }
         let handover = k > 0 && setup.leg_at(k) != setup.leg_at(k - 1);
         if leg_windows.wants(k) {
-            leg_windows.observe(setup, chain.robots.iter().map(|r| r.state().position), k);
+            leg_windows.observe(setup, chain.states().map(|s| s.position), k);
         }
         if k > 0 && k % every == 0 {
             progress(k);
         }
         // A leg takes over at step k: its plan starts from the chain's state at k.
         if handover {
-            let states: Vec<Kinematics> = chain.robots.iter().map(Robot::state).collect();
-            let pos: Vec<[f64; 3]> = states.iter().map(|s| s.position).collect();
-            let vel: Vec<[f64; 3]> = states.iter().map(|s| s.velocity).collect();
+            let pos: Vec<[f64; 3]> = chain.states().map(|s| s.position).collect();
+            let vel: Vec<[f64; 3]> = chain.states().map(|s| s.velocity).collect();
             let leg = setup.leg_at(k);
             match setup.leg_plan(leg, &pos, &vel) {
                 Ok(p) => leaders.hand_over(setup, leg, &p, k),
@@ -210,15 +272,43 @@ pub fn simulate_with_faults(setup: &Setup, faults: &[FaultRecord], progress: &mu
             }
         }
     }
-    Outcome {
+    let final_state = chain.states().collect();
+    let (metrics, counters, lost) = chain.into_parts();
+    let outcome = Outcome {
         recording: rec,
-        metrics: chain.board_metrics(),
+        metrics,
         wall_secs: started.elapsed().as_secs_f64(),
         steps_done,
         legs: leg_windows.errors,
-        final_state: chain.robots.iter().map(Robot::state).collect(),
-        counters: chain.robots.iter().map(Robot::counters).collect(),
-        lost: chain.lost_order,
+        final_state,
+        counters,
+        lost,
+    };
+    (outcome, diverged)
+}
+
+impl Stepper for Chain {
+    fn step(&mut self, k: u64, leaders: &Leaders) -> Flow {
+        let crashed = self.publish(k, leaders);
+        if !crashed.is_empty() && self.loss == NeighborLoss::Abort {
+            return Flow::Abort;
+        }
+        self.complete(k, &crashed);
+        self.lose(&crashed, self.loss == NeighborLoss::Bridge);
+        Flow::Go
+    }
+
+    fn observe(&mut self, setup: &Setup, rec: &mut Recording, k: u64) {
+        Chain::observe(self, setup, rec, k);
+    }
+
+    fn states(&self) -> impl Iterator<Item = Kinematics> + Clone + '_ {
+        self.robots.iter().map(Robot::state)
+    }
+
+    fn into_parts(self) -> (Vec<AgentMetrics>, Vec<Counters>, Vec<usize>) {
+        let metrics = self.board_metrics();
+        (metrics, self.robots.iter().map(Robot::counters).collect(), self.lost_order)
     }
 }
 
@@ -231,6 +321,8 @@ struct Chain {
     msgs: Vec<Option<AgentState>>,
     alive: Vec<bool>,
     lost_order: Vec<usize>,
+    /// What the run does when a robot is lost.
+    loss: NeighborLoss,
     /// Per robot: position and accounting of its last recorded frame.
     recorded: Vec<Option<([f64; 3], AgentMetrics)>>,
     substeps: u32,
@@ -292,6 +384,7 @@ impl Chain {
             msgs: vec![None; n],
             alive: vec![true; n],
             lost_order: Vec::new(),
+            loss: setup.scenario.on_neighbor_loss,
             recorded: vec![None; n],
             substeps: if post.damping_weight > 0.0 { post.damping_substeps.max(1) } else { 1 },
             v: vec![Vec3::zeros(); n],

@@ -1,0 +1,196 @@
+//! The nominal chain: the simulator's fast path for a run without faults.
+//!
+//! It steps the same kernel as [`Robot`](wavechain_agent::robot::Robot), through the
+//! kernel's own functions (`integrate::drift`, `feedback::absorbing_step`,
+//! `robot::LawFrame::sensed`, `robot::complete_follower` with the reference law, the
+//! metrics' `observe_error` and `PeakSq`), in the robots' order of operations, over
+//! contiguous arrays instead of one robot and its messages per agent. What it leaves out
+//! can be shown to do nothing in such a run:
+//!
+//! - the messages and the receiver's checks: without faults nothing is dropped or flagged,
+//!   and every published state is checked here with the receiver's own test
+//!   ([`plausible`]); at the first one that fails the step is [`Flow::Diverged`] and the
+//!   simulator runs the chain of robots instead, from step 0, so such a state is treated
+//!   exactly as the robots treat it (held, counted);
+//! - the held states and the counters (nothing is ever held: all stay 0), the bridge
+//!   (no robot is lost), sensor and actuator noise;
+//! - the norm of the error off the windows (unused), and a square root a step for the
+//!   effort peak ([`PeakSq`]: the same bits).
+//!
+//! Coverage ([`law_for`]): no fault record, at least 3 robots, the followers' law is the
+//! reference law (`FollowerLaw::as_reference`, as the kernel itself decides), and at most
+//! one damping sub-step. Legs and hand-overs, post-arrival damping (one sub-step) and the
+//! absorbing right leader are covered. Everything else (faults, bridging, custom laws,
+//! damping sub-steps, RK4, fewer than 3 robots) runs the chain of robots.
+
+use wavechain_agent::fault::FaultRecord;
+use wavechain_agent::feedback::absorbing_step;
+use wavechain_agent::integrate::{drift, Kinematics, State};
+use wavechain_agent::law::{self, NeighbourView, ReferenceLaw};
+use wavechain_agent::metrics::{AgentMetrics, PeakSq, Windows};
+use wavechain_agent::robot::{complete_follower, plausible, step_legs, Counters, LawFrame, LEFT, RIGHT};
+use wavechain_agent::Vec3;
+
+use super::{leader_state, Flow, Leaders, Stepper};
+use crate::record::Recording;
+use crate::setup::{law_context, PostArrival, Setup};
+
+/// The law the nominal chain steps the followers with, if it covers this run (see the
+/// module's coverage rule); `None`: the chain of robots runs.
+pub(super) fn law_for(setup: &Setup, faults: &[FaultRecord]) -> Option<ReferenceLaw> {
+    let n = setup.n_agents;
+    let substeps = if setup.post.damping_weight > 0.0 { setup.post.damping_substeps.max(1) } else { 1 };
+    if !faults.is_empty() || n < 3 || substeps > 1 {
+        return None;
+    }
+    // The law the robots build (`Chain::new`), as the kernel dispatches it.
+    let law = law::registry().build(&setup.law, &law_context(&setup.post, n, setup.dt_secs)).ok()?;
+    law.as_reference()
+}
+
+/// The chain as arrays, agent order.
+pub(super) struct Nominal<'a> {
+    law: ReferenceLaw,
+    /// Robot 0's frame (the others differ in their index only).
+    frame: LawFrame,
+    windows: Windows,
+    post: PostArrival,
+    legs: &'a [crate::setup::Leg],
+    leg_at: Vec<u64>,
+    /// `x_k`, `v_k`, `a_k` of the last step done.
+    state: Vec<State>,
+    /// What each robot published at the last step: a follower its undamped half-step
+    /// velocity, a leader its velocity.
+    published: Vec<Vec3>,
+    peak: Vec<PeakSq>,
+    metrics: Vec<AgentMetrics>,
+    last_step: Option<u64>,
+}
+
+impl<'a> Nominal<'a> {
+    pub(super) fn new(setup: &'a Setup, law: ReferenceLaw) -> Nominal<'a> {
+        let n = setup.n_agents;
+        // The step-0 states the robots start from (`Chain::new`).
+        let state: Vec<State> = (0..n)
+            .map(|j| {
+                let k = match j {
+                    0 => leader_state(setup, LEFT, 0),
+                    j if j + 1 == n => leader_state(setup, RIGHT, 0),
+                    j => Kinematics {
+                        position: setup.start_position[j],
+                        velocity: setup.start_velocity[j],
+                        acceleration: [0.0; 3],
+                    },
+                };
+                State::from(k)
+            })
+            .collect();
+        Nominal {
+            law,
+            frame: LawFrame::new(0, n, setup.dt_secs, setup.gain),
+            windows: setup.windows,
+            post: setup.post,
+            legs: &setup.legs,
+            leg_at: setup.legs.iter().map(|l| l.handover_step).collect(),
+            // A follower's half-step velocity before its first drift is its velocity.
+            published: state.iter().map(|s| s.v).collect(),
+            state,
+            peak: vec![PeakSq::default(); n],
+            metrics: vec![AgentMetrics::new(); n],
+            last_step: None,
+        }
+    }
+
+    /// The leg in charge at `step` (`Robot::leg_at`, `Setup::leg_at`).
+    #[inline]
+    fn leg_at(&self, step: u64) -> usize {
+        self.leg_at.iter().rposition(|&h| h <= step).unwrap_or(0)
+    }
+}
+
+impl Stepper for Nominal<'_> {
+    /// Step k as every robot does it (`Robot::outgoing`, `Robot::complete`): the leaders
+    /// move, the followers drift, publish, and complete from their neighbours' step-k
+    /// states; the accounting. A follower's drift into step k is done just before its
+    /// left neighbour completes (all it needs), in one pass.
+    fn step(&mut self, k: u64, leaders: &Leaders) -> Flow {
+        let n = self.state.len();
+        let dt = self.frame.dt;
+        let (leg_prev, leg_now) = step_legs(k, |k| self.leg_at(k));
+        let forcing = &self.legs[leg_prev].forcing;
+        let next = &self.legs[leg_now].forcing;
+        let target = &self.legs[leg_now].targets;
+        let switch = leg_now != leg_prev;
+        let (st, published) = (&mut self.state[..], &mut self.published[..]);
+        if k > 0 {
+            // The absorbing leader steps from its left neighbour's position of step k-1,
+            // so before that neighbour drifts.
+            let fb = &self.post;
+            st[n - 1] = if fb.absorbing && k > fb.from_step {
+                absorbing_step(fb.c_over_h, dt, &st[n - 1], st[n - 2].x, fb.absorb_offset.into())
+            } else {
+                leaders.sample(RIGHT, k).into()
+            };
+            st[0] = leaders.sample(LEFT, k).into();
+            published[0] = st[0].v;
+            published[n - 1] = st[n - 1].v;
+            (st[1].x, published[1]) = drift(&st[1], dt);
+        }
+        let mut ok = true;
+        for j in [0, n - 1] {
+            ok &= plausible(&st[j].x.into()) & plausible(&published[j].into());
+        }
+        for j in 1..n - 1 {
+            if k > 0 && j + 2 < n {
+                (st[j + 1].x, published[j + 1]) = drift(&st[j + 1], dt);
+            }
+            // What the neighbours check of robot j's message.
+            ok &= plausible(&st[j].x.into()) & plausible(&published[j].into());
+            let heard = |i: usize| NeighbourView::heard(st[i].x, published[i], 1.0);
+            let frame = LawFrame { index: j, ..self.frame };
+            let s = frame.sensed(
+                k,
+                forcing[j].into(),
+                target[j].into(),
+                st[j].x,
+                published[j],
+                [heard(j - 1), heard(j + 1)],
+            );
+            let next_forcing = switch.then(|| Vec3::from(next[j]));
+            (st[j].v, st[j].a) = complete_follower(&self.law, &s, st[j].v, dt, None, |a| a, next_forcing);
+        }
+        if !ok {
+            return Flow::Diverged;
+        }
+        for (p, s) in self.peak.iter_mut().zip(st.iter()) {
+            p.add(s.a.into());
+        }
+        if self.windows.wants(k) {
+            for ((m, s), p) in self.metrics.iter_mut().zip(st.iter()).zip(target) {
+                m.observe_error(&self.windows, k, s.x.into(), *p);
+            }
+        }
+        self.last_step = Some(k);
+        Flow::Go
+    }
+
+    fn observe(&mut self, setup: &Setup, rec: &mut Recording, k: u64) {
+        if setup.records(k) {
+            rec.push(k, self.state.iter().map(|s| s.x.into()));
+        }
+    }
+
+    fn states(&self) -> impl Iterator<Item = Kinematics> + Clone + '_ {
+        self.state.iter().map(|&s| Kinematics::from(s))
+    }
+
+    fn into_parts(mut self) -> (Vec<AgentMetrics>, Vec<Counters>, Vec<usize>) {
+        if let Some(last) = self.last_step {
+            for (m, p) in self.metrics.iter_mut().zip(&self.peak) {
+                m.observe_effort(*p, last);
+            }
+        }
+        let n = self.metrics.len();
+        (self.metrics, vec![Counters::default(); n], Vec::new())
+    }
+}
