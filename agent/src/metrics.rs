@@ -34,7 +34,13 @@ impl Windows {
     /// window (the same at every agent: a chain stepped in one loop asks once a step).
     #[inline]
     pub fn wants(&self, step: u64) -> bool {
-        step == self.arrive_step || self.bounds.iter().any(|b| step >= b[0] && step <= b[1])
+        step == self.arrive_step || self.active(step).iter().any(|&a| a)
+    }
+
+    /// Which windows hold `step`.
+    #[inline]
+    pub fn active(&self, step: u64) -> [bool; 3] {
+        self.bounds.map(|b| step >= b[0] && step <= b[1])
     }
 }
 
@@ -48,6 +54,7 @@ pub struct ErrorAcc {
 }
 
 impl ErrorAcc {
+    #[inline(always)]
     fn add(&mut self, e: f64) {
         self.max = self.max.max(e);
         self.sum_sq += e * e;
@@ -98,15 +105,37 @@ impl AgentMetrics {
     /// windows (nothing at any other step, see [`Windows::wants`]).
     #[inline]
     pub fn observe_error(&mut self, w: &Windows, step: u64, position: [f64; 3], target: [f64; 3]) {
+        if w.wants(step) {
+            self.account_error(step == w.arrive_step, w.active(step), position, target);
+        }
+    }
+
+    /// [`AgentMetrics::observe_error`] for a whole chain at `step` (agent order, each
+    /// agent's accounting on its own: the same numbers), the windows looked up once.
+    pub fn observe_errors(
+        metrics: &mut [AgentMetrics],
+        w: &Windows,
+        step: u64,
+        positions: impl Iterator<Item = [f64; 3]>,
+        targets: &[[f64; 3]],
+    ) {
         if !w.wants(step) {
             return;
         }
+        let (arrival, active) = (step == w.arrive_step, w.active(step));
+        for ((m, x), p) in metrics.iter_mut().zip(positions).zip(targets) {
+            m.account_error(arrival, active, x, *p);
+        }
+    }
+
+    #[inline(always)]
+    fn account_error(&mut self, arrival: bool, active: [bool; 3], position: [f64; 3], target: [f64; 3]) {
         let e = norm(std::array::from_fn(|i| position[i] - target[i]));
-        if step == w.arrive_step {
+        if arrival {
             self.at_arrival = e;
         }
-        for (acc, b) in self.windows.iter_mut().zip(&w.bounds) {
-            if step >= b[0] && step <= b[1] {
+        for (acc, on) in self.windows.iter_mut().zip(active) {
+            if on {
                 acc.add(e);
             }
         }

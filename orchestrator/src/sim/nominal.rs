@@ -3,7 +3,7 @@
 //! It steps the same kernel as [`Robot`](wavechain_agent::robot::Robot), through the
 //! kernel's own functions (`integrate::drift`, `feedback::absorbing_step`,
 //! `robot::LawFrame::sensed`, `robot::complete_follower` with the reference law, the
-//! metrics' `observe_error` and `PeakSq`), in the robots' order of operations, over
+//! metrics' `observe_errors` and `PeakSq`), in the robots' order of operations, over
 //! contiguous arrays instead of one robot and its messages per agent. What it leaves out
 //! can be shown to do nothing in such a run:
 //!
@@ -158,18 +158,15 @@ impl Stepper for Nominal<'_> {
             );
             let next_forcing = switch.then(|| Vec3::from(next[j]));
             (st[j].v, st[j].a) = complete_follower(&self.law, &s, st[j].v, dt, None, |a| a, next_forcing);
+            self.peak[j].add(st[j].a.into());
         }
         if !ok {
             return Flow::Diverged;
         }
-        for (p, s) in self.peak.iter_mut().zip(st.iter()) {
-            p.add(s.a.into());
+        for j in [0, n - 1] {
+            self.peak[j].add(st[j].a.into());
         }
-        if self.windows.wants(k) {
-            for ((m, s), p) in self.metrics.iter_mut().zip(st.iter()).zip(target) {
-                m.observe_error(&self.windows, k, s.x.into(), *p);
-            }
-        }
+        AgentMetrics::observe_errors(&mut self.metrics, &self.windows, k, st.iter().map(|s| s.x.into()), target);
         self.last_step = Some(k);
         Flow::Go
     }
