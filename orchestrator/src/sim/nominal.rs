@@ -191,3 +191,61 @@ impl Stepper for Nominal<'_> {
         (self.metrics, vec![Counters::default(); n], Vec::new())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::time::Instant;
+
+    use wavechain_config::{load, Source};
+
+    use super::super::{run, simulate, Chain};
+    use crate::setup::Setup;
+
+    fn setup(preset: &str, overrides: &[(&str, &str)]) -> Setup {
+        let overrides = overrides.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+        let source = Source { preset: Some(preset.into()), file: None, overrides };
+        Setup::new(load(&source).unwrap_or_else(|e| panic!("{e}"))).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    /// The nominal chain gives the chain of robots' numbers, bit for bit (what the
+    /// sim_fingerprint example checks between builds, here between the two steppers).
+    #[test]
+    fn nominal_chain_is_the_chain_of_robots() {
+        let cases = [
+            setup("circle", &[("agents", "30"), ("duration_secs", "2.5"), ("record_stride", "1")]),
+            setup(
+                "knot",
+                &[
+                    ("agents", "16"),
+                    ("duration_secs", "3"),
+                    ("post_arrival.damping", "0.02"),
+                    ("post_arrival.damping_substeps", "1"),
+                    ("post_arrival.absorbing_leader", "true"),
+                ],
+            ),
+            setup("line", &[("agents", "20"), ("duration_secs", "4"), ("post_arrival.absorbing_leader", "true")]),
+        ];
+        for s in &cases {
+            assert!(super::law_for(s, &[]).is_some(), "covered");
+            let fast = simulate(s, &mut |_| {});
+            let (slow, diverged) = run(s, Chain::new(s, &[]), Instant::now(), &mut |_| {});
+            assert_eq!(diverged, None);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let flat = |o: &super::super::Outcome| {
+                let mut v: Vec<f64> = o.recording.positions.iter().flatten().copied().collect();
+                for m in &o.metrics {
+                    v.extend([m.at_arrival, m.accel_max, m.last_step as f64]);
+                    v.extend(m.windows.iter().flat_map(|w| [w.max, w.sum_sq, w.count as f64]));
+                }
+                v.extend(
+                    o.final_state.iter().flat_map(|k| k.position.into_iter().chain(k.velocity).chain(k.acceleration)),
+                );
+                v.extend(o.legs.iter().flat_map(|l| [l.at_arrival_max, l.window_max]));
+                bits(&v)
+            };
+            assert_eq!(flat(&fast), flat(&slow));
+            assert_eq!(fast.counters, slow.counters);
+            assert_eq!(fast.steps_done, slow.steps_done);
+        }
+    }
+}
