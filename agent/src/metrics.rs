@@ -29,6 +29,19 @@ impl Windows {
         });
         Windows { arrive_step: (t_arrive_secs / dt_secs).round() as u64, bounds }
     }
+
+    /// Whether the error at `step` is accounted: the arrival step, or a step inside a
+    /// window (the same at every agent: a chain stepped in one loop asks once a step).
+    #[inline]
+    pub fn wants(&self, step: u64) -> bool {
+        step == self.arrive_step || self.active(step).iter().any(|&a| a)
+    }
+
+    /// Which windows hold `step`.
+    #[inline]
+    pub fn active(&self, step: u64) -> [bool; 3] {
+        self.bounds.map(|b| step >= b[0] && step <= b[1])
+    }
 }
 
 /// Max and sum of squares over the samples of one window.
@@ -41,6 +54,7 @@ pub struct ErrorAcc {
 }
 
 impl ErrorAcc {
+    #[inline(always)]
     fn add(&mut self, e: f64) {
         self.max = self.max.max(e);
         self.sum_sq += e * e;
@@ -82,23 +96,90 @@ impl AgentMetrics {
     /// Account for the agent's state at `step`.
     #[inline]
     pub fn observe(&mut self, w: &Windows, step: u64, position: [f64; 3], target: [f64; 3], accel: [f64; 3]) {
+        self.observe_error(w, step, position, target);
+        self.accel_max = self.accel_max.max(norm(accel));
+        self.last_step = step;
+    }
+
+    /// The error part of [`AgentMetrics::observe`]: at the arrival step and in the
+    /// windows (nothing at any other step, see [`Windows::wants`]).
+    #[inline]
+    pub fn observe_error(&mut self, w: &Windows, step: u64, position: [f64; 3], target: [f64; 3]) {
+        if w.wants(step) {
+            self.account_error(step == w.arrive_step, w.active(step), position, target);
+        }
+    }
+
+    /// [`AgentMetrics::observe_error`] for a whole chain at `step` (agent order, each
+    /// agent's accounting on its own: the same numbers), the windows looked up once.
+    pub fn observe_errors(
+        metrics: &mut [AgentMetrics],
+        w: &Windows,
+        step: u64,
+        positions: impl Iterator<Item = [f64; 3]>,
+        targets: &[[f64; 3]],
+    ) {
+        if !w.wants(step) {
+            return;
+        }
+        let (arrival, active) = (step == w.arrive_step, w.active(step));
+        for ((m, x), p) in metrics.iter_mut().zip(positions).zip(targets) {
+            m.account_error(arrival, active, x, *p);
+        }
+    }
+
+    #[inline(always)]
+    fn account_error(&mut self, arrival: bool, active: [bool; 3], position: [f64; 3], target: [f64; 3]) {
         let e = norm(std::array::from_fn(|i| position[i] - target[i]));
-        if step == w.arrive_step {
+        if arrival {
             self.at_arrival = e;
         }
-        for (acc, b) in self.windows.iter_mut().zip(&w.bounds) {
-            if step >= b[0] && step <= b[1] {
+        for (acc, on) in self.windows.iter_mut().zip(active) {
+            if on {
                 acc.add(e);
             }
         }
-        self.accel_max = self.accel_max.max(norm(accel));
-        self.last_step = step;
+    }
+
+    /// The effort part of [`AgentMetrics::observe`] over a stretch of steps at once,
+    /// `peak` being the [`PeakSq`] of their accelerations, and `last_step` the stretch's
+    /// last step: the same numbers as observing each step.
+    #[inline]
+    pub fn observe_effort(&mut self, peak: PeakSq, last_step: u64) {
+        self.accel_max = self.accel_max.max(peak.peak());
+        self.last_step = last_step;
+    }
+}
+
+/// The peak `|a|` over a stretch of steps, kept as the peak of `|a|^2`: one square root
+/// at the end instead of one a step, and the same bits as `max` over the norms, since the
+/// square root is monotone and correctly rounded (`sqrt(max(p, q)) = max(sqrt p, sqrt q)`,
+/// NaNs ignored by `max` alike).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PeakSq(f64);
+
+impl PeakSq {
+    #[inline(always)]
+    pub fn add(&mut self, v: [f64; 3]) {
+        self.0 = self.0.max(norm_sq(v));
+    }
+
+    /// `max |a|` so far (0 before any sample).
+    #[inline]
+    pub fn peak(self) -> f64 {
+        self.0.sqrt()
     }
 }
 
 #[inline]
 pub fn norm(v: [f64; 3]) -> f64 {
-    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+    norm_sq(v).sqrt()
+}
+
+/// `|v|^2`, the square [`norm`] takes the root of.
+#[inline(always)]
+pub fn norm_sq(v: [f64; 3]) -> f64 {
+    v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
 }
 
 /// The chain's figures, combined from per-agent accounting in agent order.
