@@ -119,10 +119,10 @@ pub struct BenchRow {
     pub steps: u64,
     /// The same Verlet chain as a bare array loop (no plan, accounting or recording).
     pub plain_steps_per_sec: f64,
+    /// The simulator's stepping: its wall time less the plan tabulation.
     pub sim_steps_per_sec: f64,
-    /// Seconds the simulator spends evaluating the leaders' plan (jets, both ends, every
-    /// step), measured alone.
-    pub sim_plan_secs: f64,
+    /// Seconds the simulator spent tabulating the leaders' plans (`sim::Outcome`).
+    pub sim_table_secs: f64,
     pub run: RuntimeRun,
     pub pipe: ChainRun,
     /// With `--pinned`: both chains again, pinned in contiguous slices per CPU.
@@ -138,19 +138,20 @@ pub struct SimRow {
     pub steps: u64,
     pub plain_steps_per_sec: f64,
     pub sim_steps_per_sec: f64,
-    pub sim_plan_secs: f64,
+    pub sim_table_secs: f64,
 }
 
 /// The bare loop, then the simulator, then the plan's cost alone.
 pub fn bench_sim(setup: &Setup) -> SimRow {
     let plain_steps_per_sec = plain_loop(setup);
     let sim = simulate(setup, &mut |_| {});
+    let stepping_secs = (sim.wall_secs - sim.plan_table_secs).max(1e-12);
     SimRow {
         agents: setup.n_agents,
         steps: setup.steps,
         plain_steps_per_sec,
-        sim_steps_per_sec: setup.steps as f64 / sim.wall_secs.max(1e-12),
-        sim_plan_secs: plan_cost(setup),
+        sim_steps_per_sec: setup.steps as f64 / stepping_secs,
+        sim_table_secs: sim.plan_table_secs,
     }
 }
 
@@ -160,7 +161,7 @@ pub fn print_sim_table(rows: &[SimRow]) {
     println!("== speed (ag-st/s = agent-steps/s; ns = per agent-step) ==");
     println!(
         "{:>6} {:>6} | {:>13} {:>8} | {:>12} {:>8} | {:>9} {:>8}",
-        "N", "steps", "plain ag-st/s", "ns", "sim ag-st/s", "ns", "sim/plain", "plan %"
+        "N", "steps", "plain ag-st/s", "ns", "sim ag-st/s", "ns", "sim/plain", "table %"
     );
     for r in rows {
         let n = r.agents as f64;
@@ -174,7 +175,7 @@ pub fn print_sim_table(rows: &[SimRow]) {
             r.sim_steps_per_sec * n,
             1e9 / (r.sim_steps_per_sec * n),
             r.plain_steps_per_sec / r.sim_steps_per_sec,
-            100.0 * r.sim_plan_secs / sim_secs,
+            100.0 * r.sim_table_secs / (sim_secs + r.sim_table_secs),
         );
     }
     print_sim_notes();
@@ -184,7 +185,8 @@ fn print_sim_notes() {
     println!("  plain: the same Verlet chain and law over bare arrays, leaders held fixed; it skips what the");
     println!("    simulator does per agent-step: the robot kernel's messages and receiver checks, held states,");
     println!("    leader replay, fault and damping hooks, error windows and effort, recording every stride");
-    println!("  plan %: the leaders' plan evaluated on jets at every step, alone, against the simulator's time");
+    println!("  sim: the simulator's stepping, its wall time less the tabulation of the leaders' plans (which the");
+    println!("    runtime does in its launch, before step 0); table %: that tabulation's share of the simulator's wall time");
 }
 
 /// What `bench_one` measures besides the defaults.
@@ -213,7 +215,7 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, opts: BenchOptions) -> Res
         steps: setup.steps,
         plain_steps_per_sec: sim.plain_steps_per_sec,
         sim_steps_per_sec: sim.sim_steps_per_sec,
-        sim_plan_secs: sim.sim_plan_secs,
+        sim_table_secs: sim.sim_table_secs,
         run,
         pipe,
         run_pinned,
@@ -277,20 +279,6 @@ fn own_cpu_secs() -> f64 {
     tv(ru.ru_utime) + tv(ru.ru_stime)
 }
 
-/// Seconds to evaluate both leaders' plan at every step (what the simulator does per step
-/// on jets, and the runtime once, when it tabulates the replay).
-pub fn plan_cost(setup: &Setup) -> f64 {
-    let t0 = Instant::now();
-    let mut acc = 0.0;
-    for k in 0..=setup.steps {
-        for end in [wavechain_leader::End::Left, wavechain_leader::End::Right] {
-            acc += setup.plan.leader(end, setup.t_of(k)).position[0];
-        }
-    }
-    std::hint::black_box(acc);
-    t0.elapsed().as_secs_f64()
-}
-
 /// Steps per second of the bare chain: velocity Verlet over plain arrays, leaders fixed,
 /// the same law function; the floor the simulator is compared with.
 pub fn plain_loop(setup: &Setup) -> f64 {
@@ -334,7 +322,7 @@ pub fn print_table(rows: &[BenchRow]) {
         "plain ag-st/s",
         "sim ag-st/s",
         "sim/plain",
-        "plan %",
+        "table %",
         "run st/s",
         "vs pipes",
         "steady",
@@ -357,7 +345,7 @@ pub fn print_table(rows: &[BenchRow]) {
             r.plain_steps_per_sec * n,
             r.sim_steps_per_sec * n,
             r.plain_steps_per_sec / r.sim_steps_per_sec,
-            100.0 * r.sim_plan_secs / sim_secs,
+            100.0 * r.sim_table_secs / (sim_secs + r.sim_table_secs),
             r.run.steps_per_sec,
             100.0 * r.run.steps_per_sec / r.pipe.steps_per_sec,
             fmt(rs),

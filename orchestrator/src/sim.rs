@@ -31,6 +31,10 @@ pub struct Outcome {
     pub recording: Recording,
     pub metrics: Vec<AgentMetrics>,
     pub wall_secs: f64,
+    /// Of `wall_secs`, the time spent tabulating the leaders' plans (once for the run,
+    /// again from each hand-over): the work the runtime does before its robots start, in
+    /// its launch. `wall_secs - plan_table_secs` is the stepping alone.
+    pub plan_table_secs: f64,
     /// Steps actually completed (less than `setup.steps` if the run was cut short).
     pub steps_done: u64,
     /// Each leg's error against its own target (simulator only).
@@ -227,7 +231,9 @@ fn run(
 ) -> (Outcome, Option<u64>) {
     let mut rec = Recording::new(setup);
     let mut leg_windows = LegWindows::new(setup);
+    let tabulating = Instant::now();
     let mut leaders = Leaders::new(setup);
+    let mut plan_table_secs = tabulating.elapsed().as_secs_f64();
     let every = (setup.steps / 100).max(1);
     let mut steps_done = setup.steps;
     let mut diverged = None;
@@ -263,7 +269,11 @@ fn run(
             let vel: Vec<[f64; 3]> = chain.states().map(|s| s.velocity).collect();
             let leg = setup.leg_at(k);
             match setup.leg_plan(leg, &pos, &vel) {
-                Ok(p) => leaders.hand_over(setup, leg, &p, k),
+                Ok(p) => {
+                    let tabulating = Instant::now();
+                    leaders.hand_over(setup, leg, &p, k);
+                    plan_table_secs += tabulating.elapsed().as_secs_f64();
+                }
                 Err(e) => {
                     tracing::error!("leg {leg}: no plan from the state at step {k}: {e}");
                     steps_done = k;
@@ -278,6 +288,7 @@ fn run(
         recording: rec,
         metrics,
         wall_secs: started.elapsed().as_secs_f64(),
+        plan_table_secs,
         steps_done,
         legs: leg_windows.errors,
         final_state,
@@ -561,6 +572,8 @@ fn simulate_rk4(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
         recording: rec,
         metrics,
         wall_secs: started.elapsed().as_secs_f64(),
+        // RK4 evaluates the plan at every stage, inside its steps.
+        plan_table_secs: 0.0,
         steps_done: setup.steps,
         legs: leg_windows.errors,
         final_state: st,
