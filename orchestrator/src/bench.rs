@@ -186,7 +186,9 @@ fn print_sim_notes() {
     println!("    simulator does per agent-step: the robot kernel's messages and receiver checks, held states,");
     println!("    leader replay, fault and damping hooks, error windows and effort, recording every stride");
     println!("  sim: the simulator's stepping, its wall time less the tabulation of the leaders' plans (which the");
-    println!("    runtime does in its launch, before step 0); table %: that tabulation's share of the simulator's wall time");
+    println!(
+        "    runtime does in its launch, before step 0); table %: that tabulation's share of the simulator's wall time"
+    );
 }
 
 /// What `bench_one` measures besides the defaults.

@@ -207,6 +207,36 @@ mod tests {
         Setup::new(load(&source).unwrap_or_else(|e| panic!("{e}"))).unwrap_or_else(|e| panic!("{e}"))
     }
 
+    /// Every number of an outcome, as bits.
+    fn bits(o: &super::super::Outcome) -> Vec<u64> {
+        let mut v: Vec<f64> = o.recording.positions.iter().flatten().copied().collect();
+        for m in &o.metrics {
+            v.extend([m.at_arrival, m.accel_max, m.last_step as f64]);
+            v.extend(m.windows.iter().flat_map(|w| [w.max, w.sum_sq, w.count as f64]));
+        }
+        v.extend(o.final_state.iter().flat_map(|k| k.position.into_iter().chain(k.velocity).chain(k.acceleration)));
+        v.extend(o.legs.iter().flat_map(|l| [l.at_arrival_max, l.window_max]));
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// A nominal run in which a robot publishes a state its neighbours refuse (here the
+    /// leaders head for a circle of radius 3e9, past the plausibility bound) is run again
+    /// as the chain of robots from step 0: the chain of robots' numbers and counters, and
+    /// the progress reports still only increase.
+    #[test]
+    fn a_refused_state_runs_the_chain_of_robots_instead() {
+        let s = setup("circle", &[("agents", "12"), ("duration_secs", "2.5"), ("target.radius", "3e9")]);
+        assert!(super::law_for(&s, &[]).is_some(), "covered at the start");
+        let mut reported = Vec::new();
+        let fast = simulate(&s, &mut |k| reported.push(k));
+        let (slow, diverged) = run(&s, Chain::new(&s, &[]), Instant::now(), &mut |_| {});
+        assert_eq!(diverged, None);
+        assert!(slow.counters.iter().any(|c| c.rejected > 0), "the case must refuse a state to test anything");
+        assert_eq!(bits(&fast), bits(&slow));
+        assert_eq!(fast.counters, slow.counters);
+        assert!(reported.windows(2).all(|w| w[0] < w[1]), "progress went back: {reported:?}");
+    }
+
     /// The nominal chain gives the chain of robots' numbers, bit for bit (what the
     /// sim_fingerprint example checks between builds, here between the two steppers).
     #[test]
@@ -230,20 +260,7 @@ mod tests {
             let fast = simulate(s, &mut |_| {});
             let (slow, diverged) = run(s, Chain::new(s, &[]), Instant::now(), &mut |_| {});
             assert_eq!(diverged, None);
-            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            let flat = |o: &super::super::Outcome| {
-                let mut v: Vec<f64> = o.recording.positions.iter().flatten().copied().collect();
-                for m in &o.metrics {
-                    v.extend([m.at_arrival, m.accel_max, m.last_step as f64]);
-                    v.extend(m.windows.iter().flat_map(|w| [w.max, w.sum_sq, w.count as f64]));
-                }
-                v.extend(
-                    o.final_state.iter().flat_map(|k| k.position.into_iter().chain(k.velocity).chain(k.acceleration)),
-                );
-                v.extend(o.legs.iter().flat_map(|l| [l.at_arrival_max, l.window_max]));
-                bits(&v)
-            };
-            assert_eq!(flat(&fast), flat(&slow));
+            assert_eq!(bits(&fast), bits(&slow));
             assert_eq!(fast.counters, slow.counters);
             assert_eq!(fast.steps_done, slow.steps_done);
         }
