@@ -55,8 +55,7 @@ pub(super) struct Nominal<'a> {
     frame: LawFrame,
     windows: Windows,
     post: PostArrival,
-    legs: &'a [crate::setup::Leg],
-    leg_at: Vec<u64>,
+    setup: &'a Setup,
     /// `x_k`, `v_k`, `a_k` of the last step done.
     state: Vec<State>,
     /// What each robot published at the last step: a follower its undamped half-step
@@ -90,8 +89,7 @@ impl<'a> Nominal<'a> {
             frame: LawFrame::new(0, n, setup.dt_secs, setup.gain),
             windows: setup.windows,
             post: setup.post,
-            legs: &setup.legs,
-            leg_at: setup.legs.iter().map(|l| l.handover_step).collect(),
+            setup,
             // A follower's half-step velocity before its first drift is its velocity.
             published: state.iter().map(|s| s.v).collect(),
             state,
@@ -99,12 +97,6 @@ impl<'a> Nominal<'a> {
             metrics: vec![AgentMetrics::new(); n],
             last_step: None,
         }
-    }
-
-    /// The leg in charge at `step` (`Robot::leg_at`, `Setup::leg_at`).
-    #[inline]
-    fn leg_at(&self, step: u64) -> usize {
-        self.leg_at.iter().rposition(|&h| h <= step).unwrap_or(0)
     }
 }
 
@@ -116,10 +108,9 @@ impl Stepper for Nominal<'_> {
     fn step(&mut self, k: u64, leaders: &Leaders) -> Flow {
         let n = self.state.len();
         let dt = self.frame.dt;
-        let (leg_prev, leg_now) = step_legs(k, |k| self.leg_at(k));
-        let forcing = &self.legs[leg_prev].forcing;
-        let next = &self.legs[leg_now].forcing;
-        let target = &self.legs[leg_now].targets;
+        let (leg_prev, leg_now) = step_legs(k, |k| self.setup.leg_at(k));
+        let legs = &self.setup.legs;
+        let (forcing, next, target) = (&legs[leg_prev].forcing, &legs[leg_now].forcing, &legs[leg_now].targets);
         let switch = leg_now != leg_prev;
         let (st, published) = (&mut self.state[..], &mut self.published[..]);
         if k > 0 {
