@@ -174,7 +174,9 @@ fn chain_of_processes_runs_lockstep_with_semaphore_events() {
 
 fn chain_of_processes(events: EventMechanism) {
     const N: usize = 5;
-    const STEPS: u64 = 200;
+    // Enough steps for a reader to race its neighbour's writes many times: a peek that
+    // once took a step early (skipping one) showed up in about one run in ten at 200 steps.
+    const STEPS: u64 = 4000;
     let tag = unique_tag("chain");
     let domain = Domain::with_events(&tag, events).unwrap();
     let dir = out_dir(&tag);

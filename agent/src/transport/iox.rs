@@ -279,8 +279,18 @@ impl<S: Service> Link<S> {
         if first.step == self.next {
             return Some(first);
         }
+        let fresh = |s: &AgentState| s.step != NO_STEP && s.step >= self.next;
         let second = *self.entries[((self.next + 1) % 2) as usize].get();
-        [first, second].into_iter().filter(|s| s.step != NO_STEP && s.step >= self.next).min_by_key(|s| s.step)
+        if !fresh(&second) {
+            return None;
+        }
+        // The two reads are not one snapshot: the writer may have written `next` and then
+        // `next + 1` between them, and taking `next + 1` would skip a step that is there
+        // (a robot that waits for it then times out). The writer writes its steps in
+        // order, so once `second` shows a step past `next`, a second read of `next`'s
+        // entry sees `next` if it was ever written.
+        let first = *self.entries[(self.next % 2) as usize].get();
+        [first, second].into_iter().filter(fresh).min_by_key(|s| s.step)
     }
 
     fn take(&mut self) -> Option<AgentState> {

@@ -78,6 +78,7 @@ mod fs;
 mod iox;
 mod names;
 mod semaphore;
+mod trigger;
 
 use std::ops::Range;
 use std::sync::Once;
@@ -94,10 +95,11 @@ pub use error::TransportError;
 use iox::{ChainBackend, IoxChain, IoxPort, PortBackend, WaitError};
 use semaphore::SemaphoreService;
 
-/// The stock iceoryx2 IPC service type (unix datagram events). Node monitoring, static
-/// and dynamic storage are the same for both flavours, so it is also used for listing
-/// nodes and services of either flavour.
-type Svc = iceoryx2::service::ipc::Service;
+/// iceoryx2's IPC service type with unix datagram events (only the notifier differs from
+/// the stock `ipc::Service`, see `trigger`). Node monitoring, static and dynamic storage
+/// are the same for both flavours, so it is also used for listing nodes and services of
+/// either flavour.
+type Svc = trigger::SocketService;
 
 /// How a robot is woken. All processes of a run use the domain's mechanism; the event
 /// services carry it in their names, so a process using the other one fails to open them

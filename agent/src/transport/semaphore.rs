@@ -40,6 +40,8 @@ use iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator;
 use iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator;
 use iceoryx2_cal::*;
 
+use super::trigger::AlwaysTrigger;
+
 extern "C" {
     // glibc >= 2.30; not (yet) in the libc crate for linux-gnu.
     fn sem_clockwait(sem: *mut libc::sem_t, clockid: libc::clockid_t, abstime: *const libc::timespec) -> libc::c_int;
@@ -75,12 +77,18 @@ impl iceoryx2::service::internal::ServiceInternal<SemaphoreService> for Semaphor
 type Storage = dynamic_storage::posix_shared_memory::Storage<State<RelocatableCountingBitSet, SemaphoreMgmt>>;
 
 /// The event concept: iceoryx2's shared-memory event state (counting bit set) plus a
-/// process-shared POSIX semaphore as trigger.
+/// process-shared POSIX semaphore as trigger, posted on every notification
+/// ([`AlwaysTrigger`]: iceoryx2's skip-the-trigger shortcut can lose a wake).
 pub type BlockingSemaphoreEvent = EventImpl<
     RelocatableCountingBitSet,
     SemaphoreMgmt,
     Storage,
-    SemaphoreNotifier<RelocatableCountingBitSet, Storage>,
+    AlwaysTrigger<
+        RelocatableCountingBitSet,
+        SemaphoreMgmt,
+        Storage,
+        SemaphoreNotifier<RelocatableCountingBitSet, Storage>,
+    >,
     SemaphoreWaiter<RelocatableCountingBitSet, Storage>,
 >;
 

@@ -95,6 +95,7 @@ fn run_chain_agent(
             port.has_neighbour(side) && got[side as usize].is_none()
         };
         let deadline = Instant::now() + wait;
+        let mut timed_out = false;
         loop {
             for side in [Side::Left, Side::Right] {
                 if need(side, &got, &port) {
@@ -113,20 +114,17 @@ fn run_chain_agent(
             if !need(Side::Left, &got, &port) && !need(Side::Right, &got, &port) {
                 break;
             }
-            let now = Instant::now();
-            if now >= deadline || !port.wait(deadline - now)? {
-                // one last look: a sample may have arrived with the timeout
-                if (need(Side::Left, &got, &port) && port.receive(Side::Left)?.is_none())
-                    || (need(Side::Right, &got, &port) && port.receive(Side::Right)?.is_none())
-                {
-                    return Err(ChildError::NeighbourTimeout(format!(
-                        "timed out after {wait:?} waiting for the neighbours' step {k} \
-                         (have left: {}, right: {})",
-                        got[0].is_some(),
-                        got[1].is_some()
-                    )));
-                }
+            if timed_out {
+                return Err(ChildError::NeighbourTimeout(format!(
+                    "timed out after {wait:?} waiting for the neighbours' step {k} \
+                     (have left: {}, right: {})",
+                    got[0].is_some(),
+                    got[1].is_some()
+                )));
             }
+            let now = Instant::now();
+            // After the deadline, one last look: a sample may have arrived with the timeout.
+            timed_out = now >= deadline || !port.wait(deadline - now)?;
         }
         state = law(&state, got[0].as_ref(), got[1].as_ref());
         port.publish(&state)?;
