@@ -15,7 +15,7 @@ use iceoryx2::service::port_factory::blackboard::PortFactory as BlackboardFactor
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::Service;
 
-use super::{error, fs, limits, names, neighbour_of, Domain, Side, TransportError};
+use super::{error, limits, names, neighbour_of, Domain, Side, TransportError};
 use crate::message::AgentState;
 
 /// Wake event ids (informational; `Port::wait` does not distinguish them).
@@ -350,8 +350,9 @@ impl<S: Service> IoxPort<S> {
         }
 
         report_ready(&node, agent, events)?;
-        // A robot spawns nothing today, but must not leak the run's descriptors if it does.
-        fs::set_cloexec_on_domain_fds(&domain.prefix);
+        // No close-on-exec marking here: a robot never spawns (only the orchestrator does),
+        // and the scan of /proc/self/fd was ~5 % of a robot's start-up. A process that
+        // opens ports and spawns calls `Domain::close_on_exec`.
 
         Ok(IoxPort { own, _writer: writer, links, listener, notifiers, agent, events, _node: node })
     }

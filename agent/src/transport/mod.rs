@@ -201,6 +201,14 @@ impl Domain {
         &self.tag
     }
 
+    /// Marks this domain's descriptors of the process close-on-exec (iceoryx2 opens most
+    /// without `O_CLOEXEC`), for a process that opens ports and also spawns, such as a
+    /// host with a relay at a cut. Robots never spawn and skip it ([`ChainServices`]
+    /// does it itself). Returns how many it marked.
+    pub fn close_on_exec(&self) -> usize {
+        fs::set_cloexec_on_domain_fds(&self.prefix)
+    }
+
     /// The event mechanism of this domain.
     pub fn events(&self) -> EventMechanism {
         self.events

@@ -242,6 +242,8 @@ fn relay(
     // Wake me after every publish: `local` checks this before it decides to wake us.
     board.slot(remote).wait_mask.store(wait::ANY, Ordering::SeqCst);
     let mut port = Port::open(&domain, remote, spec.n_agents).map_err(|e| what(&e))?;
+    // The host spawns robots: they must not inherit the relay's descriptors.
+    domain.close_on_exec();
     let mut ends =
         Ends { local, remote, ls: usize::from(local < remote), local_lost: false, remote_lost: false, bridged_sent: 0 };
     let _ = opened.try_send(Ok(()));
@@ -280,6 +282,7 @@ fn relay(
                     Some(p) => {
                         // From the step the two bridge at: `local`'s first unpublished one.
                         port.rebind(ends.towards(), p, after - 1).map_err(|e| what(&e))?;
+                        domain.close_on_exec();
                         ends.local = p;
                         ends.bridged_sent = 0;
                     }
@@ -345,6 +348,7 @@ fn relay(
                     // From the bridge step: the remote robot's first unpublished one.
                     p_port.rebind(ends.towards(), ends.local, after.saturating_sub(1)).map_err(|e| what(&e))?;
                     board.slot(p).wait_mask.store(wait::ANY, Ordering::SeqCst);
+                    domain.close_on_exec();
                     port = p_port;
                     board.slot(ends.local).bridge_to[ends.ls].store(p as u64 + 1, Ordering::SeqCst);
                     ends.remote = p;
