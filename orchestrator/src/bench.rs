@@ -111,6 +111,10 @@ pub struct RuntimeRun {
     pub memory_secs: f64,
     /// Peak RSS a robot reported itself (VmHWM), bytes.
     pub peak_rss_per_robot: Option<u64>,
+    /// Wait slices that ran out, summed over the robots (the board's `wait_timeouts`). In
+    /// lockstep every one is a robot that slept a whole slice without being woken: a
+    /// stall of the chain, so the expected count is 0.
+    pub wait_slices_out: u64,
 }
 
 #[derive(Debug, Clone)]
@@ -254,6 +258,7 @@ fn run_runtime(setup: &Setup, robot_bin: &RobotBin, pin: Option<bool>) -> Result
     swarm.run_to_end(&mut |k| probe.observe(k as f64)).context("running the chain")?;
     let run_secs = swarm.running_secs();
     let peak_rss_per_robot = swarm.peak_rss_bytes_per_agent();
+    let (_, _, wait_slices_out) = swarm.counters();
     swarm.shutdown();
     Ok(RuntimeRun {
         steps_per_sec: setup.steps as f64 / run_secs.max(1e-12),
@@ -266,6 +271,7 @@ fn run_runtime(setup: &Setup, robot_bin: &RobotBin, pin: Option<bool>) -> Result
         memory: probe.memory,
         memory_secs: probe.memory_secs,
         peak_rss_per_robot,
+        wait_slices_out,
     })
 }
 
@@ -414,6 +420,14 @@ pub fn print_table(rows: &[BenchRow]) {
     }
     println!("  CPU: on-CPU time (schedstat); runq: time runnable but waiting for a CPU; sys: kernel share");
     println!("  vol/invol: context switches (sleeps / preemptions); observer: orchestrator CPU per chain step");
+    let slices: Vec<String> = rows
+        .iter()
+        .map(|r| {
+            let pinned = r.run_pinned.as_ref().map_or(String::new(), |p| format!(", pinned {}", p.wait_slices_out));
+            format!("N = {}: {}{pinned}", r.agents, r.run.wait_slices_out)
+        })
+        .collect();
+    println!("  robots' wait slices that ran out (each a robot asleep a whole slice, unwoken): {}", slices.join("; "));
 
     println!();
     println!("== start-up (spawn to step 0) and memory per robot (MB) ==");

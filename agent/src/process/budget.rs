@@ -23,7 +23,8 @@ pub fn wait_for(io: &mut Io, k: u64) -> Result<Option<RobotEnd>, RobotError> {
             break;
         }
         let slice = io.slice();
-        if let Some(end) = io.wait(slice)? {
+        // Not counted: waiting for the release or through a pause is no stall.
+        if let Some(end) = io.wait_uncounted(slice)? {
             return Ok(Some(end));
         }
     }

@@ -66,6 +66,11 @@ impl<'a> Io<'a> {
     pub fn check_alive(&mut self) -> Result<Option<RobotEnd>, RobotError> {
         self.timeouts += 1;
         self.slot().wait_timeouts.store(self.timeouts, Ordering::Relaxed);
+        self.alive()
+    }
+
+    /// End if the run stopped or the parent is gone (nothing counted).
+    fn alive(&self) -> Result<Option<RobotEnd>, RobotError> {
         if self.board.stop_requested() {
             return Ok(Some(RobotEnd::Stopped));
         }
@@ -81,6 +86,15 @@ impl<'a> Io<'a> {
             return Ok(None);
         }
         self.check_alive()
+    }
+
+    /// [`Io::wait`] for a wait that is expected to run out (for the release, through a
+    /// pause, lingering at the end of a run): not counted as a timed-out wait.
+    pub fn wait_uncounted(&mut self, max: Duration) -> Result<Option<RobotEnd>, RobotError> {
+        if self.port.wait(max)? {
+            return Ok(None);
+        }
+        self.alive()
     }
 
     /// Mirror the kernel's counters on the board (the supervisor reads them live).

@@ -183,7 +183,7 @@ fn linger(io: &mut Io, neighbour: &[Option<usize>; 2]) -> Result<(), RobotError>
         })
     };
     while !(finished(io, neighbour[LEFT]) && finished(io, neighbour[RIGHT])) {
-        if io.board.stop_requested() || io.wait(Duration::from_millis(20))?.is_some() {
+        if io.board.stop_requested() || io.wait_uncounted(Duration::from_millis(20))?.is_some() {
             break;
         }
     }

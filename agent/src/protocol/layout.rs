@@ -317,7 +317,9 @@ pub struct Slot {
     pub bridge_to: [AtomicU64; 2],
     /// Set by the robot once its bridged ports exist: the step it bridged at, plus one.
     pub bridged_at: [AtomicU64; 2],
-    /// Waits that timed out (the robot kept waiting).
+    /// Wait slices that ran out while the robot waited for its neighbours' step or a
+    /// bridge (in lockstep, each one a stall); not the waits for the release, through a
+    /// pause or lingering at the end of a run.
     pub wait_timeouts: AtomicU64,
     /// Peak resident set size of the robot process, in KiB (written when it finishes).
     pub peak_rss_kib: AtomicU64,
