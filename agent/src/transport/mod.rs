@@ -49,6 +49,15 @@
 //!    written, whoever opened the service when.
 //! 4. It releases the chain with [`ChainServices::notify`].
 //!
+//! # Wakes are never lost
+//!
+//! Every notification fires its trigger (a `sem_post`, or a datagram for the socket
+//! flavour): iceoryx2 0.10's shortcut of skipping the trigger while one seems
+//! outstanding could leave a listener asleep with an event set (the race is in
+//! `trigger`'s docs). A reader copies both step entries of a neighbour; when the one it
+//! wants is not there yet and the other is newer, it reads the first again, so a step
+//! written between the two reads is not skipped.
+//!
 //! # Files (all named `<prefix>...`, prefix `wc_<tag>_`; root `/dev/shm/wc-iox2/`, see `names::ROOT_DIR`)
 //!
 //! * per service: `services/<prefix><hash>.service` (static config) and
