@@ -82,6 +82,64 @@
 //! `O_CLOEXEC`; this module marks them close-on-exec (see `fs::set_cloexec_on_domain_fds`)
 //! so that robots do not inherit the orchestrator's `4 n` descriptors.
 
+/// Defines an iceoryx2 service type identical to `iceoryx2::service::ipc::Service` but for
+/// its event concept: the one copy of that list for both event flavours (`semaphore`,
+/// `trigger`).
+macro_rules! ipc_service_with_event {
+    ($(#[$doc:meta])* $name:ident, $event:ty) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone)]
+        pub struct $name {}
+
+        impl ::iceoryx2::service::Service for $name {
+            type StaticStorage = ::iceoryx2_cal::static_storage::recommended::Ipc;
+            type ConfigSerializer = ::iceoryx2_cal::serialize::recommended::Recommended;
+            type PersistentDynamicStorage<
+                T: ::core::fmt::Debug
+                    + Send
+                    + Sync
+                    + ::iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend
+                    + 'static,
+            > = ::iceoryx2_cal::dynamic_storage::recommended::PersistentIpc<T>;
+            type Bag = ::iceoryx2_cal::bag::recommended::Recommended;
+            type DynamicStorage<
+                T: ::core::fmt::Debug
+                    + Send
+                    + Sync
+                    + ::iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend
+                    + 'static,
+            > = ::iceoryx2_cal::dynamic_storage::recommended::Ipc<T>;
+            type ServiceNameHasher = ::iceoryx2_cal::hash::recommended::Recommended;
+            type SharedMemory = ::iceoryx2_cal::shared_memory::recommended::Ipc<
+                ::iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator,
+            >;
+            type ResizableSharedMemory = ::iceoryx2_cal::resizable_shared_memory::recommended::Ipc<
+                ::iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator,
+            >;
+            type Connection = ::iceoryx2_cal::zero_copy_connection::recommended::Ipc;
+            type Event = $event;
+            type Monitoring = ::iceoryx2_cal::monitoring::recommended::Ipc;
+            type Reactor = ::iceoryx2_cal::reactor::recommended::Ipc;
+            type ArcThreadSafetyPolicy<
+                T: Send + ::core::fmt::Debug + ::iceoryx2_bb_elementary_traits::testing::abandonable::Abandonable,
+            > = ::iceoryx2_cal::arc_sync_policy::single_threaded::SingleThreaded<T>;
+            type BlackboardMgmt<
+                KeyType: Send
+                    + Sync
+                    + ::core::fmt::Debug
+                    + ::iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend
+                    + 'static,
+            > = ::iceoryx2_cal::dynamic_storage::recommended::Ipc<KeyType>;
+            type BlackboardPayload = ::iceoryx2_cal::shared_memory::recommended::Ipc<
+                ::iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator,
+            >;
+            type UniqueId = ::iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
+        }
+
+        impl ::iceoryx2::service::internal::ServiceInternal<$name> for $name {}
+    };
+}
+
 mod error;
 mod fs;
 mod iox;

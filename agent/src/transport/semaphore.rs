@@ -36,8 +36,6 @@ use iceoryx2_cal::event::event_state::EventState;
 use iceoryx2_cal::event::trigger::{Configuration, HandlerInterface, State, WaiterInterface};
 use iceoryx2_cal::event::{ListenerCreateError, ListenerWaitError, NotifierNotifyError, NotifierOpenError};
 use iceoryx2_cal::named_concept::{NamedConceptPathHintRemoveError, NamedConceptRemoveError};
-use iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator;
-use iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator;
 use iceoryx2_cal::*;
 
 use super::trigger::AlwaysTrigger;
@@ -47,32 +45,11 @@ extern "C" {
     fn sem_clockwait(sem: *mut libc::sem_t, clockid: libc::clockid_t, abstime: *const libc::timespec) -> libc::c_int;
 }
 
-/// `ipc::Service` with [`BlockingSemaphoreEvent`] events.
-#[derive(Debug, Clone)]
-pub struct SemaphoreService {}
-
-impl iceoryx2::service::Service for SemaphoreService {
-    type StaticStorage = static_storage::recommended::Ipc;
-    type ConfigSerializer = serialize::recommended::Recommended;
-    type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
-        dynamic_storage::recommended::PersistentIpc<T>;
-    type Bag = bag::recommended::Recommended;
-    type DynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> = dynamic_storage::recommended::Ipc<T>;
-    type ServiceNameHasher = hash::recommended::Recommended;
-    type SharedMemory = shared_memory::recommended::Ipc<PoolAllocator>;
-    type ResizableSharedMemory = resizable_shared_memory::recommended::Ipc<PoolAllocator>;
-    type Connection = zero_copy_connection::recommended::Ipc;
-    type Event = BlockingSemaphoreEvent;
-    type Monitoring = monitoring::recommended::Ipc;
-    type Reactor = reactor::recommended::Ipc;
-    type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> = arc_sync_policy::single_threaded::SingleThreaded<T>;
-    type BlackboardMgmt<KeyType: Send + Sync + Debug + ZeroCopySend + 'static> =
-        dynamic_storage::recommended::Ipc<KeyType>;
-    type BlackboardPayload = shared_memory::recommended::Ipc<BumpAllocator>;
-    type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
-}
-
-impl iceoryx2::service::internal::ServiceInternal<SemaphoreService> for SemaphoreService {}
+ipc_service_with_event!(
+    /// `ipc::Service` with [`BlockingSemaphoreEvent`] events.
+    SemaphoreService,
+    BlockingSemaphoreEvent
+);
 
 type Storage = dynamic_storage::posix_shared_memory::Storage<State<RelocatableCountingBitSet, SemaphoreMgmt>>;
 

@@ -50,8 +50,6 @@ use iceoryx2_cal::event::event_state::EventState;
 use iceoryx2_cal::event::trigger::unix_datagram_socket::{UnixDatagramHandle, UnixDatagramWaiter};
 use iceoryx2_cal::event::trigger::{Configuration, HandlerInterface, State};
 use iceoryx2_cal::event::{NotifierNotifyError, NotifierOpenError};
-use iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator;
-use iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator;
 use iceoryx2_cal::*;
 
 /// The `notification_state` value that no compare-and-swap of iceoryx2 expects (it uses
@@ -110,33 +108,12 @@ where
     }
 }
 
-/// `iceoryx2::service::ipc::Service` with [`SocketEvent`] events: the unix-datagram
-/// flavour of [`super::EventMechanism`].
-#[derive(Debug, Clone)]
-pub struct SocketService {}
-
-impl iceoryx2::service::Service for SocketService {
-    type StaticStorage = static_storage::recommended::Ipc;
-    type ConfigSerializer = serialize::recommended::Recommended;
-    type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
-        dynamic_storage::recommended::PersistentIpc<T>;
-    type Bag = bag::recommended::Recommended;
-    type DynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> = dynamic_storage::recommended::Ipc<T>;
-    type ServiceNameHasher = hash::recommended::Recommended;
-    type SharedMemory = shared_memory::recommended::Ipc<PoolAllocator>;
-    type ResizableSharedMemory = resizable_shared_memory::recommended::Ipc<PoolAllocator>;
-    type Connection = zero_copy_connection::recommended::Ipc;
-    type Event = SocketEvent;
-    type Monitoring = monitoring::recommended::Ipc;
-    type Reactor = reactor::recommended::Ipc;
-    type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> = arc_sync_policy::single_threaded::SingleThreaded<T>;
-    type BlackboardMgmt<KeyType: Send + Sync + Debug + ZeroCopySend + 'static> =
-        dynamic_storage::recommended::Ipc<KeyType>;
-    type BlackboardPayload = shared_memory::recommended::Ipc<BumpAllocator>;
-    type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
-}
-
-impl iceoryx2::service::internal::ServiceInternal<SocketService> for SocketService {}
+ipc_service_with_event!(
+    /// `iceoryx2::service::ipc::Service` with [`SocketEvent`] events: the unix-datagram
+    /// flavour of [`super::EventMechanism`].
+    SocketService,
+    SocketEvent
+);
 
 type SocketStorage = dynamic_storage::posix_shared_memory::Storage<State<RelocatableCountingBitSet, ()>>;
 
