@@ -282,7 +282,8 @@ impl<S: Service> Link<S> {
         let fresh = |s: &AgentState| s.step != NO_STEP && s.step >= self.next;
         let second = *self.entries[((self.next + 1) % 2) as usize].get();
         if !fresh(&second) {
-            return None;
+            // Only `first` can be new (paced mode: a neighbour ran ahead).
+            return fresh(&first).then_some(first);
         }
         // The two reads are not one snapshot: the writer may have written `next` and then
         // `next + 1` between them, and taking `next + 1` would skip a step that is there
