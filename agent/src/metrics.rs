@@ -112,24 +112,31 @@ impl AgentMetrics {
 
     /// [`AgentMetrics::observe_error`] for a whole chain at `step` (agent order, each
     /// agent's accounting on its own: the same numbers), the windows looked up once.
+    /// Returns the largest of the errors it accounted, `max_j |z_j - p_j|` (folded from
+    /// 0 with `f64::max`), or `None` if `step` is not accounted: a caller that needs
+    /// the chain's largest error at this step against the same targets (the simulator's
+    /// leg windows) takes it from here instead of computing every error again.
     pub fn observe_errors(
         metrics: &mut [AgentMetrics],
         w: &Windows,
         step: u64,
         positions: impl Iterator<Item = [f64; 3]>,
         targets: &[[f64; 3]],
-    ) {
+    ) -> Option<f64> {
         if !w.wants(step) {
-            return;
+            return None;
         }
         let (arrival, active) = (step == w.arrive_step, w.active(step));
+        let mut largest = 0.0f64;
         for ((m, x), p) in metrics.iter_mut().zip(positions).zip(targets) {
-            m.account_error(arrival, active, x, *p);
+            largest = largest.max(m.account_error(arrival, active, x, *p));
         }
+        Some(largest)
     }
 
+    /// Account one error; returns it.
     #[inline(always)]
-    fn account_error(&mut self, arrival: bool, active: [bool; 3], position: [f64; 3], target: [f64; 3]) {
+    fn account_error(&mut self, arrival: bool, active: [bool; 3], position: [f64; 3], target: [f64; 3]) -> f64 {
         let e = norm(std::array::from_fn(|i| position[i] - target[i]));
         if arrival {
             self.at_arrival = e;
@@ -139,6 +146,7 @@ impl AgentMetrics {
                 acc.add(e);
             }
         }
+        e
     }
 
     /// The effort part of [`AgentMetrics::observe`] over a stretch of steps at once,

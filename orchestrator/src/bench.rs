@@ -145,18 +145,23 @@ pub struct SimRow {
     pub sim_table_secs: f64,
 }
 
-/// The bare loop, then the simulator, then the plan's cost alone.
+/// How many times [`bench_sim`] runs the bare loop and the simulator, alternately.
+pub const SIM_REPEATS: usize = 5;
+
+/// The bare loop, then the simulator, then the plan's cost alone: each the best of
+/// [`SIM_REPEATS`] runs, the two alternating. Why the best: at N = 100 a run is a few
+/// milliseconds, so one preemption on a shared machine can double it; the fastest of a
+/// few runs is the one least disturbed, and both sides get the same treatment.
 pub fn bench_sim(setup: &Setup) -> SimRow {
-    let plain_steps_per_sec = plain_loop(setup);
-    let sim = simulate(setup, &mut |_| {});
-    let stepping_secs = (sim.wall_secs - sim.plan_table_secs).max(1e-12);
-    SimRow {
-        agents: setup.n_agents,
-        steps: setup.steps,
-        plain_steps_per_sec,
-        sim_steps_per_sec: setup.steps as f64 / stepping_secs,
-        sim_table_secs: sim.plan_table_secs,
+    let (mut plain_steps_per_sec, mut sim_steps_per_sec, mut sim_table_secs) = (0.0f64, 0.0f64, f64::INFINITY);
+    for _ in 0..SIM_REPEATS {
+        plain_steps_per_sec = plain_steps_per_sec.max(plain_loop(setup));
+        let sim = simulate(setup, &mut |_| {});
+        let stepping_secs = (sim.wall_secs - sim.plan_table_secs).max(1e-12);
+        sim_steps_per_sec = sim_steps_per_sec.max(setup.steps as f64 / stepping_secs);
+        sim_table_secs = sim_table_secs.min(sim.plan_table_secs);
     }
+    SimRow { agents: setup.n_agents, steps: setup.steps, plain_steps_per_sec, sim_steps_per_sec, sim_table_secs }
 }
 
 /// `bench --only sim`: the speed table's first columns.
@@ -186,6 +191,7 @@ pub fn print_sim_table(rows: &[SimRow]) {
 }
 
 fn print_sim_notes() {
+    println!("  plain and sim: each the best of {SIM_REPEATS} runs, the two alternating");
     println!("  plain: the same Verlet chain and law over bare arrays, leaders held fixed; it skips what the");
     println!("    simulator does per agent-step: the robot kernel's messages and receiver checks, held states,");
     println!("    leader replay, fault and damping hooks, error windows and effort, recording every stride");

@@ -97,14 +97,26 @@ impl LegWindows {
         step >= self.bounds[i][0] && step <= self.bounds[i][1]
     }
 
-    /// Account the chain's positions (agent order) at `step`.
-    pub fn observe(&mut self, setup: &Setup, positions: impl Iterator<Item = [f64; 3]> + Clone, step: u64) {
+    /// Account the chain's positions (agent order) at `step`. `known`: `(leg, e)`, the
+    /// chain's largest error at `step` against that leg's targets if the caller has it
+    /// already ([`max_error`]'s bits: the nominal chain's accounting computes it), taken
+    /// instead of computing it again.
+    pub fn observe(
+        &mut self,
+        setup: &Setup,
+        positions: impl Iterator<Item = [f64; 3]> + Clone,
+        step: u64,
+        known: Option<(usize, f64)>,
+    ) {
         for (i, leg) in setup.legs.iter().enumerate() {
             let in_window = self.in_window(i, step);
             if !(in_window || step == self.arrive[i]) {
                 continue;
             }
-            let e = max_error(positions.clone(), &leg.targets);
+            let e = match known {
+                Some((l, e)) if l == i => e,
+                _ => max_error(positions.clone(), &leg.targets),
+            };
             if in_window {
                 self.errors[i].window_max = self.errors[i].window_max.max(e);
             }
@@ -221,6 +233,11 @@ trait Stepper {
     fn observe(&mut self, setup: &Setup, rec: &mut Recording, k: u64);
     /// Every robot's state at the last step done, in agent order.
     fn states(&self) -> impl Iterator<Item = Kinematics> + Clone + '_;
+    /// `(leg, e)`: the chain's largest error at the last step done against that leg's
+    /// targets, if the stepper's accounting computed it (see [`LegWindows::observe`]).
+    fn largest_error(&self) -> Option<(usize, f64)> {
+        None
+    }
     /// The accounting, per-robot counters and the robots lost, in their order.
     fn into_parts(self) -> (Vec<AgentMetrics>, Vec<Counters>, Vec<usize>);
 }
@@ -262,7 +279,7 @@ fn run(
         }
         let handover = k > 0 && setup.leg_at(k) != setup.leg_at(k - 1);
         if leg_windows.wants(k) {
-            leg_windows.observe(setup, chain.states().map(|s| s.position), k);
+            leg_windows.observe(setup, chain.states().map(|s| s.position), k, chain.largest_error());
         }
         if k > 0 && k % every == 0 {
             progress(k);
@@ -559,7 +576,7 @@ fn simulate_rk4(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
     compute_accel(setup, &mut st);
     rec.push_leaders(leader_state(setup, LEFT, 0), leader_state(setup, RIGHT, 0));
     observe(setup, &st, &mut metrics, &mut rec, 0);
-    leg_windows.observe(setup, st.iter().map(|s| s.position), 0);
+    leg_windows.observe(setup, st.iter().map(|s| s.position), 0, None);
     let every = (setup.steps / 100).max(1);
     for k in 0..setup.steps {
         rk4_step(setup, &mut st, k);
@@ -567,7 +584,7 @@ fn simulate_rk4(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
             rec.push_leaders(leader_state(setup, LEFT, k + 1), leader_state(setup, RIGHT, k + 1));
         }
         observe(setup, &st, &mut metrics, &mut rec, k + 1);
-        leg_windows.observe(setup, st.iter().map(|s| s.position), k + 1);
+        leg_windows.observe(setup, st.iter().map(|s| s.position), k + 1, None);
         if (k + 1) % every == 0 {
             progress(k + 1);
         }

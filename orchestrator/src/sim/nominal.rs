@@ -4,8 +4,10 @@
 //! kernel's own functions (`integrate::drift`, `feedback::absorbing_step`,
 //! `robot::LawFrame::sensed`, `robot::complete_follower` with the reference law, the
 //! metrics' `observe_errors` and `PeakSq`), in the robots' order of operations, over
-//! contiguous arrays instead of one robot and its messages per agent. What it leaves out
-//! can be shown to do nothing in such a run:
+//! contiguous arrays instead of one robot and its messages per agent. The leg windows
+//! take the chain's largest error of a step from `observe_errors` when it has computed
+//! it against their leg's targets, instead of computing every error again. What it
+//! leaves out can be shown to do nothing in such a run:
 //!
 //! - the messages and the receiver's checks: without faults nothing is dropped or flagged,
 //!   and every published state is checked here with the receiver's own test
@@ -63,6 +65,9 @@ pub(super) struct Nominal<'a> {
     published: Vec<Vec3>,
     peak: Vec<PeakSq>,
     metrics: Vec<AgentMetrics>,
+    /// `(leg, e)` of the last step: its largest error against that leg's targets, when
+    /// the accounting computed the errors (the leg windows take it from here).
+    largest: Option<(usize, f64)>,
     last_step: Option<u64>,
 }
 
@@ -95,6 +100,7 @@ impl<'a> Nominal<'a> {
             state,
             peak: vec![PeakSq::default(); n],
             metrics: vec![AgentMetrics::new(); n],
+            largest: None,
             last_step: None,
         }
     }
@@ -157,7 +163,9 @@ impl Stepper for Nominal<'_> {
         for j in [0, n - 1] {
             self.peak[j].add(st[j].a.into());
         }
-        AgentMetrics::observe_errors(&mut self.metrics, &self.windows, k, st.iter().map(|s| s.x.into()), target);
+        let largest =
+            AgentMetrics::observe_errors(&mut self.metrics, &self.windows, k, st.iter().map(|s| s.x.into()), target);
+        self.largest = largest.map(|e| (leg_now, e));
         self.last_step = Some(k);
         Flow::Go
     }
@@ -170,6 +178,10 @@ impl Stepper for Nominal<'_> {
 
     fn states(&self) -> impl Iterator<Item = Kinematics> + Clone + '_ {
         self.state.iter().map(|&s| Kinematics::from(s))
+    }
+
+    fn largest_error(&self) -> Option<(usize, f64)> {
+        self.largest
     }
 
     fn into_parts(mut self) -> (Vec<AgentMetrics>, Vec<Counters>, Vec<usize>) {
