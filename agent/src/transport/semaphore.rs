@@ -27,6 +27,7 @@ use core::sync::atomic::{AtomicBool, Ordering};
 use core::time::Duration;
 
 use iceoryx2::prelude::{FileName, Path};
+use iceoryx2_bb_concurrency::atomic::{AtomicU8, Ordering as IoxOrdering};
 use iceoryx2_bb_elementary_traits::testing::abandonable::Abandonable;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 use iceoryx2_bb_lock_free::mpmc::counting_bit_set::RelocatableCountingBitSet;
@@ -38,7 +39,7 @@ use iceoryx2_cal::event::{ListenerCreateError, ListenerWaitError, NotifierNotify
 use iceoryx2_cal::named_concept::{NamedConceptPathHintRemoveError, NamedConceptRemoveError};
 use iceoryx2_cal::*;
 
-use super::trigger::AlwaysTrigger;
+use super::trigger::{self, AlwaysTrigger, UNTRACKED};
 
 extern "C" {
     // glibc >= 2.30; not (yet) in the libc crate for linux-gnu.
@@ -141,6 +142,10 @@ impl<E: EventState, S: DynamicStorage<State<E, SemaphoreMgmt>>> HandlerInterface
 #[derive(Debug)]
 pub struct SemaphoreWaiter<E, S> {
     mgmt: *mut SemaphoreMgmt,
+    /// The event's notification state, marked [`UNTRACKED`] whenever the trigger is
+    /// emptied (see `trigger`'s docs: no notifier's skipped trigger then waits for
+    /// another notifier's).
+    state: *const AtomicU8,
     _data: PhantomData<(E, S)>,
 }
 
@@ -222,7 +227,7 @@ impl<E: EventState, S: DynamicStorage<State<E, SemaphoreMgmt>>> WaiterInterface<
             }
             (*ptr).initialized.store(true, Ordering::Release);
         }
-        Ok(Self { mgmt: ptr, _data: PhantomData })
+        Ok(Self { mgmt: ptr, state: trigger::state_byte::<E, SemaphoreMgmt>(ptr), _data: PhantomData })
     }
 
     fn try_wait(&self) -> Result<(), ListenerWaitError> {
@@ -266,8 +271,52 @@ impl<E: EventState, S: DynamicStorage<State<E, SemaphoreMgmt>>> WaiterInterface<
         }
     }
 
+    /// iceoryx2 calls this right before it reads the event bits (and after its store of
+    /// IDLE): the mark comes first, so a notifier that skipped its trigger set its bit
+    /// before they are read.
     fn empty_buffer(&self) -> Result<(), ListenerWaitError> {
+        // SAFETY: `state` points into the event storage this waiter's listener maps.
+        unsafe { (*self.state).store(UNTRACKED, IoxOrdering::SeqCst) };
         while self.try_take()? {}
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use iceoryx2::prelude::SemanticString;
+    use iceoryx2_bb_elementary_traits::relocatable_container::RelocatableContainer;
+    use iceoryx2_cal::event::EventId;
+
+    /// The listener marks the event's state on the `State` it lives in whenever it empties
+    /// its trigger, and empties every pending count.
+    #[test]
+    fn emptying_the_trigger_marks_the_state_and_takes_every_count() {
+        // A State laid out as iceoryx2 lays it out, in local memory; the bit set is never
+        // touched, so it may stay uninitialised.
+        let mut state: State<RelocatableCountingBitSet, SemaphoreMgmt> = State {
+            // SAFETY: never initialised or used; only its size matters for the layout.
+            event: unsafe { RelocatableCountingBitSet::new_uninit(2) },
+            handle: MaybeUninit::uninit(),
+            event_id_max: EventId::new(1),
+            notification_state: AtomicU8::new(2), // NOTIFIED
+        };
+        let name = FileName::new(b"wc_semaphore_test").unwrap();
+        let config = Configuration {
+            suffix: FileName::new(b".s").unwrap(),
+            prefix: FileName::new(b"wc_").unwrap(),
+            path_hint: Path::new(b"/tmp").unwrap(),
+        };
+        let waiter = SemaphoreWaiter::<RelocatableCountingBitSet, Storage>::create(&name, &config, &mut state.handle)
+            .expect("a semaphore in local memory");
+        for _ in 0..3 {
+            // SAFETY: initialised by create.
+            assert_eq!(unsafe { libc::sem_post(waiter.sem()) }, 0);
+        }
+        waiter.empty_buffer().unwrap();
+        assert_eq!(state.notification_state.load(IoxOrdering::SeqCst), UNTRACKED);
+        assert!(!waiter.try_take().unwrap(), "every count taken");
+        assert_eq!(state.event_id_max, EventId::new(1), "nothing else was written");
     }
 }

@@ -34,6 +34,17 @@
 //! followed by a trigger, as it was before iceoryx2 0.10 added the shortcut. The robots
 //! need no shortcut: they notify a neighbour only when it said it is waiting
 //! (`agent::process::wake`).
+//!
+//! That still leaves one notifier's wake in the hands of another: a notifier that moved
+//! the state IDLE -> PENDING and is preempted before its own firing lets a second
+//! notifier move it PENDING -> NOTIFIED, and a third then skips its trigger, its bit left
+//! for the first one's late firing to report. With 1000 robots on 2 cores a preempted
+//! robot can wait hundreds of milliseconds for a CPU. The semaphore listener
+//! (`semaphore::SemaphoreWaiter`) therefore also marks the state [`UNTRACKED`] each time
+//! it empties its trigger, which iceoryx2 does just before it reads the event bits: a
+//! notifier can then only have seen IDLE or NOTIFIED before that mark, so its bit is set
+//! before the listener reads them. The socket flavour keeps iceoryx2's own listener and
+//! only the notifier side of the fix.
 
 use core::fmt::Debug;
 use core::marker::PhantomData;
@@ -55,6 +66,16 @@ use iceoryx2_cal::*;
 /// The `notification_state` value that no compare-and-swap of iceoryx2 expects (it uses
 /// 0, 1 and 2).
 pub const UNTRACKED: u8 = 3;
+
+/// The event's `notification_state` byte, from the trigger's `mgmt` that iceoryx2 hands a
+/// notifier (`open`) or a listener (`create`): it passes `&state.handle` of the event's
+/// `State` in shared memory (also for a zero-sized `M`, a field place has its field's
+/// address). `State` is `repr(C)`, so the state byte sits at a fixed distance from it.
+pub fn state_byte<E: EventState, M: ZeroCopySend + Send + Sync + Debug>(mgmt: *const M) -> *const AtomicU8 {
+    let handle = core::mem::offset_of!(State<E, M>, handle);
+    let notification = core::mem::offset_of!(State<E, M>, notification_state);
+    (mgmt as *const u8).wrapping_sub(handle).wrapping_add(notification) as *const AtomicU8
+}
 
 /// A notifier trigger `H` that marks the event's state [`UNTRACKED`] before each firing
 /// (see the module docs).
@@ -92,13 +113,7 @@ where
 {
     fn open(name: &FileName, config: &Configuration, mgmt: &M) -> Result<Self, NotifierOpenError> {
         let inner = H::open(name, config, mgmt)?;
-        // iceoryx2 passes `&state.handle` of the event's `State` in shared memory (also
-        // for a zero-sized `M`, a field place has its field's address). `State` is
-        // `repr(C)`, so the state byte sits at a fixed distance from it.
-        let handle = core::mem::offset_of!(State<E, M>, handle);
-        let notification = core::mem::offset_of!(State<E, M>, notification_state);
-        let state = (mgmt as *const M as *const u8).wrapping_sub(handle).wrapping_add(notification) as *const AtomicU8;
-        Ok(Self { inner, state, _data: PhantomData })
+        Ok(Self { inner, state: state_byte::<E, M>(mgmt), _data: PhantomData })
     }
 
     fn notify(&self) -> Result<(), NotifierNotifyError> {
