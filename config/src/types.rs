@@ -460,7 +460,9 @@ pub struct RuntimeSpec {
     /// Time between TERM and KILL at shutdown (>= 0).
     pub shutdown_grace_secs: f64,
     /// Pin the robots to the CPUs in contiguous slices of the chain (neighbours share a
-    /// core, only the cuts cross cores); measured faster on 2 cores (README, Performance).
+    /// core, only the cuts cross cores). On 2 cores it uses less CPU per step, but its
+    /// throughput against unpinned moves both ways between invocations (README,
+    /// Performance): the default stays on, neither shown to help nor to hurt.
     pub pin: bool,
 }
 
