@@ -16,9 +16,11 @@
 
 use std::fs::OpenOptions;
 use std::path::Path;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
+use std::time::Duration;
 
 use memmap2::MmapRaw;
+use rustix::thread::futex;
 
 use crate::integrate::Kinematics;
 use crate::metrics::{AgentMetrics, Windows};
@@ -178,6 +180,8 @@ impl Board {
                     bridged_at: [AtomicU64::new(0), AtomicU64::new(0)],
                     wait_timeouts: AtomicU64::new(0),
                     peak_rss_kib: AtomicU64::new(0),
+                    services_ready: AtomicU32::new(0),
+                    reserved: 0,
                     state: AtomicKinematics::new(&init.start[j]),
                     metrics: AtomicMetrics::new(&AgentMetrics::new()),
                 });
@@ -363,6 +367,18 @@ impl Board {
     pub fn request_stop(&self) {
         self.header().stop.store(1, Ordering::Release);
     }
+
+    /// Tells robot j that its services and its neighbours' exist (the orchestrator, once
+    /// it has created them; see [`Slot::services_ready`]), and wakes it if it sleeps on it.
+    pub fn release_services(&self, j: usize) {
+        let word = &self.slot(j).services_ready;
+        word.store(1, Ordering::Release);
+        // A shared (not PRIVATE) futex: the word is in a file mapping of other processes.
+        // The only errors are EFAULT and EINVAL (an unmapped or misaligned word), which the
+        // mapping and the layout's alignment check rule out; a robot that misses the wake
+        // anyway sees the 1 at the end of its wait slice.
+        let _ = futex::wake(word, futex::Flags::empty(), 1);
+    }
 }
 
 /// Robot j's exclusive writing rights on its slot and records.
@@ -394,6 +410,19 @@ impl SlotWriter<'_> {
     }
     pub fn write_metrics(&self, metrics: &AgentMetrics) {
         self.slot().metrics.store(metrics);
+    }
+
+    /// Waits at most `max` for [`Board::release_services`] of this robot; whether it came.
+    pub fn wait_services(&self, max: Duration) -> bool {
+        let word = &self.slot().services_ready;
+        if word.load(Ordering::Acquire) != 0 {
+            return true;
+        }
+        let max = futex::Timespec { tv_sec: max.as_secs() as i64, tv_nsec: i64::from(max.subsec_nanos()) };
+        // Sleeps only while the word is still 0. EAGAIN (it changed first), EINTR (a
+        // signal) and ETIMEDOUT (the slice ran out) all mean: look at the word again.
+        let _ = futex::wait(word, futex::Flags::empty(), 0, Some(&max));
+        word.load(Ordering::Acquire) != 0
     }
 }
 

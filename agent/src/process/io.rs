@@ -29,6 +29,25 @@ pub fn parent_is(pid: u64) -> bool {
     !crate::orphan::orphaned(pid)
 }
 
+/// Waits, slice by slice, until the orchestrator has created this robot's services and
+/// its neighbours' ([`SlotWriter::wait_services`]): it spawns every robot first, so that
+/// no robot inherits (and closes again at exec) its descriptors of thousands of services.
+/// Ends early if the run stops or the parent is gone; the orchestrator's start-up
+/// deadline bounds the whole wait.
+pub fn wait_for_services(board: &Board, me: &SlotWriter) -> Result<Option<RobotEnd>, RobotError> {
+    let h = board.header();
+    let slice = Duration::from_millis(h.wait_slice_ms.max(1));
+    while !me.wait_services(slice) {
+        if board.stop_requested() {
+            return Ok(Some(RobotEnd::Stopped));
+        }
+        if !parent_is(h.orchestrator_pid) {
+            return Err(RobotError::Orphaned(h.orchestrator_pid));
+        }
+    }
+    Ok(None)
+}
+
 impl<'a> Io<'a> {
     pub fn open(board: &'a Board, me: &'a SlotWriter<'a>, args: &RobotArgs) -> Result<Io<'a>, RobotError> {
         let h = board.header();

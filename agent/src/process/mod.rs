@@ -85,6 +85,9 @@ fn run_on_board(board: &Board, args: &RobotArgs) -> Result<RobotEnd, RobotError>
         let law = crate::law::registry()
             .build(&args.law, &params.law_context())
             .map_err(|why| RobotError::Law { spec: args.law.to_text(), why })?;
+        if let Some(end) = io::wait_for_services(board, &me)? {
+            return Ok(end);
+        }
         Io::open(board, &me, args).and_then(|mut io| run_loop(&mut io, Robot::with_law(params, law)))
     });
     me.set_status(match &result {

@@ -7,7 +7,7 @@
 //! fault records) is written once, before any robot exists, and never again. So a `&`
 //! reference into the board never aliases a plain write of another process.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 
 use crate::metrics::{AgentMetrics, ErrorAcc, Windows};
 
@@ -323,6 +323,13 @@ pub struct Slot {
     pub wait_timeouts: AtomicU64,
     /// Peak resident set size of the robot process, in KiB (written when it finishes).
     pub peak_rss_kib: AtomicU64,
+    /// Written by the orchestrator: 1 once this robot's services and its neighbours'
+    /// exist (0 until then). The orchestrator spawns every robot before it creates the
+    /// services, and wakes the robot with a futex wake on this word; the robot waits on
+    /// it (a futex wait, in bounded slices) before it opens them.
+    pub services_ready: AtomicU32,
+    /// Zero; keeps the slot a multiple of 8 bytes.
+    pub reserved: u32,
     /// The latest completed state (consistent while the robot is paused at the budget).
     pub state: AtomicKinematics,
     /// Accounting, written at every recorded frame and at the end.

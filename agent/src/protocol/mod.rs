@@ -52,9 +52,10 @@ const HEADER: [u64; 28] = shape!(Header;
     wait_slice_ms, orchestrator_pid, on_neighbor_loss, fault_count, paced_ns_per_step, feedback_from_step,
     damping_weight, absorbing, c_over_h, absorb_offset, n_legs, handover_steps, budget, stop, release_mono_ns,
 );
-const SLOT: [u64; 22] = shape!(Slot;
+const SLOT: [u64; 24] = shape!(Slot;
     start, legs, bridge_forcing, fault_first, fault_count, status, pid, progress, rejected, stale, dropped,
-    published, lost_after, wait_mask, bridge_to, bridged_at, wait_timeouts, peak_rss_kib, state, metrics,
+    published, lost_after, wait_mask, bridge_to, bridged_at, wait_timeouts, peak_rss_kib, services_ready,
+    reserved, state, metrics,
 );
 const SHARED: [u64; 3] =
     [size_of::<AtomicVec3>() as u64, size_of::<AtomicKinematics>() as u64, size_of::<AtomicMetrics>() as u64];
@@ -95,7 +96,8 @@ const _: () = {
     assert!(size_of::<Header>() == 8 * 23 + 56 + 8 * MAX_LEGS + 24);
     assert!(size_of::<Header>().is_multiple_of(8) && align_of::<Header>() == 8);
     assert!(size_of::<Slot>().is_multiple_of(8) && align_of::<Slot>() == 8);
-    assert!(size_of::<Slot>() == 72 + 48 * MAX_LEGS + 72 + 8 * 2 + 8 * 15 + 72 + 96);
+    assert!(size_of::<Slot>() == 72 + 48 * MAX_LEGS + 72 + 8 * 2 + 8 * 16 + 72 + 96);
+    assert!(offset_of!(Slot, services_ready).is_multiple_of(4));
     // The control words come last in the header; the live words after the parameters.
     assert!(offset_of!(Header, budget) == size_of::<Header>() - 24);
     assert!(offset_of!(Slot, status) == 72 + 48 * MAX_LEGS + 72 + 16);

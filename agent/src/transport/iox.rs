@@ -135,9 +135,29 @@ pub(super) struct IoxChain<S: Service> {
 }
 
 impl<S: Service> IoxChain<S> {
-    pub(super) fn create(domain: &Domain, n_agents: usize) -> Result<Self, TransportError> {
+    /// Creates the ready service (and its listener) first, then robot by robot its state
+    /// and wake services, calling `created(j)` once robots 0..=j have theirs.
+    pub(super) fn create(
+        domain: &Domain,
+        n_agents: usize,
+        created: &mut dyn FnMut(usize),
+    ) -> Result<Self, TransportError> {
         let events = domain.events;
         let node = create_node::<S>(domain, "wc-orchestrator", None)?;
+        // The listener exists before any robot may notify (a notification to an event
+        // with no listener is lost).
+        let name = names::ready_service(events);
+        let ready = node
+            .service_builder(&service_name(&name)?)
+            .event()
+            .max_listeners(1)
+            .max_notifiers(n_agents + 1)
+            .max_nodes(n_agents + 2)
+            .event_id_max_value(n_agents)
+            .create()
+            .map_err(|e| create_err(&name)(format!("{e:?}")))?;
+        let ready_listener =
+            ready.listener_builder().create().map_err(|e| port_err("listener", &name, None)(format!("{e:?}")))?;
         let mut state = Vec::with_capacity(n_agents);
         let mut wake = Vec::with_capacity(n_agents);
         for j in 0..n_agents {
@@ -165,20 +185,8 @@ impl<S: Service> IoxChain<S> {
                 .create()
                 .map_err(|e| create_err(&name)(format!("{e:?}")))?;
             wake.push(service);
+            created(j);
         }
-
-        let name = names::ready_service(events);
-        let ready = node
-            .service_builder(&service_name(&name)?)
-            .event()
-            .max_listeners(1)
-            .max_notifiers(n_agents + 1)
-            .max_nodes(n_agents + 2)
-            .event_id_max_value(n_agents)
-            .create()
-            .map_err(|e| create_err(&name)(format!("{e:?}")))?;
-        let ready_listener =
-            ready.listener_builder().create().map_err(|e| port_err("listener", &name, None)(format!("{e:?}")))?;
 
         Ok(IoxChain {
             events,

@@ -21,7 +21,8 @@
 //! | `wc/wake[-sem]/<j>`  | event   | robot j listens; j-1, j+1 and the orchestrator notify      |
 //! | `wc/ready[-sem]`     | event   | orchestrator listens; robot j notifies once, event id = j  |
 //!
-//! All are created by [`ChainServices::create`]; `-sem` marks the semaphore flavour (see
+//! All are created by [`ChainServices::create`] (or [`ChainServices::create_with`], which
+//! reports each robot's as it goes); `-sem` marks the semaphore flavour (see
 //! [`EventMechanism`]), so that processes disagreeing about it fail with `DoesNotExist`.
 //!
 //! # Why the states are blackboards, not publish-subscribe
@@ -297,8 +298,9 @@ impl Domain {
 // ChainServices (orchestrator side)
 // ---------------------------------------------------------------------------------------
 
-/// Every service of a run, created by the orchestrator before any robot is spawned, and
-/// kept alive until this value is dropped. When it drops (and every robot has dropped
+/// Every service of a run, created by the orchestrator before any robot opens a port (the
+/// runtime spawns the robots first and releases each once its services exist, see
+/// [`ChainServices::create_with`]), and kept alive until this value is dropped. When it drops (and every robot has dropped
 /// its [`Port`] or died and been cleaned up), iceoryx2 removes all files of the services.
 pub struct ChainServices {
     n_agents: usize,
@@ -328,17 +330,31 @@ impl ChainServices {
     /// Fails if any of them already exists (a domain belongs to one run).
     ///
     /// Also raises this process's soft file-descriptor limit to the hard limit (the
-    /// orchestrator holds about 4 descriptors per robot) and marks every descriptor of
-    /// the domain close-on-exec, so that robots spawned afterwards do not inherit them.
+    /// orchestrator holds about 6 descriptors per robot) and marks every descriptor of
+    /// the domain close-on-exec, so that processes spawned afterwards do not inherit
+    /// them (they still copy the descriptor table and close it at exec: spawn before).
     pub fn create(domain: &Domain, n_agents: usize) -> Result<Self, TransportError> {
+        Self::create_with(domain, n_agents, &mut |_| {})
+    }
+
+    /// [`ChainServices::create`], calling `created(j)` as soon as the ready service and
+    /// the state and wake services of robots `0..=j` exist (in order of j), so that a
+    /// caller that spawned the robots first can let each one open its ports at once.
+    pub fn create_with(
+        domain: &Domain,
+        n_agents: usize,
+        created: &mut dyn FnMut(usize),
+    ) -> Result<Self, TransportError> {
         if n_agents == 0 {
             return Err(TransportError::NoSuchAgent { agent: 0, n_agents });
         }
         fs::raise_fd_limit();
         let backend: Result<Box<dyn ChainBackend>, TransportError> = match domain.events {
-            EventMechanism::UnixDatagram => IoxChain::<Svc>::create(domain, n_agents).map(|c| Box::new(c) as _),
+            EventMechanism::UnixDatagram => {
+                IoxChain::<Svc>::create(domain, n_agents, created).map(|c| Box::new(c) as _)
+            }
             EventMechanism::Semaphore => {
-                IoxChain::<SemaphoreService>::create(domain, n_agents).map(|c| Box::new(c) as _)
+                IoxChain::<SemaphoreService>::create(domain, n_agents, created).map(|c| Box::new(c) as _)
             }
         };
         match backend {

@@ -230,11 +230,13 @@ impl<E: EventState, S: DynamicStorage<State<E, SemaphoreMgmt>>> WaiterInterface<
         Ok(Self { mgmt: ptr, state: trigger::state_byte::<E, SemaphoreMgmt>(ptr), _data: PhantomData })
     }
 
+    // The waits take only the count they woke on and leave the rest: iceoryx2's
+    // `drain_events` (the only caller of the three, `iceoryx2-cal` 0.10
+    // `event/common.rs`) stores IDLE after every wait call and then always calls
+    // `empty_buffer` before it reads the event bits. Emptying here as well did that work
+    // twice, and the mark stored here was overwritten by that IDLE at once.
     fn try_wait(&self) -> Result<(), ListenerWaitError> {
-        if self.try_take()? {
-            self.empty_buffer()?;
-        }
-        Ok(())
+        self.try_take().map(|_| ())
     }
 
     fn timed_wait(&self, timeout: Duration) -> Result<(), ListenerWaitError> {
@@ -251,7 +253,7 @@ impl<E: EventState, S: DynamicStorage<State<E, SemaphoreMgmt>>> WaiterInterface<
         };
         // SAFETY: initialised semaphore, valid absolute deadline.
         if unsafe { sem_clockwait(self.sem(), libc::CLOCK_MONOTONIC, &deadline) } == 0 {
-            return self.empty_buffer();
+            return Ok(());
         }
         match std::io::Error::last_os_error().raw_os_error() {
             Some(libc::ETIMEDOUT) => Ok(()),
@@ -263,7 +265,7 @@ impl<E: EventState, S: DynamicStorage<State<E, SemaphoreMgmt>>> WaiterInterface<
     fn blocking_wait(&self) -> Result<(), ListenerWaitError> {
         // SAFETY: initialised semaphore.
         if unsafe { libc::sem_wait(self.sem()) } == 0 {
-            return self.empty_buffer();
+            return Ok(());
         }
         match std::io::Error::last_os_error().raw_os_error() {
             Some(libc::EINTR) => Err(ListenerWaitError::InterruptSignal),

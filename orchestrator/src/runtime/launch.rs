@@ -9,7 +9,9 @@ use std::time::{Duration, Instant};
 use rustix::process::Signal;
 use wavechain_agent::board::{loss, Board, BoardError, BoardInit, FeedbackInit, LegParams};
 use wavechain_agent::integrate::Kinematics;
-use wavechain_agent::transport::{cleanup_dead_nodes, cleanup_stale_domains, ChainServices, Domain, TransportError};
+use wavechain_agent::transport::{
+    cleanup_dead_nodes, cleanup_stale_domains, remove_domain_if_last, ChainServices, Domain, TransportError,
+};
 use wavechain_config::NeighborLoss;
 use wavechain_leader::End;
 
@@ -65,8 +67,6 @@ impl Swarm {
         let n = setup.n_agents;
         let rt = &setup.scenario.runtime;
         let domain = Domain::new(&Domain::unique_tag(TAG_BASE))?;
-        let services = ChainServices::create(&domain, n)?;
-        tracing::info!("{n} robots' services created in {:.3} s", t0.elapsed().as_secs_f64());
         std::fs::create_dir_all(&opts.board_dir)
             .map_err(|source| BoardError::Io { path: opts.board_dir.display().to_string(), source })?;
         let board_path = super::board_path(&opts.board_dir, domain.tag());
@@ -130,7 +130,7 @@ impl Swarm {
             step_deadline: Duration::from_secs_f64(rt.step_deadline_secs),
             grace: Duration::from_secs_f64(rt.shutdown_grace_secs),
             domain,
-            services: Some(services),
+            services: None,
             board,
             board_path,
             children: Vec::with_capacity(n),
@@ -153,6 +153,15 @@ impl Swarm {
             law: setup.law.clone(),
         };
         // From here on, Drop tears everything down if anything fails.
+        //
+        // The robots are spawned before their services exist: each service holds a few
+        // descriptors in this process (about 6 per robot), every spawned child inherits
+        // the whole descriptor table and closes it again at exec, so spawning after the
+        // services cost O(N) per robot, O(N^2) in all (1.5 s of CPU at N = 1000). A robot
+        // maps the board and waits on its slot's `services_ready` word; each is released
+        // as soon as its own and its neighbours' services exist, while the rest are
+        // still being created (releasing all of them at the end measured slower: 1000
+        // robots opening their ports at once contend for the same files).
         for j in local.clone() {
             let pid = swarm.spawn_robot(j, &opts.robot_bin)?;
             swarm.children.push(Child { pid, exit: None });
@@ -161,6 +170,16 @@ impl Swarm {
         if rt.pin {
             crate::affinity::pin_chain(&swarm.pids());
         }
+        let board = &swarm.board;
+        let services = ChainServices::create_with(&swarm.domain, n, &mut |j| {
+            // Robot j-1's right neighbour now exists too.
+            if j >= 1 {
+                board.release_services(j - 1);
+            }
+        })?;
+        swarm.board.release_services(n - 1);
+        swarm.services = Some(services);
+        tracing::info!("{n} robots' services created at {:.3} s", t0.elapsed().as_secs_f64());
         swarm.wait_all_ready(Duration::from_secs_f64(rt.startup_deadline_secs))?;
         swarm.startup_secs = t0.elapsed().as_secs_f64();
         swarm.last_progress = (0, Instant::now());
@@ -237,7 +256,18 @@ impl Swarm {
         if let Err(e) = cleanup_dead_nodes(&self.domain) {
             tracing::warn!("cleaning up dead robots of {}: {e}", self.domain.tag());
         }
-        self.services = None; // removes the services (and the domain's last files)
+        match self.services.take() {
+            // Dropping the services removes them (and the domain's last files).
+            Some(services) => drop(services),
+            // The launch failed before the services existed, or part-way through creating
+            // them (which removes what it had created): remove what the robots released
+            // by then left, and the domain's last file.
+            None => {
+                if let Err(e) = remove_domain_if_last(&self.domain, Duration::from_secs(2)) {
+                    tracing::warn!("removing the files of {}: {e}", self.domain.tag());
+                }
+            }
+        }
         let _ = std::fs::remove_file(&self.board_path);
         tracing::info!("run resources released {:.3} s after stop", t0.elapsed().as_secs_f64());
     }
