@@ -3,7 +3,10 @@
 //! of a chain of three (0 - 1 - 2) live in this process; robot 1 publishes, 0 and 2
 //! receive. A ping-pong between two threads (robots 0 and 1, each in its own thread)
 //! gives one wake hand-over through the transport's semaphores, beside the same
-//! ping-pong over a pair of pipes.
+//! ping-pong over a pair of pipes. It also times what start-up costs per robot on the
+//! transport's side, in this process with warm caches (a best case for the robots, which
+//! each start cold): creating a chain's services, and a middle robot's `Port::open`
+//! (its node, the seven services it opens and a port on each).
 
 use std::time::{Duration, Instant};
 
@@ -27,15 +30,28 @@ pub struct TransportCosts {
     pub handover_semaphore_ns: f64,
     /// The same over pipes.
     pub handover_pipe_ns: f64,
+    /// `ChainServices::create` of a chain of three, per robot, in microseconds (its node
+    /// and the ready service included: what the orchestrator pays per robot, a bit more).
+    pub create_services_per_robot_us: f64,
+    /// Robot 1's `Port::open` (a middle robot: a node, 7 services, 7 ports), microseconds.
+    pub open_middle_port_us: f64,
 }
 
 /// Measure with `iters` repetitions per operation.
 pub fn measure(iters: u32) -> Result<TransportCosts, TransportError> {
     let domain = Domain::new(&Domain::unique_tag(crate::runtime::TAG_BASE))?;
+    let t = Instant::now();
     let mut services = ChainServices::create(&domain, 3)?;
-    let mut costs = TransportCosts::default();
+    let mut costs =
+        TransportCosts { create_services_per_robot_us: t.elapsed().as_secs_f64() * 1e6 / 3.0, ..Default::default() };
     {
-        let mut ports: Vec<Port> = (0..3).map(|j| Port::open(&domain, j, 3)).collect::<Result<_, _>>()?;
+        // Robot 0 first, so that robot 1's timing does not include this process's first
+        // use of iceoryx2.
+        let first = Port::open(&domain, 0, 3)?;
+        let t = Instant::now();
+        let middle = Port::open(&domain, 1, 3)?;
+        costs.open_middle_port_us = t.elapsed().as_secs_f64() * 1e6;
+        let mut ports = [first, middle, Port::open(&domain, 2, 3)?];
         services.wait_ready(Duration::from_secs(5))?;
         let msg = |k: u64| AgentState::new(1, 1, k, [k as f64, 0.0, 0.0], [0.0; 3]);
         let (mut t_pub, mut t_recv, mut t_empty, mut t_pending) = (0.0, 0.0, 0.0, 0.0);
@@ -142,5 +158,10 @@ pub fn print(c: &TransportCosts) {
         c.wake_no_sleeper_ns,
         c.handover_semaphore_ns,
         c.handover_pipe_ns
+    );
+    println!(
+        "start-up, warm, per robot: services created {:.0} us (orchestrator) | a middle robot's port opened \
+         {:.0} us (node, 7 services, 7 ports)",
+        c.create_services_per_robot_us, c.open_middle_port_us
     );
 }
