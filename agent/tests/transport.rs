@@ -306,6 +306,26 @@ fn node_killed_during_creation_is_cleaned_as_stale() {
     assert_no_leftovers(&domain);
 }
 
+/// What iceoryx2's own cleanup misses goes with a stale domain: an orchestrator killed in
+/// the middle of creating a service (its robots already running) leaves the storage of its
+/// ports on the services it had created, such as the ready listener's `.event_mgmt`,
+/// because iceoryx2's cleanup of its node stops at the half-made service. Once no node of
+/// the domain is alive, every file with the domain's prefix is garbage.
+#[test]
+fn files_iceoryx2_missed_go_with_a_stale_domain() {
+    let tag = unique_tag("missed");
+    let domain = Domain::new(&tag).unwrap();
+    let stray = Path::new("/dev/shm").join(format!(
+        "{}2c6b52217ab41fe07210cdbc8ab0c2591034ad3c_158456906768621849700294781928.event_mgmt",
+        domain.prefix()
+    ));
+    std::fs::write(&stray, b"").unwrap();
+    assert_eq!(domain.leftover_files(), vec![stray.clone()]);
+    assert_eq!(cleanup_stale_domains(&tag).unwrap(), 1);
+    assert!(!stray.exists(), "the stale cleanup left {}", stray.display());
+    assert_no_leftovers(&domain);
+}
+
 #[test]
 fn wait_ready_names_missing_agents() {
     let tag = unique_tag("ready");

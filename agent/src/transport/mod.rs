@@ -801,7 +801,8 @@ fn clean_unused_domain(tag: &str) -> Result<bool, TransportError> {
 /// never removes by itself) once the domain has no node at all.
 ///
 /// Uses iceoryx2's own (doc-hidden) removal function; a process that creates a node in the
-/// domain afterwards simply creates the segment again.
+/// domain afterwards simply creates the segment again. Then removes every file of the
+/// domain still left (with no node, nothing uses them).
 fn remove_domain_if_unused(domain: &Domain) {
     let mut nodes = 0usize;
     if Node::<Svc>::list(&domain.config, |_| {
@@ -816,6 +817,17 @@ fn remove_domain_if_unused(domain: &Domain) {
         // SAFETY: no node of this domain exists, so no process uses the segment (a process
         // uses it only while creating a node).
         let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Svc>(&domain.config) };
+        // Whatever iceoryx2's cleanup missed. An orchestrator killed while it creates the
+        // services (its robots already running) dies in the middle of one of them;
+        // iceoryx2's cleanup of its node then stops at that service and leaves the
+        // storage of its ports on the others (the ready listener's `.event_mgmt`). With no
+        // node left no process uses any file of the domain, and the prefix is the
+        // domain's own. Errors: NotFound is another process's cleanup getting there first;
+        // anything else would leave a file that the next launch's stale-domain cleanup
+        // tries again.
+        for path in fs::files_with_prefix(&domain.prefix) {
+            let _ = std::fs::remove_file(path);
+        }
     }
 }
 
