@@ -10,7 +10,8 @@
 //!    one wait slice (their waits are bounded), whatever it was doing. Robots also check
 //!    [`orphaned`] at each wait slice, which covers kernels without pidfds.
 //! 3. [`leave_if_orphaned`], once the robot has dropped its ports: the robot that finds
-//!    no live node left in the run's domain (the last one out) cleans up the dead nodes
+//!    every other robot out on the board (a final status, or its process gone), and then
+//!    no live node left in the run's domain (the last one out), cleans up the dead nodes
 //!    (the orchestrator's, crashed robots'), removes the domain's last files through the
 //!    transport and removes the run board. Each robot checks after its own ports are gone,
 //!    so at least one of two robots leaving together sees the other gone; the transport
@@ -18,12 +19,13 @@
 
 use std::os::fd::OwnedFd;
 use std::path::Path;
+use std::sync::atomic::{fence, Ordering};
 use std::time::Duration;
 
 use rustix::event::{eventfd, poll, EventfdFlags, PollFd, PollFlags};
 use rustix::process::{getppid, pidfd_open, set_parent_process_death_signal, Pid, PidfdFlags, Signal};
 
-use crate::board::Board;
+use crate::board::{status, Board};
 use crate::transport::{remove_domain_if_last, Domain};
 
 /// How long the last robot out keeps trying to remove the domain's files.
@@ -88,8 +90,16 @@ fn watch(board: &Board, pidfd: &OwnedFd, quit: &OwnedFd) {
 
 /// After the robot's ports are dropped: if the orchestrator is gone and this robot is the
 /// last one out, remove what is left of the run (the domain's files, the board file).
-pub fn leave_if_orphaned(parent: u64, domain_tag: &str, board_path: &Path) {
+pub fn leave_if_orphaned(board: &Board, me: usize, parent: u64, domain_tag: &str, board_path: &Path) {
     if !orphaned(parent) {
+        return;
+    }
+    // The transport's check (is any node of the domain alive?) goes through iceoryx2's
+    // node listing, which parses every node's details file before it answers: O(N) a
+    // robot and O(N^2) for a chain leaving together (62 s for 600 robots). The board says
+    // much more cheaply that another robot is still in; only a robot that finds none asks
+    // the transport.
+    if another_robot_is_in(board, me) {
         return;
     }
     let Ok(domain) = Domain::new(domain_tag) else { return };
@@ -100,4 +110,34 @@ pub fn leave_if_orphaned(parent: u64, domain_tag: &str, board_path: &Path) {
         Ok(false) => {}
         Err(e) => eprintln!("orphaned robot: cleaning up domain {domain_tag}: {e}"),
     }
+}
+
+/// Whether another robot of the board may still hold a node of the domain: its slot's
+/// status is not final yet (a robot stores DONE, STOPPED or FAILED only after its ports
+/// and node are gone) and its process is alive (not gone, not a zombie). A robot that has
+/// not written its pid yet never opened a port, and checks for itself when it leaves.
+fn another_robot_is_in(board: &Board, me: usize) -> bool {
+    // Pairs with the same fence of every other leaving robot, each after its own final
+    // status: of two robots leaving together at least one sees the other's status, so
+    // the last one out always asks the transport.
+    fence(Ordering::SeqCst);
+    (0..board.n_agents()).filter(|&j| j != me).any(|j| {
+        let slot = board.slot(j);
+        let final_status =
+            matches!(slot.status.load(Ordering::Acquire), status::DONE | status::STOPPED | status::FAILED);
+        let pid = slot.pid.load(Ordering::Acquire);
+        !final_status && pid != 0 && process_alive(pid)
+    })
+}
+
+/// Whether process `pid` exists and is not a zombie (`/proc/PID/stat`'s state field).
+/// A pid reused by another process reads as alive: the domain is then left to the next
+/// launch's stale-domain cleanup.
+fn process_alive(pid: u64) -> bool {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+        return false;
+    };
+    // The state follows the command name, which is in parentheses and may contain any byte.
+    let state = stat.rfind(')').and_then(|i| stat[i + 1..].trim_start().chars().next());
+    !matches!(state, None | Some('Z') | Some('X'))
 }

@@ -64,7 +64,7 @@ pub fn run(args: &RobotArgs) -> Result<RobotEnd, RobotError> {
     let board = Board::open(&args.board)?;
     let parent = board.header().orchestrator_pid;
     let result = crate::orphan::watched(&board, parent, || run_on_board(&board, args));
-    crate::orphan::leave_if_orphaned(parent, &args.domain, &args.board);
+    crate::orphan::leave_if_orphaned(&board, args.index, parent, &args.domain, &args.board);
     result
 }
 
