@@ -11,6 +11,7 @@ pub mod law;
 pub mod metrics;
 pub mod orphan;
 pub mod process;
+pub mod procstat;
 pub mod protocol;
 pub mod robot;
 pub mod transport;

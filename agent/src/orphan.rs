@@ -126,18 +126,8 @@ fn another_robot_is_in(board: &Board, me: usize) -> bool {
         let final_status =
             matches!(slot.status.load(Ordering::Acquire), status::DONE | status::STOPPED | status::FAILED);
         let pid = slot.pid.load(Ordering::Acquire);
-        !final_status && pid != 0 && process_alive(pid)
+        // A pid reused by another process reads as alive: the domain is then left to the
+        // next launch's stale-domain cleanup.
+        !final_status && pid != 0 && crate::procstat::alive(pid)
     })
-}
-
-/// Whether process `pid` exists and is not a zombie (`/proc/PID/stat`'s state field).
-/// A pid reused by another process reads as alive: the domain is then left to the next
-/// launch's stale-domain cleanup.
-fn process_alive(pid: u64) -> bool {
-    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
-        return false;
-    };
-    // The state follows the command name, which is in parentheses and may contain any byte.
-    let state = stat.rfind(')').and_then(|i| stat[i + 1..].trim_start().chars().next());
-    !matches!(state, None | Some('Z') | Some('X'))
 }

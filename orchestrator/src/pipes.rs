@@ -182,8 +182,5 @@ pub fn run_chain_measured(exe: &Path, n: usize, steps: u64, pin: bool) -> std::i
 
 /// Whether a node sleeps (blocked on its stdin, before the release).
 fn node_waiting(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .ok()
-        .and_then(|t| t.rsplit_once(')').and_then(|(_, r)| r.trim_start().chars().next()))
-        .is_some_and(|c| c == 'S')
+    wavechain_agent::procstat::state(u64::from(pid)) == Some('S')
 }

@@ -38,12 +38,20 @@ pub fn wait_for_services(board: &Board, me: &SlotWriter) -> Result<Option<RobotE
     let h = board.header();
     let slice = Duration::from_millis(h.wait_slice_ms.max(1));
     while !me.wait_services(slice) {
-        if board.stop_requested() {
-            return Ok(Some(RobotEnd::Stopped));
+        if let Some(end) = ended(board, h.orchestrator_pid)? {
+            return Ok(Some(end));
         }
-        if !parent_is(h.orchestrator_pid) {
-            return Err(RobotError::Orphaned(h.orchestrator_pid));
-        }
+    }
+    Ok(None)
+}
+
+/// End if the run stopped or the parent is gone: what every wait slice checks.
+fn ended(board: &Board, parent: u64) -> Result<Option<RobotEnd>, RobotError> {
+    if board.stop_requested() {
+        return Ok(Some(RobotEnd::Stopped));
+    }
+    if !parent_is(parent) {
+        return Err(RobotError::Orphaned(parent));
     }
     Ok(None)
 }
@@ -90,13 +98,7 @@ impl<'a> Io<'a> {
 
     /// End if the run stopped or the parent is gone (nothing counted).
     fn alive(&self) -> Result<Option<RobotEnd>, RobotError> {
-        if self.board.stop_requested() {
-            return Ok(Some(RobotEnd::Stopped));
-        }
-        if !parent_is(self.parent) {
-            return Err(RobotError::Orphaned(self.parent));
-        }
-        Ok(None)
+        ended(self.board, self.parent)
     }
 
     /// Wait up to `max` for a wake event; if none came, [`Io::check_alive`].

@@ -300,8 +300,9 @@ impl Domain {
 
 /// Every service of a run, created by the orchestrator before any robot opens a port (the
 /// runtime spawns the robots first and releases each once its services exist, see
-/// [`ChainServices::create_with`]), and kept alive until this value is dropped. When it drops (and every robot has dropped
-/// its [`Port`] or died and been cleaned up), iceoryx2 removes all files of the services.
+/// [`ChainServices::create_with`]), and kept alive until this value is dropped. When it
+/// drops (and every robot has dropped its [`Port`] or died and been cleaned up), iceoryx2
+/// removes all files of the services.
 pub struct ChainServices {
     n_agents: usize,
     /// Descriptors marked close-on-exec so far (diagnostics).

@@ -134,7 +134,5 @@ pub(super) fn describe_exit(st: Option<Exit>) -> String {
 
 /// The process state letter from /proc (R, S, T, Z, ...), None if it is gone.
 pub(super) fn proc_state(pid: u32) -> Option<char> {
-    let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // "pid (comm) S ..." — comm may contain spaces, so split after the last ')'.
-    text.rsplit_once(')').and_then(|(_, rest)| rest.trim_start().chars().next())
+    wavechain_agent::procstat::state(u64::from(pid))
 }

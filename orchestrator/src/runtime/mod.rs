@@ -294,10 +294,7 @@ impl Swarm {
 
 /// Whether a process is alive (not gone, not a zombie).
 pub fn pid_alive(pid: u32) -> bool {
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        Ok(stat) => !stat.rsplit_once(')').is_some_and(|(_, r)| r.trim_start().starts_with('Z')),
-        Err(_) => false,
-    }
+    wavechain_agent::procstat::alive(u64::from(pid))
 }
 
 /// The boards in `dir` whose run tag starts with `tag_prefix` ("" for any; for checks
