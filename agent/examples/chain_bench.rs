@@ -42,6 +42,7 @@ fn events_arg(e: EventMechanism) -> &'static str {
     match e {
         EventMechanism::UnixDatagram => "socket",
         EventMechanism::Semaphore => "semaphore",
+        EventMechanism::Futex => "futex",
     }
 }
 
@@ -49,6 +50,7 @@ fn parse_events(s: &str) -> EventMechanism {
     match s {
         "socket" => EventMechanism::UnixDatagram,
         "semaphore" => EventMechanism::Semaphore,
+        "futex" => EventMechanism::Futex,
         other => panic!("unknown event mechanism {other}"),
     }
 }
@@ -92,7 +94,7 @@ fn main() {
             let rate = run_pipe(&o, &dir);
             println!("[{r}] pipe            N={} steps/s={:.0}  ({:.2} us per agent-step)", o.n, rate.0, rate.1);
         }
-        for events in [EventMechanism::UnixDatagram, EventMechanism::Semaphore] {
+        for events in [EventMechanism::UnixDatagram, EventMechanism::Semaphore, EventMechanism::Futex] {
             let name = events_arg(events);
             if o.mode == "both" || o.mode == "iox" || o.mode == name {
                 let (rate, per, extra) = run_iox(&o, &dir, events);

@@ -172,6 +172,11 @@ fn chain_of_processes_runs_lockstep_with_semaphore_events() {
     chain_of_processes(EventMechanism::Semaphore);
 }
 
+#[test]
+fn chain_of_processes_runs_lockstep_with_futex_events() {
+    chain_of_processes(EventMechanism::Futex);
+}
+
 fn chain_of_processes(events: EventMechanism) {
     const N: usize = 5;
     // Enough steps for a reader to race its neighbour's writes many times: a peek that
@@ -220,6 +225,11 @@ fn killed_agent_is_detected_and_cleaned_up_with_semaphore_events() {
     killed_agent(EventMechanism::Semaphore);
 }
 
+#[test]
+fn killed_agent_is_detected_and_cleaned_up_with_futex_events() {
+    killed_agent(EventMechanism::Futex);
+}
+
 fn killed_agent(events: EventMechanism) {
     const N: usize = 3;
     let tag = unique_tag("kill");
@@ -258,6 +268,11 @@ fn killed_orchestrator_domain_is_cleaned_as_stale_with_socket_events() {
 #[test]
 fn killed_orchestrator_domain_is_cleaned_as_stale_with_semaphore_events() {
     killed_orchestrator(EventMechanism::Semaphore);
+}
+
+#[test]
+fn killed_orchestrator_domain_is_cleaned_as_stale_with_futex_events() {
+    killed_orchestrator(EventMechanism::Futex);
 }
 
 fn killed_orchestrator(events: EventMechanism) {
@@ -358,6 +373,11 @@ fn in_process_ports_exchange_in_order_with_semaphore_events() {
 }
 
 #[test]
+fn in_process_ports_exchange_in_order_with_futex_events() {
+    in_process_ports(EventMechanism::Futex);
+}
+
+#[test]
 fn mismatched_event_mechanism_fails_to_open() {
     let tag = unique_tag("mismatch");
     let domain = Domain::with_events(&tag, EventMechanism::UnixDatagram).unwrap();
@@ -368,6 +388,39 @@ fn mismatched_event_mechanism_fails_to_open() {
             assert_eq!(agent, 0);
             assert!(service.contains("wake-sem"), "{service}");
             assert!(detail.contains("DoesNotExist"), "{detail}");
+        }
+        other => panic!("expected OpenService error, got {other:?}"),
+    }
+    drop(services);
+    assert_no_leftovers(&domain);
+}
+
+/// The futex flavour creates no event services and iceoryx2's flavours no wake segment:
+/// a robot of either in a domain of the other fails at once, naming what is missing.
+#[test]
+fn futex_and_iceoryx2_events_do_not_mix() {
+    let tag = unique_tag("mismatch-futex");
+    let domain = Domain::with_events(&tag, EventMechanism::Futex).unwrap();
+    let services = ChainServices::create(&domain, 2).unwrap();
+    let semaphore = Domain::with_events(&tag, EventMechanism::Semaphore).unwrap();
+    match Port::open(&semaphore, 0, 2) {
+        Err(TransportError::OpenService { service, detail, .. }) => {
+            assert!(service.contains("wake-sem"), "{service}");
+            assert!(detail.contains("DoesNotExist"), "{detail}");
+        }
+        other => panic!("expected OpenService error, got {other:?}"),
+    }
+    drop(services);
+    assert_no_leftovers(&domain);
+
+    let tag = unique_tag("mismatch-sem");
+    let domain = Domain::with_events(&tag, EventMechanism::Semaphore).unwrap();
+    let services = ChainServices::create(&domain, 2).unwrap();
+    let futex = Domain::with_events(&tag, EventMechanism::Futex).unwrap();
+    match Port::open(&futex, 1, 2) {
+        Err(TransportError::OpenService { service, agent, .. }) => {
+            assert_eq!(agent, 1);
+            assert!(service.ends_with("wakes"), "{service}");
         }
         other => panic!("expected OpenService error, got {other:?}"),
     }
@@ -503,7 +556,7 @@ fn probe_resources() {
 /// connection buffer), so the neighbour still receives them, oldest first.
 #[test]
 fn samples_survive_the_publishers_exit() {
-    for events in [EventMechanism::UnixDatagram, EventMechanism::Semaphore] {
+    for events in [EventMechanism::UnixDatagram, EventMechanism::Semaphore, EventMechanism::Futex] {
         let tag = unique_tag("exit");
         let domain = Domain::with_events(&tag, events).unwrap();
         let mut services = ChainServices::create(&domain, 2).unwrap();

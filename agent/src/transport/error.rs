@@ -13,6 +13,14 @@ pub enum TransportError {
         /// Why it was rejected.
         reason: &'static str,
     },
+    /// The environment names an event mechanism that does not exist.
+    #[error("{var}={value:?}: not an event mechanism (futex, semaphore or socket)")]
+    UnknownEvents {
+        /// The variable ([`super::EventMechanism::ENV`]).
+        var: &'static str,
+        /// Its value.
+        value: String,
+    },
     /// An agent index outside the chain.
     #[error("agent {agent} does not exist in a chain of {n_agents}")]
     NoSuchAgent {

@@ -15,7 +15,8 @@ use iceoryx2::service::port_factory::blackboard::PortFactory as BlackboardFactor
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::Service;
 
-use super::{error, limits, names, neighbour_of, Domain, Side, TransportError};
+use super::futex::{ChainWakes, RobotWakes};
+use super::{error, limits, names, neighbour_of, Domain, EventMechanism, Side, TransportError};
 use crate::message::AgentState;
 
 /// Wake event ids (informational; `Port::wait` does not distinguish them).
@@ -124,42 +125,90 @@ fn open_err(service: &str, agent: usize) -> impl FnOnce(String) -> TransportErro
 
 /// The iceoryx2 resources of `ChainServices`.
 pub(super) struct IoxChain<S: Service> {
-    events: super::EventMechanism,
     // Field order is drop order: ports, then service handles, then the node.
-    ready_listener: Listener<S>,
-    wake_notifiers: Vec<Option<Notifier<S>>>,
-    wake: Vec<EventFactory<S>>,
+    events: ChainEvents<S>,
     _state: Vec<BlackboardFactory<S, u64>>,
-    _ready: EventFactory<S>,
     _node: Node<S>,
 }
 
+/// The orchestrator's side of the wake and ready events.
+enum ChainEvents<S: Service> {
+    /// iceoryx2 event services (socket or semaphore flavour).
+    Iox {
+        events: EventMechanism,
+        // Ports before their services.
+        ready_listener: Listener<S>,
+        wake_notifiers: Vec<Option<Notifier<S>>>,
+        wake: Vec<EventFactory<S>>,
+        _ready: EventFactory<S>,
+    },
+    /// The futex words of `futex`.
+    Futex(ChainWakes),
+}
+
+/// The iceoryx2 ready service and its listener.
+fn create_ready<S: Service>(
+    node: &Node<S>,
+    events: EventMechanism,
+    n_agents: usize,
+) -> Result<(EventFactory<S>, Listener<S>), TransportError> {
+    let name = names::ready_service(events);
+    let ready = node
+        .service_builder(&service_name(&name)?)
+        .event()
+        .max_listeners(1)
+        .max_notifiers(n_agents + 1)
+        .max_nodes(n_agents + 2)
+        .event_id_max_value(n_agents)
+        .create()
+        .map_err(|e| create_err(&name)(format!("{e:?}")))?;
+    let listener =
+        ready.listener_builder().create().map_err(|e| port_err("listener", &name, None)(format!("{e:?}")))?;
+    Ok((ready, listener))
+}
+
+fn create_wake<S: Service>(
+    node: &Node<S>,
+    events: EventMechanism,
+    j: usize,
+) -> Result<EventFactory<S>, TransportError> {
+    let name = names::wake_service(j, events);
+    node.service_builder(&service_name(&name)?)
+        .event()
+        .max_listeners(limits::WAKE_MAX_LISTENERS)
+        .max_notifiers(limits::WAKE_MAX_NOTIFIERS)
+        .max_nodes(limits::WAKE_MAX_NODES)
+        .event_id_max_value(limits::WAKE_MAX_EVENT_ID)
+        .create()
+        .map_err(|e| create_err(&name)(format!("{e:?}")))
+}
+
 impl<S: Service> IoxChain<S> {
-    /// Creates the ready service (and its listener) first, then robot by robot its state
-    /// and wake services, calling `created(j)` once robots 0..=j have theirs.
+    /// Creates the ready event (the futex segment, or the ready service and its
+    /// listener) first, then robot by robot its state service and (iceoryx2 events) wake
+    /// service, calling `created(j)` once robots 0..=j have theirs.
     pub(super) fn create(
         domain: &Domain,
         n_agents: usize,
         created: &mut dyn FnMut(usize),
     ) -> Result<Self, TransportError> {
-        let events = domain.events;
         let node = create_node::<S>(domain, "wc-orchestrator", None)?;
-        // The listener exists before any robot may notify (a notification to an event
-        // with no listener is lost).
-        let name = names::ready_service(events);
-        let ready = node
-            .service_builder(&service_name(&name)?)
-            .event()
-            .max_listeners(1)
-            .max_notifiers(n_agents + 1)
-            .max_nodes(n_agents + 2)
-            .event_id_max_value(n_agents)
-            .create()
-            .map_err(|e| create_err(&name)(format!("{e:?}")))?;
-        let ready_listener =
-            ready.listener_builder().create().map_err(|e| port_err("listener", &name, None)(format!("{e:?}")))?;
+        // The ready listener exists before any robot may notify (a notification to an
+        // event with no listener is lost); the futex segment before any robot maps it.
+        let mut events = match domain.events {
+            EventMechanism::Futex => ChainEvents::Futex(ChainWakes::create(domain, n_agents)?),
+            events => {
+                let (ready, ready_listener) = create_ready(&node, events, n_agents)?;
+                ChainEvents::Iox {
+                    events,
+                    ready_listener,
+                    wake_notifiers: (0..n_agents).map(|_| None).collect(),
+                    wake: Vec::with_capacity(n_agents),
+                    _ready: ready,
+                }
+            }
+        };
         let mut state = Vec::with_capacity(n_agents);
-        let mut wake = Vec::with_capacity(n_agents);
         for j in 0..n_agents {
             let name = names::state_service(j);
             let nothing = AgentState { step: NO_STEP, ..AgentState::new(0, j as u32, 0, [0.0; 3], [0.0; 3]) };
@@ -173,54 +222,47 @@ impl<S: Service> IoxChain<S> {
                 .create()
                 .map_err(|e| create_err(&name)(format!("{e:?}")))?;
             state.push(service);
-
-            let name = names::wake_service(j, events);
-            let service = node
-                .service_builder(&service_name(&name)?)
-                .event()
-                .max_listeners(limits::WAKE_MAX_LISTENERS)
-                .max_notifiers(limits::WAKE_MAX_NOTIFIERS)
-                .max_nodes(limits::WAKE_MAX_NODES)
-                .event_id_max_value(limits::WAKE_MAX_EVENT_ID)
-                .create()
-                .map_err(|e| create_err(&name)(format!("{e:?}")))?;
-            wake.push(service);
+            if let ChainEvents::Iox { events, wake, .. } = &mut events {
+                wake.push(create_wake(&node, *events, j)?);
+            }
             created(j);
         }
-
-        Ok(IoxChain {
-            events,
-            ready_listener,
-            wake_notifiers: (0..n_agents).map(|_| None).collect(),
-            wake,
-            _state: state,
-            _ready: ready,
-            _node: node,
-        })
+        Ok(IoxChain { events, _state: state, _node: node })
     }
 }
 
 impl<S: Service> ChainBackend for IoxChain<S> {
     fn notify(&mut self, agent: usize) -> Result<bool, TransportError> {
-        let fresh = self.wake_notifiers[agent].is_none();
+        let (events, wake, wake_notifiers) = match &mut self.events {
+            ChainEvents::Futex(words) => {
+                words.wake(agent);
+                return Ok(false);
+            }
+            ChainEvents::Iox { events, wake, wake_notifiers, .. } => (*events, wake, wake_notifiers),
+        };
+        let fresh = wake_notifiers[agent].is_none();
         if fresh {
-            let name = names::wake_service(agent, self.events);
-            let notifier = self.wake[agent]
+            let name = names::wake_service(agent, events);
+            let notifier = wake[agent]
                 .notifier_builder()
                 .default_event_id(WAKE_FROM_ORCHESTRATOR)
                 .create()
                 .map_err(|e| port_err("notifier", &name, Some(agent))(format!("{e:?}")))?;
-            self.wake_notifiers[agent] = Some(notifier);
+            wake_notifiers[agent] = Some(notifier);
         }
-        let notifier = self.wake_notifiers[agent].as_ref().expect("created above");
+        let notifier = wake_notifiers[agent].as_ref().expect("created above");
         notifier.notify().map_err(|e| TransportError::Notify { agent, detail: format!("{e:?}") })?;
         Ok(fresh)
     }
 
     fn drain_ready(&mut self, timeout: Option<Duration>, mark: &mut dyn FnMut(usize)) -> Result<(), TransportError> {
+        let ready_listener = match &mut self.events {
+            ChainEvents::Futex(words) => return words.drain_ready(timeout, mark),
+            ChainEvents::Iox { ready_listener, .. } => ready_listener,
+        };
         let result = match timeout {
-            None => self.ready_listener.try_wait(|activation| mark(activation.id.as_value())),
-            Some(t) => self.ready_listener.timed_wait(|activation| mark(activation.id.as_value()), t),
+            None => ready_listener.try_wait(|activation| mark(activation.id.as_value())),
+            Some(t) => ready_listener.timed_wait(|activation| mark(activation.id.as_value()), t),
         };
         result.map(|_| ()).map_err(|e| TransportError::Wait { agent: None, detail: format!("ready listener: {e:?}") })
     }
@@ -236,11 +278,17 @@ pub(super) struct IoxPort<S: Service> {
     own: [EntryHandleMut<S, u64, AgentState>; 2],
     _writer: Writer<S, u64>,
     links: [Option<Link<S>>; 2],
-    listener: Listener<S>,
-    notifiers: [Option<Notifier<S>>; 2],
+    events: PortEvents<S>,
     agent: usize,
-    events: super::EventMechanism,
     _node: Node<S>,
+}
+
+/// A robot's side of the wake events.
+enum PortEvents<S: Service> {
+    /// A listener on its wake service, notifiers on its neighbours'.
+    Iox { events: EventMechanism, listener: Listener<S>, notifiers: [Option<Notifier<S>>; 2] },
+    /// Its word and its neighbours' in the futex segment.
+    Futex(RobotWakes),
 }
 
 fn open_state<S: Service>(
@@ -329,47 +377,67 @@ impl<S: Service> IoxPort<S> {
                 .map_err(|e| port_err("writer entry", &own_name, Some(agent))(format!("{e:?}")))
         };
         let own = [entry(STATE_KEYS[0])?, entry(STATE_KEYS[1])?];
-        let own_wake_name = names::wake_service(agent, events);
-        let listener = open_event(&node, &own_wake_name, agent)?
-            .listener_builder()
-            .create()
-            .map_err(|e| port_err("listener", &own_wake_name, Some(agent))(format!("{e:?}")))?;
+        let neighbours = [Side::Left, Side::Right].map(|side| neighbour_of(agent, n_agents, side));
+        let mut port_events = match events {
+            EventMechanism::Futex => PortEvents::Futex(RobotWakes::open(domain, agent, n_agents, neighbours)?),
+            events => {
+                let own_wake_name = names::wake_service(agent, events);
+                let listener = open_event(&node, &own_wake_name, agent)?
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| port_err("listener", &own_wake_name, Some(agent))(format!("{e:?}")))?;
+                PortEvents::Iox { events, listener, notifiers: [None, None] }
+            }
+        };
 
         let mut links = [None, None];
-        let mut notifiers = [None, None];
         for side in [Side::Left, Side::Right] {
-            let Some(other) = neighbour_of(agent, n_agents, side) else {
+            let Some(other) = neighbours[side.index()] else {
                 continue;
             };
             links[side.index()] = Some(Link::open(&node, other, agent, 0)?);
-
-            // The neighbour learns from the id which side woke it: we are its right
-            // neighbour if it is our left one.
-            let id = match side {
-                Side::Left => WAKE_FROM_RIGHT,
-                Side::Right => WAKE_FROM_LEFT,
-            };
-            let wake_name = names::wake_service(other, events);
-            let notifier = open_event(&node, &wake_name, agent)?
-                .notifier_builder()
-                .default_event_id(id)
-                .create()
-                .map_err(|e| port_err("notifier", &wake_name, Some(agent))(format!("{e:?}")))?;
-            notifiers[side.index()] = Some(notifier);
+            if let PortEvents::Iox { events, notifiers, .. } = &mut port_events {
+                notifiers[side.index()] = Some(open_notifier(&node, *events, side, other, agent)?);
+            }
         }
 
-        report_ready(&node, agent, events)?;
+        match &port_events {
+            PortEvents::Futex(words) => words.report_ready(),
+            PortEvents::Iox { events, .. } => report_ready(&node, agent, *events)?,
+        }
         // No close-on-exec marking here: a robot never spawns (only the orchestrator does),
         // and the scan of /proc/self/fd was ~5 % of a robot's start-up. A process that
         // opens ports and spawns calls `Domain::close_on_exec`.
 
-        Ok(IoxPort { own, _writer: writer, links, listener, notifiers, agent, events, _node: node })
+        Ok(IoxPort { own, _writer: writer, links, events: port_events, agent, _node: node })
     }
+}
+
+/// A notifier on the wake service of `other`, our neighbour on `side`.
+fn open_notifier<S: Service>(
+    node: &Node<S>,
+    events: EventMechanism,
+    side: Side,
+    other: usize,
+    agent: usize,
+) -> Result<Notifier<S>, TransportError> {
+    // The neighbour learns from the id which side woke it: we are its right neighbour if
+    // it is our left one.
+    let id = match side {
+        Side::Left => WAKE_FROM_RIGHT,
+        Side::Right => WAKE_FROM_LEFT,
+    };
+    let wake_name = names::wake_service(other, events);
+    open_event(node, &wake_name, agent)?
+        .notifier_builder()
+        .default_event_id(id)
+        .create()
+        .map_err(|e| port_err("notifier", &wake_name, Some(agent))(format!("{e:?}")))
 }
 
 /// Tells the orchestrator that `agent`'s ports exist. The service handle and notifier are
 /// dropped right away: a robot keeps no resources for this one-off report.
-fn report_ready<S: Service>(node: &Node<S>, agent: usize, events: super::EventMechanism) -> Result<(), TransportError> {
+fn report_ready<S: Service>(node: &Node<S>, agent: usize, events: EventMechanism) -> Result<(), TransportError> {
     let name = names::ready_service(events);
     let notifier = open_event(node, &name, agent)?
         .notifier_builder()
@@ -391,8 +459,8 @@ impl<S: Service> PortBackend for IoxPort<S> {
     }
 
     fn notify_neighbours(&mut self) -> Result<(), String> {
-        for notifier in self.notifiers.iter().flatten() {
-            notifier.notify().map_err(|e| format!("{e:?}"))?;
+        for side in [Side::Left, Side::Right] {
+            self.notify_side(side)?;
         }
         Ok(())
     }
@@ -400,18 +468,13 @@ impl<S: Service> PortBackend for IoxPort<S> {
     fn rebind(&mut self, side: Side, other: usize, from_step: u64) -> Result<(), TransportError> {
         let agent = self.agent;
         let link = Link::open(&self._node, other, agent, from_step)?;
-        let id = match side {
-            Side::Left => WAKE_FROM_RIGHT,
-            Side::Right => WAKE_FROM_LEFT,
-        };
-        let wake_name = names::wake_service(other, self.events);
-        let notifier = open_event(&self._node, &wake_name, agent)?
-            .notifier_builder()
-            .default_event_id(id)
-            .create()
-            .map_err(|e| port_err("notifier", &wake_name, Some(agent))(format!("{e:?}")))?;
+        match &mut self.events {
+            PortEvents::Futex(words) => words.rebind(side.index(), other),
+            PortEvents::Iox { events, notifiers, .. } => {
+                notifiers[side.index()] = Some(open_notifier(&self._node, *events, side, other, agent)?);
+            }
+        }
         self.links[side.index()] = Some(link);
-        self.notifiers[side.index()] = Some(notifier);
         Ok(())
     }
 
@@ -420,9 +483,15 @@ impl<S: Service> PortBackend for IoxPort<S> {
     }
 
     fn notify_side(&mut self, side: Side) -> Result<(), String> {
-        match &self.notifiers[side.index()] {
-            Some(n) => n.notify().map(|_| ()).map_err(|e| format!("{e:?}")),
-            None => Ok(()),
+        match &self.events {
+            PortEvents::Futex(words) => {
+                words.wake_side(side.index());
+                Ok(())
+            }
+            PortEvents::Iox { notifiers, .. } => match &notifiers[side.index()] {
+                Some(n) => n.notify().map(|_| ()).map_err(|e| format!("{e:?}")),
+                None => Ok(()),
+            },
         }
     }
 
@@ -431,14 +500,22 @@ impl<S: Service> PortBackend for IoxPort<S> {
     }
 
     fn timed_wait(&mut self, timeout: Duration) -> Result<bool, WaitError> {
+        let listener = match &mut self.events {
+            PortEvents::Futex(words) => return words.timed_wait(timeout),
+            PortEvents::Iox { listener, .. } => listener,
+        };
         let mut woken = false;
-        let n = self.listener.timed_wait(|_| woken = true, timeout).map_err(wait_error)?;
+        let n = listener.timed_wait(|_| woken = true, timeout).map_err(wait_error)?;
         Ok(woken || n > 0)
     }
 
     fn try_wait(&mut self) -> Result<bool, WaitError> {
+        let listener = match &mut self.events {
+            PortEvents::Futex(words) => return Ok(words.try_wait()),
+            PortEvents::Iox { listener, .. } => listener,
+        };
         let mut woken = false;
-        let n = self.listener.try_wait(|_| woken = true).map_err(wait_error)?;
+        let n = listener.try_wait(|_| woken = true).map_err(wait_error)?;
         Ok(woken || n > 0)
     }
 }

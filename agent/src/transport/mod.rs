@@ -8,7 +8,9 @@
 //!   owns every service of the run, receives the robots' readiness reports
 //!   ([`ChainServices::wait_ready`]) and wakes robots ([`ChainServices::notify`]).
 //! * [`Port`]: one robot's ports: the writer of its state, readers of both neighbours'
-//!   states, a listener on its own wake event and notifiers to its neighbours' wake events.
+//!   states, and its end of the wake events (its own word and its neighbours' in the run's
+//!   futex segment; with an iceoryx2 flavour, a listener on its own wake event and
+//!   notifiers to its neighbours').
 //! * [`cleanup_dead_nodes`] / [`cleanup_stale_domains`] / [`remove_domain_if_last`]:
 //!   removal of what dead processes left, through iceoryx2's own dead-node cleanup (never
 //!   by deleting files by hand); the last one for the last robot out of an orphaned run.
@@ -18,12 +20,16 @@
 //! | service name         | pattern | used by                                                    |
 //! |----------------------|---------|------------------------------------------------------------|
 //! | `wc/state/<j>`       | blackboard | robot j writes, j-1 and j+1 read                        |
-//! | `wc/wake[-sem]/<j>`  | event   | robot j listens; j-1, j+1 and the orchestrator notify      |
-//! | `wc/ready[-sem]`     | event   | orchestrator listens; robot j notifies once, event id = j  |
+//! | `wc/wake[-sem]/<j>`  | event   | iceoryx2 flavours only: robot j listens; j-1, j+1 and the orchestrator notify |
+//! | `wc/ready[-sem]`     | event   | iceoryx2 flavours only: orchestrator listens; robot j notifies once, event id = j |
 //!
+//! With the default [`EventMechanism::Futex`] the two event services are replaced by one
+//! shared segment of the run, `/dev/shm/<prefix>wakes` (a wake word per robot and the
+//! readiness reports, see `futex`), so a robot opens three services, not seven.
 //! All are created by [`ChainServices::create`] (or [`ChainServices::create_with`], which
 //! reports each robot's as it goes); `-sem` marks the semaphore flavour (see
-//! [`EventMechanism`]), so that processes disagreeing about it fail with `DoesNotExist`.
+//! [`EventMechanism`]), so that processes disagreeing about it fail with `DoesNotExist`
+//! (and a futex robot in a domain of another flavour finds no wake segment).
 //!
 //! # Why the states are blackboards, not publish-subscribe
 //!
@@ -52,7 +58,8 @@
 //!
 //! # Wakes are never lost
 //!
-//! Every notification fires its trigger (a `sem_post`, or a datagram for the socket
+//! Futex flavour: the wake word is an event count (see `futex`). iceoryx2 flavours:
+//! every notification fires its trigger (a `sem_post`, or a datagram for the socket
 //! flavour): iceoryx2 0.10's shortcut of skipping the trigger while one seems
 //! outstanding could leave a listener asleep with an event set (the race is in
 //! `trigger`'s docs). A reader copies both step entries of a neighbour; when the one it
@@ -68,6 +75,8 @@
 //!   `.service_tag` per opened service and one `.port_tag` per port;
 //! * per state service (created with it by the orchestrator, mapped by its readers and
 //!   writer): the blackboard's entry management and payload segments in `/dev/shm`;
+//! * per run, futex flavour: `/dev/shm/<prefix>wakes` (created and removed by
+//!   [`ChainServices`]);
 //! * per listener: `/dev/shm/<prefix>..._<id>.event_mgmt` (event state, and for the
 //!   semaphore flavour the semaphore) plus, socket flavour only, a unix socket
 //!   `<prefix><listener-id>.event` directly in the root;
@@ -143,6 +152,7 @@ macro_rules! ipc_service_with_event {
 
 mod error;
 mod fs;
+mod futex;
 mod iox;
 mod names;
 mod semaphore;
@@ -180,12 +190,50 @@ pub enum EventMechanism {
     /// A POSIX semaphore in the listener's shared memory: no socket, a futex wake per
     /// notify. No WaitSet support (not needed: a robot waits on one listener).
     Semaphore,
+    /// No iceoryx2 event services: a futex word per robot in one shared segment of the
+    /// run, and the readiness reports beside them (see `futex`). A robot opens three
+    /// services instead of seven, and a wake touches one cache line.
+    Futex,
 }
 
 impl EventMechanism {
-    /// The mechanism [`Domain::new`] uses: semaphores, measured about twice as fast as
-    /// unix datagrams for the lockstep chain (see `examples/chain_bench.rs`).
-    pub const DEFAULT: EventMechanism = EventMechanism::Semaphore;
+    /// The mechanism [`Domain::new`] uses unless [`EventMechanism::ENV`] says otherwise:
+    /// futex words (measured against semaphores in the README's "Performance"; semaphores
+    /// were measured about twice as fast as unix datagrams, `examples/chain_bench.rs`).
+    pub const DEFAULT: EventMechanism = EventMechanism::Futex;
+
+    /// The environment variable that chooses the mechanism of [`Domain::new`]: `futex`,
+    /// `semaphore` or `socket`. Every process of a run must agree, and robots inherit the
+    /// orchestrator's environment, so setting it for `wavechain run` sets it for the run
+    /// (a way to measure one mechanism against another with the same build).
+    pub const ENV: &'static str = "WAVECHAIN_EVENTS";
+
+    /// [`EventMechanism::DEFAULT`], or what [`EventMechanism::ENV`] names.
+    pub fn from_env() -> Result<EventMechanism, TransportError> {
+        match std::env::var(Self::ENV) {
+            Err(_) => Ok(Self::DEFAULT),
+            Ok(v) => Self::parse(&v).ok_or(TransportError::UnknownEvents { var: Self::ENV, value: v }),
+        }
+    }
+
+    /// The mechanism of a name (`futex`, `semaphore`, `socket`).
+    pub fn parse(name: &str) -> Option<EventMechanism> {
+        match name {
+            "futex" => Some(EventMechanism::Futex),
+            "semaphore" => Some(EventMechanism::Semaphore),
+            "socket" => Some(EventMechanism::UnixDatagram),
+            _ => None,
+        }
+    }
+
+    /// Its name, as [`EventMechanism::parse`] reads it.
+    pub fn name(self) -> &'static str {
+        match self {
+            EventMechanism::Futex => "futex",
+            EventMechanism::Semaphore => "semaphore",
+            EventMechanism::UnixDatagram => "socket",
+        }
+    }
 }
 
 /// The limits every service of a run is created with. They are derived from the chain
@@ -239,11 +287,12 @@ impl Domain {
     /// `/dev/shm/wc-iox2/<prefix><39-digit id>.event`, and a socket path has at most 107 bytes.
     pub const MAX_TAG_LEN: usize = 37;
 
-    /// The domain of `run_tag` with the default [`EventMechanism`].
+    /// The domain of `run_tag` with the [`EventMechanism`] of this process's environment
+    /// ([`EventMechanism::from_env`]: the default unless `WAVECHAIN_EVENTS` is set).
     /// A tag is 1 to [`Self::MAX_TAG_LEN`] characters of `[A-Za-z0-9-]`; see
     /// [`Domain::unique_tag`] for tags that embed the owner's pid.
     pub fn new(run_tag: &str) -> Result<Domain, TransportError> {
-        Self::with_events(run_tag, EventMechanism::DEFAULT)
+        Self::with_events(run_tag, EventMechanism::from_env()?)
     }
 
     /// The domain of `run_tag` with an explicit event mechanism (every process of the run
@@ -351,7 +400,7 @@ impl ChainServices {
         }
         fs::raise_fd_limit();
         let backend: Result<Box<dyn ChainBackend>, TransportError> = match domain.events {
-            EventMechanism::UnixDatagram => {
+            EventMechanism::UnixDatagram | EventMechanism::Futex => {
                 IoxChain::<Svc>::create(domain, n_agents, created).map(|c| Box::new(c) as _)
             }
             EventMechanism::Semaphore => {
@@ -543,7 +592,9 @@ impl Port {
             return Err(TransportError::NoSuchAgent { agent, n_agents });
         }
         let backend: Box<dyn PortBackend> = match domain.events {
-            EventMechanism::UnixDatagram => Box::new(IoxPort::<Svc>::open(domain, agent, n_agents)?),
+            EventMechanism::UnixDatagram | EventMechanism::Futex => {
+                Box::new(IoxPort::<Svc>::open(domain, agent, n_agents)?)
+            }
             EventMechanism::Semaphore => Box::new(IoxPort::<SemaphoreService>::open(domain, agent, n_agents)?),
         };
         Ok(Port { agent, n_agents, stats: PortStats::default(), backend })
@@ -671,7 +722,7 @@ impl Port {
 /// once its node's lock file is unlocked. Returns the number of dead nodes cleaned up.
 pub fn cleanup_dead_nodes(domain: &Domain) -> Result<usize, TransportError> {
     match domain.events {
-        EventMechanism::UnixDatagram => cleanup_dead_nodes_as::<Svc>(domain),
+        EventMechanism::UnixDatagram | EventMechanism::Futex => cleanup_dead_nodes_as::<Svc>(domain),
         EventMechanism::Semaphore => cleanup_dead_nodes_as::<SemaphoreService>(domain),
     }
 }
@@ -790,7 +841,7 @@ fn clean_unused_domain(tag: &str) -> Result<bool, TransportError> {
         cleanup_dead_nodes(&domain)?;
     }
     match events {
-        EventMechanism::UnixDatagram => remove_orphan_services::<Svc>(&domain)?,
+        EventMechanism::UnixDatagram | EventMechanism::Futex => remove_orphan_services::<Svc>(&domain)?,
         EventMechanism::Semaphore => remove_orphan_services::<SemaphoreService>(&domain)?,
     }
     remove_domain_if_unused(&domain);

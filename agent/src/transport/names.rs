@@ -21,6 +21,8 @@ fn event_mark(events: EventMechanism) -> &'static str {
     match events {
         EventMechanism::UnixDatagram => "",
         EventMechanism::Semaphore => SEMAPHORE_MARK,
+        // Creates no event services; a name for the record.
+        EventMechanism::Futex => "-futex",
     }
 }
 

@@ -20,12 +20,14 @@ pub fn events_name(e: EventMechanism) -> &'static str {
     match e {
         EventMechanism::UnixDatagram => "socket",
         EventMechanism::Semaphore => "semaphore",
+        EventMechanism::Futex => "futex",
     }
 }
 
 pub fn events_from_env() -> EventMechanism {
     match std::env::var(ENV_EVENTS).as_deref() {
         Ok("semaphore") => EventMechanism::Semaphore,
+        Ok("futex") => EventMechanism::Futex,
         _ => EventMechanism::UnixDatagram,
     }
 }
