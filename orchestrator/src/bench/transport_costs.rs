@@ -2,16 +2,17 @@
 //! step pays for publishing, receiving and waking, apart from the scheduler. Three ports
 //! of a chain of three (0 - 1 - 2) live in this process; robot 1 publishes, 0 and 2
 //! receive. A ping-pong between two threads (robots 0 and 1, each in its own thread)
-//! gives one wake hand-over through the transport's semaphores, beside the same
-//! ping-pong over a pair of pipes. It also times what start-up costs per robot on the
-//! transport's side, in this process with warm caches (a best case for the robots, which
-//! each start cold): creating a chain's services, and a middle robot's `Port::open`
-//! (its node, the seven services it opens and a port on each).
+//! gives one wake hand-over through the transport's wake events (the run's mechanism,
+//! `EventMechanism::from_env`), beside the same ping-pong over a pair of pipes. It also
+//! times what start-up costs per robot on the transport's side, in this process with warm
+//! caches (a best case for the robots, which each start cold): creating a chain's
+//! services, and a middle robot's `Port::open` (its node, the services it opens and a
+//! port on each: three with futex wakes, seven with iceoryx2's event services).
 
 use std::time::{Duration, Instant};
 
 use wavechain_agent::message::AgentState;
-use wavechain_agent::transport::{ChainServices, Domain, Port, Side, TransportError};
+use wavechain_agent::transport::{ChainServices, Domain, EventMechanism, Port, Side, TransportError};
 
 /// Nanoseconds per operation.
 #[derive(Debug, Clone, Copy, Default)]
@@ -26,14 +27,17 @@ pub struct TransportCosts {
     pub has_pending_ns: f64,
     /// `wake` of a robot that does not sleep, plus its `try_wait` that consumes it.
     pub wake_no_sleeper_ns: f64,
+    /// The wake events measured.
+    pub events: Option<EventMechanism>,
     /// One hand-over (half a round trip) between two threads through the wake events.
-    pub handover_semaphore_ns: f64,
+    pub handover_wake_ns: f64,
     /// The same over pipes.
     pub handover_pipe_ns: f64,
     /// `ChainServices::create` of a chain of three, per robot, in microseconds (its node
     /// and the ready service included: what the orchestrator pays per robot, a bit more).
     pub create_services_per_robot_us: f64,
-    /// Robot 1's `Port::open` (a middle robot: a node, 7 services, 7 ports), microseconds.
+    /// Robot 1's `Port::open` (a middle robot: a node, 3 services and 3 ports, or 7 and 7
+    /// with iceoryx2 event services), microseconds.
     pub open_middle_port_us: f64,
 }
 
@@ -43,7 +47,11 @@ pub fn measure(iters: u32) -> Result<TransportCosts, TransportError> {
     let t = Instant::now();
     let mut services = ChainServices::create(&domain, 3)?;
     let mut costs =
-        TransportCosts { create_services_per_robot_us: t.elapsed().as_secs_f64() * 1e6 / 3.0, ..Default::default() };
+        TransportCosts {
+            events: Some(domain.events()),
+            create_services_per_robot_us: t.elapsed().as_secs_f64() * 1e6 / 3.0,
+            ..Default::default()
+        };
     {
         // Robot 0 first, so that robot 1's timing does not include this process's first
         // use of iceoryx2.
@@ -85,14 +93,14 @@ pub fn measure(iters: u32) -> Result<TransportCosts, TransportError> {
         }
         costs.wake_no_sleeper_ns = per(t.elapsed().as_secs_f64(), 1.0);
     }
-    costs.handover_semaphore_ns = semaphore_pingpong(&domain, iters / 10)?;
+    costs.handover_wake_ns = wake_pingpong(&domain, iters / 10)?;
     costs.handover_pipe_ns = pipe_pingpong(iters / 10).unwrap_or(f64::NAN);
     drop(services);
     Ok(costs)
 }
 
 /// Robots 0 and 1 in two threads: 0 wakes 1, 1 wakes 0, `rounds` times.
-fn semaphore_pingpong(domain: &Domain, rounds: u32) -> Result<f64, TransportError> {
+fn wake_pingpong(domain: &Domain, rounds: u32) -> Result<f64, TransportError> {
     let slice = Duration::from_millis(250);
     let d1 = domain.clone();
     let both_open = std::sync::Arc::new(std::sync::Barrier::new(2));
@@ -150,18 +158,24 @@ pub fn print(c: &TransportCosts) {
     println!("== transport operations, in one process (ns each) ==");
     println!(
         "publish {:.0} | receive {:.0} (empty {:.0}) | has_pending {:.0} | wake, no sleeper {:.0} | \
-         hand-over between threads: semaphore {:.0}, pipe {:.0}",
+         hand-over between threads: {} {:.0}, pipe {:.0}",
         c.publish_ns,
         c.receive_ns,
         c.receive_empty_ns,
         c.has_pending_ns,
         c.wake_no_sleeper_ns,
-        c.handover_semaphore_ns,
+        c.events.map_or("wake", EventMechanism::name),
+        c.handover_wake_ns,
         c.handover_pipe_ns
     );
     println!(
         "start-up, warm, per robot: services created {:.0} us (orchestrator) | a middle robot's port opened \
-         {:.0} us (node, 7 services, 7 ports)",
-        c.create_services_per_robot_us, c.open_middle_port_us
+         {:.0} us (node, {})",
+        c.create_services_per_robot_us,
+        c.open_middle_port_us,
+        match c.events {
+            Some(EventMechanism::Futex) => "3 services, 3 ports, its wake segment mapped",
+            _ => "7 services, 7 ports",
+        }
     );
 }
