@@ -162,6 +162,7 @@ impl Swarm {
         // as soon as its own and its neighbours' services exist, while the rest are
         // still being created (releasing all of them at the end measured slower: 1000
         // robots opening their ports at once contend for the same files).
+        tracing::info!("run board created at {:.3} s", t0.elapsed().as_secs_f64());
         for j in local.clone() {
             let pid = swarm.spawn_robot(j, &opts.robot_bin)?;
             swarm.children.push(Child { pid, exit: None });
