@@ -54,7 +54,7 @@ use memmap2::MmapRaw;
 use rustix::io::Errno;
 use rustix::thread::futex;
 
-use super::iox::WaitError;
+use super::iox::{WaitError, Waited};
 use super::{Domain, TransportError};
 
 /// "wcwakes1" in ASCII.
@@ -247,20 +247,20 @@ impl RobotWakes {
         consume(&mut self.seen, value)
     }
 
-    /// One wait: `Ok(true)` if a wake was consumed (pending or arriving within
-    /// `timeout`), `Ok(false)` if none came (timed out, or a spurious return: the caller
-    /// keeps its own deadline).
-    pub(super) fn timed_wait(&mut self, timeout: Duration) -> Result<bool, WaitError> {
+    /// One wait: a wake consumed (pending, or arriving within `timeout`), the timeout
+    /// run out, or an early return without a wake. No clock is read: the kernel keeps
+    /// the relative timeout, and says when it ran out.
+    pub(super) fn timed_wait(&mut self, timeout: Duration) -> Result<Waited, WaitError> {
         let (word, seen) = (&self.wakes.word(self.agent).wake, &mut self.seen);
         let value = word.load(Ordering::Acquire);
         if consume(seen, value) {
-            return Ok(true);
+            return Ok(Waited::Woken);
         }
         let asleep = value | SLEEPER;
         if value & SLEEPER == 0 {
             // Fails only if a waker added to the word since the load: that wake is ours.
             if let Err(now) = word.compare_exchange(value, asleep, Ordering::AcqRel, Ordering::Acquire) {
-                return Ok(consume(seen, now));
+                return Ok(if consume(seen, now) { Waited::Woken } else { Waited::Early });
             }
         }
         let max = futex::Timespec { tv_sec: timeout.as_secs() as i64, tv_nsec: i64::from(timeout.subsec_nanos()) };
@@ -268,11 +268,13 @@ impl RobotWakes {
         // Awake (whatever the reason): no waker needs to make the syscall any more.
         let now = word.fetch_and(!SLEEPER, Ordering::AcqRel);
         match slept {
-            // Woken, the word changed before the sleep (EAGAIN), or the time ran out with a
-            // wake just in: the word tells.
-            Ok(()) | Err(Errno::AGAIN) | Err(Errno::TIMEDOUT) => Ok(consume(seen, now)),
             // A wake that came with the signal stays pending for the next wait.
             Err(Errno::INTR) => Err(WaitError::Interrupted),
+            // Woken, the word changed before the sleep (EAGAIN), or the time ran out with a
+            // wake just in: the word tells.
+            Ok(()) | Err(Errno::AGAIN) | Err(Errno::TIMEDOUT) if consume(seen, now) => Ok(Waited::Woken),
+            Err(Errno::TIMEDOUT) => Ok(Waited::TimedOut),
+            Ok(()) | Err(Errno::AGAIN) => Ok(Waited::Early),
             Err(e) => Err(WaitError::Other(format!("futex wait: {e}"))),
         }
     }
@@ -361,8 +363,8 @@ mod tests {
         left.wake_side(1);
         left.wake_side(1);
         // Two wakes, one wait consumes both; a second wait times out.
-        assert!(matches!(robot.timed_wait(Duration::from_secs(5)), Ok(true)));
-        assert!(matches!(robot.timed_wait(Duration::from_millis(20)), Ok(false)));
+        assert!(matches!(robot.timed_wait(Duration::from_secs(5)), Ok(Waited::Woken)));
+        assert!(matches!(robot.timed_wait(Duration::from_millis(20)), Ok(Waited::TimedOut)));
         chain.wake(1);
         assert!(robot.try_wait());
         assert!(!robot.try_wait());
@@ -390,7 +392,7 @@ mod tests {
             chain
         });
         let woken = robot.timed_wait(Duration::from_secs(10));
-        assert!(matches!(woken, Ok(true)), "woken, not timed out");
+        assert!(matches!(woken, Ok(Waited::Woken)), "woken, not timed out");
         drop(t.join().unwrap());
     }
 

@@ -59,9 +59,20 @@ pub(super) trait PortBackend {
     /// steps from `from_step` on are received.
     fn rebind(&mut self, side: Side, other: usize, from_step: u64) -> Result<(), TransportError>;
     fn receive(&mut self, side: Side) -> Result<Option<AgentState>, String>;
-    /// One wait on the listener: `Ok(true)` if any event was consumed.
-    fn timed_wait(&mut self, timeout: Duration) -> Result<bool, WaitError>;
+    /// One wait on the listener.
+    fn timed_wait(&mut self, timeout: Duration) -> Result<Waited, WaitError>;
     fn try_wait(&mut self) -> Result<bool, WaitError>;
+}
+
+/// How one wait on a robot's wake event ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Waited {
+    /// A wake was consumed.
+    Woken,
+    /// The whole timeout passed without one.
+    TimedOut,
+    /// It returned without a wake before the timeout (a spurious return): wait on.
+    Early,
 }
 
 /// A failed listener wait.
@@ -499,14 +510,23 @@ impl<S: Service> PortBackend for IoxPort<S> {
         Ok(self.links[side.index()].as_mut().and_then(Link::take))
     }
 
-    fn timed_wait(&mut self, timeout: Duration) -> Result<bool, WaitError> {
+    fn timed_wait(&mut self, timeout: Duration) -> Result<Waited, WaitError> {
         let listener = match &mut self.events {
             PortEvents::Futex(words) => return words.timed_wait(timeout),
             PortEvents::Iox { listener, .. } => listener,
         };
+        // iceoryx2's listener returns zero events both when the time ran out and when it
+        // returned early; the clock tells the two apart.
+        let started = std::time::Instant::now();
         let mut woken = false;
         let n = listener.timed_wait(|_| woken = true, timeout).map_err(wait_error)?;
-        Ok(woken || n > 0)
+        Ok(if woken || n > 0 {
+            Waited::Woken
+        } else if started.elapsed() >= timeout {
+            Waited::TimedOut
+        } else {
+            Waited::Early
+        })
     }
 
     fn try_wait(&mut self) -> Result<bool, WaitError> {

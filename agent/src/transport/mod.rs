@@ -170,7 +170,7 @@ use iceoryx2::service::Service;
 use crate::message::AgentState;
 
 pub use error::TransportError;
-use iox::{ChainBackend, IoxChain, IoxPort, PortBackend, WaitError};
+use iox::{ChainBackend, IoxChain, IoxPort, PortBackend, WaitError, Waited};
 use semaphore::SemaphoreService;
 
 /// iceoryx2's IPC service type with unix datagram events (only the notifier differs from
@@ -675,27 +675,40 @@ impl Port {
     /// passes (`Ok(false)`). Returns at once if a notification is already pending, and
     /// consumes every pending notification, so one wait absorbs any number of notifies.
     ///
-    /// iceoryx2's listener can return early with zero events (a notification whose event
-    /// bits an earlier wait already drained); such a return is not a wake, and the wait
-    /// continues until a real notification or the deadline. A signal delivered to the
-    /// process (with a handler installed) ends the wait with
-    /// [`TransportError::Interrupted`], so the caller can check its termination flag.
+    /// The underlying wait can return early without a wake (iceoryx2's listener with zero
+    /// events, when an earlier wait drained the notification's bits; a spurious futex
+    /// return); such a return is not a wake, and the wait continues until a real
+    /// notification or the deadline. A signal delivered to the process (with a handler
+    /// installed) ends the wait with [`TransportError::Interrupted`], so the caller can
+    /// check its termination flag.
+    ///
+    /// The clock is read only after an early return (a robot waits about every other
+    /// step, and after a context switch the read cost several percent of its CPU at
+    /// N = 1000): the deadline is then taken from that moment, so a wait that returned
+    /// early lasts at most twice `timeout` in all.
     pub fn wait(&mut self, timeout: Duration) -> Result<bool, TransportError> {
-        let deadline = Instant::now() + timeout;
+        let mut deadline: Option<Instant> = None;
         let mut remaining = timeout;
         loop {
-            let woken = self.backend.timed_wait(remaining).map_err(|e| self.wait_error(e))?;
-            if woken {
-                self.stats.wakes += 1;
-                return Ok(true);
+            match self.backend.timed_wait(remaining).map_err(|e| self.wait_error(e))? {
+                Waited::Woken => {
+                    self.stats.wakes += 1;
+                    return Ok(true);
+                }
+                Waited::TimedOut => {
+                    self.stats.timeouts += 1;
+                    return Ok(false);
+                }
+                Waited::Early => {}
             }
             let now = Instant::now();
-            if now >= deadline {
+            let until = *deadline.get_or_insert(now + timeout);
+            if now >= until {
                 self.stats.timeouts += 1;
                 return Ok(false);
             }
             self.stats.empty_wakes += 1;
-            remaining = deadline - now;
+            remaining = until - now;
         }
     }
 

@@ -46,12 +46,11 @@ pub fn measure(iters: u32) -> Result<TransportCosts, TransportError> {
     let domain = Domain::new(&Domain::unique_tag(crate::runtime::TAG_BASE))?;
     let t = Instant::now();
     let mut services = ChainServices::create(&domain, 3)?;
-    let mut costs =
-        TransportCosts {
-            events: Some(domain.events()),
-            create_services_per_robot_us: t.elapsed().as_secs_f64() * 1e6 / 3.0,
-            ..Default::default()
-        };
+    let mut costs = TransportCosts {
+        events: Some(domain.events()),
+        create_services_per_robot_us: t.elapsed().as_secs_f64() * 1e6 / 3.0,
+        ..Default::default()
+    };
     {
         // Robot 0 first, so that robot 1's timing does not include this process's first
         // use of iceoryx2.
