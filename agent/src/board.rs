@@ -418,7 +418,7 @@ impl SlotWriter<'_> {
         if word.load(Ordering::Acquire) != 0 {
             return true;
         }
-        let max = futex::Timespec { tv_sec: max.as_secs() as i64, tv_nsec: i64::from(max.subsec_nanos()) };
+        let max = crate::transport::futex_timeout(max);
         // Sleeps only while the word is still 0. EAGAIN (it changed first), EINTR (a
         // signal) and ETIMEDOUT (the slice ran out) all mean: look at the word again.
         let _ = futex::wait(word, futex::Flags::empty(), 0, Some(&max));

@@ -65,6 +65,13 @@ const SLEEPER: u32 = 1;
 /// One wake adds this (the count lives in bits 1..32).
 const ONE_WAKE: u32 = 2;
 
+/// A futex wait's relative timeout: `d`, or the longest one for a `d` past `i64`
+/// seconds (rustix's conversion fails only there). The one copy of it, for the board's
+/// release word too.
+pub(crate) fn timeout(d: Duration) -> futex::Timespec {
+    futex::Timespec::try_from(d).unwrap_or(futex::Timespec { tv_sec: i64::MAX, tv_nsec: 999_999_999 })
+}
+
 /// The segment's first cache line.
 #[repr(C, align(64))]
 struct Header {
@@ -263,8 +270,7 @@ impl RobotWakes {
                 return Ok(if consume(seen, now) { Waited::Woken } else { Waited::Early });
             }
         }
-        let max = futex::Timespec { tv_sec: timeout.as_secs() as i64, tv_nsec: i64::from(timeout.subsec_nanos()) };
-        let slept = futex::wait(word, futex::Flags::empty(), asleep, Some(&max));
+        let slept = futex::wait(word, futex::Flags::empty(), asleep, Some(&self::timeout(timeout)));
         // Awake (whatever the reason): no waker needs to make the syscall any more.
         let now = word.fetch_and(!SLEEPER, Ordering::AcqRel);
         match slept {
@@ -317,7 +323,7 @@ impl ChainWakes {
     ) -> Result<(), TransportError> {
         if let Some(t) = timeout {
             if self.wakes.ready_count() == self.counted {
-                let max = futex::Timespec { tv_sec: t.as_secs() as i64, tv_nsec: i64::from(t.subsec_nanos()) };
+                let max = self::timeout(t);
                 match futex::wait(&self.wakes.header().ready_count, futex::Flags::empty(), self.counted, Some(&max)) {
                     Ok(()) | Err(Errno::AGAIN) | Err(Errno::TIMEDOUT) | Err(Errno::INTR) => {}
                     Err(e) => {

@@ -170,6 +170,7 @@ use iceoryx2::service::Service;
 use crate::message::AgentState;
 
 pub use error::TransportError;
+pub(crate) use futex::timeout as futex_timeout;
 use iox::{ChainBackend, IoxChain, IoxPort, PortBackend, WaitError, Waited};
 use semaphore::SemaphoreService;
 
