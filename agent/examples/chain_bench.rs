@@ -38,21 +38,8 @@ struct Opts {
     repeat: usize,
 }
 
-fn events_arg(e: EventMechanism) -> &'static str {
-    match e {
-        EventMechanism::UnixDatagram => "socket",
-        EventMechanism::Semaphore => "semaphore",
-        EventMechanism::Futex => "futex",
-    }
-}
-
 fn parse_events(s: &str) -> EventMechanism {
-    match s {
-        "socket" => EventMechanism::UnixDatagram,
-        "semaphore" => EventMechanism::Semaphore,
-        "futex" => EventMechanism::Futex,
-        other => panic!("unknown event mechanism {other}"),
-    }
+    EventMechanism::parse(s).unwrap_or_else(|| panic!("unknown event mechanism {s}"))
 }
 
 fn parse_opts(args: &[String]) -> Opts {
@@ -95,7 +82,7 @@ fn main() {
             println!("[{r}] pipe            N={} steps/s={:.0}  ({:.2} us per agent-step)", o.n, rate.0, rate.1);
         }
         for events in [EventMechanism::UnixDatagram, EventMechanism::Semaphore, EventMechanism::Futex] {
-            let name = events_arg(events);
+            let name = events.name();
             if o.mode == "both" || o.mode == "iox" || o.mode == name {
                 let (rate, per, extra) = run_iox(&o, &dir, events);
                 println!("[{r}] iox2/{name:<9} N={} steps/s={rate:.0}  ({per:.2} us per agent-step)  {extra}", o.n);
@@ -166,7 +153,7 @@ fn run_iox(o: &Opts, dir: &Path, events: EventMechanism) -> (f64, f64, String) {
                 .args([
                     "--child-iox".to_string(),
                     tag.clone(),
-                    events_arg(events).to_string(),
+                    events.name().to_string(),
                     j.to_string(),
                     o.n.to_string(),
                     o.steps.to_string(),

@@ -118,10 +118,7 @@ impl Drop for Children {
 
 fn child_command(mode: &str, domain: &Domain) -> Command {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_wavechain-transport-child"));
-    cmd.env(ENV_MODE, mode)
-        .env(ENV_TAG, domain.tag())
-        .env(ENV_EVENTS, events_name(domain.events()))
-        .stdin(Stdio::null());
+    cmd.env(ENV_MODE, mode).env(ENV_TAG, domain.tag()).env(ENV_EVENTS, domain.events().name()).stdin(Stdio::null());
     cmd
 }
 

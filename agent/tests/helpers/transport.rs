@@ -16,20 +16,10 @@ pub const ENV_OUT: &str = "WC_TRANSPORT_TEST_OUT";
 pub const ENV_WAIT_MS: &str = "WC_TRANSPORT_TEST_WAIT_MS";
 pub const ENV_EVENTS: &str = "WC_TRANSPORT_TEST_EVENTS";
 
-pub fn events_name(e: EventMechanism) -> &'static str {
-    match e {
-        EventMechanism::UnixDatagram => "socket",
-        EventMechanism::Semaphore => "semaphore",
-        EventMechanism::Futex => "futex",
-    }
-}
-
+/// The event mechanism a child is told in `ENV_EVENTS` (its name, `EventMechanism::name`);
+/// unix datagrams if unset or unknown.
 pub fn events_from_env() -> EventMechanism {
-    match std::env::var(ENV_EVENTS).as_deref() {
-        Ok("semaphore") => EventMechanism::Semaphore,
-        Ok("futex") => EventMechanism::Futex,
-        _ => EventMechanism::UnixDatagram,
-    }
+    std::env::var(ENV_EVENTS).ok().and_then(|v| EventMechanism::parse(&v)).unwrap_or(EventMechanism::UnixDatagram)
 }
 
 pub const RUN_ID: u64 = 0x5eed;
