@@ -56,7 +56,7 @@ pub struct ErrorAcc {
 impl ErrorAcc {
     #[inline(always)]
     fn add(&mut self, e: f64) {
-        self.max = self.max.max(e);
+        self.max = running_max(self.max, e);
         self.sum_sq += e * e;
         self.count += 1;
     }
@@ -129,7 +129,7 @@ impl AgentMetrics {
         let (arrival, active) = (step == w.arrive_step, w.active(step));
         let mut largest = 0.0f64;
         for ((m, x), p) in metrics.iter_mut().zip(positions).zip(targets) {
-            largest = largest.max(m.account_error(arrival, active, x, *p));
+            largest = running_max(largest, m.account_error(arrival, active, x, *p));
         }
         Some(largest)
     }
@@ -169,13 +169,28 @@ pub struct PeakSq(f64);
 impl PeakSq {
     #[inline(always)]
     pub fn add(&mut self, v: [f64; 3]) {
-        self.0 = self.0.max(norm_sq(v));
+        self.0 = running_max(self.0, norm_sq(v));
     }
 
     /// `max |a|` so far (0 before any sample).
     #[inline]
     pub fn peak(self) -> f64 {
         self.0.sqrt()
+    }
+}
+
+/// `acc.max(x)` for a running maximum `acc` that is never NaN (it starts at a number and
+/// only ever takes a larger `x`): the same bits as `f64::max`, which skips a NaN `x` as
+/// this does, and on x86 one compare-and-select instead of `f64::max`'s NaN-aware
+/// sequence, whose latency sits on the loop-carried chain of a chain-wide maximum. The
+/// two differ only for a NaN `acc`, or for `acc` and `x` zeros of opposite signs: the
+/// errors and squared norms folded here are never -0 and the folds start at +0.
+#[inline(always)]
+pub fn running_max(acc: f64, x: f64) -> f64 {
+    if x > acc {
+        x
+    } else {
+        acc
     }
 }
 
@@ -225,5 +240,37 @@ impl ChainMetrics {
             m.at_arrival_rms = (sq / seen as f64).sqrt();
         }
         m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::{norm, norm_sq, running_max};
+
+    /// `running_max` folds give `f64::max`'s bits over what the accounting folds (errors,
+    /// squared norms: numbers >= +0, the infinities, NaNs), from the folds' +0 start.
+    #[test]
+    fn running_max_is_f64_max_on_the_accounted_values() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let special = [0.0, f64::INFINITY, f64::NAN, f64::MIN_POSITIVE, 1e-320, f64::MAX];
+        for _ in 0..2000 {
+            let len = rng.random_range(0..40);
+            let xs: Vec<f64> = (0..len)
+                .map(|_| match rng.random_range(0..4) {
+                    0 => special[rng.random_range(0..special.len())],
+                    // As the accounting makes them: a norm and a squared norm.
+                    1 => norm([rng.random_range(-1e3..1e3), rng.random_range(-1.0..1.0), -0.0]),
+                    2 => norm_sq([f64::NAN, 1.0, 2.0]),
+                    _ => norm_sq([rng.random_range(-1e200..1e200), 0.0, rng.random_range(-1.0..1.0)]),
+                })
+                .collect();
+            let ours = xs.iter().fold(0.0, |a, &x| running_max(a, x));
+            let std = xs.iter().fold(0.0, |a: f64, &x| a.max(x));
+            assert_eq!(ours.to_bits(), std.to_bits(), "{xs:?}");
+            assert!(!ours.is_nan());
+        }
     }
 }

@@ -109,8 +109,10 @@ impl<'a> Nominal<'a> {
 impl Stepper for Nominal<'_> {
     /// Step k as every robot does it (`Robot::outgoing`, `Robot::complete`): the leaders
     /// move, the followers drift, publish, and complete from their neighbours' step-k
-    /// states; the accounting. A follower's drift into step k is done just before its
-    /// left neighbour completes (all it needs), in one pass.
+    /// states; the accounting. The followers' drifts into step k come first, in a pass of
+    /// their own (each needs only its own state), then the receivers' checks, then the
+    /// completions: each pass is a loop the compiler keeps tight (interleaving the drift
+    /// of j + 1 with the completion of j cost a quarter of the step).
     fn step(&mut self, k: u64, leaders: &Leaders) -> Flow {
         let n = self.state.len();
         let dt = self.frame.dt;
@@ -131,18 +133,16 @@ impl Stepper for Nominal<'_> {
             st[0] = leaders.sample(LEFT, k).into();
             published[0] = st[0].v;
             published[n - 1] = st[n - 1].v;
-            (st[1].x, published[1]) = drift(&st[1], dt);
-        }
-        let mut ok = true;
-        for j in [0, n - 1] {
-            ok &= plausible(&st[j].x.into()) & plausible(&published[j].into());
-        }
-        for j in 1..n - 1 {
-            if k > 0 && j + 2 < n {
-                (st[j + 1].x, published[j + 1]) = drift(&st[j + 1], dt);
+            for (s, p) in st[1..n - 1].iter_mut().zip(&mut published[1..n - 1]) {
+                (s.x, *p) = drift(s, dt);
             }
-            // What the neighbours check of robot j's message.
-            ok &= plausible(&st[j].x.into()) & plausible(&published[j].into());
+        }
+        let (forcing, next, target, peak) = (&forcing[..n], &next[..n], &target[..n], &mut self.peak[..n]);
+        // What the neighbours check of each robot's message, in a pass of its own (inside
+        // the completion loop they cost more: 1.51x -> 1.45x of the bare loop at N = 100).
+        let ok =
+            st.iter().zip(&*published).fold(true, |ok, (s, p)| ok & plausible(&s.x.into()) & plausible(&(*p).into()));
+        for j in 1..n - 1 {
             let heard = |i: usize| NeighbourView::heard(st[i].x, published[i], 1.0);
             let frame = LawFrame { index: j, ..self.frame };
             let s = frame.sensed(
@@ -155,7 +155,7 @@ impl Stepper for Nominal<'_> {
             );
             let next_forcing = switch.then(|| Vec3::from(next[j]));
             (st[j].v, st[j].a) = complete_follower(&self.law, &s, st[j].v, dt, None, |a| a, next_forcing);
-            self.peak[j].add(st[j].a.into());
+            peak[j].add(st[j].a.into());
         }
         if !ok {
             return Flow::Diverged;
