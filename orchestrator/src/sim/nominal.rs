@@ -109,10 +109,11 @@ impl<'a> Nominal<'a> {
 impl Stepper for Nominal<'_> {
     /// Step k as every robot does it (`Robot::outgoing`, `Robot::complete`): the leaders
     /// move, the followers drift, publish, and complete from their neighbours' step-k
-    /// states; the accounting. The followers' drifts into step k come first, in a pass of
-    /// their own (each needs only its own state), then the receivers' checks, then the
-    /// completions: each pass is a loop the compiler keeps tight (interleaving the drift
-    /// of j + 1 with the completion of j cost a quarter of the step).
+    /// states; the accounting. The followers' drifts into step k and the receivers' checks
+    /// come first, in a pass of their own (each drift needs only its own state), then the
+    /// completions, then the error accounting: each pass is a loop the compiler keeps
+    /// tight (interleaving the drift of j + 1 with the completion of j cost a quarter of
+    /// the step; the accounting fused into either loop slowed it).
     fn step(&mut self, k: u64, leaders: &Leaders) -> Flow {
         let n = self.state.len();
         let dt = self.frame.dt;
@@ -133,15 +134,21 @@ impl Stepper for Nominal<'_> {
             st[0] = leaders.sample(LEFT, k).into();
             published[0] = st[0].v;
             published[n - 1] = st[n - 1].v;
+        }
+        // What the neighbours check of each robot's message, in the drift pass on the values
+        // it has just made (in the completion loop the checks slowed the simulator by 5 % at
+        // N = 100 and 15 % at N = 1000).
+        let check = |x: Vec3, p: Vec3| plausible(&x.into()) & plausible(&p.into());
+        let mut ok = check(st[0].x, published[0]) & check(st[n - 1].x, published[n - 1]);
+        if k > 0 {
             for (s, p) in st[1..n - 1].iter_mut().zip(&mut published[1..n - 1]) {
                 (s.x, *p) = drift(s, dt);
+                ok &= check(s.x, *p);
             }
+        } else {
+            ok &= st[1..n - 1].iter().zip(&published[1..n - 1]).fold(true, |ok, (s, p)| ok & check(s.x, *p));
         }
         let (forcing, next, target, peak) = (&forcing[..n], &next[..n], &target[..n], &mut self.peak[..n]);
-        // What the neighbours check of each robot's message, in a pass of its own (inside
-        // the completion loop they cost more: 1.51x -> 1.45x of the bare loop at N = 100).
-        let ok =
-            st.iter().zip(&*published).fold(true, |ok, (s, p)| ok & plausible(&s.x.into()) & plausible(&(*p).into()));
         for j in 1..n - 1 {
             let heard = |i: usize| NeighbourView::heard(st[i].x, published[i], 1.0);
             let frame = LawFrame { index: j, ..self.frame };
