@@ -6,8 +6,9 @@
 //! ([`counters`]) over a steady-state window (10 % to 80 % of the steps), start-up
 //! (spawn to step 0, with the CPU the robots and the orchestrator spent on it), memory
 //! (RSS and PSS per process), and the cost of the transport's own operations measured
-//! in-process ([`transport_costs`]). `--pinned` adds both chains pinned in contiguous
-//! slices per CPU. `--hosts COUNT` instead compares one host with a chain cut across
+//! in-process ([`transport_costs`]). Both chains run unpinned and, as `run` pins the
+//! robots by default (`runtime.pin`), pinned in contiguous slices per CPU too (`--pinned`
+//! asks for the pinned pair with `runtime.pin = false`). `--hosts COUNT` instead compares one host with a chain cut across
 //! COUNT host daemons the bench starts itself ([`hosts`]).
 
 pub mod counters;
@@ -132,6 +133,8 @@ pub struct BenchRow {
     /// With `--pinned`: both chains again, pinned in contiguous slices per CPU.
     pub run_pinned: Option<RuntimeRun>,
     pub pipe_pinned: Option<ChainRun>,
+    /// Whether `run` pins this scenario's robots (`runtime.pin`).
+    pub run_pins: bool,
 }
 
 /// The bare loop and the simulator at one N (`bench --only sim`, and the first columns
@@ -162,6 +165,24 @@ pub fn bench_sim(setup: &Setup) -> SimRow {
         sim_table_secs = sim_table_secs.min(sim.plan_table_secs);
     }
     SimRow { agents: setup.n_agents, steps: setup.steps, plain_steps_per_sec, sim_steps_per_sec, sim_table_secs }
+}
+
+/// The runtime as `run` runs it (pinned when `runtime.pin`, the default) against the
+/// pipe chain unpinned, as a chain of processes runs unless someone pins it: the
+/// comparison the speed table's rows, one pair of the same pinning each, leave to the
+/// reader.
+fn print_as_run(rows: &[BenchRow]) {
+    let ratios: Vec<String> = rows
+        .iter()
+        .map(|r| {
+            let (how, run) = match &r.run_pinned {
+                Some(p) if r.run_pins => ("pinned", p),
+                _ => ("unpinned", &r.run),
+            };
+            format!("N = {}: {:.0} % ({how})", r.agents, 100.0 * run.steps_per_sec / r.pipe.steps_per_sec)
+        })
+        .collect();
+    println!("  the runtime as `run` runs it against the unpinned pipe chain: {}", ratios.join(", "));
 }
 
 /// `bench --only sim`: the speed table's first columns.
@@ -232,6 +253,7 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, opts: BenchOptions) -> Res
         pipe,
         run_pinned,
         pipe_pinned,
+        run_pins: setup.scenario.runtime.pin,
     })
 }
 
@@ -388,6 +410,7 @@ pub fn print_table(rows: &[BenchRow]) {
     }
     print_sim_notes();
     println!("  steady: steps/s between 10 % and 80 % of the steps (no start wave, no tail)");
+    print_as_run(rows);
 
     println!();
     println!("== per agent-step, steady window (summed over the chain's processes) ==");

@@ -187,7 +187,9 @@ pub struct BenchArgs {
     /// Steps per measurement (the scenario's duration is set to match).
     #[arg(long, default_value_t = 2000)]
     pub bench_steps: u64,
-    /// Also run the runtime and the pipe chain pinned in contiguous slices per CPU.
+    /// Also run the runtime and the pipe chain pinned in contiguous slices per CPU, even
+    /// with `--runtime.pin false` (with the default `runtime.pin = true` they run anyway:
+    /// the bench measures the runtime as `run` runs it).
     #[arg(long)]
     pub pinned: bool,
     /// Run only some of the chains: `sim` runs the bare loop and the simulator (no robot
@@ -777,7 +779,8 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
     for &n in &args.sizes {
         let setup = bench_setup(args, n)?;
         eprintln!("bench: N = {n}, {} steps ...", setup.steps);
-        let opts = crate::bench::BenchOptions { pinned: args.pinned };
+        // The runtime as `run` runs it: pinned when the scenario says so (the default).
+        let opts = crate::bench::BenchOptions { pinned: args.pinned || setup.scenario.runtime.pin };
         rows.push(crate::bench::bench_one(&setup, &robot_bin, opts)?);
     }
     crate::bench::print_table(&rows);
