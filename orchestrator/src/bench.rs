@@ -8,8 +8,9 @@
 //! (RSS and PSS per process), and the cost of the transport's own operations measured
 //! in-process ([`transport_costs`]). Both chains run unpinned and, as `run` pins the
 //! robots by default (`runtime.pin`), pinned in contiguous slices per CPU too (`--pinned`
-//! asks for the pinned pair with `runtime.pin = false`). `--hosts COUNT` instead compares one host with a chain cut across
-//! COUNT host daemons the bench starts itself ([`hosts`]).
+//! asks for the pinned pair with `runtime.pin = false`). `--hosts COUNT` instead
+//! compares one host with a chain cut across COUNT host daemons the bench starts itself
+//! ([`hosts`]).
 
 pub mod counters;
 pub mod hosts;
@@ -130,7 +131,8 @@ pub struct BenchRow {
     pub sim_table_secs: f64,
     pub run: RuntimeRun,
     pub pipe: ChainRun,
-    /// With `--pinned`: both chains again, pinned in contiguous slices per CPU.
+    /// Both chains again, pinned in contiguous slices per CPU (with `runtime.pin`, the
+    /// default, or `--pinned`).
     pub run_pinned: Option<RuntimeRun>,
     pub pipe_pinned: Option<ChainRun>,
     /// Whether `run` pins this scenario's robots (`runtime.pin`).
