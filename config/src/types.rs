@@ -460,9 +460,10 @@ pub struct RuntimeSpec {
     /// Time between TERM and KILL at shutdown (>= 0).
     pub shutdown_grace_secs: f64,
     /// Pin the robots to the CPUs in contiguous slices of the chain (neighbours share a
-    /// core, only the cuts cross cores). On 2 cores it uses less CPU per step, but its
-    /// throughput against unpinned moves both ways between invocations (README,
-    /// Performance): the default stays on, neither shown to help nor to hurt.
+    /// core, only the cuts cross cores). On 2 cores it uses less CPU per step; its
+    /// throughput against unpinned moved both ways between invocations on the earlier
+    /// hosts and was ahead in 9 of 10 comparisons on the 2026-12-21 one (README,
+    /// Performance): the default stays on.
     pub pin: bool,
 }
 

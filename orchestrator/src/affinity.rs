@@ -2,7 +2,8 @@
 //! one per CPU this process may use, so that neighbours share a core and only the cuts
 //! between slices cross cores. A wake then stays on its core (no inter-processor
 //! interrupt, the woken robot finds its neighbour's sample in the cache it was written
-//! to). Measured by `wavechain bench --pinned` (README, Performance).
+//! to). Measured by `wavechain bench`, which runs both chains pinned and unpinned
+//! (README, Performance).
 
 /// The CPUs this process may run on, in order.
 pub fn allowed_cpus() -> Vec<usize> {
