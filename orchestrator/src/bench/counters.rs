@@ -35,7 +35,10 @@ pub struct Counters {
 }
 
 impl Counters {
-    /// The counters of one process, `None` if it is gone (or /proc is unreadable).
+    /// The counters of one process, `None` if it is gone (or /proc is unreadable). Of a
+    /// process with several threads these are its main thread's (`/proc/PID` is the
+    /// thread group leader; `/proc/TID` of another thread gives that thread's): a robot
+    /// has one thread, and the orchestrator supervises on its main thread.
     pub fn of_pid(pid: u32) -> Option<Counters> {
         let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
         // "pid (comm) S ppid ...": comm may hold spaces; fields after ')' start at 3.
@@ -249,7 +252,10 @@ mod tests {
 
     #[test]
     fn own_counters_are_read_and_grow() {
-        let me = std::process::id();
+        // This thread's counters, through `/proc/TID`: `/proc/PID` is the thread group
+        // leader's, here the test harness's main thread, which may sit idle the whole
+        // time this test runs on a thread of its own (a robot process is one thread).
+        let me = rustix::thread::gettid().as_raw_pid() as u32;
         let a = Counters::of_pid(me).expect("own /proc readable");
         // Burn some CPU and fault in fresh pages.
         let v: Vec<u8> = vec![1; 8 << 20];
@@ -258,6 +264,9 @@ mod tests {
             x = x.wrapping_add(*b as u64 * i as u64);
         }
         std::hint::black_box(x);
+        // The kernel adds a running thread's time to its counters when it stops running
+        // (or at a tick): a short sleep makes the read below see the burn.
+        std::thread::sleep(std::time::Duration::from_millis(2));
         let b = Counters::of_pid(me).expect("own /proc readable");
         let d = b - a;
         assert_eq!(d.processes, 1);
