@@ -227,6 +227,7 @@ fn print_sim_notes() {
 /// What `bench_one` measures besides the defaults.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct BenchOptions {
+    /// Run the pinned pair even if `run` would not pin (`runtime.pin = false`).
     pub pinned: bool,
 }
 
@@ -238,7 +239,9 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, opts: BenchOptions) -> Res
     let pipe = crate::pipes::run_chain_measured(&exe, setup.n_agents, setup.steps, false)
         .context("running the pipe baseline")?;
     let (mut run_pinned, mut pipe_pinned) = (None, None);
-    if opts.pinned {
+    // The runtime as `run` runs it: pinned when the scenario says so (the default).
+    let run_pins = setup.scenario.runtime.pin;
+    if opts.pinned || run_pins {
         run_pinned = Some(run_runtime(setup, robot_bin, Some(true))?);
         pipe_pinned = Some(
             crate::pipes::run_chain_measured(&exe, setup.n_agents, setup.steps, true)
@@ -255,7 +258,7 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, opts: BenchOptions) -> Res
         pipe,
         run_pinned,
         pipe_pinned,
-        run_pins: setup.scenario.runtime.pin,
+        run_pins,
     })
 }
 

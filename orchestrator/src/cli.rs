@@ -779,8 +779,7 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
     for &n in &args.sizes {
         let setup = bench_setup(args, n)?;
         eprintln!("bench: N = {n}, {} steps ...", setup.steps);
-        // The runtime as `run` runs it: pinned when the scenario says so (the default).
-        let opts = crate::bench::BenchOptions { pinned: args.pinned || setup.scenario.runtime.pin };
+        let opts = crate::bench::BenchOptions { pinned: args.pinned };
         rows.push(crate::bench::bench_one(&setup, &robot_bin, opts)?);
     }
     crate::bench::print_table(&rows);
