@@ -44,27 +44,40 @@ impl Windows {
     }
 }
 
-/// Max and sum of squares over the samples of one window.
+/// Max and sum of squares over the samples of one window, kept as squares: a sample is
+/// the squared error `q = |z - p|^2`, so no square root is taken per agent and step (it
+/// was a sixth of the simulator's stepping at N = 100 on the 2026-12-21 host). The
+/// window's max is `sqrt(max q)` ([`ErrorAcc::max`]): the same bits as the max over the
+/// norms, since the root is monotone and correctly rounded (as for [`PeakSq`]). The sum of
+/// squares is the sum of the `q` themselves, one rounding fewer than squaring the rounded
+/// norm (until revision 9 of the board it was `sum sqrt(q)^2`: the last bits differ).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
 pub struct ErrorAcc {
-    pub max: f64,
+    /// The largest squared error (`max q`).
+    pub max_sq: f64,
+    /// `sum q`.
     pub sum_sq: f64,
     pub count: u64,
 }
 
 impl ErrorAcc {
+    /// Account one squared error.
     #[inline(always)]
-    fn add(&mut self, e: f64) {
-        self.max = running_max(self.max, e);
-        self.sum_sq += e * e;
+    fn add(&mut self, q: f64) {
+        self.max_sq = running_max(self.max_sq, q);
+        self.sum_sq += q;
         self.count += 1;
     }
     /// Combine another accumulator into this one.
     pub fn merge(&mut self, o: &ErrorAcc) {
-        self.max = self.max.max(o.max);
+        self.max_sq = self.max_sq.max(o.max_sq);
         self.sum_sq += o.sum_sq;
         self.count += o.count;
+    }
+    /// The window's largest error, `max |z - p|` (0 before any sample).
+    pub fn max(&self) -> f64 {
+        self.max_sq.sqrt()
     }
     pub fn rms(&self) -> f64 {
         if self.count == 0 {
@@ -112,10 +125,11 @@ impl AgentMetrics {
 
     /// [`AgentMetrics::observe_error`] for a whole chain at `step` (agent order, each
     /// agent's accounting on its own: the same numbers), the windows looked up once.
-    /// Returns the largest of the errors it accounted, `max_j |z_j - p_j|` (folded from
-    /// 0 with `f64::max`), or `None` if `step` is not accounted: a caller that needs
-    /// the chain's largest error at this step against the same targets (the simulator's
-    /// leg windows) takes it from here instead of computing every error again.
+    /// Returns the largest of the errors it accounted, `max_j |z_j - p_j|` (as
+    /// `sqrt(max_j q_j)`, the max folded from 0 with [`running_max`]: the bits of
+    /// `sim::max_error`), or `None` if `step` is not accounted: a caller that needs the
+    /// chain's largest error at this step against the same targets (the simulator's leg
+    /// windows) takes it from here instead of computing every error again.
     pub fn observe_errors(
         metrics: &mut [AgentMetrics],
         w: &Windows,
@@ -127,26 +141,42 @@ impl AgentMetrics {
             return None;
         }
         let (arrival, active) = (step == w.arrive_step, w.active(step));
-        let mut largest = 0.0f64;
-        for ((m, x), p) in metrics.iter_mut().zip(positions).zip(targets) {
-            largest = running_max(largest, m.account_error(arrival, active, x, *p));
+        let mut largest_sq = 0.0f64;
+        let pairs = metrics.iter_mut().zip(positions).zip(targets);
+        match (arrival, active) {
+            // A step inside one window only (all but the windows' first and last steps and
+            // the arrival): the loop without the per-agent tests of which windows are on,
+            // the same additions as `account_error` makes.
+            (false, [true, false, false] | [false, true, false] | [false, false, true]) => {
+                let i = active.iter().position(|&a| a).unwrap_or(0);
+                for ((m, x), p) in pairs {
+                    let q = error_sq(x, *p);
+                    m.windows[i].add(q);
+                    largest_sq = running_max(largest_sq, q);
+                }
+            }
+            _ => {
+                for ((m, x), p) in pairs {
+                    largest_sq = running_max(largest_sq, m.account_error(arrival, active, x, *p));
+                }
+            }
         }
-        Some(largest)
+        Some(largest_sq.sqrt())
     }
 
-    /// Account one error; returns it.
+    /// Account one error; returns its square `q`.
     #[inline(always)]
     fn account_error(&mut self, arrival: bool, active: [bool; 3], position: [f64; 3], target: [f64; 3]) -> f64 {
-        let e = norm(std::array::from_fn(|i| position[i] - target[i]));
+        let q = error_sq(position, target);
         if arrival {
-            self.at_arrival = e;
+            self.at_arrival = q.sqrt();
         }
         for (acc, on) in self.windows.iter_mut().zip(active) {
             if on {
-                acc.add(e);
+                acc.add(q);
             }
         }
-        e
+        q
     }
 
     /// The effort part of [`AgentMetrics::observe`] over a stretch of steps at once,
@@ -199,6 +229,12 @@ pub fn norm(v: [f64; 3]) -> f64 {
     norm_sq(v).sqrt()
 }
 
+/// The squared tracking error `|z - p|^2`, what the windows accumulate.
+#[inline(always)]
+pub fn error_sq(position: [f64; 3], target: [f64; 3]) -> f64 {
+    norm_sq(std::array::from_fn(|i| position[i] - target[i]))
+}
+
 /// `|v|^2`, the square [`norm`] takes the root of.
 #[inline(always)]
 pub fn norm_sq(v: [f64; 3]) -> f64 {
@@ -248,7 +284,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    use super::{norm, norm_sq, running_max};
+    use super::{error_sq, norm, norm_sq, running_max, AgentMetrics, ErrorAcc, Windows};
 
     /// `running_max` folds give `f64::max`'s bits over what the accounting folds (errors,
     /// squared norms: numbers >= +0, the infinities, NaNs), from the folds' +0 start.
@@ -272,5 +308,58 @@ mod tests {
             assert_eq!(ours.to_bits(), std.to_bits(), "{xs:?}");
             assert!(!ours.is_nan());
         }
+    }
+
+    /// A window's max kept as `sqrt(max q)` has the bits of the max over the norms, from
+    /// the same samples (what the accounting held until revision 9), and its sum of
+    /// squares is the sum of the `q` in order.
+    #[test]
+    fn max_of_squares_is_the_max_of_the_norms() {
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        for _ in 0..500 {
+            let mut acc = ErrorAcc::default();
+            let (mut max_e, mut sum) = (0.0f64, 0.0f64);
+            for _ in 0..rng.random_range(1..60) {
+                let scale = 10f64.powi(rng.random_range(-12..4));
+                let z: [f64; 3] = std::array::from_fn(|_| rng.random_range(-1.0..1.0) * scale);
+                let p: [f64; 3] = std::array::from_fn(|_| rng.random_range(-1.0..1.0) * scale);
+                let q = error_sq(z, p);
+                acc.add(q);
+                max_e = max_e.max(norm(std::array::from_fn(|i| z[i] - p[i])));
+                sum += q;
+            }
+            assert_eq!(acc.max().to_bits(), max_e.to_bits());
+            assert_eq!(acc.sum_sq.to_bits(), sum.to_bits());
+        }
+    }
+
+    /// `observe_errors` over a whole chain (its loop for a step inside one window, and the
+    /// general one at the arrival and where two windows meet) gives every agent the
+    /// numbers `observe_error` gives it alone, and returns the chain's largest error.
+    #[test]
+    fn chain_accounting_is_each_agents_own() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        // Windows whose bounds meet at a shared step (20) and hold the arrival (10).
+        let w = Windows { arrive_step: 10, bounds: [[10, 20], [20, 30], [31, 40]] };
+        let n = 17;
+        let targets: Vec<[f64; 3]> = (0..n).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0))).collect();
+        let (mut chain, mut alone) = (vec![AgentMetrics::new(); n], vec![AgentMetrics::new(); n]);
+        let mut single_window_steps = 0;
+        for step in 0..45u64 {
+            let xs: Vec<[f64; 3]> = (0..n).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0))).collect();
+            let largest = AgentMetrics::observe_errors(&mut chain, &w, step, xs.iter().copied(), &targets);
+            for ((m, x), p) in alone.iter_mut().zip(&xs).zip(&targets) {
+                m.observe_error(&w, step, *x, *p);
+            }
+            let expect = w.wants(step).then(|| {
+                xs.iter().zip(&targets).map(|(x, p)| norm(std::array::from_fn(|i| x[i] - p[i]))).fold(0.0, f64::max)
+            });
+            assert_eq!(largest.map(f64::to_bits), expect.map(f64::to_bits), "step {step}");
+            single_window_steps +=
+                usize::from(step != w.arrive_step && w.active(step).iter().filter(|&&a| a).count() == 1);
+        }
+        assert!(single_window_steps > 20, "the case must run the one-window loop");
+        assert_eq!(chain, alone);
+        assert!(chain.iter().all(|m| m.at_arrival >= 0.0 && m.windows.iter().all(|a| a.count > 0)));
     }
 }

@@ -321,8 +321,30 @@ fn own_cpu_secs() -> f64 {
 }
 
 /// Steps per second of the bare chain: velocity Verlet over plain arrays, leaders fixed,
-/// the same law function; the floor the simulator is compared with.
+/// the same law function; the floor the simulator is compared with. Compiled for AVX2
+/// where the simulator's loops are ([`crate::sim::wide`]), so the two are compared in the
+/// same instruction set.
 pub fn plain_loop(setup: &Setup) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if crate::sim::wide::avx2() {
+        // SAFETY: `wide::avx2` says the CPU has AVX2.
+        return unsafe { plain_loop_avx2(setup) };
+    }
+    plain_loop_any(setup)
+}
+
+/// [`plain_loop_any`] compiled with AVX2.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn plain_loop_avx2(setup: &Setup) -> f64 {
+    plain_loop_any(setup)
+}
+
+#[inline(always)]
+fn plain_loop_any(setup: &Setup) -> f64 {
     use wavechain_agent::law::paper;
     let n = setup.n_agents;
     let dt = setup.dt_secs;

@@ -237,7 +237,7 @@ pub fn blast(s: &Scenario, faulty: &[AgentMetrics], nominal: &[AgentMetrics], lo
             continue;
         }
         // NaN (a robot that diverged) counts as off target.
-        let (e, nominal) = (f.windows[0].max, n.windows[0].max);
+        let (e, nominal) = (f.windows[0].max(), n.windows[0].max());
         let off = e.is_nan() || e > nominal + tol;
         if off {
             indices.push(j);
@@ -245,7 +245,7 @@ pub fn blast(s: &Scenario, faulty: &[AgentMetrics], nominal: &[AgentMetrics], lo
     }
     let extent = indices.iter().map(|&j| faulted.iter().map(|&f| j.abs_diff(f)).min().unwrap_or(0)).max().unwrap_or(0);
     let wmax = |m: &[AgentMetrics]| {
-        m.iter().map(|a| a.windows[0].max).fold(0.0f64, |a, b| if b.is_nan() { f64::NAN } else { a.max(b) })
+        m.iter().map(|a| a.windows[0].max()).fold(0.0f64, |a, b| if b.is_nan() { f64::NAN } else { a.max(b) })
     };
     FaultSummary {
         nominal_window_max: wmax(nominal),

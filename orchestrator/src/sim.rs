@@ -13,7 +13,7 @@ use wavechain_agent::feedback::Settings;
 use wavechain_agent::integrate::Kinematics;
 use wavechain_agent::law;
 use wavechain_agent::message::AgentState;
-use wavechain_agent::metrics::{norm_sq, AgentMetrics};
+use wavechain_agent::metrics::{error_sq, AgentMetrics};
 use wavechain_agent::protocol::layout::LegParams;
 use wavechain_agent::robot::{Counters, Robot, RobotParams, Role, LEFT, RIGHT};
 use wavechain_agent::Vec3;
@@ -24,6 +24,7 @@ use crate::record::Recording;
 use crate::setup::Setup;
 
 mod nominal;
+pub mod wide;
 
 /// What a run produced.
 #[derive(Debug)]
@@ -133,7 +134,7 @@ impl LegWindows {
 /// the square root is monotone and correctly rounded, `max` ignores NaNs alike, and
 /// `sqrt(0) = 0` is the fold's start.
 pub fn max_error(positions: impl Iterator<Item = [f64; 3]>, targets: &[[f64; 3]]) -> f64 {
-    positions.zip(targets).map(|(z, p)| norm_sq(std::array::from_fn(|d| z[d] - p[d]))).fold(0.0f64, f64::max).sqrt()
+    positions.zip(targets).map(|(z, p)| error_sq(z, *p)).fold(0.0f64, f64::max).sqrt()
 }
 
 /// The leaders' replay, tabulated once per plan as the runtime tabulates it on the board

@@ -147,7 +147,7 @@ impl Summary {
         let m = ChainMetrics::combine(metrics);
         let covered = |i: usize| {
             let b = setup.windows.bounds[i];
-            (steps_done >= b[1] && m.windows[i].count > 0).then_some(m.windows[i].max)
+            (steps_done >= b[1] && m.windows[i].count > 0).then_some(m.windows[i].max())
         };
         debug_assert_eq!(WINDOW_NAMES[0], "window");
         Summary {
@@ -170,7 +170,7 @@ impl Summary {
             error: ErrorSummary {
                 at_arrival_max: m.at_arrival_max,
                 at_arrival_rms: m.at_arrival_rms,
-                window_max: m.windows[0].max,
+                window_max: m.windows[0].max(),
                 window_rms: m.windows[0].rms(),
                 window_start_secs: s.t_final_secs(),
                 window_end_secs: s.t_final_secs() + 2.0 / s.wave_speed,

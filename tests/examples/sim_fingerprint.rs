@@ -48,7 +48,7 @@ fn fingerprint(o: &Outcome) -> [u64; 4] {
     for m in &o.metrics {
         met.f(&[m.at_arrival, m.accel_max]);
         for w in &m.windows {
-            met.f(&[w.max, w.sum_sq]);
+            met.f(&[w.max_sq, w.sum_sq]);
             met.word(w.count);
         }
         met.word(m.last_step);

@@ -192,7 +192,7 @@ impl AtomicMetrics {
     pub fn load(&self) -> AgentMetrics {
         let w: [u64; METRIC_WORDS] = std::array::from_fn(|i| self.0[i].load(Ordering::Relaxed));
         let f = |i: usize| f64::from_bits(w[i]);
-        let acc = |i: usize| ErrorAcc { max: f(i), sum_sq: f(i + 1), count: w[i + 2] };
+        let acc = |i: usize| ErrorAcc { max_sq: f(i), sum_sq: f(i + 1), count: w[i + 2] };
         AgentMetrics { at_arrival: f(0), windows: [acc(1), acc(4), acc(7)], accel_max: f(10), last_step: w[11] }
     }
     pub fn store(&self, m: &AgentMetrics) {
@@ -206,13 +206,13 @@ fn metric_words(m: &AgentMetrics) -> [u64; METRIC_WORDS] {
     let [a, b, c] = m.windows;
     [
         m.at_arrival.to_bits(),
-        a.max.to_bits(),
+        a.max_sq.to_bits(),
         a.sum_sq.to_bits(),
         a.count,
-        b.max.to_bits(),
+        b.max_sq.to_bits(),
         b.sum_sq.to_bits(),
         b.count,
-        c.max.to_bits(),
+        c.max_sq.to_bits(),
         c.sum_sq.to_bits(),
         c.count,
         m.accel_max.to_bits(),

@@ -19,7 +19,8 @@ use crate::metrics::{AgentMetrics, ErrorAcc, Windows};
 
 /// Bumped by hand when a field's meaning changes but no size or offset does.
 /// 8: the state services are blackboards (two entries by step parity), not pub-sub.
-pub const REVISION: u64 = 8;
+/// 9: an `ErrorAcc` holds squared errors (`max_sq`, and `sum_sq` the sum of them).
+pub const REVISION: u64 = 9;
 
 /// `[size, align, offset of each field...]` of a `#[repr(C)]` type.
 macro_rules! shape {
@@ -45,7 +46,7 @@ const LEG_PARAMS: [u64; 4] = shape!(LegParams; forcing, target);
 const FAULT_RECORD: [u64; 13] =
     shape!(FaultRecord; kind, agent, fault, value, start_step, end_step, seed, p, delay_steps, sigma, bias);
 const WINDOWS: [u64; 4] = shape!(Windows; arrive_step, bounds);
-const ERROR_ACC: [u64; 5] = shape!(ErrorAcc; max, sum_sq, count);
+const ERROR_ACC: [u64; 5] = shape!(ErrorAcc; max_sq, sum_sq, count);
 const AGENT_METRICS: [u64; 6] = shape!(AgentMetrics; at_arrival, windows, accel_max, last_step);
 const HEADER: [u64; 28] = shape!(Header;
     magic, version, law_id, run_id, n_agents, steps, record_stride, frames, dt_secs, gain, windows,

@@ -23,8 +23,9 @@ use crate::setup::Setup;
 /// `mean_us`, and a slice's recording carries its cuts' measured waits. 5: `States` and
 /// `Handover` (re-formations across hosts). 6: loss and bridge notices on a cut's link,
 /// `Lost`, `Collect` from a frame (collected during the run), a slice's recording
-/// carries its fault information.
-pub const PROTOCOL_VERSION: u32 = 6;
+/// carries its fault information. 7: [`WireAcc`] carries the squared errors' max
+/// (`max_sq`, as `ErrorAcc` does).
+pub const PROTOCOL_VERSION: u32 = 7;
 
 /// This build as a host sees it: the crate version, the robots' wire/board layout
 /// (`wavechain_agent::protocol::LAYOUT_VERSION`) and the host protocol version. Hosts that
@@ -451,7 +452,7 @@ pub struct SliceRecording {
 /// One window's accumulator of `wavechain_agent::metrics::ErrorAcc`, on the wire.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct WireAcc {
-    pub max: f64,
+    pub max_sq: f64,
     pub sum_sq: f64,
     pub count: u64,
 }
@@ -469,7 +470,7 @@ impl From<&AgentMetrics> for WireMetrics {
     fn from(m: &AgentMetrics) -> WireMetrics {
         WireMetrics {
             at_arrival: m.at_arrival,
-            windows: m.windows.map(|w| WireAcc { max: w.max, sum_sq: w.sum_sq, count: w.count }),
+            windows: m.windows.map(|w| WireAcc { max_sq: w.max_sq, sum_sq: w.sum_sq, count: w.count }),
             accel_max: m.accel_max,
             last_step: m.last_step,
         }
@@ -480,7 +481,7 @@ impl From<&WireMetrics> for AgentMetrics {
     fn from(m: &WireMetrics) -> AgentMetrics {
         AgentMetrics {
             at_arrival: m.at_arrival,
-            windows: m.windows.map(|w| ErrorAcc { max: w.max, sum_sq: w.sum_sq, count: w.count }),
+            windows: m.windows.map(|w| ErrorAcc { max_sq: w.max_sq, sum_sq: w.sum_sq, count: w.count }),
             accel_max: m.accel_max,
             last_step: m.last_step,
         }

@@ -33,7 +33,7 @@ use wavechain_agent::metrics::{AgentMetrics, PeakSq, Windows};
 use wavechain_agent::robot::{complete_follower, plausible, step_legs, Counters, LawFrame, LEFT, RIGHT};
 use wavechain_agent::Vec3;
 
-use super::{leader_state, Flow, Leaders, Stepper};
+use super::{leader_state, wide, Flow, Leaders, Stepper};
 use crate::record::Recording;
 use crate::setup::{law_context, PostArrival, Setup};
 
@@ -69,6 +69,8 @@ pub(super) struct Nominal<'a> {
     /// the accounting computed the errors (the leg windows take it from here).
     largest: Option<(usize, f64)>,
     last_step: Option<u64>,
+    /// Whether [`Nominal::step_avx2`] runs the steps ([`wide::avx2`]).
+    avx2: bool,
 }
 
 impl<'a> Nominal<'a> {
@@ -102,11 +104,22 @@ impl<'a> Nominal<'a> {
             metrics: vec![AgentMetrics::new(); n],
             largest: None,
             last_step: None,
+            avx2: wide::avx2(),
         }
     }
 }
 
-impl Stepper for Nominal<'_> {
+impl Nominal<'_> {
+    /// [`Nominal::step_any`] compiled with AVX2 (see [`wide`]).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn step_avx2(&mut self, k: u64, leaders: &Leaders) -> Flow {
+        self.step_any(k, leaders)
+    }
+
     /// Step k as every robot does it (`Robot::outgoing`, `Robot::complete`): the leaders
     /// move, the followers drift, publish, and complete from their neighbours' step-k
     /// states; the accounting. The followers' drifts into step k and the receivers' checks
@@ -114,7 +127,8 @@ impl Stepper for Nominal<'_> {
     /// completions, then the error accounting: each pass is a loop the compiler keeps
     /// tight (interleaving the drift of j + 1 with the completion of j cost a quarter of
     /// the step; the accounting fused into either loop slowed it).
-    fn step(&mut self, k: u64, leaders: &Leaders) -> Flow {
+    #[inline(always)]
+    fn step_any(&mut self, k: u64, leaders: &Leaders) -> Flow {
         let n = self.state.len();
         let dt = self.frame.dt;
         let (leg_prev, leg_now) = step_legs(k, |k| self.setup.leg_at(k));
@@ -176,6 +190,19 @@ impl Stepper for Nominal<'_> {
         self.last_step = Some(k);
         Flow::Go
     }
+}
+
+impl Stepper for Nominal<'_> {
+    /// Step k ([`Nominal::step_any`]), through its AVX2 build where [`wide::avx2`] says so.
+    #[inline]
+    fn step(&mut self, k: u64, leaders: &Leaders) -> Flow {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is set only where the CPU has AVX2 (`wide::avx2`).
+            return unsafe { self.step_avx2(k, leaders) };
+        }
+        self.step_any(k, leaders)
+    }
 
     fn observe(&mut self, setup: &Setup, rec: &mut Recording, k: u64) {
         if setup.records(k) {
@@ -222,7 +249,7 @@ mod tests {
         let mut v: Vec<f64> = o.recording.positions.iter().flatten().copied().collect();
         for m in &o.metrics {
             v.extend([m.at_arrival, m.accel_max, m.last_step as f64]);
-            v.extend(m.windows.iter().flat_map(|w| [w.max, w.sum_sq, w.count as f64]));
+            v.extend(m.windows.iter().flat_map(|w| [w.max_sq, w.sum_sq, w.count as f64]));
         }
         v.extend(o.final_state.iter().flat_map(|k| k.position.into_iter().chain(k.velocity).chain(k.acceleration)));
         v.extend(o.legs.iter().flat_map(|l| [l.at_arrival_max, l.window_max]));
@@ -273,6 +300,40 @@ mod tests {
             assert_eq!(bits(&fast), bits(&slow));
             assert_eq!(fast.counters, slow.counters);
             assert_eq!(fast.steps_done, slow.steps_done);
+        }
+    }
+
+    /// The nominal chain's two builds of its step (baseline and AVX2, [`super::wide`])
+    /// give the same bits, and the baseline one the chain of robots' (the test above
+    /// checks whichever build this process runs).
+    #[test]
+    fn both_builds_of_the_step_give_the_same_bits() {
+        let cases = [
+            setup("circle", &[("agents", "30"), ("duration_secs", "2.5"), ("record_stride", "1")]),
+            setup("line", &[("agents", "20"), ("duration_secs", "4"), ("post_arrival.absorbing_leader", "true")]),
+        ];
+        #[cfg(target_arch = "x86_64")]
+        let has_avx2 = std::arch::is_x86_feature_detected!("avx2");
+        #[cfg(not(target_arch = "x86_64"))]
+        let has_avx2 = false;
+        if !has_avx2 {
+            eprintln!("this CPU has no AVX2: only the baseline build of the step is compared");
+        }
+        for s in &cases {
+            let law = super::law_for(s, &[]).expect("covered");
+            let build = |avx2: bool| {
+                let mut nominal = super::Nominal::new(s, law);
+                nominal.avx2 = avx2;
+                let (outcome, diverged) = run(s, nominal, Instant::now(), &mut |_| {});
+                assert_eq!(diverged, None);
+                outcome
+            };
+            let baseline = build(false);
+            let (robots, _) = run(s, Chain::new(s, &[]), Instant::now(), &mut |_| {});
+            assert_eq!(bits(&baseline), bits(&robots));
+            if has_avx2 {
+                assert_eq!(bits(&build(true)), bits(&baseline));
+            }
         }
     }
 }
