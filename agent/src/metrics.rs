@@ -129,7 +129,10 @@ impl AgentMetrics {
     /// `sqrt(max_j q_j)`, the max folded from 0 with [`running_max`]: the bits of
     /// `sim::max_error`), or `None` if `step` is not accounted: a caller that needs the
     /// chain's largest error at this step against the same targets (the simulator's leg
-    /// windows) takes it from here instead of computing every error again.
+    /// windows) takes it from here instead of computing every error again. Always
+    /// inlined: the simulator's AVX2 build of its step (`sim::wide`) compiles it with the
+    /// step only then (left to itself, the compiler called the baseline build).
+    #[inline(always)]
     pub fn observe_errors(
         metrics: &mut [AgentMetrics],
         w: &Windows,

@@ -129,6 +129,8 @@ pub struct BenchRow {
     pub sim_steps_per_sec: f64,
     /// Seconds the simulator spent tabulating the leaders' plans (`sim::Outcome`).
     pub sim_table_secs: f64,
+    /// How many runs of each the two figures before are the best of ([`bench_sim`]).
+    pub sim_repeats: usize,
     pub run: RuntimeRun,
     pub pipe: ChainRun,
     /// Both chains again, pinned in contiguous slices per CPU (with `runtime.pin`, the
@@ -145,28 +147,49 @@ pub struct BenchRow {
 pub struct SimRow {
     pub agents: usize,
     pub steps: u64,
+    /// How many runs of each the figures are the best of.
+    pub repeats: usize,
     pub plain_steps_per_sec: f64,
     pub sim_steps_per_sec: f64,
     pub sim_table_secs: f64,
 }
 
-/// How many times [`bench_sim`] runs the bare loop and the simulator, alternately.
-pub const SIM_REPEATS: usize = 5;
+/// How many times [`bench_sim`] runs the bare loop and the simulator, alternately: at
+/// least [`SIM_REPEATS_MIN`] times, and on until both together have run
+/// [`SIM_BUDGET_SECS`] (at most [`SIM_REPEATS_MAX`] times).
+pub const SIM_REPEATS_MIN: usize = 5;
+pub const SIM_REPEATS_MAX: usize = 200;
+pub const SIM_BUDGET_SECS: f64 = 0.3;
 
 /// The bare loop, then the simulator, then the plan's cost alone: each the best of
-/// [`SIM_REPEATS`] runs, the two alternating. Why the best: at N = 100 a run is a few
-/// milliseconds, so one preemption on a shared machine can double it; the fastest of a
-/// few runs is the one least disturbed, and both sides get the same treatment.
+/// [`SIM_REPEATS_MIN`] or more runs, the two alternating. Why the best: at N = 100 a run is
+/// a few milliseconds, so one preemption on a shared machine can double it; the fastest of
+/// a few runs is the one least disturbed, and both sides get the same treatment. Why more
+/// than five where runs are short: on the shared host of 2026-12-21 the ratio of the best
+/// of five moved by 0.25x between invocations at N = 100 (1.51x-1.76x); a budget of time
+/// gives small chains as many tries as they need at a bounded cost (about 100 runs of each
+/// at N = 100, 10 at N = 1000).
 pub fn bench_sim(setup: &Setup) -> SimRow {
     let (mut plain_steps_per_sec, mut sim_steps_per_sec, mut sim_table_secs) = (0.0f64, 0.0f64, f64::INFINITY);
-    for _ in 0..SIM_REPEATS {
+    let started = std::time::Instant::now();
+    let mut repeats = 0;
+    while repeats < SIM_REPEATS_MIN || (repeats < SIM_REPEATS_MAX && started.elapsed().as_secs_f64() < SIM_BUDGET_SECS)
+    {
         plain_steps_per_sec = plain_steps_per_sec.max(plain_loop(setup));
         let sim = simulate(setup, &mut |_| {});
         let stepping_secs = (sim.wall_secs - sim.plan_table_secs).max(1e-12);
         sim_steps_per_sec = sim_steps_per_sec.max(setup.steps as f64 / stepping_secs);
         sim_table_secs = sim_table_secs.min(sim.plan_table_secs);
+        repeats += 1;
     }
-    SimRow { agents: setup.n_agents, steps: setup.steps, plain_steps_per_sec, sim_steps_per_sec, sim_table_secs }
+    SimRow {
+        agents: setup.n_agents,
+        steps: setup.steps,
+        repeats,
+        plain_steps_per_sec,
+        sim_steps_per_sec,
+        sim_table_secs,
+    }
 }
 
 /// The runtime as `run` runs it (pinned when `runtime.pin`, the default) against the
@@ -210,11 +233,14 @@ pub fn print_sim_table(rows: &[SimRow]) {
             100.0 * r.sim_table_secs / (sim_secs + r.sim_table_secs),
         );
     }
-    print_sim_notes();
+    print_sim_notes(rows.iter().map(|r| (r.agents, r.repeats)));
 }
 
-fn print_sim_notes() {
-    println!("  plain and sim: each the best of {SIM_REPEATS} runs, the two alternating");
+/// The notes under a speed table; `repeats`: per N, how many runs the figures are the
+/// best of.
+fn print_sim_notes(repeats: impl Iterator<Item = (usize, usize)>) {
+    let repeats: Vec<String> = repeats.map(|(n, r)| format!("{r} at N = {n}")).collect();
+    println!("  plain and sim: each the best of several runs, the two alternating ({})", repeats.join(", "));
     println!("  plain: the same Verlet chain and law over bare arrays, leaders held fixed; it skips what the");
     println!("    simulator does per agent-step: the robot kernel's messages and receiver checks, held states,");
     println!("    leader replay, fault and damping hooks, error windows and effort, recording every stride");
@@ -253,6 +279,7 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, opts: BenchOptions) -> Res
         steps: setup.steps,
         plain_steps_per_sec: sim.plain_steps_per_sec,
         sim_steps_per_sec: sim.sim_steps_per_sec,
+        sim_repeats: sim.repeats,
         sim_table_secs: sim.sim_table_secs,
         run,
         pipe,
@@ -435,7 +462,7 @@ pub fn print_table(rows: &[BenchRow]) {
             );
         }
     }
-    print_sim_notes();
+    print_sim_notes(rows.iter().map(|r| (r.agents, r.sim_repeats)));
     println!("  steady: steps/s between 10 % and 80 % of the steps (no start wave, no tail)");
     print_as_run(rows);
 
