@@ -45,8 +45,9 @@ impl Windows {
 }
 
 /// Max and sum of squares over the samples of one window, kept as squares: a sample is
-/// the squared error `q = |z - p|^2`, so no square root is taken per agent and step (it
-/// was a sixth of the simulator's stepping at N = 100 on the 2026-12-21 host). The
+/// the squared error `q = |z - p|^2`, so no square root is taken per agent and step (with
+/// the per-window tests, a tenth to a fifth of the simulator's stepping at N = 100 on the
+/// 2026-12-21 host). The
 /// window's max is `sqrt(max q)` ([`ErrorAcc::max`]): the same bits as the max over the
 /// norms, since the root is monotone and correctly rounded (as for [`PeakSq`]). The sum of
 /// squares is the sum of the `q` themselves, one rounding fewer than squaring the rounded

@@ -167,8 +167,8 @@ pub const SIM_BUDGET_SECS: f64 = 0.3;
 /// a few runs is the one least disturbed, and both sides get the same treatment. Why more
 /// than five where runs are short: on the shared host of 2026-12-21 the ratio of the best
 /// of five moved by 0.25x between invocations at N = 100 (1.51x-1.76x); a budget of time
-/// gives small chains as many tries as they need at a bounded cost (about 100 runs of each
-/// at N = 100, 10 at N = 1000).
+/// gives small chains as many tries as they need at a bounded cost (there, 46-59 runs of
+/// each at N = 100 and 7-8 at N = 1000).
 pub fn bench_sim(setup: &Setup) -> SimRow {
     let (mut plain_steps_per_sec, mut sim_steps_per_sec, mut sim_table_secs) = (0.0f64, 0.0f64, f64::INFINITY);
     let started = std::time::Instant::now();
