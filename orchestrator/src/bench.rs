@@ -123,14 +123,8 @@ pub struct RuntimeRun {
 pub struct BenchRow {
     pub agents: usize,
     pub steps: u64,
-    /// The same Verlet chain as a bare array loop (no plan, accounting or recording).
-    pub plain_steps_per_sec: f64,
-    /// The simulator's stepping: its wall time less the plan tabulation.
-    pub sim_steps_per_sec: f64,
-    /// Seconds the simulator spent tabulating the leaders' plans (`sim::Outcome`).
-    pub sim_table_secs: f64,
-    /// How many runs of each the two figures before are the best of ([`bench_sim`]).
-    pub sim_repeats: usize,
+    /// The bare loop and the simulator ([`bench_sim`]).
+    pub sim: SimRow,
     pub run: RuntimeRun,
     pub pipe: ChainRun,
     /// Both chains again, pinned in contiguous slices per CPU (with `runtime.pin`, the
@@ -149,9 +143,25 @@ pub struct SimRow {
     pub steps: u64,
     /// How many runs of each the figures are the best of.
     pub repeats: usize,
+    /// The same Verlet chain as a bare array loop (no plan, accounting or recording).
     pub plain_steps_per_sec: f64,
+    /// The simulator's stepping: its wall time less the plan tabulation.
     pub sim_steps_per_sec: f64,
+    /// Seconds the simulator spent tabulating the leaders' plans (`sim::Outcome`).
     pub sim_table_secs: f64,
+}
+
+impl SimRow {
+    /// The simulator's time an agent-step over the bare loop's.
+    pub fn sim_over_plain(&self) -> f64 {
+        self.plain_steps_per_sec / self.sim_steps_per_sec
+    }
+
+    /// The plan tabulation's share of the simulator's wall time, in percent.
+    pub fn table_percent(&self) -> f64 {
+        let stepping_secs = self.steps as f64 / self.sim_steps_per_sec;
+        100.0 * self.sim_table_secs / (stepping_secs + self.sim_table_secs)
+    }
 }
 
 /// How many times [`bench_sim`] runs the bare loop and the simulator, alternately: at
@@ -220,7 +230,6 @@ pub fn print_sim_table(rows: &[SimRow]) {
     );
     for r in rows {
         let n = r.agents as f64;
-        let sim_secs = r.steps as f64 / r.sim_steps_per_sec;
         println!(
             "{:>6} {:>6} | {:>13.3e} {:>8.1} | {:>12.3e} {:>8.1} | {:>8.2}x {:>7.0}%",
             r.agents,
@@ -229,8 +238,8 @@ pub fn print_sim_table(rows: &[SimRow]) {
             1e9 / (r.plain_steps_per_sec * n),
             r.sim_steps_per_sec * n,
             1e9 / (r.sim_steps_per_sec * n),
-            r.plain_steps_per_sec / r.sim_steps_per_sec,
-            100.0 * r.sim_table_secs / (sim_secs + r.sim_table_secs),
+            r.sim_over_plain(),
+            r.table_percent(),
         );
     }
     print_sim_notes(rows.iter().map(|r| (r.agents, r.repeats)));
@@ -274,19 +283,7 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, opts: BenchOptions) -> Res
                 .context("running the pinned pipe baseline")?,
         );
     }
-    Ok(BenchRow {
-        agents: setup.n_agents,
-        steps: setup.steps,
-        plain_steps_per_sec: sim.plain_steps_per_sec,
-        sim_steps_per_sec: sim.sim_steps_per_sec,
-        sim_repeats: sim.repeats,
-        sim_table_secs: sim.sim_table_secs,
-        run,
-        pipe,
-        run_pinned,
-        pipe_pinned,
-        run_pins,
-    })
+    Ok(BenchRow { agents: setup.n_agents, steps: setup.steps, sim, run, pipe, run_pinned, pipe_pinned, run_pins })
 }
 
 /// Launch, run and tear down the chain once, watching it from outside; `pin`: pinned in
@@ -422,7 +419,6 @@ pub fn print_table(rows: &[BenchRow]) {
     );
     for r in rows {
         let n = r.agents as f64;
-        let sim_secs = r.steps as f64 / r.sim_steps_per_sec;
         let steady = |w: &Option<Window>| w.map(|w| w.steps_per_sec());
         let (rs, ps) = (steady(&r.run.window), steady(&r.pipe.window));
         let fmt = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.0}"));
@@ -432,10 +428,10 @@ pub fn print_table(rows: &[BenchRow]) {
             "{:>6} {:>6} | {:>12.3e} {:>12.3e} {:>8.2}x {:>7.0}% | {:>9.0} {:>7.0}% {:>9} {:>8} | {:>9.0} {:>9}",
             r.agents,
             r.steps,
-            r.plain_steps_per_sec * n,
-            r.sim_steps_per_sec * n,
-            r.plain_steps_per_sec / r.sim_steps_per_sec,
-            100.0 * r.sim_table_secs / (sim_secs + r.sim_table_secs),
+            r.sim.plain_steps_per_sec * n,
+            r.sim.sim_steps_per_sec * n,
+            r.sim.sim_over_plain(),
+            r.sim.table_percent(),
             r.run.steps_per_sec,
             100.0 * r.run.steps_per_sec / r.pipe.steps_per_sec,
             fmt(rs),
@@ -462,7 +458,7 @@ pub fn print_table(rows: &[BenchRow]) {
             );
         }
     }
-    print_sim_notes(rows.iter().map(|r| (r.agents, r.sim_repeats)));
+    print_sim_notes(rows.iter().map(|r| (r.agents, r.sim.repeats)));
     println!("  steady: steps/s between 10 % and 80 % of the steps (no start wave, no tail)");
     print_as_run(rows);
 
