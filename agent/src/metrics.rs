@@ -147,22 +147,24 @@ impl AgentMetrics {
         let (arrival, active) = (step == w.arrive_step, w.active(step));
         let mut largest_sq = 0.0f64;
         let pairs = metrics.iter_mut().zip(positions).zip(targets);
-        match (arrival, active) {
-            // A step inside one window only (all but the windows' first and last steps and
-            // the arrival): the loop without the per-agent tests of which windows are on,
-            // the same additions as `account_error` makes.
-            (false, [true, false, false] | [false, true, false] | [false, false, true]) => {
-                let i = active.iter().position(|&a| a).unwrap_or(0);
-                for ((m, x), p) in pairs {
-                    let q = error_sq(x, *p);
-                    m.windows[i].add(q);
-                    largest_sq = running_max(largest_sq, q);
-                }
+        // A step inside one window only (all but the windows' first and last steps and the
+        // arrival) runs a loop without the per-agent tests of which windows are on: the
+        // same additions as `account_error` makes.
+        let only = match (arrival, active) {
+            (false, [true, false, false]) => Some(0),
+            (false, [false, true, false]) => Some(1),
+            (false, [false, false, true]) => Some(2),
+            _ => None,
+        };
+        if let Some(i) = only {
+            for ((m, x), p) in pairs {
+                let q = error_sq(x, *p);
+                m.windows[i].add(q);
+                largest_sq = running_max(largest_sq, q);
             }
-            _ => {
-                for ((m, x), p) in pairs {
-                    largest_sq = running_max(largest_sq, m.account_error(arrival, active, x, *p));
-                }
+        } else {
+            for ((m, x), p) in pairs {
+                largest_sq = running_max(largest_sq, m.account_error(arrival, active, x, *p));
             }
         }
         Some(largest_sq.sqrt())

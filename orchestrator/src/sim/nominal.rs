@@ -312,10 +312,7 @@ mod tests {
             setup("circle", &[("agents", "30"), ("duration_secs", "2.5"), ("record_stride", "1")]),
             setup("line", &[("agents", "20"), ("duration_secs", "4"), ("post_arrival.absorbing_leader", "true")]),
         ];
-        #[cfg(target_arch = "x86_64")]
-        let has_avx2 = std::arch::is_x86_feature_detected!("avx2");
-        #[cfg(not(target_arch = "x86_64"))]
-        let has_avx2 = false;
+        let has_avx2 = super::super::wide::cpu_has_avx2();
         if !has_avx2 {
             eprintln!("this CPU has no AVX2: only the baseline build of the step is compared");
         }

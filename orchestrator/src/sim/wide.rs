@@ -7,8 +7,9 @@
 //! The same code compiled with AVX2 enabled does the same IEEE operations in the same
 //! order (Rust never contracts `a * b + c` into an FMA, and no `mul_add` is written), so
 //! its results are the same bits; only the encoding and the register width change.
-//! `nominal_chain_is_the_chain_of_robots` checks the bits against the chain of robots,
-//! which runs the baseline build, wherever the tests run on a CPU with AVX2.
+//! `both_builds_of_the_step_give_the_same_bits` compares the two builds with each other
+//! and the baseline one with the chain of robots, wherever the tests run on a CPU with
+//! AVX2.
 //!
 //! `WAVECHAIN_SIMD=baseline` keeps the baseline loops (how the two are measured against
 //! each other in one build).
@@ -20,12 +21,14 @@ pub const ENV: &str = "WAVECHAIN_SIMD";
 /// `baseline`. Read once (the environment and the CPU do not change under a run).
 pub fn avx2() -> bool {
     static AVX2: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *AVX2.get_or_init(|| {
-        let wanted = std::env::var(ENV).map_or(true, |v| v != "baseline");
-        #[cfg(target_arch = "x86_64")]
-        let has = std::arch::is_x86_feature_detected!("avx2");
-        #[cfg(not(target_arch = "x86_64"))]
-        let has = false;
-        wanted && has
-    })
+    *AVX2.get_or_init(|| std::env::var(ENV).map_or(true, |v| v != "baseline") && cpu_has_avx2())
+}
+
+/// Whether the CPU has AVX2, whatever `WAVECHAIN_SIMD` says (the precondition of every
+/// AVX2 build; tests that run both builds ask this).
+pub fn cpu_has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return std::arch::is_x86_feature_detected!("avx2");
+    #[cfg(not(target_arch = "x86_64"))]
+    return false;
 }
