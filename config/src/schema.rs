@@ -49,6 +49,7 @@ pub const FIELDS: &[Field] = &[
     Field { key: "runtime.real_time_factor", value: "X", doc: "0: as fast as possible (lockstep); > 0: steps paced against the wall clock at this factor", unset: None },
     Field { key: "runtime.shutdown_grace_secs", value: "SECS", doc: "Time between TERM and KILL at shutdown, in s (>= 0)", unset: None },
     Field { key: "runtime.pin", value: "BOOL", doc: "Pin the robots to the CPUs in contiguous slices of the chain (neighbours share a core)", unset: None },
+    Field { key: "runtime.template", value: "BOOL", doc: "Fork the robots from one template process instead of an exec each (faster start-up)", unset: None },
     Field { key: "post_arrival.damping", value: "BETA", doc: "Relative-velocity damping beta of the followers after the last arrival (>= 0; 0 = off)", unset: None },
     Field { key: "post_arrival.damping_substeps", value: "S", doc: "Damping relaxation sub-steps a step (1 to 1000; each after the first costs an exchange)", unset: Some("ceil(64 beta dt / h^2)") },
     Field { key: "post_arrival.absorbing_leader", value: "BOOL", doc: "The right leader becomes impedance-matched after the last arrival (absorbs outgoing waves)", unset: None },

@@ -465,6 +465,11 @@ pub struct RuntimeSpec {
     /// hosts and was ahead in 9 of 10 comparisons on the 2026-12-21 one (README,
     /// Performance): the default stays on.
     pub pin: bool,
+    /// Fork the robots from one template process (a robot binary started once per
+    /// launch) instead of starting each with its own `exec`: the same robots, started in
+    /// less than half the time on the 2-core hosts measured (README, Performance). Robots
+    /// of another build (`wavechain conform`'s mixed chains) are always started with exec.
+    pub template: bool,
 }
 
 impl Default for RuntimeSpec {
@@ -475,6 +480,7 @@ impl Default for RuntimeSpec {
             real_time_factor: 0.0,
             shutdown_grace_secs: 2.0,
             pin: true,
+            template: true,
         }
     }
 }

@@ -101,8 +101,9 @@ impl Probe {
 pub struct RuntimeRun {
     pub steps_per_sec: f64,
     pub startup_secs: f64,
-    /// What the robots spent from exec to ready (summed), and the orchestrator's CPU for
-    /// the whole launch (services, board, spawning, the ready barrier).
+    /// What the robots spent from their start (exec, or fork from the robot template) to
+    /// ready (summed), and the orchestrator's CPU for the whole launch (services, board,
+    /// spawning, the robot template's forking, the ready barrier).
     pub startup_robots: Counters,
     pub startup_orchestrator_cpu_secs: f64,
     /// Memory of the robots at step 0 (after launch, before the release).
@@ -332,16 +333,21 @@ fn run_runtime(setup: &Setup, robot_bin: &RobotBin, pin: Option<bool>) -> Result
     })
 }
 
-/// User + system CPU seconds of this process (all threads).
+/// User + system CPU seconds of this process (all threads) and of its reaped children:
+/// over a launch, the only child reaped is the robot template (the robots are reaped at
+/// the end of the run), so a launch's difference counts the template's forking too.
 fn own_cpu_secs() -> f64 {
-    // Safety: getrusage fills the struct for our own process.
-    let ru = unsafe {
-        let mut ru: libc::rusage = std::mem::zeroed();
-        libc::getrusage(libc::RUSAGE_SELF, &mut ru);
-        ru
+    let of = |who| {
+        // Safety: getrusage fills the struct for our own process or its reaped children.
+        let ru = unsafe {
+            let mut ru: libc::rusage = std::mem::zeroed();
+            libc::getrusage(who, &mut ru);
+            ru
+        };
+        let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+        tv(ru.ru_utime) + tv(ru.ru_stime)
     };
-    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    tv(ru.ru_utime) + tv(ru.ru_stime)
+    of(libc::RUSAGE_SELF) + of(libc::RUSAGE_CHILDREN)
 }
 
 /// Steps per second of the bare chain: velocity Verlet over plain arrays, leaders fixed,
@@ -552,7 +558,10 @@ pub fn print_table(rows: &[BenchRow]) {
             pmp.pss,
         );
     }
-    println!("  robot CPU / faults: per robot from exec to ready; orch CPU: the orchestrator's whole launch");
+    println!(
+        "  robot CPU / faults: per robot from its start (exec, or fork from the robot template) to ready; \
+         orch CPU: the orchestrator's whole launch (the template's forking included)"
+    );
     println!("  RSS, PSS (= anon + file + shmem): per robot, read during the run; PSS@0: at step 0");
     if let Some(r) = rows.iter().max_by_key(|r| r.agents) {
         if r.run.memory.is_some() {

@@ -55,6 +55,37 @@ fn run_is_bit_identical_to_simulate() {
 }
 
 #[test]
+fn robots_forked_from_the_template_and_robots_execed_one_by_one_make_the_same_run() {
+    watchdog(240, "template and exec", || {
+        for template in ["true", "false"] {
+            let s = setup("knot", &[("agents", "24"), ("runtime.template", template)]);
+            let tag = format!("start-template-{template}");
+            let dir = scratch(&tag);
+            let mut swarm = Swarm::launch(&s, &options(&dir)).unwrap_or_else(|e| panic!("{tag}: launch: {e}"));
+            let prefix = swarm.domain().prefix().to_string();
+            let pids = swarm.pids();
+            // Either way every robot is this process's own child (forked ones re-parented
+            // here as the template exited), one process per index.
+            let mine = children_of(std::process::id());
+            let mut distinct = pids.clone();
+            distinct.sort_unstable();
+            distinct.dedup();
+            assert_eq!(distinct.len(), s.n_agents, "{tag}: pids {pids:?}");
+            assert!(pids.iter().all(|p| mine.contains(p)), "{tag}: robots {pids:?}, children {mine:?}");
+            swarm.run_to_end(&mut |_| {}).unwrap_or_else(|e| panic!("{tag}: {e}"));
+            let (rec, last) = swarm.recording(&s);
+            assert_eq!(last, s.steps, "{tag}");
+            drop(swarm);
+            assert_eq!(all_gone_within(&pids, 5.0), Ok(()), "{tag}: robots left running");
+            assert!(shm_files_with(&prefix).is_empty(), "{tag}: leftover files {:?}", shm_files_with(&prefix));
+            let sim = simulate(&s, &mut |_| {});
+            assert_eq!(rec, sim.recording, "{tag}: the run differs from the simulator");
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    });
+}
+
+#[test]
 fn two_runs_at_once_do_not_interfere() {
     watchdog(240, "concurrent runs", || {
         let a = setup("circle", &[("agents", "30")]);

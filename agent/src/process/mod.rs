@@ -10,7 +10,8 @@
 //! the orchestrator grants), [`wake`] (the wait-mask protocol that wakes a neighbour only
 //! when its step is complete), [`gather`] (receiving, validating and holding neighbour
 //! samples, the loss policy), [`bridge`] (the handshake that links over a lost robot),
-//! [`paced`] (wall-clock mode). Every wait is bounded; every received sample is
+//! [`paced`] (wall-clock mode), [`template`] (the binary as the template that forks a
+//! launch's robots). Every wait is bounded; every received sample is
 //! validated; rejects are counted, never used.
 
 pub mod args;
@@ -19,6 +20,7 @@ mod budget;
 mod gather;
 mod io;
 mod paced;
+pub mod template;
 mod wake;
 
 use std::sync::atomic::Ordering;
@@ -253,9 +255,19 @@ pub fn protocol_matches(answer: &str, need: &[&str]) -> Result<(), String> {
 /// The `main` of a robot process: parse, run, map the outcome to an exit code
 /// (0: done or stopped on request; 1: error, reported on stderr; 2: bad arguments).
 pub fn main_with_args(kind: &str, args: &[String]) -> i32 {
-    if args.first().map(String::as_str) == Some("--protocol") {
-        println!("{}", protocol_line());
-        return 0;
+    match args.first().map(String::as_str) {
+        Some("--protocol") => {
+            println!("{}", protocol_line());
+            return 0;
+        }
+        // This binary as the robot template (see `template`): it forks the robots, each of
+        // which runs the rest of this function.
+        Some(template::FLAG) => {
+            crate::transport::silence_iceoryx2_logs();
+            // The children are followers and leaders alike.
+            return template::main(&args[1..], |a| robot_main("robot", a));
+        }
+        _ => {}
     }
     crate::transport::silence_iceoryx2_logs();
     let parsed = match RobotArgs::parse(args) {
@@ -266,10 +278,15 @@ pub fn main_with_args(kind: &str, args: &[String]) -> i32 {
             return 2;
         }
     };
-    match run(&parsed) {
+    robot_main(kind, &parsed)
+}
+
+/// Run one robot and map how it ended to its exit code.
+fn robot_main(kind: &str, args: &RobotArgs) -> i32 {
+    match run(args) {
         Ok(_) => 0,
         Err(e) => {
-            eprintln!("{kind} {}: {e}", parsed.index);
+            eprintln!("{kind} {}: {e}", args.index);
             1
         }
     }

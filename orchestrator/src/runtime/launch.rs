@@ -163,14 +163,15 @@ impl Swarm {
         // still being created (releasing all of them at the end measured slower: 1000
         // robots opening their ports at once contend for the same files).
         tracing::info!("run board created at {:.3} s", t0.elapsed().as_secs_f64());
-        for j in local.clone() {
-            let pid = swarm.spawn_robot(j, &opts.robot_bin)?;
-            swarm.children.push(Child { pid, exit: None });
+        if rt.template && Swarm::can_template(&opts.robot_bin) {
+            swarm.spawn_from_template(&opts.robot_bin, Duration::from_secs_f64(rt.startup_deadline_secs))?;
+        } else {
+            for j in local.clone() {
+                let pid = swarm.spawn_robot(j, &opts.robot_bin)?;
+                swarm.children.push(Child { pid, exit: None });
+            }
         }
         tracing::info!("{} robots spawned at {:.3} s", local.len(), t0.elapsed().as_secs_f64());
-        if rt.pin {
-            crate::affinity::pin_chain(&swarm.pids());
-        }
         let board = &swarm.board;
         let services = ChainServices::create_with(&swarm.domain, n, &mut |j| {
             // Robot j-1's right neighbour now exists too.
@@ -182,6 +183,14 @@ impl Swarm {
         swarm.services = Some(services);
         tracing::info!("{n} robots' services created at {:.3} s", t0.elapsed().as_secs_f64());
         swarm.wait_all_ready(Duration::from_secs_f64(rt.startup_deadline_secs))?;
+        // Pinned once all are ready, not as they start: robots start in chain order (their
+        // services are created in that order), so with slices pinned from the start the
+        // first slice's core went idle while the last slice was still starting (one core
+        // of two idle for about a second at N = 1000). A robot's threads started before
+        // this (the orphan watch, which only ever blocks) keep every CPU.
+        if rt.pin {
+            crate::affinity::pin_chain(&swarm.pids());
+        }
         swarm.startup_secs = t0.elapsed().as_secs_f64();
         swarm.last_progress = (0, Instant::now());
         Ok(swarm)
