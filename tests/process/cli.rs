@@ -57,6 +57,21 @@ fn simulate_circle_1000_writes_the_run_directory() {
 
 /// Bad input exits 2, names the key and the line, and writes nothing.
 #[test]
+fn a_second_run_into_the_same_directory_replaces_the_first() {
+    watchdog(180, "rerun", || {
+        let out = scratch("rerun").join("run");
+        for (cmd, agents) in [("simulate", "8"), ("simulate", "9"), ("run", "10")] {
+            ok(&wavechain(&[cmd, "--preset", "line", "--agents", agents, "--out", s(&out)]));
+            // Every file is the new run's, the recording included.
+            assert_eq!(json(&out.join("summary.json"))["agents"], agents.parse::<u64>().unwrap_or(0), "{cmd}");
+            let mcap = std::fs::metadata(out.join("trajectory.mcap")).map(|m| m.len()).unwrap_or(0);
+            assert!(mcap > 0, "{cmd} {agents}: no trajectory.mcap");
+            assert!(!out.join("trajectory.mcap.partial").exists(), "{cmd}: the partial file was left");
+        }
+    });
+}
+
+#[test]
 fn bad_scenarios_are_refused_with_key_and_line() {
     watchdog(120, "bad scenarios", bad_scenarios);
 }

@@ -13,21 +13,42 @@ use crate::setup::Setup;
 
 pub const FILE: &str = "trajectory.mcap";
 
+/// Where the file is written before it replaces `FILE` (the SDK creates only new files).
+const PARTIAL: &str = "trajectory.mcap.partial";
+
 #[derive(Debug, thiserror::Error)]
 pub enum McapError {
     #[error("{path}: {source}")]
     Foxglove { path: String, source: foxglove::FoxgloveError },
+    #[error("{path}: {source}")]
+    Io { path: String, source: std::io::Error },
 }
 
 /// Write `dir/trajectory.mcap`: one `/chain`, `/error` and `/plan` message per recorded
-/// frame, and the fault events on `/faults`.
+/// frame, and the fault events on `/faults`. It replaces the file of an earlier run of the
+/// same directory once complete (written as `trajectory.mcap.partial`, then renamed): the
+/// SDK's writer refuses an existing file, and a failed write keeps the old one.
 pub fn write(dir: &Path, setup: &Setup, rec: &Recording, faults: Option<&FaultReport>) -> Result<(), McapError> {
-    let path = dir.join(FILE);
+    let (path, partial) = (dir.join(FILE), dir.join(PARTIAL));
+    let io = |p: &Path| {
+        let path = p.display().to_string();
+        move |source| McapError::Io { path, source }
+    };
+    // What an interrupted write of an earlier run left.
+    match std::fs::remove_file(&partial) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(&partial)(e)),
+        _ => {}
+    }
+    write_to(&partial, setup, rec, faults)?;
+    std::fs::rename(&partial, &path).map_err(io(&path))
+}
+
+fn write_to(path: &Path, setup: &Setup, rec: &Recording, faults: Option<&FaultReport>) -> Result<(), McapError> {
     let err = |source| McapError::Foxglove { path: path.display().to_string(), source };
     // A context of its own: experiments write many files from one process.
     let ctx = Context::new();
     let options = McapWriteOptions::new().compression(Some(McapCompression::Lz4)).profile("wavechain");
-    let writer = ctx.mcap_writer_with_options(options).create_new_buffered_file(&path).map_err(err)?;
+    let writer = ctx.mcap_writer_with_options(options).create_new_buffered_file(path).map_err(err)?;
     let channels = Channels::new(&ctx).map_err(err)?;
     let spec = SceneSpec::new(setup);
     let n = rec.n_agents;
