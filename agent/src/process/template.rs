@@ -99,7 +99,12 @@ pub fn main(args: &[String], run_robot: impl Fn(&RobotArgs) -> i32) -> i32 {
         // dispatches to it before anything else), so the child may run any code.
         let pid = unsafe { libc::fork() };
         if pid == 0 {
-            // The child: robot `index`.
+            // The child: robot `index`. Its command line is the template's, so `ps` and
+            // `top` tell the robots apart by name (`wc-robot-<index>`, the 15 bytes a
+            // process name has).
+            if let Ok(name) = std::ffi::CString::new(format!("wc-robot-{index}")) {
+                let _ = rustix::thread::set_name(&name);
+            }
             drop(gate_write);
             // Its stdout is /dev/null, as for a spawned robot (and the orchestrator's pid
             // pipe sees EOF once the template is gone).
