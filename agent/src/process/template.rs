@@ -6,16 +6,19 @@
 //! 2 ms of a robot's 3.3-3.9 ms from spawn to ready on the 2026-12-21 host), and the
 //! orchestrator's `posix_spawn` loop took 1.0-1.15 s for 1000 robots. A `fork` of this
 //! small, freshly started, single-threaded process costs 0.11-0.14 ms a child (exit
-//! included), and every child starts with the binary loaded and relocated.
+//! included), and every child starts with the binary loaded and relocated. Measured: 1000
+//! robots ready in 1.13-1.20 s against 1.89-1.92 s with an exec each, 1.6-1.8 ms of CPU a
+//! robot against 2.9-3.1 ms (README, Performance).
 //!
 //! The protocol (the orchestrator's half is `runtime::children`):
 //! 1. The orchestrator makes itself a child subreaper, then spawns the template with
 //!    `--template LAST` before the usual robot arguments (`--index FIRST`), stdout a pipe.
 //! 2. The template forks robot `j` for each `j` in `FIRST..=LAST` and writes its pid to
 //!    stdout (4 bytes, little-endian), then exits.
-//! 3. A robot waits, blocked on a pipe (no CPU), until the template has exited (the
-//!    pipe's last write end closes with it), then until it has been re-parented to the
-//!    orchestrator (the subreaper). Only then does it run as any robot does
+//! 3. A robot waits, blocked on a pidfd of the template (no CPU), until the template's
+//!    exit has re-parented it to the orchestrator (the subreaper); see
+//!    [`wait_for_template`] for why not the pipe alone, which remains for kernels without
+//!    pidfds. Only then does it run as any robot does
 //!    ([`super::run`]): its parent-death signal and every parent check see the
 //!    orchestrator, as with a robot it spawned itself. A robot whose orchestrator died
 //!    meanwhile is re-parented elsewhere, and [`super::run`] treats it as the orphan it
