@@ -155,7 +155,7 @@ fn wait_for_template(template: Pid, gate: &OwnedFd) {
             let until = Instant::now() + TEMPLATE_WITHIN;
             // Bounded: the orchestrator kills a template that outlives its start-up
             // deadline, which ends this wait too.
-            while !until.saturating_duration_since(Instant::now()).is_zero() {
+            while Instant::now() < until {
                 let slice = Timespec { tv_sec: 1, tv_nsec: 0 };
                 match poll(&mut fds, Some(&slice)) {
                     Ok(0) | Err(rustix::io::Errno::INTR) => continue,

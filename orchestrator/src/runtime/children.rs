@@ -51,18 +51,22 @@ fn read_pids(out: ChildStdout, count: usize, until: Instant, got: &mut dyn FnMut
     Ok(())
 }
 
-/// Wait (bounded) for the template to exit; killed if it outlives `until`.
-fn reap_within(template: &mut std::process::Child, until: Instant) -> Result<std::process::ExitStatus, String> {
+/// Wait for `child` to exit until `until`; one still running then is killed and reaped,
+/// and `Ok(None)` says so. The one bounded wait for a helper process the orchestrator
+/// starts (the robot template, a robot binary asked `--protocol`).
+pub(super) fn wait_within(
+    child: &mut std::process::Child,
+    until: Instant,
+) -> std::io::Result<Option<std::process::ExitStatus>> {
     loop {
-        match template.try_wait() {
-            Ok(Some(st)) => return Ok(st),
-            Ok(None) if Instant::now() < until => std::thread::sleep(Duration::from_millis(1)),
-            Ok(None) => {
-                let _ = template.kill();
-                let _ = template.wait();
-                return Err("did not exit within the start-up deadline (killed)".into());
+        match child.try_wait()? {
+            Some(st) => return Ok(Some(st)),
+            None if Instant::now() < until => std::thread::sleep(Duration::from_millis(1)),
+            None => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Ok(None);
             }
-            Err(e) => return Err(format!("waiting for it: {e}")),
         }
     }
 }
@@ -178,6 +182,7 @@ impl Swarm {
     /// `self.children`, so the teardown stops them.
     pub(super) fn spawn_from_template(&mut self, bin: &RobotBin, deadline: Duration) -> Result<(), RuntimeError> {
         let (first, last) = (self.local.start, self.local.end - 1);
+        // The follower binary (robot 1's) serves as the template; it runs leaders too.
         let (mut cmd, exe) = Self::robot_command(1, self.n, bin);
         cmd.arg(wavechain_agent::process::template::FLAG)
             .arg(last.to_string())
@@ -202,7 +207,11 @@ impl Swarm {
         };
         // Reaped once gone (it exits once it has forked them all), so that its robots are
         // re-parented to this process before the subreaper is given up.
-        let status = reap_within(&mut template, until);
+        let status = match wait_within(&mut template, until) {
+            Ok(Some(st)) => Ok(st),
+            Ok(None) => Err("did not exit within the start-up deadline (killed)".to_string()),
+            Err(e) => Err(format!("waiting for it: {e}")),
+        };
         drop(subreaper);
         let got = self.children.len();
         match (read, status) {

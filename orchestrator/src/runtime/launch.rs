@@ -338,23 +338,19 @@ fn ask_protocol(exe: &Path, hidden: Option<&str>) -> Result<String, String> {
         .stderr(Stdio::null())
         .spawn()
         .map_err(|e| format!("cannot start it: {e}"))?;
-    let deadline = Instant::now() + Duration::from_secs(5);
-    loop {
-        match child.try_wait() {
-            Ok(Some(st)) => {
-                let mut out = String::new();
-                if let Some(mut o) = child.stdout.take() {
-                    let _ = std::io::Read::read_to_string(&mut o, &mut out);
-                }
-                return if st.success() { Ok(out) } else { Err(format!("`--protocol` failed ({st})")) };
+    match super::children::wait_within(&mut child, Instant::now() + Duration::from_secs(5)) {
+        Ok(Some(st)) => {
+            let mut out = String::new();
+            if let Some(mut o) = child.stdout.take() {
+                let _ = std::io::Read::read_to_string(&mut o, &mut out);
             }
-            Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(10)),
-            Ok(None) => {
-                let _ = child.kill();
-                let _ = child.wait();
-                return Err("no answer to `--protocol` within 5 s".into());
+            if st.success() {
+                Ok(out)
+            } else {
+                Err(format!("`--protocol` failed ({st})"))
             }
-            Err(e) => return Err(e.to_string()),
         }
+        Ok(None) => Err("no answer to `--protocol` within 5 s".into()),
+        Err(e) => Err(e.to_string()),
     }
 }
