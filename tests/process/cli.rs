@@ -195,7 +195,10 @@ fn sigint_stops_the_run_keeps_the_recording_and_exits_130() {
 
 /// The chain cleans up after a SIGKILLed orchestrator by itself: its robots stop, and the
 /// last one out removes the run's shared memory and its board. No later launch (nor any
-/// cleanup call) runs here; the poll below only bounds the wait.
+/// cleanup call) runs here; the poll below only bounds the wait. Every robot ends
+/// STOPPED, on the stop word its parent-death signal's handler raised
+/// (`wavechain_agent::orphan`), not FAILED at the end of a wait slice in which it found
+/// itself orphaned (what it would do if the signal never reached it).
 #[test]
 fn sigkill_of_the_orchestrator_leaves_no_process_no_shared_memory_and_no_board() {
     watchdog(480, "sigkill orchestrator", || {
@@ -222,6 +225,9 @@ fn sigkill_of_the_orchestrator_leaves_no_process_no_shared_memory_and_no_board()
             std::thread::sleep(Duration::from_millis(50));
         }
         assert!(!shm_files_with(&tag).is_empty(), "the run has no shared memory to leave behind");
+        // Kept mapped: the robots' final statuses stay readable after the last one out
+        // removes the board's file.
+        let board = wavechain_agent::board::Board::open(&boards[0]).unwrap_or_else(|e| panic!("{e}"));
         let _ = child.kill(); // SIGKILL
         let _ = child.wait();
         // A bound, not a speed requirement: on an idle machine this takes a second or
@@ -243,6 +249,11 @@ fn sigkill_of_the_orchestrator_leaves_no_process_no_shared_memory_and_no_board()
             );
             std::thread::sleep(Duration::from_millis(50));
         }
+        use wavechain_agent::board::status;
+        let ends: Vec<u64> = (0..board.n_agents()).map(|j| board.slot(j).status.load(Ordering::Acquire)).collect();
+        let not_stopped: Vec<(usize, u64)> =
+            ends.iter().copied().enumerate().filter(|&(_, s)| s != status::STOPPED).collect();
+        assert!(not_stopped.is_empty(), "robots that did not end STOPPED (index, status): {not_stopped:?}");
     });
 }
 
