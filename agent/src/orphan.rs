@@ -44,7 +44,8 @@ static STOP_WORD: AtomicPtr<AtomicU64> = AtomicPtr::new(std::ptr::null_mut());
 static PARENT: AtomicU64 = AtomicU64::new(0);
 
 /// Install the SIGCONT handler ([`on_cont`]) and make SIGCONT the parent-death signal
-/// (see the module docs). Best effort: the parent check at each wait slice remains.
+/// (see the module docs). Best effort: the parent check of a wait slice that runs out
+/// remains.
 pub fn arm() {
     // SAFETY: `sigaction` with a zeroed struct, an empty mask and a handler that is
     // async-signal-safe (`on_cont`: atomics and one system call). No SA_RESTART: a wait
@@ -85,16 +86,23 @@ pub fn orphaned(parent: u64) -> bool {
 /// if the orchestrator `parent` ends meanwhile, the handler raises it (see the module
 /// docs).
 pub fn watched<T>(board: &Board, parent: u64, f: impl FnOnce() -> T) -> T {
+    /// Takes the word out of the handler's reach when `watched` returns or unwinds,
+    /// before the board can be unmapped.
+    struct Unwatch;
+    impl Drop for Unwatch {
+        fn drop(&mut self) {
+            STOP_WORD.store(std::ptr::null_mut(), Ordering::Release);
+        }
+    }
     PARENT.store(parent, Ordering::Release);
     STOP_WORD.store(std::ptr::from_ref(board.stop_word()).cast_mut(), Ordering::Release);
+    let _unwatch = Unwatch;
     // The orchestrator may have died before the handler knew whom to watch (its signal
     // then came and went with nothing to do).
     if orphaned(parent) {
         board.request_stop();
     }
-    let out = f();
-    STOP_WORD.store(std::ptr::null_mut(), Ordering::Release);
-    out
+    f()
 }
 
 /// After the robot's ports are dropped: if the orchestrator is gone and this robot is the
@@ -139,4 +147,33 @@ fn another_robot_is_in(board: &Board, me: usize) -> bool {
         // next launch's stale-domain cleanup.
         !final_status && pid != 0 && crate::procstat::alive(pid)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The handler raises the stop word only when the parent is no longer the watched
+    /// one (a `freeze` fault's SIGCONT leaves it alone), and [`arm`] installs it: a
+    /// SIGCONT raised in this thread runs it.
+    #[test]
+    fn the_sigcont_handler_raises_the_stop_word_only_once_the_parent_is_gone() {
+        let word = AtomicU64::new(0);
+        let ppid = getppid().map_or(0, |p| u64::from(p.as_raw_nonzero().get().unsigned_abs()));
+        STOP_WORD.store(std::ptr::from_ref(&word).cast_mut(), Ordering::Release);
+        PARENT.store(ppid, Ordering::Release);
+        on_cont(libc::SIGCONT);
+        assert_eq!(word.load(Ordering::Acquire), 0, "the parent is still there: a freeze's end");
+        // A pid that is not our parent's: this "orchestrator" is gone.
+        PARENT.store(ppid + 1, Ordering::Release);
+        on_cont(libc::SIGCONT);
+        assert_eq!(word.load(Ordering::Acquire), 1, "the parent is gone: stop");
+        word.store(0, Ordering::Release);
+        arm();
+        // SAFETY: raise delivers SIGCONT to this thread, whose handler is `on_cont`.
+        assert_eq!(unsafe { libc::raise(libc::SIGCONT) }, 0);
+        assert_eq!(word.load(Ordering::Acquire), 1, "arm installed the handler");
+        STOP_WORD.store(std::ptr::null_mut(), Ordering::Release);
+        PARENT.store(0, Ordering::Release);
+    }
 }
