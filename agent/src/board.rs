@@ -367,6 +367,11 @@ impl Board {
     pub fn request_stop(&self) {
         self.header().stop.store(1, Ordering::Release);
     }
+    /// The stop word itself ([`Board::request_stop`] stores 1 in it), for a signal
+    /// handler that must not call anything (`crate::orphan`).
+    pub fn stop_word(&self) -> &AtomicU64 {
+        &self.header().stop
+    }
 
     /// Tells robot j that its services and its neighbours' exist (the orchestrator, once
     /// it has created them; see [`Slot::services_ready`]), and wakes it if it sleeps on it.

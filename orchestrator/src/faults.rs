@@ -64,7 +64,8 @@ pub struct ChaosEvent {
     pub signal: i32,
     pub fault: usize,
     pub fired_at_secs: Option<f64>,
-    /// The robot's progress (steps completed) when the signal was sent.
+    /// The robot's progress (steps completed) when the signal was sent; for SIGSTOP,
+    /// once the robot was seen stopped (within 0.1 s of the signal).
     pub step_at_fire: Option<u64>,
 }
 
@@ -152,8 +153,9 @@ pub struct SignalSent {
     pub due_secs: f64,
     /// When it was sent (None: the run ended first).
     pub sent_at_secs: Option<f64>,
-    /// The robot's progress (steps completed) when it was sent: a frozen robot's is the
-    /// same at its SIGSTOP and its SIGCONT.
+    /// The robot's progress (steps completed) when it was sent; for SIGSTOP, once the
+    /// robot was seen stopped (it may finish a step or two between the signal and the
+    /// stop), so a frozen robot's is the same at its SIGSTOP and its SIGCONT.
     pub robot_progress: Option<u64>,
 }
 

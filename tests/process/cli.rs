@@ -196,9 +196,9 @@ fn sigint_stops_the_run_keeps_the_recording_and_exits_130() {
 /// The chain cleans up after a SIGKILLed orchestrator by itself: its robots stop, and the
 /// last one out removes the run's shared memory and its board. No later launch (nor any
 /// cleanup call) runs here; the poll below only bounds the wait. Every robot ends
-/// STOPPED, on the stop word its orphan watch raised (`wavechain_agent::orphan`), not
-/// FAILED at the end of a wait slice in which it found itself orphaned (what it would do
-/// if nothing raised the word; a chain that steps freely does not even run a slice out).
+/// STOPPED, on the stop word its parent-death signal's handler raised
+/// (`wavechain_agent::orphan`), not FAILED at the end of a wait slice in which it found
+/// itself orphaned (what it would do if the signal never reached it).
 #[test]
 fn sigkill_of_the_orchestrator_leaves_no_process_no_shared_memory_and_no_board() {
     watchdog(480, "sigkill orchestrator", || {

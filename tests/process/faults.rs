@@ -168,7 +168,8 @@ fn a_short_freeze_pauses_the_chain_without_changing_it() {
         let r = run("freeze-s", &args);
         assert_eq!(r.code(), Some(0), "{}", r.stderr());
         // The freeze happened, mid-run: robot 3 was stopped and then continued, and it
-        // made no progress in between (at most the step it was finishing when stopped).
+        // made no progress in between (its SIGSTOP's progress is read once it was seen
+        // stopped).
         let f = r.json("faults.json");
         let sent = |signal: &str| {
             let list = f["signals"].as_array().cloned().unwrap_or_default();
@@ -181,7 +182,7 @@ fn a_short_freeze_pauses_the_chain_without_changing_it() {
         let s = r.json("summary.json");
         let steps = s["steps"].as_u64().unwrap_or(0);
         assert!(stopped_at < steps, "frozen only after the run ({stopped_at} of {steps} steps): {f}");
-        assert!(continued_at <= stopped_at + 1, "robot 3 ran on while stopped ({stopped_at} -> {continued_at}): {f}");
+        assert_eq!(continued_at, stopped_at, "robot 3 ran on while stopped ({stopped_at} -> {continued_at}): {f}");
         assert_eq!(f["detections"].as_array().map(Vec::len), Some(0), "a short freeze is no loss: {f}");
         assert_eq!(s["steps_done"], s["steps"], "{s}");
         // Lockstep: a pause is not a perturbation, the trajectory equals the fault-free one,

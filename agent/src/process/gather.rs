@@ -153,7 +153,8 @@ impl Links {
                     None => break,
                     Some(left) => wait_for = wait_for.min(left),
                 }
-                if !io.port.wait(wait_for)? {
+                // Not woken (ran out, or a signal): the loop looks at the stop word first.
+                if io.wait_once(wait_for)? != Some(true) {
                     continue;
                 }
             } else if let Some(end) = io.wait(wait_for)? {

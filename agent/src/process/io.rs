@@ -8,7 +8,7 @@ use std::time::Duration;
 use super::{RobotArgs, RobotEnd, RobotError};
 use crate::board::{Board, Header, Slot, SlotWriter};
 use crate::robot::Counters;
-use crate::transport::{Domain, Port};
+use crate::transport::{Domain, Port, TransportError};
 
 pub struct Io<'a> {
     pub board: &'a Board,
@@ -101,21 +101,34 @@ impl<'a> Io<'a> {
         ended(self.board, self.parent)
     }
 
-    /// Wait up to `max` for a wake event; if none came, [`Io::check_alive`].
-    pub fn wait(&mut self, max: Duration) -> Result<Option<RobotEnd>, RobotError> {
-        if self.port.wait(max)? {
-            return Ok(None);
+    /// One wait of up to `max` on the port: `Some(true)` woken, `Some(false)` ran out,
+    /// `None` a signal interrupted it (SIGCONT: the parent-death signal, whose handler
+    /// raised the stop word, or the end of a `freeze` fault; see `crate::orphan`).
+    pub fn wait_once(&mut self, max: Duration) -> Result<Option<bool>, RobotError> {
+        match self.port.wait(max) {
+            Ok(woken) => Ok(Some(woken)),
+            Err(TransportError::Interrupted { .. }) => Ok(None),
+            Err(e) => Err(e.into()),
         }
-        self.check_alive()
+    }
+
+    /// Wait up to `max` for a wake event; if none came, [`Io::check_alive`]; if a signal
+    /// interrupted it, the same checks, not counted.
+    pub fn wait(&mut self, max: Duration) -> Result<Option<RobotEnd>, RobotError> {
+        match self.wait_once(max)? {
+            Some(true) => Ok(None),
+            Some(false) => self.check_alive(),
+            None => self.alive(),
+        }
     }
 
     /// [`Io::wait`] for a wait that is expected to run out (for the release, through a
     /// pause, lingering at the end of a run): not counted as a timed-out wait.
     pub fn wait_uncounted(&mut self, max: Duration) -> Result<Option<RobotEnd>, RobotError> {
-        if self.port.wait(max)? {
-            return Ok(None);
+        match self.wait_once(max)? {
+            Some(true) => Ok(None),
+            Some(false) | None => self.alive(),
         }
-        self.alive()
     }
 
     /// Mirror the kernel's counters on the board (the supervisor reads them live).

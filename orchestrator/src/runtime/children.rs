@@ -264,6 +264,24 @@ impl Swarm {
         }
     }
 
+    /// Wait until robot j is seen stopped (`T` in /proc, after a SIGSTOP), bounded by
+    /// `max`: a signal takes effect only when the robot next enters the kernel (or, when
+    /// it is running, when the other CPU takes the interrupt that tells it), and a robot
+    /// whose neighbours are ready steps without entering the kernel. `false` if it was not
+    /// seen stopped in time (or is gone).
+    pub(super) fn wait_stopped(&self, j: usize, max: Duration) -> bool {
+        let Some(c) = self.child(j) else { return false };
+        let until = Instant::now() + max;
+        loop {
+            match proc_state(c.pid) {
+                Some('T' | 't') => return true,
+                None | Some('Z' | 'X') => return false,
+                Some(_) if Instant::now() >= until => return false,
+                Some(_) => std::thread::sleep(Duration::from_micros(100)),
+            }
+        }
+    }
+
     /// Send a signal to robot j (crash simulation in tests and fault experiments).
     pub fn signal_robot(&self, j: usize, signal: i32) -> std::io::Result<()> {
         // A launch that failed part-way has fewer children than robots.

@@ -186,8 +186,8 @@ impl Swarm {
         // Pinned once all are ready, not as they start: robots start in chain order (their
         // services are created in that order), so with slices pinned from the start the
         // first slice's core went idle while the last slice was still starting (one core
-        // of two idle for about a second at N = 1000). A robot's threads started before
-        // this (the orphan watch, which only ever blocks) keep every CPU.
+        // of two idle for about a second at N = 1000). A robot has one thread, so pinning
+        // its pid pins all of it.
         if rt.pin {
             crate::affinity::pin_chain(&swarm.pids());
         }

@@ -16,6 +16,9 @@ use crate::signals;
 /// How often the supervisor looks at the board.
 const TICK: Duration = Duration::from_millis(5);
 
+/// How long the supervisor waits for a robot it sent SIGSTOP to be seen stopped.
+const STOP_SEEN_WITHIN: Duration = Duration::from_millis(100);
+
 impl Swarm {
     /// The chaos schedule with what was fired.
     pub fn chaos(&self) -> &[ChaosEvent] {
@@ -71,9 +74,21 @@ impl Swarm {
                 continue;
             }
             let (agent, signal) = (e.agent, e.signal);
-            let step = self.board.slot(agent).progress.load(Ordering::Acquire);
-            if let Err(err) = self.signal_robot(agent, signal) {
-                tracing::warn!("chaos: signal {signal} to robot {agent}: {err}");
+            let mut step = self.board.slot(agent).progress.load(Ordering::Acquire);
+            match self.signal_robot(agent, signal) {
+                Err(err) => tracing::warn!("chaos: signal {signal} to robot {agent}: {err}"),
+                // The progress a frozen robot holds is the one it has once stopped, not
+                // the one read before the signal: it may finish a step or two in between.
+                Ok(()) if signal == libc::SIGSTOP => {
+                    if self.wait_stopped(agent, STOP_SEEN_WITHIN) {
+                        let sent_at = step;
+                        step = self.board.slot(agent).progress.load(Ordering::Acquire);
+                        tracing::debug!("chaos: robot {agent} stopped at step {step} (at {sent_at} when signalled)");
+                    } else {
+                        tracing::warn!("chaos: robot {agent} not seen stopped {STOP_SEEN_WITHIN:?} after SIGSTOP");
+                    }
+                }
+                Ok(()) => {}
             }
             self.chaos[i].fired_at_secs = Some(now);
             self.chaos[i].step_at_fire = Some(step);
