@@ -533,6 +533,7 @@ pub fn print_table(rows: &[BenchRow]) {
         "RSS",
         "PSS"
     );
+    let mut missed = Vec::new();
     for r in rows {
         let su = &r.run.startup_robots;
         let np = su.processes.max(1) as f64;
@@ -540,22 +541,35 @@ pub fn print_table(rows: &[BenchRow]) {
         let pm = r.pipe.memory.unwrap_or_default();
         let m = mem.per_process_mb();
         let pmp = pm.per_process_mb();
+        // A reading that found no live process (the watcher was late and the chain had
+        // ended) is no figure: "-", not 0.
+        let (mem_read, pipe_read) = (mem.processes > 0, pm.processes > 0);
+        let f = |v: f64, read: bool| if read { format!("{v:.2}") } else { "-".to_owned() };
+        if !mem_read || !pipe_read {
+            missed.push(r.agents);
+        }
         println!(
-            "{:>6} | {:>9.2} {:>11.1} {:>10.2} {:>8.0} | {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>6.2} {:>7.2} | {:>9.2} {:>6.2} {:>6.2}",
+            "{:>6} | {:>9.2} {:>11.1} {:>10.2} {:>8.0} | {:>6} {:>6} {:>6} {:>6} {:>6} {:>7} | {:>9.2} {:>6} {:>6}",
             r.agents,
             r.run.startup_secs,
             su.cpu_ns as f64 / 1e6 / np,
             r.run.startup_orchestrator_cpu_secs,
             su.minor_faults as f64 / np,
-            m.rss,
-            m.pss,
-            m.pss_anon,
-            m.pss_file,
-            m.pss_shmem,
-            mb(m0.pss, m0.processes),
+            f(m.rss, mem_read),
+            f(m.pss, mem_read),
+            f(m.pss_anon, mem_read),
+            f(m.pss_file, mem_read),
+            f(m.pss_shmem, mem_read),
+            f(mb(m0.pss, m0.processes), m0.processes > 0),
             r.pipe.startup_secs,
-            pmp.rss,
-            pmp.pss,
+            f(pmp.rss, pipe_read),
+            f(pmp.pss, pipe_read),
+        );
+    }
+    if !missed.is_empty() {
+        println!(
+            "  -: not read (N = {missed:?}): no process of the chain could be read when the watcher read them after \
+             the window (a watcher starved on a busy host)"
         );
     }
     println!(
