@@ -699,8 +699,8 @@ fn kill_a_host_mid_run(tag: &str, extra: &[&str], within: Duration) -> (std::pro
     assert!(e.contains(&named) && e.contains("lost"), "{tag}: stderr names the lost host and its slice: {e}");
 
     // The survivor's robots are stopped by their daemon (or finished); the killed daemon's
-    // robots are orphans: they see their parent gone (pidfd, parent check), stop, and the
-    // last one out removes the run's domain files and board.
+    // robots are orphans: they see their parent gone (parent-death signal, parent check),
+    // stop, and the last one out removes the run's domain files and board.
     if let Err(left) = all_gone_within(&robots, 30.0) {
         panic!("{tag}: robots {left:?} outlived the run");
     }
