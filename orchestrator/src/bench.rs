@@ -566,10 +566,21 @@ pub fn print_table(rows: &[BenchRow]) {
             f(pmp.pss, pipe_read),
         );
     }
+    // Each launch is a sample of start-up (the robots are pinned only once all are ready,
+    // so the pinned launch starts as the unpinned one does): on a shared host one launch
+    // moves by a tenth, so the row's figure (the unpinned launch) is not the only one.
+    let launches: Vec<String> = rows
+        .iter()
+        .map(|r| match &r.run_pinned {
+            Some(p) => format!("N = {}: {:.2}, {:.2} s", r.agents, r.run.startup_secs, p.startup_secs),
+            None => format!("N = {}: {:.2} s", r.agents, r.run.startup_secs),
+        })
+        .collect();
+    println!("  start-up of each launch of the robots (unpinned, pinned): {}", launches.join("; "));
     if !missed.is_empty() {
         println!(
-            "  -: not read (N = {missed:?}): no process of the chain could be read when the watcher read them after \
-             the window (a watcher starved on a busy host)"
+            "  -: not read (N = {missed:?}): when the watcher read the memory after the window, no process of the \
+             chain was running any more (it came late); PSS@0 is read before the release"
         );
     }
     println!(
@@ -579,7 +590,11 @@ pub fn print_table(rows: &[BenchRow]) {
     println!("  RSS, PSS (= anon + file + shmem): per robot, read during the run; PSS@0: at step 0");
     if let Some(r) = rows.iter().max_by_key(|r| r.agents) {
         if r.run.memory.is_some() {
-            println!("  (reading the memory of {} robots took {:.2} s, after the window)", r.agents, r.run.memory_secs);
+            let read = r.run.memory.map_or(0, |m| m.processes);
+            println!(
+                "  (reading the memory of {} robots took {:.2} s, after the window; {read} of them were still running)",
+                r.agents, r.run.memory_secs
+            );
         }
     }
 }
