@@ -365,10 +365,10 @@ impl Board {
         self.header().stop.load(Ordering::Acquire) != 0
     }
     pub fn request_stop(&self) {
-        self.header().stop.store(1, Ordering::Release);
+        raise_stop(self.stop_word());
     }
-    /// The stop word itself ([`Board::request_stop`] stores 1 in it), for a signal
-    /// handler that must not call anything (`crate::orphan`).
+    /// The stop word itself, for a signal handler that holds only the word
+    /// (`crate::orphan`); it raises it with [`raise_stop`].
     pub fn stop_word(&self) -> &AtomicU64 {
         &self.header().stop
     }
@@ -429,6 +429,12 @@ impl SlotWriter<'_> {
         let _ = futex::wait(word, futex::Flags::empty(), 0, Some(&max));
         word.load(Ordering::Acquire) != 0
     }
+}
+
+/// Raise a board's stop word ([`Board::stop_word`]): what [`Board::request_stop`] does,
+/// callable from a signal handler (one atomic store).
+pub fn raise_stop(word: &AtomicU64) {
+    word.store(1, Ordering::Release);
 }
 
 #[cfg(test)]

@@ -9,7 +9,7 @@
 //!    longer the orchestrator's pid; a `freeze` fault's SIGCONT leaves it alone). Every
 //!    robot of the chain gets its own parent-death signal, and the handler is installed
 //!    without `SA_RESTART`, so a robot asleep in a wait wakes with EINTR and finds the
-//!    stop word at once instead of at the end of its wait slice. Until 2026-12-21 a
+//!    stop word at once instead of at the end of its wait slice. Until 2026-12-22 a
 //!    thread per robot blocked on a pidfd of the orchestrator instead: starting and
 //!    ending it cost about 0.7 ms of CPU a robot on the 2-core VM, a tenth of a short
 //!    1000-robot run's CPU (see the README). Robots also check [`orphaned`] when a wait
@@ -72,7 +72,7 @@ extern "C" fn on_cont(_signal: libc::c_int) {
     }
     // SAFETY: non-null only while `watched` holds the board the word lives in.
     if let Some(stop) = unsafe { STOP_WORD.load(Ordering::Acquire).as_ref() } {
-        stop.store(1, Ordering::Release);
+        crate::board::raise_stop(stop);
     }
 }
 

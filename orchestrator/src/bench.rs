@@ -589,8 +589,8 @@ pub fn print_table(rows: &[BenchRow]) {
     );
     println!("  RSS, PSS (= anon + file + shmem): per robot, read during the run; PSS@0: at step 0");
     if let Some(r) = rows.iter().max_by_key(|r| r.agents) {
-        if r.run.memory.is_some() {
-            let read = r.run.memory.map_or(0, |m| m.processes);
+        if let Some(m) = r.run.memory {
+            let read = m.processes;
             println!(
                 "  (reading the memory of {} robots took {:.2} s, after the window; {read} of them were still running)",
                 r.agents, r.run.memory_secs
