@@ -128,6 +128,27 @@ pub fn plausible(v: &[f64; 3]) -> bool {
     (v[0].abs() <= PLAUSIBLE_ABS) & (v[1].abs() <= PLAUSIBLE_ABS) & (v[2].abs() <= PLAUSIBLE_ABS)
 }
 
+/// `acc + |v|`, componentwise: how the sums [`plausible_by_sum`] screens are made.
+#[inline(always)]
+pub fn add_abs(acc: [f64; 3], v: &[f64; 3]) -> [f64; 3] {
+    [acc[0] + v[0].abs(), acc[1] + v[1].abs(), acc[2] + v[2].abs()]
+}
+
+/// Whether `sums`, the absolute values of some vectors' components added up from 0 (with
+/// [`add_abs`], in any order), show every one of those vectors [`plausible`] without
+/// testing each: `true` only if all are. Why it holds: a sum of non-negative terms rounded
+/// to nearest never falls below any of its terms (each addition is monotone and `a + b >=
+/// a` for `b >= 0`), so every `|component|` is at most the total; and a NaN or an infinity
+/// anywhere makes the total NaN or infinite, which fails the test. `false` says nothing:
+/// test each vector. Why: a chain stepped in one loop (the simulator's nominal chain)
+/// tests every state it publishes; running sums are floating-point reductions the compiler
+/// keeps in order, and so leave the loop scalar, where the `&` of the tests was vectorised
+/// across agents at the cost of shuffling their `[f64; 3]`s into lanes.
+#[inline(always)]
+pub fn plausible_by_sum(sums: [f64; 3]) -> bool {
+    sums[0] + sums[1] + sums[2] <= PLAUSIBLE_ABS
+}
+
 /// A robot's constants as its law sees them; [`LawFrame::sensed`] puts a step's
 /// [`Sensed`] together.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -541,5 +562,54 @@ impl Robot {
         let target = self.legs[leg_now].1.target;
         self.metrics.observe(&self.windows, k, self.state.x.into(), target, self.state.a.into());
         self.state.into()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+
+    use super::{add_abs, plausible, plausible_by_sum};
+    use crate::fault::PLAUSIBLE_ABS;
+
+    /// A component: ordinary values, values around and at the bound, zeros of both signs,
+    /// the extremes, NaN and the infinities.
+    fn component() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            8 => -100.0..100.0f64,
+            2 => (0.0..1.0f64).prop_map(|u| PLAUSIBLE_ABS * (0.5 + u)),
+            1 => Just(PLAUSIBLE_ABS),
+            1 => Just(-PLAUSIBLE_ABS),
+            1 => Just(-0.0),
+            1 => Just(f64::MAX),
+            1 => Just(f64::MIN_POSITIVE),
+            1 => Just(f64::NAN),
+            1 => Just(f64::INFINITY),
+            1 => Just(f64::NEG_INFINITY),
+        ]
+    }
+
+    proptest! {
+        /// The screen passes only vectors the receivers' own test passes, whatever they hold.
+        #[test]
+        fn the_sum_screen_passes_only_plausible_vectors(
+            vs in proptest::collection::vec(proptest::array::uniform3(component()), 0..40)
+        ) {
+            let sums = vs.iter().fold([0.0; 3], |acc, v| add_abs(acc, v));
+            if plausible_by_sum(sums) {
+                prop_assert!(vs.iter().all(plausible), "{vs:?} passed the screen");
+            }
+        }
+    }
+
+    /// The screen passes a chain of ordinary states (what it is for), and fails on one NaN
+    /// or one vector past the bound among them.
+    #[test]
+    fn the_sum_screen_passes_a_long_chain_of_ordinary_states() {
+        // 100 000 robots' positions and velocities, every component 100 in size.
+        let sums = (0..200_000).fold([0.0; 3], |acc, _| add_abs(acc, &[100.0, -100.0, 100.0]));
+        assert!(plausible_by_sum(sums));
+        assert!(!plausible_by_sum(add_abs(sums, &[0.0, f64::NAN, 0.0])));
+        assert!(!plausible_by_sum(add_abs(sums, &[0.0, 0.0, -2.0 * PLAUSIBLE_ABS])));
     }
 }

@@ -30,7 +30,9 @@ use wavechain_agent::feedback::absorbing_step;
 use wavechain_agent::integrate::{drift, Kinematics, State};
 use wavechain_agent::law::{self, NeighbourView, ReferenceLaw};
 use wavechain_agent::metrics::{AgentMetrics, PeakSq, Windows};
-use wavechain_agent::robot::{complete_follower, plausible, step_legs, Counters, LawFrame, LEFT, RIGHT};
+use wavechain_agent::robot::{
+    add_abs, complete_follower, plausible, plausible_by_sum, step_legs, Counters, LawFrame, LEFT, RIGHT,
+};
 use wavechain_agent::Vec3;
 
 use super::{leader_state, wide, Flow, Leaders, Stepper};
@@ -149,19 +151,26 @@ impl Nominal<'_> {
             published[0] = st[0].v;
             published[n - 1] = st[n - 1].v;
         }
-        // What the neighbours check of each robot's message, in the drift pass on the values
-        // it has just made (in the completion loop the checks slowed the simulator by 5 % at
-        // N = 100 and 15 % at N = 1000).
-        let check = |x: Vec3, p: Vec3| plausible(&x.into()) & plausible(&p.into());
-        let mut ok = check(st[0].x, published[0]) & check(st[n - 1].x, published[n - 1]);
+        // What the neighbours check of each robot's message, screened in the drift pass on the
+        // values it has just made: the absolute values of every component added up (three
+        // running sums, `add_abs`), and only if their total is not within the bound each
+        // message tested as the receivers test it (`plausible_by_sum`: the same answer). The
+        // tests themselves in that loop were vectorised across agents and cost about a quarter
+        // of the step (the simulator 1.44x-1.64x the bare loop at N = 100, 1.30x-1.33x at N =
+        // 1000, against 1.29x-1.36x and 1.12x-1.15x with the sums, alternating, 2026-12-22);
+        // in the completion loop they slowed it by 5 % at N = 100 and 15 % at N = 1000.
+        let screen = |acc: [f64; 3], x: Vec3, p: Vec3| add_abs(add_abs(acc, &x.into()), &p.into());
+        let mut sums = screen(screen([0.0; 3], st[0].x, published[0]), st[n - 1].x, published[n - 1]);
         if k > 0 {
             for (s, p) in st[1..n - 1].iter_mut().zip(&mut published[1..n - 1]) {
                 (s.x, *p) = drift(s, dt);
-                ok &= check(s.x, *p);
+                sums = screen(sums, s.x, *p);
             }
         } else {
-            ok &= st[1..n - 1].iter().zip(&published[1..n - 1]).fold(true, |ok, (s, p)| ok & check(s.x, *p));
+            sums = st[1..n - 1].iter().zip(&published[1..n - 1]).fold(sums, |sums, (s, p)| screen(sums, s.x, *p));
         }
+        let ok = plausible_by_sum(sums)
+            || st.iter().zip(&published[..]).all(|(s, p)| plausible(&s.x.into()) & plausible(&(*p).into()));
         let (forcing, next, target, peak) = (&forcing[..n], &next[..n], &target[..n], &mut self.peak[..n]);
         for j in 1..n - 1 {
             let heard = |i: usize| NeighbourView::heard(st[i].x, published[i], 1.0);
@@ -233,6 +242,7 @@ impl Stepper for Nominal<'_> {
 mod tests {
     use std::time::Instant;
 
+    use wavechain_agent::robot::{add_abs, plausible_by_sum};
     use wavechain_config::{load, Source};
 
     use super::super::{run, simulate, Chain};
@@ -291,6 +301,9 @@ mod tests {
                 ],
             ),
             setup("line", &[("agents", "20"), ("duration_secs", "4"), ("post_arrival.absorbing_leader", "true")]),
+            // Positions of up to 5e7: the plausibility screen's sum is past the bound, so every
+            // step tests each message (`plausible_by_sum`), and all pass.
+            setup("circle", &[("agents", "30"), ("duration_secs", "2.5"), ("target.radius", "5e7")]),
         ];
         for s in &cases {
             assert!(super::law_for(s, &[]).is_some(), "covered");
@@ -301,6 +314,9 @@ mod tests {
             assert_eq!(fast.counters, slow.counters);
             assert_eq!(fast.steps_done, slow.steps_done);
         }
+        let last = simulate(&cases[3], &mut |_| {}).final_state;
+        let sums = last.iter().fold([0.0; 3], |acc, k| add_abs(add_abs(acc, &k.position), &k.velocity));
+        assert!(!plausible_by_sum(sums), "the large circle must take the per-message tests to test them");
     }
 
     /// The nominal chain's two builds of its step (baseline and AVX2, [`super::wide`])
