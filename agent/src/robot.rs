@@ -595,7 +595,7 @@ mod tests {
         fn the_sum_screen_passes_only_plausible_vectors(
             vs in proptest::collection::vec(proptest::array::uniform3(component()), 0..40)
         ) {
-            let sums = vs.iter().fold([0.0; 3], |acc, v| add_abs(acc, v));
+            let sums = vs.iter().fold([0.0; 3], add_abs);
             if plausible_by_sum(sums) {
                 prop_assert!(vs.iter().all(plausible), "{vs:?} passed the screen");
             }
