@@ -218,20 +218,27 @@ fn print_as_run(rows: &[BenchRow]) {
             format!("N = {}: {:.0} % ({how})", r.agents, 100.0 * run.steps_per_sec / r.pipe.steps_per_sec)
         })
         .collect();
-    println!("  the runtime as `run` runs it against the unpinned pipe chain: {}", ratios.join(", "));
+    outln!("  the runtime as `run` runs it against the unpinned pipe chain: {}", ratios.join(", "));
 }
 
 /// `bench --only sim`: the speed table's first columns.
 pub fn print_sim_table(rows: &[SimRow]) {
-    println!();
-    println!("== speed (ag-st/s = agent-steps/s; ns = per agent-step) ==");
-    println!(
+    outln!();
+    outln!("== speed (ag-st/s = agent-steps/s; ns = per agent-step) ==");
+    outln!(
         "{:>6} {:>6} | {:>13} {:>8} | {:>12} {:>8} | {:>9} {:>8}",
-        "N", "steps", "plain ag-st/s", "ns", "sim ag-st/s", "ns", "sim/plain", "table %"
+        "N",
+        "steps",
+        "plain ag-st/s",
+        "ns",
+        "sim ag-st/s",
+        "ns",
+        "sim/plain",
+        "table %"
     );
     for r in rows {
         let n = r.agents as f64;
-        println!(
+        outln!(
             "{:>6} {:>6} | {:>13.3e} {:>8.1} | {:>12.3e} {:>8.1} | {:>8.2}x {:>7.0}%",
             r.agents,
             r.steps,
@@ -250,12 +257,12 @@ pub fn print_sim_table(rows: &[SimRow]) {
 /// best of.
 fn print_sim_notes(repeats: impl Iterator<Item = (usize, usize)>) {
     let repeats: Vec<String> = repeats.map(|(n, r)| format!("{r} at N = {n}")).collect();
-    println!("  plain and sim: each the best of several runs, the two alternating ({})", repeats.join(", "));
-    println!("  plain: the same Verlet chain and law over bare arrays, leaders held fixed; it skips what the");
-    println!("    simulator does per agent-step: the robot kernel's messages and receiver checks, held states,");
-    println!("    leader replay, fault and damping hooks, error windows and effort, recording every stride");
-    println!("  sim: the simulator's stepping, its wall time less the tabulation of the leaders' plans (which the");
-    println!(
+    outln!("  plain and sim: each the best of several runs, the two alternating ({})", repeats.join(", "));
+    outln!("  plain: the same Verlet chain and law over bare arrays, leaders held fixed; it skips what the");
+    outln!("    simulator does per agent-step: the robot kernel's messages and receiver checks, held states,");
+    outln!("    leader replay, fault and damping hooks, error windows and effort, recording every stride");
+    outln!("  sim: the simulator's stepping, its wall time less the tabulation of the leaders' plans (which the");
+    outln!(
         "    runtime does in its launch, before step 0); table %: that tabulation's share of the simulator's wall time"
     );
 }
@@ -406,9 +413,9 @@ fn mb(b: u64, n: u64) -> f64 {
 }
 
 pub fn print_table(rows: &[BenchRow]) {
-    println!();
-    println!("== speed (steps/s of the whole chain; ag-st/s = agent-steps/s) ==");
-    println!(
+    outln!();
+    outln!("== speed (steps/s of the whole chain; ag-st/s = agent-steps/s) ==");
+    outln!(
         "{:>6} {:>6} | {:>12} {:>12} {:>9} {:>8} | {:>9} {:>8} {:>9} {:>8} | {:>9} {:>9}",
         "N",
         "steps",
@@ -430,7 +437,7 @@ pub fn print_table(rows: &[BenchRow]) {
         let fmt = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.0}"));
         let pct =
             |a: Option<f64>, b: Option<f64>| a.zip(b).map_or("-".into(), |(a, b)| format!("{:.0}%", 100.0 * a / b));
-        println!(
+        outln!(
             "{:>6} {:>6} | {:>12.3e} {:>12.3e} {:>8.2}x {:>7.0}% | {:>9.0} {:>7.0}% {:>9} {:>8} | {:>9.0} {:>9}",
             r.agents,
             r.steps,
@@ -447,7 +454,7 @@ pub fn print_table(rows: &[BenchRow]) {
         );
         if let (Some(rp), Some(pp)) = (&r.run_pinned, &r.pipe_pinned) {
             let (rs, ps) = (steady(&rp.window), steady(&pp.window));
-            println!(
+            outln!(
                 "{:>6} {:>6} | {:>12} {:>12} {:>9} {:>8} | {:>9.0} {:>7.0}% {:>9} {:>8} | {:>9.0} {:>9}   (pinned)",
                 r.agents,
                 r.steps,
@@ -465,14 +472,23 @@ pub fn print_table(rows: &[BenchRow]) {
         }
     }
     print_sim_notes(rows.iter().map(|r| (r.agents, r.sim.repeats)));
-    println!("  steady: steps/s between 10 % and 80 % of the steps (no start wave, no tail)");
+    outln!("  steady: steps/s between 10 % and 80 % of the steps (no start wave, no tail)");
     print_as_run(rows);
 
-    println!();
-    println!("== per agent-step, steady window (summed over the chain's processes) ==");
-    println!(
+    outln!();
+    outln!("== per agent-step, steady window (summed over the chain's processes) ==");
+    outln!(
         "{:>6} {:>8} | {:>8} {:>8} {:>6} | {:>7} {:>7} {:>7} {:>7} | {:>11}",
-        "N", "chain", "CPU us", "runq us", "sys %", "vol cs", "invol", "migr", "minflt", "observer us"
+        "N",
+        "chain",
+        "CPU us",
+        "runq us",
+        "sys %",
+        "vol cs",
+        "invol",
+        "migr",
+        "minflt",
+        "observer us"
     );
     for r in rows {
         let mut lines: Vec<(&str, Option<Window>, Option<Counters>)> =
@@ -483,12 +499,12 @@ pub fn print_table(rows: &[BenchRow]) {
         }
         for (name, w, obs) in lines {
             let Some(w) = w else {
-                println!("{:>6} {:>8} | (run too short for a window)", r.agents, name);
+                outln!("{:>6} {:>8} | (run too short for a window)", r.agents, name);
                 continue;
             };
             let p = w.per_agent_step();
             let obs = obs.map_or("-".into(), |o| format!("{:.2}", o.cpu_ns as f64 / 1e3 / w.steps.max(1.0)));
-            println!(
+            outln!(
                 "{:>6} {:>8} | {:>8.2} {:>8.2} {:>5.0}% | {:>7.3} {:>7.3} {:>7} {:>7.3} | {:>11}",
                 r.agents,
                 name,
@@ -503,8 +519,8 @@ pub fn print_table(rows: &[BenchRow]) {
             );
         }
     }
-    println!("  CPU: on-CPU time (schedstat); runq: time runnable but waiting for a CPU; sys: kernel share");
-    println!("  vol/invol: context switches (sleeps / preemptions); observer: orchestrator CPU per chain step");
+    outln!("  CPU: on-CPU time (schedstat); runq: time runnable but waiting for a CPU; sys: kernel share");
+    outln!("  vol/invol: context switches (sleeps / preemptions); observer: orchestrator CPU per chain step");
     let slices: Vec<String> = rows
         .iter()
         .map(|r| {
@@ -512,11 +528,11 @@ pub fn print_table(rows: &[BenchRow]) {
             format!("N = {}: {}{pinned}", r.agents, r.run.wait_slices_out)
         })
         .collect();
-    println!("  robots' wait slices that ran out (each a robot asleep a whole slice, unwoken): {}", slices.join("; "));
+    outln!("  robots' wait slices that ran out (each a robot asleep a whole slice, unwoken): {}", slices.join("; "));
 
-    println!();
-    println!("== start-up (spawn to step 0) and memory per robot (MB) ==");
-    println!(
+    outln!();
+    outln!("== start-up (spawn to step 0) and memory per robot (MB) ==");
+    outln!(
         "{:>6} | {:>9} {:>11} {:>10} {:>8} | {:>6} {:>6} {:>6} {:>6} {:>6} {:>7} | {:>9} {:>6} {:>6}",
         "N",
         "startup s",
@@ -548,7 +564,7 @@ pub fn print_table(rows: &[BenchRow]) {
         if !mem_read || !pipe_read {
             missed.push(r.agents);
         }
-        println!(
+        outln!(
             "{:>6} | {:>9.2} {:>11.1} {:>10.2} {:>8.0} | {:>6} {:>6} {:>6} {:>6} {:>6} {:>7} | {:>9.2} {:>6} {:>6}",
             r.agents,
             r.run.startup_secs,
@@ -576,24 +592,25 @@ pub fn print_table(rows: &[BenchRow]) {
             None => format!("N = {}: {:.2} s", r.agents, r.run.startup_secs),
         })
         .collect();
-    println!("  start-up of each launch of the robots (unpinned, pinned): {}", launches.join("; "));
+    outln!("  start-up of each launch of the robots (unpinned, pinned): {}", launches.join("; "));
     if !missed.is_empty() {
-        println!(
+        outln!(
             "  -: not read (N = {missed:?}): when the watcher read the memory after the window, no process of the \
              chain was running any more (it came late); PSS@0 is read before the release"
         );
     }
-    println!(
+    outln!(
         "  robot CPU / faults: per robot from its start (exec, or fork from the robot template) to ready; \
          orch CPU: the orchestrator's whole launch (the template's forking included)"
     );
-    println!("  RSS, PSS (= anon + file + shmem): per robot, read during the run; PSS@0: at step 0");
+    outln!("  RSS, PSS (= anon + file + shmem): per robot, read during the run; PSS@0: at step 0");
     if let Some(r) = rows.iter().max_by_key(|r| r.agents) {
         if let Some(m) = r.run.memory {
             let read = m.processes;
-            println!(
+            outln!(
                 "  (reading the memory of {} robots took {:.2} s, after the window; {read} of them were still running)",
-                r.agents, r.run.memory_secs
+                r.agents,
+                r.run.memory_secs
             );
         }
     }

@@ -531,7 +531,7 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
         Ok(c) => c,
         Err(e) if !e.use_stderr() => {
             // --help and --version
-            print!("{e}");
+            out!("{e}");
             return Ok(());
         }
         Err(e) => return Err(CliError::bad_input(anyhow::anyhow!("{e}"))),
@@ -599,7 +599,7 @@ fn cmd_plan(args: &ScenarioArgs) -> Result<(), CliError> {
         }
     }
     let s = &setup.scenario;
-    println!(
+    outln!(
         "plan: {} target, {} method, N = {}, c = {}, T = {} s (T_min = {} s)",
         s.target.kind_name(),
         plan.spec().method.name(),
@@ -608,8 +608,8 @@ fn cmd_plan(args: &ScenarioArgs) -> Result<(), CliError> {
         s.t_arrive_secs,
         s.t_min_secs()
     );
-    println!("  peak leader speed {vmax:.4} m/s, peak leader acceleration {amax:.4} m/s^2");
-    println!("  wrote {}", f.display());
+    outln!("  peak leader speed {vmax:.4} m/s, peak leader acceleration {amax:.4} m/s^2");
+    outln!("  wrote {}", f.display());
     Ok(())
 }
 
@@ -720,7 +720,7 @@ fn cmd_conform(args: &ConformArgs) -> Result<(), CliError> {
     }
     let robots = args.robots.clone().unwrap_or_else(crate::conform::default_robots);
     let work = a.out_dir("conform");
-    println!(
+    outln!(
         "conform: robots {} on chains of {} (law `{}`)",
         robots.display(),
         scenario.agents,
@@ -756,14 +756,14 @@ fn cmd_experiment(args: &ExperimentArgs) -> Result<(), CliError> {
 
 fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
     if args.link {
-        println!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
+        outln!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
         return crate::hosts::ping::print_link_bench(args.link_samples).map_err(CliError::from);
     }
     if !args.run.across.hosts.is_empty() {
         return cmd_bench_hosts(args);
     }
     if args.only == Some(BenchOnly::Sim) {
-        println!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
+        outln!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
         let mut rows = Vec::new();
         for &n in &args.sizes {
             let setup = bench_setup(args, n)?;
@@ -775,7 +775,7 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
     }
     let robot_bin = args.run.robot_bin()?;
     let mut rows = Vec::new();
-    println!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
+    outln!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
     for &n in &args.sizes {
         let setup = bench_setup(args, n)?;
         eprintln!("bench: N = {n}, {} steps ...", setup.steps);
@@ -842,7 +842,7 @@ fn cmd_bench_hosts(args: &BenchArgs) -> Result<(), CliError> {
     let dir = args.run.scenario.out_dir("bench");
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let exe = std::env::current_exe().context("locating the wavechain binary")?;
-    println!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
+    outln!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
     let hosts = crate::bench::hosts::LocalHosts::start(&exe, count, &dir).context("starting the host daemons")?;
     eprintln!("bench: {count} host daemons at {}", hosts.endpoints().join(", "));
     let mut rows = Vec::new();
@@ -861,7 +861,7 @@ fn cmd_bench_hosts(args: &BenchArgs) -> Result<(), CliError> {
     }
     hosts.stop().map_err(CliError::from)?;
     crate::bench::hosts::print_table(&rows, count);
-    println!();
+    outln!();
     crate::hosts::ping::print_link_bench(args.link_samples).map_err(CliError::from)?;
     let _ = std::fs::remove_dir(&dir);
     Ok(())
@@ -876,9 +876,9 @@ pub(crate) fn cmd_report(dir: &Path) -> Result<(), CliError> {
             CliError::from(anyhow::Error::new(e))
         }
     })?;
-    println!("report: {} figures (PNG and SVG) in {}", written.figures.len() / 2, dir.display());
+    outln!("report: {} figures (PNG and SVG) in {}", written.figures.len() / 2, dir.display());
     if let Some(f) = written.report {
-        println!("  wrote {}", f.display());
+        outln!("  wrote {}", f.display());
     }
     Ok(())
 }
@@ -889,7 +889,7 @@ fn available_cores() -> usize {
 
 pub(crate) fn print_fault_summary(s: &Summary, r: &crate::faults::FaultReport) {
     let Some(f) = &s.faults else { return };
-    println!(
+    outln!(
         "  faults: {} declared; window error faulty {:.3e} vs nominal {:.3e}; blast radius {} robots (extent {}, tolerance {})",
         r.faults.len(),
         f.faulty_window_max,
@@ -898,32 +898,48 @@ pub(crate) fn print_fault_summary(s: &Summary, r: &crate::faults::FaultReport) {
         f.blast_radius.extent,
         f.blast_radius.tolerance
     );
-    println!(
+    outln!(
         "  counters: dropped {}, rejected {}, stale {}; lost robots {:?}",
-        r.counters.dropped, r.counters.rejected, r.counters.stale, f.lost
+        r.counters.dropped,
+        r.counters.rejected,
+        r.counters.stale,
+        f.lost
     );
     for e in r.faults.iter().filter(|e| !e.step_exact) {
-        println!("  {} fault #{}: {}", e.spec.kind.name(), e.index, e.takes_effect);
+        outln!("  {} fault #{}: {}", e.spec.kind.name(), e.index, e.takes_effect);
     }
 }
 
 /// The short human summary printed at the end of a run.
 pub fn print_summary(s: &Summary, dir: &Path) {
-    println!(
+    outln!(
         "{}: {} agents, {} target, {} method, c = {}, T = {} s, dt = {:.3e} s, {} steps",
-        s.mode, s.agents, s.target, s.method, s.c, s.t_arrive_secs, s.dt_secs, s.steps_done
+        s.mode,
+        s.agents,
+        s.target,
+        s.method,
+        s.c,
+        s.t_arrive_secs,
+        s.dt_secs,
+        s.steps_done
     );
-    println!(
+    outln!(
         "  error at T: max {:.3e}  rms {:.3e}   over [T, T+2/c]: max {:.3e}  rms {:.3e}",
-        s.error.at_arrival_max, s.error.at_arrival_rms, s.error.window_max, s.error.window_rms
+        s.error.at_arrival_max,
+        s.error.at_arrival_rms,
+        s.error.window_max,
+        s.error.window_rms
     );
-    println!(
+    outln!(
         "  peak acceleration: followers {:.4}  leaders {:.4}",
-        s.effort.follower_accel_max, s.effort.leader_accel_max
+        s.effort.follower_accel_max,
+        s.effort.leader_accel_max
     );
-    println!(
+    outln!(
         "  {:.3} s wall, {:.0} steps/s, {:.3e} agent-steps/s",
-        s.perf.wall_secs, s.perf.steps_per_sec, s.perf.agent_steps_per_sec
+        s.perf.wall_secs,
+        s.perf.steps_per_sec,
+        s.perf.agent_steps_per_sec
     );
-    println!("  wrote {}", dir.display());
+    outln!("  wrote {}", dir.display());
 }

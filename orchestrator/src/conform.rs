@@ -226,15 +226,15 @@ fn stop_case(base: &Scenario, bin: RobotBin, dir: &Path) -> Vec<Check> {
 pub fn print_table(checks: &[Check]) -> bool {
     let w = checks.iter().map(|c| c.case.len()).max().unwrap_or(4).max(4);
     let wc = checks.iter().map(|c| c.check.len()).max().unwrap_or(5).max(5);
-    println!("{:<w$}  {:<wc$}  result", "case", "check");
+    outln!("{:<w$}  {:<wc$}  result", "case", "check");
     for c in checks {
         match &c.failure {
-            None => println!("{:<w$}  {:<wc$}  pass", c.case, c.check),
-            Some(f) => println!("{:<w$}  {:<wc$}  FAIL: {f}", c.case, c.check),
+            None => outln!("{:<w$}  {:<wc$}  pass", c.case, c.check),
+            Some(f) => outln!("{:<w$}  {:<wc$}  FAIL: {f}", c.case, c.check),
         }
     }
     let failed = checks.iter().filter(|c| c.failure.is_some()).count();
-    println!("{} checks, {} passed, {failed} failed", checks.len(), checks.len() - failed);
+    outln!("{} checks, {} passed, {failed} failed", checks.len(), checks.len() - failed);
     failed == 0
 }
 

@@ -245,7 +245,7 @@ pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin, across: &crate::cli::H
         bar.inc(1);
     }
     bar.finish_and_clear();
-    println!("{}", csv.trim_end());
-    println!("wrote {} ({} runs)", csv_path.display(), runs.len());
+    outln!("{}", csv.trim_end());
+    outln!("wrote {} ({} runs)", csv_path.display(), runs.len());
     Ok(runs.len())
 }

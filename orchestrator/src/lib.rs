@@ -4,6 +4,10 @@
 //!
 //! See `ARCHITECTURE.md` at the repository root for the map and the invariants.
 
+// First: the stdout macros (`outln!`, `out!`) are in scope in every module below.
+#[macro_use]
+mod stdout;
+
 pub mod affinity;
 pub mod bench;
 pub mod cli;

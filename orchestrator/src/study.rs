@@ -131,7 +131,7 @@ pub fn cmd_study(a: &StudyArgs) -> Result<(), CliError> {
 
     refine_table(&mut md, a)?;
 
-    print!("{md}");
+    out!("{md}");
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let f = dir.join("study.md");

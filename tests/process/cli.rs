@@ -349,3 +349,39 @@ fn help_describes_every_flag() {
         assert!(text.contains(&format!("- {choice}:")), "--robots {choice}:\n{text}");
     }
 }
+
+/// A reader that stops reading (`wavechain ... | head -1`, a closed terminal) does not stop
+/// a command: `--help` and a `run` with their stdout's read end closed before they print
+/// a line exit 0, and the run writes its directory (it used to panic, exit 101, on its
+/// first line: `println!`).
+#[test]
+fn a_closed_stdout_neither_fails_nor_cuts_a_command_short() {
+    watchdog(240, "closed stdout", || {
+        let dir = scratch("closed-stdout").join("out");
+        let runs: [Vec<&str>; 2] = [
+            vec!["--help"],
+            vec!["run", "--preset", "line", "--agents", "10", "--duration-secs", "0.5", "--out", s(&dir)],
+        ];
+        for args in runs {
+            let mut child = Command::new(wavechain_exe())
+                .args(&args)
+                .stdin(Stdio::null())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap_or_else(|e| panic!("{e}"));
+            drop(child.stdout.take()); // the reader goes away at once
+            let st = wait_exit(&mut child, 180);
+            let mut err = String::new();
+            if let Some(mut e) = child.stderr.take() {
+                use std::io::Read;
+                let _ = e.read_to_string(&mut err);
+            }
+            assert_eq!(st.code(), Some(0), "wavechain {args:?}: {err}");
+            assert!(!err.contains("panicked"), "wavechain {args:?}: {err}");
+        }
+        let summary = json(&dir.join("summary.json"));
+        assert!(summary["steps_done"].as_u64().unwrap_or(0) > 0, "{summary}");
+        assert!(dir.join("trajectory.csv").is_file());
+    });
+}

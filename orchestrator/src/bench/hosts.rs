@@ -294,11 +294,11 @@ fn run_across(setup: &Setup, hosts: &LocalHosts, first: bool) -> Result<AcrossRu
 }
 
 pub fn print_table(rows: &[HostsRow], n_hosts: usize) {
-    println!();
-    println!(
+    outln!();
+    outln!(
         "== 1 host vs {n_hosts} host daemons on 127.0.0.1 (zenoh across each cut); st/s = steps/s of the whole chain =="
     );
-    println!(
+    outln!(
         "{:>6} {:>6} | {:>9} {:>10} {:>7} | {:>9} {:>10} {:>7} {:>8} | {:>6} | {:>15}",
         "N",
         "steps",
@@ -315,7 +315,7 @@ pub fn print_table(rows: &[HostsRow], n_hosts: usize) {
     for r in rows {
         let n = r.agents as f64;
         let wait = r.across.worst_link().map_or("-".into(), |l| format!("{:.0} / {:.0} us", l.median_us, l.p99_us));
-        println!(
+        outln!(
             "{:>6} {:>6} | {:>9.0} {:>10.3e} {:>7.2} | {:>9.0} {:>10.3e} {:>7.2} {:>8.2} | {:>5.0}% | {:>15}",
             r.agents,
             r.steps,
@@ -330,18 +330,25 @@ pub fn print_table(rows: &[HostsRow], n_hosts: usize) {
             wait,
         );
     }
-    println!("  ratio: {n_hosts}-host steps/s over 1-host steps/s (target: >= 80 % at N = 1000)");
-    println!("  start s: spawn to step 0 (across hosts: the slowest host's); assign s: the whole pre-flight");
-    println!("  cut wait: the slowest cut side's median / p99 per-step wait (below)");
-    println!();
-    println!("== per-step wait of each cut robot for its remote neighbour's state (as its host measured it) ==");
-    println!(
+    outln!("  ratio: {n_hosts}-host steps/s over 1-host steps/s (target: >= 80 % at N = 1000)");
+    outln!("  start s: spawn to step 0 (across hosts: the slowest host's); assign s: the whole pre-flight");
+    outln!("  cut wait: the slowest cut side's median / p99 per-step wait (below)");
+    outln!();
+    outln!("== per-step wait of each cut robot for its remote neighbour's state (as its host measured it) ==");
+    outln!(
         "{:>6} {:<22} {:>15} | {:>9} {:>9} {:>9} {:>9} {:>8}",
-        "N", "host", "robot <- remote", "median us", "p99 us", "max us", "mean us", "samples"
+        "N",
+        "host",
+        "robot <- remote",
+        "median us",
+        "p99 us",
+        "max us",
+        "mean us",
+        "samples"
     );
     for r in rows {
         for (host, l) in r.across.links() {
-            println!(
+            outln!(
                 "{:>6} {:<22} {:>15} | {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>8}",
                 r.agents,
                 host,
@@ -354,6 +361,6 @@ pub fn print_table(rows: &[HostsRow], n_hosts: usize) {
             );
         }
     }
-    println!("  from the relay forwarding the robot's step-k state to it handing the neighbour's step-k state");
-    println!("  back (one host's clock): the link's round trip plus the other side's step");
+    outln!("  from the relay forwarding the robot's step-k state to it handing the neighbour's step-k state");
+    outln!("  back (one host's clock): the link's round trip plus the other side's step");
 }

@@ -153,9 +153,9 @@ fn pipe_pingpong(rounds: u32) -> std::io::Result<f64> {
 }
 
 pub fn print(c: &TransportCosts) {
-    println!();
-    println!("== transport operations, in one process (ns each) ==");
-    println!(
+    outln!();
+    outln!("== transport operations, in one process (ns each) ==");
+    outln!(
         "publish {:.0} | receive {:.0} (empty {:.0}) | has_pending {:.0} | wake, no sleeper {:.0} | \
          hand-over between threads: {} {:.0}, pipe {:.0}",
         c.publish_ns,
@@ -167,7 +167,7 @@ pub fn print(c: &TransportCosts) {
         c.handover_wake_ns,
         c.handover_pipe_ns
     );
-    println!(
+    outln!(
         "start-up, warm, per robot: services created {:.0} us (orchestrator) | a middle robot's port opened \
          {:.0} us (node, {})",
         c.create_services_per_robot_us,

@@ -116,14 +116,18 @@ pub fn print_link_bench(samples: usize) -> anyhow::Result<()> {
     use anyhow::Context;
     let z = zenoh_round_trips(samples).context("zenoh round trips")?;
     let t = tcp_round_trips(samples).context("TCP round trips")?;
-    println!(
+    outln!(
         "{:<34} {:>8} {:>12} {:>10} {:>10}",
-        "link round trip (127.0.0.1)", "samples", "median us", "p99 us", "mean us"
+        "link round trip (127.0.0.1)",
+        "samples",
+        "median us",
+        "p99 us",
+        "mean us"
     );
     for (name, r) in [("zenoh 1.10 (express, 72 B)", z), ("raw TCP ping-pong (nodelay, 72 B)", t)] {
-        println!("{:<34} {:>8} {:>12.1} {:>10.1} {:>10.1}", name, r.samples, r.median_us, r.p99_us, r.mean_us);
+        outln!("{:<34} {:>8} {:>12.1} {:>10.1} {:>10.1}", name, r.samples, r.median_us, r.p99_us, r.mean_us);
     }
-    println!("zenoh / TCP (median): {:.2}x", z.median_us / t.median_us.max(1e-9));
+    outln!("zenoh / TCP (median): {:.2}x", z.median_us / t.median_us.max(1e-9));
     Ok(())
 }
 
