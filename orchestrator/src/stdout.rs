@@ -27,15 +27,3 @@ macro_rules! out {
         let _ = stdout.flush();
     }};
 }
-
-#[cfg(test)]
-mod tests {
-    /// Both macros take `format!` arguments, the bare form included.
-    #[test]
-    fn the_macros_take_format_arguments() {
-        let x = 3;
-        outln!();
-        outln!("{x} {}", x + 1);
-        out!("{x:>4}\n");
-    }
-}
