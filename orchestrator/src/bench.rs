@@ -20,7 +20,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 
-use counters::{Counters, Memory, PerAgentStep};
+use counters::{Counters, Memory, PerAgentStep, MEMORY_SAMPLE};
 
 use crate::pipes::ChainRun;
 use crate::runtime::{LaunchOptions, RobotBin, Swarm};
@@ -55,14 +55,17 @@ struct Opening {
 }
 
 /// Takes the window's counters as a run goes: at the first look past 10 % of the steps,
-/// again at the first look past 80 % (before the end), then the memory.
+/// again at the first look past 80 % (before the end); and the memory of a sample of the
+/// chain ([`Memory::of_sample`]) at one of the two, [`Probe::memory_at_opening`].
 pub struct Probe {
     pids: Vec<u32>,
     steps: f64,
     first: Option<Opening>,
     pub window: Option<Window>,
-    /// The observer's own counters (orchestrator or pipe watcher) over the window.
+    /// The observer's own counters (orchestrator or pipe watcher) over the window, less
+    /// its reading of the chain's counters and memory (the measurement's own cost).
     pub observer: Option<Counters>,
+    /// Of a sample of the chain's processes ([`Memory::of_sample`]).
     pub memory: Option<Memory>,
     /// How long reading the memory took (it runs while the chain runs).
     pub memory_secs: f64,
@@ -73,27 +76,56 @@ impl Probe {
         Probe { pids, steps: steps as f64, first: None, window: None, observer: None, memory: None, memory_secs: 0.0 }
     }
 
+    /// [`memory_at_opening`] for this chain.
+    pub fn memory_at_opening(&self) -> bool {
+        memory_at_opening(self.pids.len(), self.steps)
+    }
+
+    fn read_memory(&mut self) {
+        let t = Instant::now();
+        self.memory = Some(Memory::of_sample(&self.pids));
+        self.memory_secs = t.elapsed().as_secs_f64();
+    }
+
     /// The chain has completed `k` steps.
     pub fn observe(&mut self, k: f64) {
         let me = std::process::id();
         let Some(first) = &self.first else {
             if k >= 0.1 * self.steps && k < 0.8 * self.steps {
+                let (at, chain) = (Instant::now(), Counters::snapshot(&self.pids));
+                if self.memory_at_opening() {
+                    // A few reads' CPU, but a wait for a CPU among the robots of up to a
+                    // second: the chain runs on meanwhile, the window's close comes later.
+                    self.read_memory();
+                }
+                // After the readings: the observer's figure leaves them out.
                 let observer = Counters::of_pid(me).unwrap_or_default();
-                self.first =
-                    Some(Opening { at: Instant::now(), step: k, chain: Counters::snapshot(&self.pids), observer });
+                self.first = Some(Opening { at, step: k, chain, observer });
             }
             return;
         };
         if self.window.is_none() && k >= 0.8 * self.steps && k < self.steps {
             let secs = first.at.elapsed().as_secs_f64();
-            let counters = Counters::delta(&first.chain, &self.pids);
+            // Before the chain's counters: the observer's figure leaves out reading them.
             self.observer = Counters::of_pid(me).map(|c| c - first.observer);
+            let counters = Counters::delta(&first.chain, &self.pids);
             self.window = Some(Window { steps: k - first.step, secs, counters });
-            let t = Instant::now();
-            self.memory = Some(Memory::of_pids(&self.pids));
-            self.memory_secs = t.elapsed().as_secs_f64();
+            if !self.memory_at_opening() {
+                self.read_memory();
+            }
         }
     }
+}
+
+/// Whether a [`Probe`] reads the memory as the window opens rather than as it closes. A process
+/// of the chain runs at most N - 1 steps ahead of the slowest (each step waits for
+/// both neighbours' previous one), and the progress a probe sees is the slowest's, or
+/// the middle one's: at the close (80 %) the leading ones of a chain of N >= 20 % of
+/// the steps may have ended (1000 robots, 2000 steps: 16 of a sample of 64 had, in
+/// one run, all of them in another), so such a chain is read at the opening (10 %),
+/// inside the window; a shorter one after it, outside.
+pub fn memory_at_opening(n_processes: usize, steps: f64) -> bool {
+    n_processes as f64 >= 0.2 * steps
 }
 
 /// One chain run of the runtime with its measurements.
@@ -520,7 +552,10 @@ pub fn print_table(rows: &[BenchRow]) {
         }
     }
     outln!("  CPU: on-CPU time (schedstat); runq: time runnable but waiting for a CPU; sys: kernel share");
-    outln!("  vol/invol: context switches (sleeps / preemptions); observer: orchestrator CPU per chain step");
+    outln!(
+        "  vol/invol: context switches (sleeps / preemptions); observer: orchestrator CPU per chain step (its \
+         reading of these counters and the memory left out)"
+    );
     let slices: Vec<String> = rows
         .iter()
         .map(|r| {
@@ -595,21 +630,28 @@ pub fn print_table(rows: &[BenchRow]) {
     outln!("  start-up of each launch of the robots (unpinned, pinned): {}", launches.join("; "));
     if !missed.is_empty() {
         outln!(
-            "  -: not read (N = {missed:?}): when the watcher read the memory after the window, no process of the \
-             chain was running any more (it came late); PSS@0 is read before the release"
+            "  -: not read (N = {missed:?}): when the watcher read the memory, no process of its sample was \
+             running any more (it came late); PSS@0 is read before the release"
         );
     }
     outln!(
         "  robot CPU / faults: per robot from its start (exec, or fork from the robot template) to ready; \
          orch CPU: the orchestrator's whole launch (the template's forking included)"
     );
-    outln!("  RSS, PSS (= anon + file + shmem): per robot, read during the run; PSS@0: at step 0");
+    outln!(
+        "  RSS, PSS (= anon + file + shmem): per robot, read while the chain runs from up to {MEMORY_SAMPLE} robots \
+         spread along the chain (all of a chain of up to {}), as the window closes, or as it opens for a chain of N >= \
+         20 % of the steps (whose leading robots may have ended by the close); PSS@0: all of them at step 0",
+        2 * MEMORY_SAMPLE
+    );
     if let Some(r) = rows.iter().max_by_key(|r| r.agents) {
         if let Some(m) = r.run.memory {
-            let read = m.processes;
             outln!(
-                "  (reading the memory of {} robots took {:.2} s, after the window; {read} of them were still running)",
+                "  (at N = {}: {} of the {} sampled robots were running as the window {}, read in {:.3} s)",
                 r.agents,
+                m.processes,
+                counters::spread_indices(r.agents, MEMORY_SAMPLE).len(),
+                if memory_at_opening(r.agents, r.steps as f64) { "opened" } else { "closed" },
                 r.run.memory_secs
             );
         }

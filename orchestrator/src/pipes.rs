@@ -63,7 +63,7 @@ pub struct ChainRun {
     pub startup_secs: f64,
     /// The steady-state window (see [`crate::bench::Window`]), if the run was long enough.
     pub window: Option<crate::bench::Window>,
-    /// Memory of the nodes, sampled after the window.
+    /// Memory of a sample of the nodes, read while they run (see [`crate::bench::Probe`]).
     pub memory: Option<crate::bench::counters::Memory>,
 }
 
@@ -159,7 +159,7 @@ pub fn run_chain_measured(exe: &Path, n: usize, steps: u64, pin: bool) -> std::i
     let step_of = |r: u64| r.saturating_sub(base) as f64 / if n > 2 { 2.0 } else { 1.0 };
     let mut probe = crate::bench::Probe::new(pids.clone(), steps);
     let watch_until = Instant::now() + std::time::Duration::from_secs(600);
-    while probe.memory.is_none() && Instant::now() < watch_until {
+    while probe.window.is_none() && Instant::now() < watch_until {
         let Some(r) = read_syscalls(mid) else { break };
         let k = step_of(r);
         // A node that is done (a zombie still has its counters) ends the watch.

@@ -168,6 +168,31 @@ impl PerAgentStep {
     }
 }
 
+/// How many of a chain's processes the bench reads the memory of while the chain runs
+/// ([`Memory::of_sample`]). Why not all: reading 1000 `smaps_rollup`s took 0.5-0.6 s on 2
+/// loaded CPUs after the steady window, by which time most robots of a 2000-step run had
+/// ended (a robot's PSS rises as the sharers of its pages exit: 0.60 MB against 0.34 MB,
+/// file pages, in one such reading), and 2-9 s before it, which pushed the window out of
+/// the run; 64 take a few tens of milliseconds.
+pub const MEMORY_SAMPLE: usize = 64;
+
+/// `count` of a chain's `pids` (in chain order), evenly spaced along it and away from its
+/// ends (the leaders are another binary); all of them when there are no more than twice
+/// `count`, so small chains are read whole.
+pub fn spread_sample(pids: &[u32], count: usize) -> Vec<u32> {
+    spread_indices(pids.len(), count).into_iter().map(|i| pids[i]).collect()
+}
+
+/// The indices [`spread_sample`] takes of a chain of `n`.
+pub fn spread_indices(n: usize, count: usize) -> Vec<usize> {
+    if count == 0 || n <= 2 * count {
+        return (0..n).collect();
+    }
+    // Index (2i + 1) n / (2 count): the middle of the i-th of `count` equal stretches; they
+    // are at least 2 apart, as n > 2 count.
+    (0..count).map(|i| (2 * i + 1) * n / (2 * count)).collect()
+}
+
 /// Memory of one process from `/proc/PID/smaps_rollup`, in bytes.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Memory {
@@ -214,6 +239,12 @@ impl Memory {
             pss_file: a.pss_file + b.pss_file,
             pss_shmem: a.pss_shmem + b.pss_shmem,
         })
+    }
+
+    /// The sum over [`spread_sample`]`(pids, MEMORY_SAMPLE)` (gone processes left out):
+    /// what the bench reads while the chain runs.
+    pub fn of_sample(pids: &[u32]) -> Memory {
+        Memory::of_pids(&spread_sample(pids, MEMORY_SAMPLE))
     }
 
     /// Per process, in MB.
@@ -286,5 +317,24 @@ mod tests {
         // pid_max is at most 2^22: this pid does not exist.
         assert!(Counters::of_pid(u32::MAX - 1).is_none());
         assert_eq!(Counters::of_pids(&[u32::MAX - 1]).processes, 0);
+    }
+
+    #[test]
+    fn the_memory_sample_is_spread_along_the_chain_and_skips_its_ends() {
+        // Small chains are read whole.
+        let small: Vec<u32> = (0..100).collect();
+        assert_eq!(spread_sample(&small, 64), small);
+        assert_eq!(spread_sample(&small, 0), small);
+        for n in [129u32, 300, 1000, 2000, 100_000] {
+            let pids: Vec<u32> = (0..n).collect();
+            let s = spread_sample(&pids, 64);
+            assert_eq!(s.len(), 64, "n = {n}");
+            assert!(s.windows(2).all(|w| w[1] >= w[0] + 2), "n = {n}: not increasing by 2 or more: {s:?}");
+            assert!(s[0] > 0 && s[63] < n - 1, "n = {n}: a leader sampled: {s:?}");
+            // Every stretch of n/64 holds a sample: none of the chain is left out.
+            let stretch = n as usize / 64 + 1;
+            assert!(s[0] as usize <= stretch && (n - 1 - s[63]) as usize <= stretch, "n = {n}: {s:?}");
+            assert!(s.windows(2).all(|w| ((w[1] - w[0]) as usize) <= stretch), "n = {n}: {s:?}");
+        }
     }
 }
