@@ -16,6 +16,7 @@ pub mod counters;
 pub mod hosts;
 pub mod transport_costs;
 
+use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -30,8 +31,10 @@ use crate::sim::simulate;
 /// Counters over a steady-state stretch of a run.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Window {
-    /// Chain steps inside the window.
+    /// Chain steps inside the window: the slowest process's (the chain's rate).
     pub steps: f64,
+    /// Every process's own steps inside the window, summed over those in `counters`.
+    pub agent_steps: f64,
     pub secs: f64,
     /// Summed over the chain's processes.
     pub counters: Counters,
@@ -41,21 +44,25 @@ impl Window {
     pub fn steps_per_sec(&self) -> f64 {
         self.steps / self.secs.max(1e-12)
     }
+    /// The counters over the steps the same processes made (see [`Probe::observe`]).
     pub fn per_agent_step(&self) -> PerAgentStep {
-        PerAgentStep::of(&self.counters, self.steps)
+        PerAgentStep::of(&self.counters, self.agent_steps / self.counters.processes.max(1) as f64)
     }
 }
 
-/// The window's opening: when, at which step, every process's counters, the observer's.
+/// The window's opening: when, every process's index in the chain, counters and steps
+/// done, the observer's counters.
 struct Opening {
     at: Instant,
+    /// The slowest process's steps.
     step: f64,
-    chain: Vec<(u32, Counters)>,
+    chain: Vec<(usize, Counters, f64)>,
     observer: Counters,
 }
 
-/// Takes the window's counters as a run goes: at the first look past 10 % of the steps,
-/// again at the first look past 80 % (before the end); and the memory of a sample of the
+/// Takes the window's counters as a run goes: at the first look past 10 % of the steps
+/// (the slowest process's), again at the first look past 80 % (before the end); and the
+/// memory of a sample of the
 /// chain ([`Memory::of_sample`]) at one of the two, [`Probe::memory_at_opening`].
 pub struct Probe {
     pids: Vec<u32>,
@@ -87,12 +94,26 @@ impl Probe {
         self.memory_secs = t.elapsed().as_secs_f64();
     }
 
-    /// The chain has completed `k` steps.
-    pub fn observe(&mut self, k: f64) {
+    /// The chain's slowest process has completed `k` steps; `steps_of(j)` reads how many
+    /// the chain's `j`-th process has completed now.
+    ///
+    /// Why each process's own steps: a process runs up to N - 1 steps ahead of the
+    /// slowest (each step waits for both neighbours' previous one), and in a chain of
+    /// 1000 pinned in two slices many did most of their steps before the window opened
+    /// by the slowest's count (a third of them used under 1 ms of CPU in it); counting
+    /// the window's steps as N times the slowest's put 0.09-0.8 us of CPU on an
+    /// agent-step instead of 5-8. So the window counts, for every process present at both
+    /// ends, its counters and its steps between its own two readings, and divides the
+    /// one by the other; a process that ended in between drops out of both. The chain's
+    /// rate over the window stays the slowest's steps over its time.
+    pub fn observe(&mut self, k: f64, steps_of: &dyn Fn(usize) -> Option<f64>) {
         let me = std::process::id();
         let Some(first) = &self.first else {
             if k >= 0.1 * self.steps && k < 0.8 * self.steps {
-                let (at, chain) = (Instant::now(), Counters::snapshot(&self.pids));
+                let at = Instant::now();
+                let chain = (self.pids.iter().enumerate())
+                    .filter_map(|(j, &pid)| Some((j, Counters::of_pid(pid)?, steps_of(j)?)))
+                    .collect();
                 if self.memory_at_opening() {
                     // A few reads' CPU, but a wait for a CPU among the robots of up to a
                     // second: the chain runs on meanwhile, the window's close comes later.
@@ -108,8 +129,14 @@ impl Probe {
             let secs = first.at.elapsed().as_secs_f64();
             // Before the chain's counters: the observer's figure leaves out reading them.
             self.observer = Counters::of_pid(me).map(|c| c - first.observer);
-            let counters = Counters::delta(&first.chain, &self.pids);
-            self.window = Some(Window { steps: k - first.step, secs, counters });
+            let (mut counters, mut agent_steps) = (Counters::default(), 0.0);
+            for &(j, before, steps_before) in &first.chain {
+                if let (Some(now), Some(steps_now)) = (Counters::of_pid(self.pids[j]), steps_of(j)) {
+                    counters = counters + (now - before);
+                    agent_steps += steps_now - steps_before;
+                }
+            }
+            self.window = Some(Window { steps: k - first.step, agent_steps, secs, counters });
             if !self.memory_at_opening() {
                 self.read_memory();
             }
@@ -352,7 +379,11 @@ fn run_runtime(setup: &Setup, robot_bin: &RobotBin, pin: Option<bool>) -> Result
         None => {}
     }
     let mut probe = Probe::new(pids, setup.steps);
-    swarm.run_to_end(&mut |k| probe.observe(k as f64)).context("running the chain")?;
+    // A second mapping of the run board, to read each robot's steps while `run_to_end`
+    // holds the swarm (it stays readable after the last robot out removes the file).
+    let board = wavechain_agent::board::Board::open(swarm.board_path()).context("opening the run board")?;
+    let steps_of = |j: usize| (j < board.n_agents()).then(|| board.slot(j).progress.load(Ordering::Acquire) as f64);
+    swarm.run_to_end(&mut |k| probe.observe(k as f64, &steps_of)).context("running the chain")?;
     let run_secs = swarm.running_secs();
     let peak_rss_per_robot = swarm.peak_rss_bytes_per_agent();
     let (_, _, wait_slices_out) = swarm.counters();

@@ -166,7 +166,12 @@ pub fn run_chain_measured(exe: &Path, n: usize, steps: u64, pin: bool) -> std::i
         if k >= steps as f64 {
             break;
         }
-        probe.observe(k);
+        // A node reads once from each neighbour per step.
+        let steps_of = |j: usize| {
+            let neighbours = usize::from(j > 0) + usize::from(j + 1 < n);
+            Some(read_syscalls(*pids.get(j)?)? as f64 / neighbours.max(1) as f64)
+        };
+        probe.observe(k, &steps_of);
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
     let mut ok = true;

@@ -75,24 +75,6 @@ impl Counters {
     pub fn of_pids(pids: &[u32]) -> Counters {
         pids.iter().filter_map(|&p| Counters::of_pid(p)).fold(Counters::default(), |a, b| a + b)
     }
-
-    /// The counters of `pids` each taken against its own earlier snapshot, summed over
-    /// the processes present in both (a process that exited in between drops out of both).
-    pub fn delta(before: &[(u32, Counters)], pids: &[u32]) -> Counters {
-        let mut sum = Counters::default();
-        for &pid in pids {
-            let Some((_, b)) = before.iter().find(|(p, _)| *p == pid) else { continue };
-            if let Some(now) = Counters::of_pid(pid) {
-                sum = sum + (now - *b);
-            }
-        }
-        sum
-    }
-
-    /// One snapshot per pid (for [`Counters::delta`]).
-    pub fn snapshot(pids: &[u32]) -> Vec<(u32, Counters)> {
-        pids.iter().filter_map(|&p| Counters::of_pid(p).map(|c| (p, c))).collect()
-    }
 }
 
 impl std::ops::Add for Counters {
