@@ -62,8 +62,8 @@ struct Opening {
 
 /// Takes the window's counters as a run goes: at the first look past 10 % of the steps
 /// (the slowest process's), again at the first look past 80 % (before the end); and the
-/// memory of a sample of the
-/// chain ([`Memory::of_sample`]) at one of the two, [`Probe::memory_at_opening`].
+/// memory of a sample of the chain ([`Memory::of_sample`]) at one of the two,
+/// [`Probe::memory_at_opening`].
 pub struct Probe {
     pids: Vec<u32>,
     steps: f64,

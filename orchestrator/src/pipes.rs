@@ -155,22 +155,19 @@ pub fn run_chain_measured(exe: &Path, n: usize, steps: u64, pin: bool) -> std::i
             stdin.write_all(&[1])?;
         }
     }
+    // A node reads once from each neighbour per step: node j's steps from its reads.
+    let reads_per_step = |j: usize| (usize::from(j > 0) + usize::from(j + 1 < n)).max(1) as f64;
+    let steps_of = |j: usize| Some(read_syscalls(*pids.get(j)?)? as f64 / reads_per_step(j));
     // Watch the middle node until the window closed (or it exited).
-    let step_of = |r: u64| r.saturating_sub(base) as f64 / if n > 2 { 2.0 } else { 1.0 };
     let mut probe = crate::bench::Probe::new(pids.clone(), steps);
     let watch_until = Instant::now() + std::time::Duration::from_secs(600);
     while probe.window.is_none() && Instant::now() < watch_until {
         let Some(r) = read_syscalls(mid) else { break };
-        let k = step_of(r);
+        let k = r.saturating_sub(base) as f64 / reads_per_step(n / 2);
         // A node that is done (a zombie still has its counters) ends the watch.
         if k >= steps as f64 {
             break;
         }
-        // A node reads once from each neighbour per step.
-        let steps_of = |j: usize| {
-            let neighbours = usize::from(j > 0) + usize::from(j + 1 < n);
-            Some(read_syscalls(*pids.get(j)?)? as f64 / neighbours.max(1) as f64)
-        };
         probe.observe(k, &steps_of);
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
