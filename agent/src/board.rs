@@ -39,6 +39,10 @@ pub struct Board {
     steps: usize,
     frames: usize,
     faults: usize,
+    /// The regions' offsets, computed (with checked arithmetic) once at create or open.
+    layout: Layout,
+    /// The memfd of an anonymous board, held open so that others can open it by path.
+    anonymous: Option<std::fs::File>,
 }
 
 // Safety: the board is plain shared memory; after `create` every field that any process
@@ -56,11 +60,18 @@ pub enum BoardError {
     Truncated { path: String, len: usize, need: usize },
     #[error("run board {path} has layout version {found:016x}, this robot reads {expected:016x}: the orchestrator and the robots lay the board out differently")]
     OtherVersion { path: String, found: u64, expected: u64 },
+    #[error("run board {path}: header field `{key}` = {value} is out of range")]
+    BadHeader { path: String, key: &'static str, value: u64 },
+    #[error("run board {path}: a header of {n} robots, {steps} steps, {frames} frames and {faults} fault records does not fit in memory (a corrupt or foreign header)")]
+    Oversized { path: String, n: usize, steps: usize, frames: usize, faults: usize },
+    #[error("run board {path}: robot {agent}'s fault records {first}+{count} lie outside the board's {faults}")]
+    BadFaultRange { path: String, agent: usize, first: u64, count: u64, faults: u64 },
     #[error("the run board is for law id {theirs:016x}, this robot was told law `{mine}` (id {mine_id:016x}): the spawn line and the board disagree")]
     OtherLaw { mine: String, mine_id: u64, theirs: u64 },
 }
 
 /// Byte offsets of the regions, and the total size.
+#[derive(Debug, Clone, Copy)]
 struct Layout {
     slots: usize,
     replay: usize,
@@ -69,13 +80,17 @@ struct Layout {
     total: usize,
 }
 
-fn layout(n: usize, steps: usize, frames: usize, faults: usize) -> Layout {
+/// The regions' offsets for these counts, or `None` if any size overflows `usize` (a
+/// corrupt or foreign header: its counts must not wrap past the length check).
+fn checked_layout(n: usize, steps: usize, frames: usize, faults: usize) -> Option<Layout> {
+    let bytes = |count: usize, size: usize| count.checked_mul(size);
     let slots = std::mem::size_of::<Header>();
-    let replay = slots + n * std::mem::size_of::<Slot>();
-    let fault = replay + 2 * (steps + 1) * std::mem::size_of::<ReplayEntry>();
-    let records = fault + faults * std::mem::size_of::<FaultRecord>();
-    let total = records + n * frames * std::mem::size_of::<RecordEntry>();
-    Layout { slots, replay, faults: fault, records, total }
+    let replay = slots.checked_add(bytes(n, std::mem::size_of::<Slot>())?)?;
+    let fault =
+        replay.checked_add(bytes(steps.checked_add(1)?.checked_mul(2)?, std::mem::size_of::<ReplayEntry>())?)?;
+    let records = fault.checked_add(bytes(faults, std::mem::size_of::<FaultRecord>())?)?;
+    let total = records.checked_add(bytes(n.checked_mul(frames)?, std::mem::size_of::<RecordEntry>())?)?;
+    Some(Layout { slots, replay, faults: fault, records, total })
 }
 
 /// What the orchestrator fills the board with.
@@ -112,14 +127,48 @@ pub type FeedbackInit = crate::feedback::Settings;
 impl Board {
     /// Create (or replace) the board file and fill in everything but the live fields.
     pub fn create(path: &Path, init: &BoardInit) -> Result<Board, BoardError> {
-        let n = init.start.len();
-        let (steps, frames, faults) = (init.steps as usize, init.frames as usize, init.faults.len());
-        let total = layout(n, steps, frames, faults).total;
         let io = |source| BoardError::Io { path: path.display().to_string(), source };
         let file = OpenOptions::new().read(true).write(true).create(true).truncate(true).open(path).map_err(io)?;
+        Board::fill(file, path, init, false)
+    }
+
+    /// Create a board with no name in any file system: a memfd this process holds open,
+    /// which other processes open as `/proc/<pid>/fd/<fd>` (the returned path) while this
+    /// process lives. Its memory goes with the last process that maps it, however they
+    /// end, so no file of it can outlive a killed orchestrator.
+    pub fn create_anonymous(name: &str, init: &BoardInit) -> Result<(Board, std::path::PathBuf), BoardError> {
+        let io = |source: std::io::Error| BoardError::Io { path: format!("memfd {name}"), source };
+        let fd = rustix::fs::memfd_create(name, rustix::fs::MemfdFlags::CLOEXEC).map_err(|e| io(e.into()))?;
+        let path = std::path::PathBuf::from(format!(
+            "/proc/{}/fd/{}",
+            std::process::id(),
+            std::os::fd::AsRawFd::as_raw_fd(&fd)
+        ));
+        let board = Board::fill(std::fs::File::from(fd), &path, init, true)?;
+        Ok((board, path))
+    }
+
+    /// Whether the board has no name of its own ([`Board::create_anonymous`]).
+    pub fn is_anonymous(&self) -> bool {
+        self.anonymous.is_some()
+    }
+
+    fn fill(file: std::fs::File, path: &Path, init: &BoardInit, anonymous: bool) -> Result<Board, BoardError> {
+        let n = init.start.len();
+        let (steps, frames, faults) = (init.steps as usize, init.frames as usize, init.faults.len());
+        let l = checked_layout(n, steps, frames, faults).ok_or_else(|| BoardError::Oversized {
+            path: path.display().to_string(),
+            n,
+            steps,
+            frames,
+            faults,
+        })?;
+        let total = l.total;
+        let io = |source| BoardError::Io { path: path.display().to_string(), source };
         file.set_len(total as u64).map_err(io)?;
         let map = MmapRaw::map_raw(&file).map_err(io)?;
-        let board = Board { map, n, steps, frames, faults };
+        let anonymous = anonymous.then_some(file);
+        let board = Board { map, n, steps, frames, faults, layout: l, anonymous };
         let feedback = &init.feedback;
         // Safety: fresh zeroed mapping of the right size; nothing else maps it yet. These
         // are the only plain writes to the board; everything written later is atomic.
@@ -223,13 +272,40 @@ impl Board {
         // Safety: size and version checked; the header's plain fields were written before
         // any robot existed and are never written again.
         let h = unsafe { &*(map.as_ptr() as *const Header) };
-        let (n, steps, frames, faults) =
-            (h.n_agents as usize, h.steps as usize, h.frames as usize, h.fault_count as usize);
-        let need = layout(n, steps, frames, faults).total;
-        if map.len() < need {
-            return Err(BoardError::Truncated { path: name(), len: map.len(), need });
+        let count = |key: &'static str, v: u64| {
+            usize::try_from(v).map_err(|_| BoardError::BadHeader { path: name(), key, value: v })
+        };
+        let (n, steps, frames, faults) = (
+            count("n_agents", h.n_agents)?,
+            count("steps", h.steps)?,
+            count("frames", h.frames)?,
+            count("fault_count", h.fault_count)?,
+        );
+        let Some(l) = checked_layout(n, steps, frames, faults) else {
+            return Err(BoardError::Oversized { path: name(), n, steps, frames, faults });
+        };
+        if map.len() < l.total {
+            return Err(BoardError::Truncated { path: name(), len: map.len(), need: l.total });
         }
-        Ok(Board { map, n, steps, frames, faults })
+        if n < 2 {
+            return Err(BoardError::BadHeader { path: name(), key: "n_agents", value: h.n_agents });
+        }
+        let board = Board { map, n, steps, frames, faults, layout: l, anonymous: None };
+        // Each slot's fault range lies in the fault region (read by `faults_of`).
+        for j in 0..n {
+            let s = board.slot(j);
+            let end = s.fault_first.checked_add(s.fault_count);
+            if end.is_none_or(|e| e > h.fault_count) {
+                return Err(BoardError::BadFaultRange {
+                    path: name(),
+                    agent: j,
+                    first: s.fault_first,
+                    count: s.fault_count,
+                    faults: h.fault_count,
+                });
+            }
+        }
+        Ok(board)
     }
 
     /// Whether the run's law is `spec` (the one on this robot's spawn line).
@@ -259,27 +335,28 @@ impl Board {
 
     fn slot_ptr(&self, j: usize) -> *mut Slot {
         assert!(j < self.n, "slot {j} out of range ({} agents)", self.n);
-        let l = layout(self.n, self.steps, self.frames, self.faults);
+        let l = self.layout;
         // Safety: in bounds by the assert and the layout.
         unsafe { self.region::<Slot>(l.slots).add(j) }
     }
 
     fn replay_ptr(&self, side: usize) -> *mut ReplayEntry {
         assert!(side < 2);
-        let l = layout(self.n, self.steps, self.frames, self.faults);
+        let l = self.layout;
         // Safety: in bounds by the layout.
         unsafe { self.region::<ReplayEntry>(l.replay).add(side * (self.steps + 1)) }
     }
 
     fn fault_ptr(&self) -> *mut FaultRecord {
-        self.region(layout(self.n, self.steps, self.frames, self.faults).faults)
+        self.region(self.layout.faults)
     }
 
     /// Robot j's fault records.
     pub fn faults_of(&self, j: usize) -> Vec<FaultRecord> {
         let slot = self.slot(j);
         let (first, count) = (slot.fault_first as usize, slot.fault_count as usize);
-        assert!(first + count <= self.faults, "fault records of robot {j} out of range");
+        // Checked at open and create: `first + count <= faults`.
+        assert!(first.checked_add(count).is_some_and(|e| e <= self.faults), "fault records of robot {j} out of range");
         // Safety: in bounds by the assert; written once before spawning.
         unsafe { std::slice::from_raw_parts(self.fault_ptr().add(first), count).to_vec() }
     }
@@ -287,7 +364,7 @@ impl Board {
     /// Robot j's recorded positions, one per frame (shared: written by robot j only).
     fn records_of(&self, j: usize) -> &[RecordEntry] {
         let _ = self.slot(j);
-        let l = layout(self.n, self.steps, self.frames, self.faults);
+        let l = self.layout;
         // Safety: j < n (checked by `slot`); records are agent-major; atomics only.
         unsafe { std::slice::from_raw_parts(self.region::<RecordEntry>(l.records).add(j * self.frames), self.frames) }
     }
@@ -526,6 +603,45 @@ mod tests {
         }
         std::fs::write(&path, vec![0u8; bytes.len()]).unwrap_or_else(|e| panic!("{e}"));
         assert!(matches!(Board::open(&path), Err(BoardError::NotABoard { .. })));
+    }
+
+    #[test]
+    fn crafted_header_counts_are_refused_before_any_pointer_is_formed() {
+        let (_guard, path, bytes) = board_file("crafted");
+        let n_at = std::mem::offset_of!(Header, n_agents);
+        let steps_at = std::mem::offset_of!(Header, steps);
+        let frames_at = std::mem::offset_of!(Header, frames);
+        let faults_at = std::mem::offset_of!(Header, fault_count);
+        // Counts whose sizes overflow, and products that wrap to a small number (2^64 / 64
+        // slots of 64-byte multiples: n * frames * 24 wraps).
+        for (at, value) in [
+            (n_at, u64::MAX),
+            (steps_at, u64::MAX),
+            (frames_at, u64::MAX / 2),
+            (faults_at, u64::MAX / 3),
+            (frames_at, 1 << 62),
+            (n_at, 1 << 61),
+        ] {
+            patched(&path, &bytes, at, value);
+            match Board::open(&path) {
+                Err(e @ (BoardError::Oversized { .. } | BoardError::BadHeader { .. })) => {
+                    assert!(e.to_string().contains("run board"), "{e}")
+                }
+                Err(BoardError::Truncated { need, .. }) => assert!(need > bytes.len(), "{need}"),
+                other => panic!("header field at {at} = {value} was accepted: {:?}", other.err()),
+            }
+        }
+        // A slot whose fault range lies outside the fault region.
+        let slot0 = std::mem::size_of::<Header>();
+        patched(&path, &bytes, slot0 + std::mem::offset_of!(Slot, fault_first), u64::MAX);
+        let err = Board::open(&path).err().unwrap_or_else(|| panic!("a wrapping fault range was accepted"));
+        assert!(matches!(err, BoardError::BadFaultRange { agent: 0, .. }), "{err}");
+        // One robot is no chain.
+        patched(&path, &bytes, n_at, 1);
+        assert!(matches!(Board::open(&path), Err(BoardError::BadHeader { key: "n_agents", .. })));
+        // And the file unchanged opens.
+        std::fs::write(&path, &bytes).unwrap_or_else(|e| panic!("{e}"));
+        assert!(Board::open(&path).is_ok());
     }
 
     #[test]

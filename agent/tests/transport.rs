@@ -272,6 +272,66 @@ fn killed_orchestrator_domain_is_cleaned_as_stale_with_futex_events() {
     killed_orchestrator(EventMechanism::Futex);
 }
 
+/// The node directories (`<root>/nodes/<id>`) holding files of `domain`: named by node
+/// id, not by the domain, so `leftover_files` cannot see them once they are empty.
+fn node_dirs(domain: &Domain) -> Vec<PathBuf> {
+    let mut dirs: Vec<PathBuf> = domain
+        .leftover_files()
+        .iter()
+        .filter_map(|p| p.parent())
+        .filter(|d| d.parent().is_some_and(|p| p.ends_with("nodes")))
+        .map(Path::to_path_buf)
+        .collect();
+    dirs.sort();
+    dirs.dedup();
+    dirs
+}
+
+fn assert_gone(dirs: &[PathBuf]) {
+    let left: Vec<&PathBuf> = dirs.iter().filter(|d| d.exists()).collect();
+    assert!(left.is_empty(), "node directories remain: {left:#?}");
+}
+
+/// What an orchestrator killed in the middle of creating a service leaves: the service's
+/// dynamic config write-only and empty (iceoryx2 creates it so and fills it after), its
+/// creator's node dead. Opening such a service through iceoryx2 waits for its creation to
+/// finish, forever; the sweep must remove the domain without opening anything, and
+/// return (a thread bounds the wait, so a hang fails the test instead of wedging it).
+#[test]
+fn a_service_half_created_by_a_killed_creator_is_removed_without_waiting() {
+    let tag = unique_tag("halfsvc");
+    let domain = Domain::new(&tag).unwrap();
+    let mut cmd = child_command("orphan-owner", &domain);
+    cmd.stdout(Stdio::piped());
+    let children = Children::spawn(vec![cmd], Duration::from_secs(30));
+    let ready =
+        BufReader::new(children.take_stdout(0)).lines().map_while(Result::ok).any(|line| line.contains("READY"));
+    assert!(ready, "child did not get ready");
+    children.kill(0);
+    children.wait(0);
+    let _ = children.wait_all();
+    let dynamic: Vec<PathBuf> =
+        domain.leftover_files().into_iter().filter(|p| p.to_string_lossy().ends_with(".dynamic")).collect();
+    assert!(!dynamic.is_empty(), "the killed creator left no service: {:#?}", domain.leftover_files());
+    // Half-created: empty and write-only, as iceoryx2 leaves it before filling it in.
+    for d in &dynamic {
+        std::fs::write(d, b"").unwrap();
+        std::fs::set_permissions(d, std::os::unix::fs::PermissionsExt::from_mode(0o200)).unwrap();
+        assert_eq!(std::fs::metadata(d).unwrap().len(), 0);
+    }
+    let dirs = node_dirs(&domain);
+    assert!(!dirs.is_empty(), "the killed creator left no node directory");
+    let (tx, rx) = std::sync::mpsc::channel();
+    let sweep = tag.clone();
+    std::thread::spawn(move || {
+        let _ = tx.send(cleanup_stale_domains(&sweep).map_err(|e| e.to_string()));
+    });
+    let cleaned = rx.recv_timeout(Duration::from_secs(20)).expect("the stale sweep is wedged on the half-made service");
+    assert_eq!(cleaned, Ok(1));
+    assert_no_leftovers(&domain);
+    assert_gone(&dirs);
+}
+
 fn killed_orchestrator(events: EventMechanism) {
     let tag = unique_tag("orphan");
     let domain = Domain::with_events(&tag, events).unwrap();
@@ -290,8 +350,11 @@ fn killed_orchestrator(events: EventMechanism) {
     children.kill(0);
     children.wait(0);
     let _ = children.wait_all();
+    let dirs = node_dirs(&domain);
+    assert!(!dirs.is_empty(), "the killed owner left no node directory");
     assert_eq!(cleanup_stale_domains(&tag).unwrap(), 1);
     assert_no_leftovers(&domain);
+    assert_gone(&dirs);
     assert_eq!(cleanup_stale_domains(&tag).unwrap(), 0);
 }
 

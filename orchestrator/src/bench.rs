@@ -357,11 +357,7 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, opts: BenchOptions) -> Res
 /// contiguous slices per CPU or not at all, `None`: as the scenario's `runtime.pin` says
 /// (what `run` does). The board is where `run` puts it.
 fn run_runtime(setup: &Setup, robot_bin: &RobotBin, pin: Option<bool>) -> Result<RuntimeRun> {
-    let opts = LaunchOptions {
-        robot_bin: robot_bin.clone(),
-        board_dir: crate::runtime::BOARD_DIR.into(),
-        handle_interrupts: true,
-    };
+    let opts = LaunchOptions { robot_bin: robot_bin.clone(), board_dir: None, handle_interrupts: true };
     let cpu0 = own_cpu_secs();
     let mut swarm = Swarm::launch(setup, &opts).context("starting the robots")?;
     let startup_orchestrator_cpu_secs = own_cpu_secs() - cpu0;

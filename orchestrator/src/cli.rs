@@ -128,8 +128,9 @@ pub struct HostArgs {
     /// Tests only: pose as a host of another build.
     #[arg(long, hide = true)]
     pub pretend_build: Option<String>,
-    /// Directory for the run boards of the slices this host runs [default: /dev/shm, a
-    /// tmpfs: see `runtime::BOARD_DIR`]; each board is removed when its run ends.
+    /// Directory for named run boards of the slices this host runs (a tmpfs such as
+    /// /dev/shm; each is removed when its run ends) [default: anonymous boards, which no
+    /// file system shows and which go with their last process].
     #[arg(long, value_name = "DIR")]
     pub board_dir: Option<PathBuf>,
 }

@@ -87,7 +87,7 @@ fn base_steps(s: &Scenario) -> u64 {
 }
 
 fn options(bin: RobotBin, dir: &Path) -> LaunchOptions {
-    LaunchOptions { robot_bin: bin, board_dir: dir.to_path_buf(), handle_interrupts: false }
+    LaunchOptions { robot_bin: bin, board_dir: Some(dir.to_path_buf()), handle_interrupts: false }
 }
 
 /// No robot process, iceoryx2 file or board of the swarm is left.

@@ -96,7 +96,7 @@ pub fn run_multiprocess_with(
     handle_interrupts: bool,
     views: Views<'_>,
 ) -> Result<Executed> {
-    let opts = LaunchOptions { robot_bin, board_dir: crate::runtime::BOARD_DIR.into(), handle_interrupts };
+    let opts = LaunchOptions { robot_bin, board_dir: None, handle_interrupts };
     let mut swarm = Swarm::launch(setup, &opts).context("starting the robot processes")?;
     let startup = swarm.startup_secs();
     tracing::info!("{} robots connected in {startup:.3} s", setup.n_agents);

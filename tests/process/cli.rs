@@ -205,11 +205,11 @@ fn sigkill_of_the_orchestrator_leaves_no_process_no_shared_memory_and_no_board()
         let dir = scratch("sigkill").join("out");
         let (mut child, robots, tag) = start_long_run(&dir, "200");
         // Mid-run: every robot has completed some steps (read on the run board).
-        // The board is the run's, in /dev/shm (not in its output directory).
+        // The board is anonymous memory the orchestrator holds: no file anywhere.
         let board_dir = Path::new(wavechain::runtime::BOARD_DIR);
-        let boards = wavechain::runtime::board_files(board_dir, &tag);
-        assert_eq!(boards.len(), 1, "{boards:?}");
+        assert!(wavechain::runtime::board_files(board_dir, &tag).is_empty(), "a board file in /dev/shm");
         assert!(wavechain::runtime::board_files(&dir, "").is_empty(), "a board in the run directory");
+        let boards = vec![anonymous_board(child.id()).unwrap_or_else(|| panic!("the orchestrator holds no board"))];
         let until = Instant::now() + Duration::from_secs(120);
         loop {
             let board = wavechain_agent::board::Board::open(&boards[0]).unwrap_or_else(|e| panic!("{e}"));

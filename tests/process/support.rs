@@ -82,7 +82,11 @@ fn nanos() -> u128 {
 }
 
 pub fn options(dir: &std::path::Path) -> LaunchOptions {
-    LaunchOptions { robot_bin: RobotBin::Exe(wavechain_exe()), board_dir: dir.to_path_buf(), handle_interrupts: false }
+    LaunchOptions {
+        robot_bin: RobotBin::Exe(wavechain_exe()),
+        board_dir: Some(dir.to_path_buf()),
+        handle_interrupts: false,
+    }
 }
 
 /// Runs `f`; if it has not returned after `secs`, kills every process whose parent is
@@ -128,6 +132,18 @@ pub fn children_of(ppid: u32) -> Vec<u32> {
         }
     }
     out
+}
+
+/// The anonymous run board (a memfd, `wavechain_agent::board::Board::create_anonymous`)
+/// that process `pid` holds, as the path the robots open it by (`/proc/<pid>/fd/<n>`).
+pub fn anonymous_board(pid: u32) -> Option<PathBuf> {
+    let fds = std::fs::read_dir(format!("/proc/{pid}/fd")).ok()?;
+    fds.flatten().map(|e| e.path()).find(|p| {
+        std::fs::read_link(p).is_ok_and(|target| {
+            let t = target.to_string_lossy();
+            t.starts_with("/memfd:wc_") && t.contains(".board")
+        })
+    })
 }
 
 pub fn alive(pid: u32) -> bool {

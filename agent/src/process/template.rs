@@ -74,6 +74,13 @@ pub fn main(args: &[String], run_robot: impl Fn(&RobotArgs) -> i32) -> i32 {
             return 2;
         }
     };
+    // `fork` in a process of several threads copies only the calling one: a lock another
+    // thread held stays locked for ever in the child. Checked here, not assumed, so that
+    // this function is safe whoever calls it.
+    if let Err(why) = single_threaded() {
+        eprintln!("robot template: {why}; it must run alone in its process (the robot binary dispatches to it first)");
+        return 1;
+    }
     // An orchestrator that dies mid-launch ends the forking (SIGKILL: the template holds
     // nothing that needs cleaning up). Cleared in each child by fork itself.
     let _ = set_parent_process_death_signal(Some(Signal::KILL));
@@ -98,8 +105,8 @@ pub fn main(args: &[String], run_robot: impl Fn(&RobotArgs) -> i32) -> i32 {
     // Not locked across the forks: each child gets an unlocked, empty copy of stdout.
     let mut pids = std::io::stdout();
     for index in first.index..=last {
-        // SAFETY: the template is single-threaded (it started no thread: the robot binary
-        // dispatches to it before anything else), so the child may run any code.
+        // SAFETY: the process is single-threaded (checked by `single_threaded` above, and
+        // it starts no thread since), so the child may run any code.
         let pid = unsafe { libc::fork() };
         if pid == 0 {
             // The child: robot `index`. Its command line is the template's, so `ps` and
@@ -135,6 +142,17 @@ pub fn main(args: &[String], run_robot: impl Fn(&RobotArgs) -> i32) -> i32 {
     }
     // Exiting closes the gate's last write end: the robots start.
     0
+}
+
+/// `Ok` if this process has exactly one thread (`/proc/self/task` lists one entry).
+fn single_threaded() -> Result<(), String> {
+    match std::fs::read_dir("/proc/self/task") {
+        Ok(tasks) => match tasks.count() {
+            1 => Ok(()),
+            k => Err(format!("the process has {k} threads")),
+        },
+        Err(e) => Err(format!("cannot count the process's threads (/proc/self/task: {e})")),
+    }
 }
 
 /// Block until the template has exited, and with it re-parented its robots.
@@ -201,5 +219,23 @@ mod tests {
         // The last robot before the first.
         let args: Vec<String> = std::iter::once("3".to_string()).chain(robot(5)).collect();
         assert_eq!(main(&args, run), 2);
+    }
+
+    #[test]
+    fn a_process_of_several_threads_is_refused_before_forking() {
+        // A thread of our own, so the process has several whatever the test harness does.
+        let (tx, rx) = std::sync::mpsc::channel::<()>();
+        let other = std::thread::spawn(move || rx.recv());
+        assert!(single_threaded().is_err(), "the process should have several threads now");
+        let run = |_: &RobotArgs| panic!("no robot may run");
+        let args: Vec<String> = std::iter::once("4".to_string())
+            .chain(
+                RobotArgs { board: "/b".into(), index: 3, domain: "d".into(), law: crate::law::LawSpec::reference() }
+                    .to_args(),
+            )
+            .collect();
+        assert_eq!(main(&args, run), 1);
+        drop(tx);
+        let _ = other.join();
     }
 }

@@ -1,6 +1,6 @@
-//! Looks at the file system and process limits. Removal goes through iceoryx2, with one
-//! exception: the monitor of a node that died before writing its details
-//! ([`remove_dead_node_monitor`]), which iceoryx2 0.10 cannot find.
+//! Looks at the file system and process limits: the files of a domain (by prefix), the
+//! descriptors of this process, and the monitor of a node that died before writing its
+//! details ([`remove_dead_node_monitor`]), which iceoryx2 0.10 cannot find.
 
 use std::collections::BTreeSet;
 use std::os::fd::BorrowedFd;
@@ -46,6 +46,11 @@ fn all_matching(keep: &mut dyn FnMut(&str) -> bool) -> Vec<PathBuf> {
     walk(Path::new(SHM_DIR), 0, keep, &mut out);
     walk(&iceoryx2_root(), 3, keep, &mut out);
     out
+}
+
+/// Whether `dir` is a node's directory under iceoryx2's root (`<root>/nodes/<id>`).
+pub(super) fn is_node_dir(dir: &Path) -> bool {
+    dir.parent().is_some_and(|p| p == iceoryx2_root().join("nodes"))
 }
 
 /// Files in /dev/shm and under iceoryx2's root whose name starts with `prefix`.

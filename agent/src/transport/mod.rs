@@ -150,6 +150,7 @@ macro_rules! ipc_service_with_event {
     };
 }
 
+mod cleanup;
 mod error;
 mod fs;
 mod futex;
@@ -163,12 +164,12 @@ use std::sync::Once;
 use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
-use iceoryx2::node::{Node, NodeState, NodeView};
-use iceoryx2::prelude::{CallbackProgression, LogLevel, MessagingPattern};
-use iceoryx2::service::Service;
+use iceoryx2::prelude::LogLevel;
 
 use crate::message::AgentState;
 
+use cleanup::remove_domain_if_unused;
+pub use cleanup::{cleanup_dead_nodes, cleanup_stale_domains, remove_domain_if_last};
 pub use error::TransportError;
 pub(crate) use futex::timeout as futex_timeout;
 use iox::{ChainBackend, IoxChain, IoxPort, PortBackend, WaitError, Waited};
@@ -724,214 +725,6 @@ impl Port {
             WaitError::Other(detail) => TransportError::Wait { agent: Some(self.agent), detail },
         }
     }
-}
-
-// ---------------------------------------------------------------------------------------
-// Cleanup
-// ---------------------------------------------------------------------------------------
-
-/// Removes what dead processes of this domain left: iceoryx2's dead-node cleanup (their
-/// ports, connections, node files, and services whose last user they were), for this
-/// domain only. Reap dead children first (`waitpid`): iceoryx2 sees a process as dead
-/// once its node's lock file is unlocked. Returns the number of dead nodes cleaned up.
-pub fn cleanup_dead_nodes(domain: &Domain) -> Result<usize, TransportError> {
-    match domain.events {
-        EventMechanism::UnixDatagram | EventMechanism::Futex => cleanup_dead_nodes_as::<Svc>(domain),
-        EventMechanism::Semaphore => cleanup_dead_nodes_as::<SemaphoreService>(domain),
-    }
-}
-
-fn cleanup_dead_nodes_as<S: Service>(domain: &Domain) -> Result<usize, TransportError> {
-    use iceoryx2::node::NodeCleanupFailure;
-    // iceoryx2 guards its cleanup with one *process-wide* flag: a second thread cleaning
-    // up at the same time (any node, any domain) fails with
-    // AnotherInstanceIsCleaningUpTheNode. Serialise this process's cleanups.
-    static CLEANUP: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    let _guard = CLEANUP.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-    let mut cleaned = 0;
-    let mut failures = Vec::new();
-    Node::<S>::list(&domain.config, |state| {
-        if let NodeState::Dead(view) = state {
-            if view.details().is_none() {
-                // A node that died while being created, before it wrote its details:
-                // iceoryx2 0.10 then cleans up under its *global* config (default prefix
-                // and root), misses this domain's files and leaves the node's monitor
-                // behind for good. Its monitor says dead (no process holds its lock), so
-                // nothing uses those files: remove them by name.
-                match fs::remove_dead_node_monitor(&domain.prefix, view.id().value()) {
-                    Ok(0) => {}
-                    Ok(_) => cleaned += 1,
-                    Err(e) => failures.push(e.to_string()),
-                }
-                return CallbackProgression::Continue;
-            }
-            match view.try_remove_stale_resources() {
-                Ok(()) => cleaned += 1,
-                // another process is doing it, or has done it
-                Err(NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode)
-                | Err(NodeCleanupFailure::ResourcesAlreadyCleanedUp) => {}
-                Err(e) => failures.push(format!("{e:?}")),
-            }
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| TransportError::Cleanup { domain: domain.tag.clone(), detail: format!("listing nodes: {e:?}") })?;
-    if cleaned == 0 && !failures.is_empty() {
-        return Err(TransportError::Cleanup { domain: domain.tag.clone(), detail: failures.join(", ") });
-    }
-    Ok(cleaned)
-}
-
-/// Cleans up the domains of earlier runs whose tag starts with `tag_prefix` and that no
-/// live process uses any more: a domain is stale when none of its iceoryx2 nodes is alive
-/// (iceoryx2 tracks liveness with a lock file per node, which dies with its process, so a
-/// reused pid cannot fool it). Its dead nodes are cleaned up, then any service left
-/// without users is removed through iceoryx2, then the domain's management segment.
-/// Returns the number of domains cleaned. Domains with a live node (a run in progress,
-/// or robots that outlived a killed orchestrator) are never touched.
-pub fn cleanup_stale_domains(tag_prefix: &str) -> Result<usize, TransportError> {
-    let mut cleaned = 0;
-    for tag in fs::domain_tags(tag_prefix) {
-        if clean_unused_domain(&tag)? {
-            cleaned += 1;
-        }
-    }
-    Ok(cleaned)
-}
-
-/// For the last process out of a domain whose owner died (an orphaned robot, after
-/// dropping its [`Port`]): if no node of the domain is alive any more, clean it up as
-/// [`cleanup_stale_domains`] does, retrying (bounded by `within`) while files of nodes
-/// that are just leaving remain. Returns whether the domain is gone (its last files
-/// removed); `Ok(false)` when a live node remains: that process will do it.
-pub fn remove_domain_if_last(domain: &Domain, within: Duration) -> Result<bool, TransportError> {
-    // One pass normally does it; a second one only if the first left files (a node that
-    // was just leaving). No directory walks in a loop: a chain of robots leaving at once
-    // would contend on the directories' locks.
-    let until = Instant::now() + within;
-    for _ in 0..2 {
-        if !clean_unused_domain(&domain.tag)? {
-            return Ok(false);
-        }
-        if domain.leftover_files().is_empty() || Instant::now() >= until {
-            return Ok(true);
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    Ok(true)
-}
-
-/// Cleans up domain `tag` if none of its nodes is alive: its dead nodes, then any service
-/// left without users (through iceoryx2), then the domain's management segment. Returns
-/// false (and touches nothing) if a node is alive.
-fn clean_unused_domain(tag: &str) -> Result<bool, TransportError> {
-    let Ok(probe) = Domain::new(tag) else {
-        return Ok(false);
-    };
-    let mut alive = 0usize;
-    let mut dead = 0usize;
-    let _ = Node::<Svc>::list(&probe.config, |state| {
-        match state {
-            NodeState::Alive(_) => {
-                alive += 1;
-                return CallbackProgression::Stop;
-            }
-            NodeState::Dead(_) => dead += 1,
-            _ => {}
-        }
-        CallbackProgression::Continue
-    });
-    if alive > 0 {
-        return Ok(false);
-    }
-    let services = list_services(&probe);
-    let events = if services.iter().any(|(name, _)| names::is_semaphore_service(name)) {
-        EventMechanism::Semaphore
-    } else {
-        EventMechanism::UnixDatagram
-    };
-    let domain = Domain::with_events(tag, events)?;
-    if dead > 0 {
-        cleanup_dead_nodes(&domain)?;
-    }
-    match events {
-        EventMechanism::UnixDatagram | EventMechanism::Futex => remove_orphan_services::<Svc>(&domain)?,
-        EventMechanism::Semaphore => remove_orphan_services::<SemaphoreService>(&domain)?,
-    }
-    remove_domain_if_unused(&domain);
-    Ok(true)
-}
-
-/// Removes the domain's global management segment (`/dev/shm/<prefix><hash>_node.<version>.global_mgmt`,
-/// a persistent node-id counter that iceoryx2 creates with the first node of a domain and
-/// never removes by itself) once the domain has no node at all.
-///
-/// Uses iceoryx2's own (doc-hidden) removal function; a process that creates a node in the
-/// domain afterwards simply creates the segment again. Then removes every file of the
-/// domain still left (with no node, nothing uses them).
-fn remove_domain_if_unused(domain: &Domain) {
-    let mut nodes = 0usize;
-    if Node::<Svc>::list(&domain.config, |_| {
-        nodes += 1;
-        CallbackProgression::Continue
-    })
-    .is_err()
-    {
-        return;
-    }
-    if nodes == 0 {
-        // SAFETY: no node of this domain exists, so no process uses the segment (a process
-        // uses it only while creating a node).
-        let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Svc>(&domain.config) };
-        // Whatever iceoryx2's cleanup missed. An orchestrator killed while it creates the
-        // services (its robots already running) dies in the middle of one of them;
-        // iceoryx2's cleanup of its node then stops at that service and leaves the
-        // storage of its ports on the others (the ready listener's `.event_mgmt`). With no
-        // node left no process uses any file of the domain, and the prefix is the
-        // domain's own. Errors: NotFound is another process's cleanup getting there first;
-        // anything else would leave a file that the next launch's stale-domain cleanup
-        // tries again.
-        for path in fs::files_with_prefix(&domain.prefix) {
-            let _ = std::fs::remove_file(path);
-        }
-    }
-}
-
-fn list_services(domain: &Domain) -> Vec<(String, MessagingPattern)> {
-    use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as Static;
-    let mut services = Vec::new();
-    let _ = Svc::list(&domain.config, |details| {
-        let pattern = match details.static_details.messaging_pattern() {
-            Static::PublishSubscribe(_) => MessagingPattern::PublishSubscribe,
-            Static::Event(_) => MessagingPattern::Event,
-            Static::RequestResponse(_) => MessagingPattern::RequestResponse,
-            Static::Blackboard(_) => MessagingPattern::Blackboard,
-            #[allow(unreachable_patterns)]
-            _ => return CallbackProgression::Continue,
-        };
-        services.push((details.static_details.name().to_string(), pattern));
-        CallbackProgression::Continue
-    });
-    services
-}
-
-/// Services of a domain without a live node (e.g. the orchestrator died while creating
-/// them). Only called for domains without any live node.
-fn remove_orphan_services<S: Service>(domain: &Domain) -> Result<(), TransportError> {
-    let orphans = list_services(domain);
-    if orphans.is_empty() {
-        return Ok(());
-    }
-    let node = iox::create_node::<S>(domain, "wc-cleanup", None)?;
-    for (name, pattern) in orphans {
-        let Ok(name) = iceoryx2::prelude::ServiceName::new(&name) else {
-            continue;
-        };
-        // SAFETY: no live node exists in this domain, so no process uses the service.
-        let _ = unsafe { node.force_remove_service(&name, pattern) };
-    }
-    drop(node);
-    Ok(())
 }
 
 /// Crash simulation for the tests of the stale-domain cleanup (not for production use).

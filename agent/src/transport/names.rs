@@ -26,10 +26,6 @@ fn event_mark(events: EventMechanism) -> &'static str {
     }
 }
 
-pub(super) fn is_semaphore_service(name: &str) -> bool {
-    name.contains(SEMAPHORE_MARK)
-}
-
 pub(super) fn ready_service(events: EventMechanism) -> String {
     format!("wc/ready{}", event_mark(events))
 }

@@ -26,7 +26,7 @@ pub struct DaemonOptions {
     pub name: Option<String>,
     /// Tests only: answer as a host of this build fingerprint.
     pub pretend_build: Option<String>,
-    /// Where slices' run boards go [default: `runtime::BOARD_DIR`].
+    /// Where slices' run boards go [default: anonymous boards, see `runtime::LaunchOptions`].
     pub board_dir: Option<std::path::PathBuf>,
 }
 
@@ -74,7 +74,7 @@ pub struct Daemon {
     server: Server,
     _token: zenoh::liveliness::LivelinessToken,
     run: Option<Hosted>,
-    board_dir: std::path::PathBuf,
+    board_dir: Option<std::path::PathBuf>,
 }
 
 fn error(kind: ErrorKind, message: impl Into<String>) -> Reply {
@@ -90,7 +90,7 @@ impl Daemon {
         let token = alive::declare(&session, &keys::host_alive(&name))?;
         let server = Server::new(&session, &name)?;
         let build = opts.pretend_build.clone().unwrap_or_else(build_fingerprint);
-        let board_dir = opts.board_dir.clone().unwrap_or_else(|| crate::runtime::BOARD_DIR.into());
+        let board_dir = opts.board_dir.clone();
         Ok(Daemon {
             session,
             name,
@@ -180,7 +180,7 @@ impl Daemon {
                     Ok(w) => w,
                     Err(reply) => return reply,
                 };
-                match SliceRun::start(&self.session, &a, setup, &self.board_dir) {
+                match SliceRun::start(&self.session, &a, setup, self.board_dir.as_deref()) {
                     Ok(slice) => {
                         let reply = Reply::Ready {
                             run: a.run.clone(),

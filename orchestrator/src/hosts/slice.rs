@@ -31,12 +31,20 @@ pub struct SliceRun {
 }
 
 impl SliceRun {
-    /// Launches the slice's robots (board under `board_dir`) and its relays; returns once
+    /// Launches the slice's robots (board under `board_dir`, or anonymous) and its relays; returns once
     /// every robot and relay is connected on the host. Step 0 is not released.
-    pub fn start(session: &Session, a: &Assignment, setup: Setup, board_dir: &Path) -> Result<SliceRun, String> {
+    pub fn start(
+        session: &Session,
+        a: &Assignment,
+        setup: Setup,
+        board_dir: Option<&Path>,
+    ) -> Result<SliceRun, String> {
         let t0 = Instant::now();
-        let opts =
-            LaunchOptions { robot_bin: RobotBin::SelfExe, board_dir: board_dir.to_path_buf(), handle_interrupts: true };
+        let opts = LaunchOptions {
+            robot_bin: RobotBin::SelfExe,
+            board_dir: board_dir.map(Path::to_path_buf),
+            handle_interrupts: true,
+        };
         let launch = SliceLaunch { first: a.slice.first, last: a.slice.last, run_id: SliceLaunch::run_id_of(&a.run) };
         let swarm =
             Swarm::launch_slice(&setup, &opts, Some(launch)).map_err(|e| format!("starting {}: {e}", a.slice))?;

@@ -58,18 +58,21 @@ impl Swarm {
     ) -> Result<Swarm, RuntimeError> {
         let t0 = Instant::now();
         signals::install_handlers(opts.handle_interrupts);
-        // Resources of earlier runs whose orchestrator died (e.g. SIGKILL).
+        // Resources of earlier runs whose orchestrator died (e.g. SIGKILL): never waits.
         match cleanup_stale_domains(TAG_BASE) {
             Ok(0) => {}
             Ok(k) => tracing::info!("cleaned up {k} stale run domain(s)"),
             Err(e) => tracing::warn!("stale domain cleanup: {e}"),
         }
+        for dir in std::iter::once(Path::new(super::BOARD_DIR)).chain(opts.board_dir.as_deref()) {
+            match remove_stale_boards(dir) {
+                0 => {}
+                k => tracing::info!("removed {k} stale run board(s) in {}", dir.display()),
+            }
+        }
         let n = setup.n_agents;
         let rt = &setup.scenario.runtime;
         let domain = Domain::new(&Domain::unique_tag(TAG_BASE))?;
-        std::fs::create_dir_all(&opts.board_dir)
-            .map_err(|source| BoardError::Io { path: opts.board_dir.display().to_string(), source })?;
-        let board_path = super::board_path(&opts.board_dir, domain.tag());
         let replay: [Vec<Kinematics>; 2] =
             [End::Left, End::Right].map(|end| setup.replay(&setup.plan, 0, end, 0..=setup.steps));
         let start: Vec<Kinematics> = (0..n)
@@ -81,48 +84,53 @@ impl Swarm {
             .collect();
         let run_id = slice.map_or_else(|| run_id_of(domain.tag()), |s| s.run_id);
         let local = slice.map_or(0..n, |s| s.first..s.last + 1);
-        let board = Board::create(
-            &board_path,
-            &BoardInit {
-                run_id,
-                steps: setup.steps,
-                record_stride: setup.record_stride,
-                frames: setup.recorded_steps().len() as u64,
-                dt_secs: setup.dt_secs,
-                gain: setup.gain,
-                windows: setup.windows,
-                wait_slice_ms: WAIT_SLICE_MS,
-                start: &start,
-                forcing: &setup.forcing,
-                targets: &setup.targets,
-                replay: [&replay[0], &replay[1]],
-                faults: &crate::faults::records(&setup.scenario),
-                paced_ns_per_step: paced_ns_per_step(setup),
-                legs: &setup
-                    .legs
-                    .iter()
-                    .map(|l| {
-                        let params =
-                            (0..n).map(|j| LegParams { forcing: l.forcing[j], target: l.targets[j] }).collect();
-                        (l.handover_step, params)
-                    })
-                    .collect::<Vec<_>>(),
-                feedback: FeedbackInit {
-                    from_step: setup.post.from_step,
-                    damping_weight: setup.post.damping_weight,
-                    absorbing: setup.post.absorbing,
-                    c_over_h: setup.post.c_over_h,
-                    absorb_offset: setup.post.absorb_offset,
-                },
-                on_neighbor_loss: match setup.scenario.on_neighbor_loss {
-                    NeighborLoss::Hold => loss::HOLD,
-                    NeighborLoss::Bridge => loss::BRIDGE,
-                    NeighborLoss::Abort => loss::ABORT,
-                },
-                bridge_forcing: &wavechain_agent::law::bridge_forcings(setup.gain, &setup.targets),
-                law_id: setup.law.id(),
+        let init = BoardInit {
+            run_id,
+            steps: setup.steps,
+            record_stride: setup.record_stride,
+            frames: setup.recorded_steps().len() as u64,
+            dt_secs: setup.dt_secs,
+            gain: setup.gain,
+            windows: setup.windows,
+            wait_slice_ms: WAIT_SLICE_MS,
+            start: &start,
+            forcing: &setup.forcing,
+            targets: &setup.targets,
+            replay: [&replay[0], &replay[1]],
+            faults: &crate::faults::records(&setup.scenario),
+            paced_ns_per_step: paced_ns_per_step(setup),
+            legs: &setup
+                .legs
+                .iter()
+                .map(|l| {
+                    let params = (0..n).map(|j| LegParams { forcing: l.forcing[j], target: l.targets[j] }).collect();
+                    (l.handover_step, params)
+                })
+                .collect::<Vec<_>>(),
+            feedback: FeedbackInit {
+                from_step: setup.post.from_step,
+                damping_weight: setup.post.damping_weight,
+                absorbing: setup.post.absorbing,
+                c_over_h: setup.post.c_over_h,
+                absorb_offset: setup.post.absorb_offset,
             },
-        )?;
+            on_neighbor_loss: match setup.scenario.on_neighbor_loss {
+                NeighborLoss::Hold => loss::HOLD,
+                NeighborLoss::Bridge => loss::BRIDGE,
+                NeighborLoss::Abort => loss::ABORT,
+            },
+            bridge_forcing: &wavechain_agent::law::bridge_forcings(setup.gain, &setup.targets),
+            law_id: setup.law.id(),
+        };
+        let (board, board_path) = match &opts.board_dir {
+            None => Board::create_anonymous(&format!("wc_{}.board", domain.tag()), &init)?,
+            Some(dir) => {
+                std::fs::create_dir_all(dir)
+                    .map_err(|source| BoardError::Io { path: dir.display().to_string(), source })?;
+                let path = super::board_path(dir, domain.tag());
+                (Board::create(&path, &init)?, path)
+            }
+        };
         let mut swarm = Swarm {
             n,
             local: local.clone(),
@@ -203,6 +211,9 @@ impl Swarm {
             match services.wait_ready_among(self.local.clone(), Duration::from_millis(50)) {
                 Ok(()) => return Ok(()),
                 Err(TransportError::NotReady { missing, n_agents }) => {
+                    if let Some(signal) = signals::interrupted() {
+                        return Err(RuntimeError::Interrupted { signal, step: 0 });
+                    }
                     self.reap();
                     if let Some((i, c)) = self.children.iter().enumerate().find(|(_, c)| c.exit.is_some()) {
                         let agent = self.local.start + i;
@@ -278,7 +289,9 @@ impl Swarm {
                 }
             }
         }
-        let _ = std::fs::remove_file(&self.board_path);
+        if !self.board.is_anonymous() {
+            let _ = std::fs::remove_file(&self.board_path);
+        }
         tracing::info!("run resources released {:.3} s after stop", t0.elapsed().as_secs_f64());
     }
 }
@@ -287,6 +300,37 @@ impl Drop for Swarm {
     fn drop(&mut self) {
         self.shutdown();
     }
+}
+
+/// Removes the run boards in `dir` (`wc_<TAG_BASE><pid>-...board`) whose orchestrator
+/// (the pid in the tag) is gone: a board is made before any robot or node of its run, so
+/// the domain's node liveness cannot speak for it, and the creator's pid is all that
+/// marks it as in use. Robots of such a run that are still leaving keep their mapping; the
+/// last of them finds the file gone, which is what it was about to do. A pid reused by
+/// another live process keeps its dead run's board (a leak, not a block: every run has its
+/// own tag). Returns how many it removed.
+pub fn remove_stale_boards(dir: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(pid) = name.to_str().and_then(board_creator) else {
+            continue;
+        };
+        if !wavechain_agent::procstat::alive(pid) && std::fs::remove_file(entry.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
+/// The creator's pid of a run board's file name (`wc_wcrun-<pid>-<seq>-<hex>.board`).
+fn board_creator(file_name: &str) -> Option<u64> {
+    let tag = file_name.strip_prefix("wc_")?.strip_suffix(".board")?;
+    let pid = tag.strip_prefix(TAG_BASE)?.split('-').next()?;
+    pid.parse().ok().filter(|&p| p > 0)
 }
 
 /// Wall-clock nanoseconds per step in paced mode (0: lockstep).
@@ -352,5 +396,35 @@ fn ask_protocol(exe: &Path, hidden: Option<&str>) -> Result<String, String> {
         }
         Ok(None) => Err("no answer to `--protocol` within 5 s".into()),
         Err(e) => Err(e.to_string()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_board_is_stale_only_once_its_creator_is_gone() {
+        assert_eq!(board_creator("wc_wcrun-4242-3-1f2e.board"), Some(4242));
+        assert_eq!(board_creator("wc_wcrun-4242-3-1f2e_x.event"), None);
+        assert_eq!(board_creator("wc_other-4242-3.board"), None);
+        assert_eq!(board_creator("wc_wcrun-0-1-2.board"), None);
+        let dir = std::env::temp_dir().join(format!("wc-stale-boards-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+        // A process that has come and gone (reaped): its pid is free.
+        let mut gone = Command::new("true").spawn().unwrap_or_else(|e| panic!("{e}"));
+        let dead = gone.id();
+        let _ = gone.wait();
+        let live = std::process::id();
+        let dead_board = crate::runtime::board_path(&dir, &format!("{TAG_BASE}{dead}-0-ab"));
+        let live_board = crate::runtime::board_path(&dir, &format!("{TAG_BASE}{live}-0-ab"));
+        let other = dir.join("wc_notarun.board");
+        for p in [&dead_board, &live_board, &other] {
+            std::fs::write(p, b"x").unwrap_or_else(|e| panic!("{e}"));
+        }
+        assert_eq!(remove_stale_boards(&dir), 1);
+        assert!(!dead_board.exists(), "the dead run's board is left");
+        assert!(live_board.exists() && other.exists(), "a live run's board or a foreign file was removed");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

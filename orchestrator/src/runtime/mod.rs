@@ -69,10 +69,11 @@ pub enum RobotBin {
     Mixed { dir: PathBuf, at: Vec<usize> },
 }
 
-/// Where a run's board lives: tmpfs. Every robot writes the board every step; in a
-/// disk-backed file the kernel's writeback write-protects those pages, and a robot's next
-/// write can then block in the filesystem (state D) past the step deadline under heavy
-/// IO: a 2000-robot run on this machine stopped so with the board in its run directory.
+/// Where a named run board goes by default: tmpfs. Every robot writes the board every
+/// step; in a disk-backed file the kernel's writeback write-protects those pages, and a
+/// robot's next write can then block in the filesystem (state D) past the step deadline
+/// under heavy IO. (A run's board is anonymous unless a directory is asked for: see
+/// [`LaunchOptions::board_dir`].)
 pub const BOARD_DIR: &str = "/dev/shm";
 
 /// The board file of the run tagged `tag` in `dir` (`wc_<tag>.board`: under `/dev/shm`
@@ -84,9 +85,13 @@ pub fn board_path(dir: &Path, tag: &str) -> PathBuf {
 #[derive(Debug, Clone)]
 pub struct LaunchOptions {
     pub robot_bin: RobotBin,
-    /// Directory for the run board: [`BOARD_DIR`] but in tests that keep it in their
-    /// scratch directory.
-    pub board_dir: PathBuf,
+    /// `None` (what runs use): the board is anonymous memory
+    /// ([`Board::create_anonymous`]) that the robots open through this process's
+    /// `/proc/<pid>/fd/`, so it has no file to leave behind whenever the orchestrator
+    /// dies. `Some(dir)`: a named board file in `dir` (tests and `conform` that look at
+    /// it, `wavechain host --board-dir`), removed at the end of the run, or by the next
+    /// launch's sweep if its orchestrator was killed.
+    pub board_dir: Option<PathBuf>,
     /// Install SIGINT/SIGTERM handlers that stop the run (the CLI does; tests need not).
     pub handle_interrupts: bool,
 }
