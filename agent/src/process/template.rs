@@ -84,7 +84,6 @@ pub fn main(args: &[String], run_robot: impl Fn(&RobotArgs) -> i32) -> i32 {
     // An orchestrator that dies mid-launch ends the forking (SIGKILL: the template holds
     // nothing that needs cleaning up). Cleared in each child by fork itself.
     let _ = set_parent_process_death_signal(Some(Signal::KILL));
-    let orchestrator = getppid();
     // The children compare their parent with this, not with their first `getppid`: a
     // child that first runs after the template is gone would read the orchestrator's pid.
     let template = rustix::process::getpid();
@@ -122,7 +121,7 @@ pub fn main(args: &[String], run_robot: impl Fn(&RobotArgs) -> i32) -> i32 {
             drop(devnull);
             wait_for_template(template, &gate_read);
             drop(gate_read);
-            wait_for_reparent(orchestrator);
+            wait_for_reparent(template);
             let code = run_robot(&RobotArgs { index, ..first.clone() });
             // Flush what the robot wrote and leave without running the template's
             // exit-time destructors twice.
@@ -193,12 +192,14 @@ fn wait_for_template(template: Pid, gate: &OwnedFd) {
     }
 }
 
-/// After [`wait_for_template`], until this robot's parent is the orchestrator: at once
-/// with a pidfd, within microseconds with the gate; bounded in either case (a robot
-/// whose orchestrator is gone runs on and finds itself orphaned).
-fn wait_for_reparent(orchestrator: Option<Pid>) {
+/// After [`wait_for_template`], until this robot is re-parented: at once with a pidfd,
+/// within microseconds with the gate; bounded in either case. Re-parented means its
+/// parent is no longer the template: the orchestrator (the subreaper), or, when the
+/// orchestrator is gone too, whoever adopts orphans, in which case the robot runs on at
+/// once and finds itself orphaned.
+fn wait_for_reparent(template: Pid) {
     let until = Instant::now() + REPARENT_WITHIN;
-    while getppid() != orchestrator && Instant::now() < until {
+    while getppid() == Some(template) && Instant::now() < until {
         std::thread::sleep(Duration::from_millis(1));
     }
 }
