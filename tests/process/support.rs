@@ -124,10 +124,8 @@ pub fn children_of(ppid: u32) -> Vec<u32> {
     let Ok(rd) = std::fs::read_dir("/proc") else { return out };
     for e in rd.flatten() {
         let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else { continue };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else { continue };
-        let Some((_, rest)) = stat.rsplit_once(')') else { continue };
-        let fields: Vec<&str> = rest.split_whitespace().collect();
-        if fields.get(1).and_then(|p| p.parse::<u32>().ok()) == Some(ppid) {
+        let Some(stat) = wavechain_agent::procstat::Stat::read(u64::from(pid)) else { continue };
+        if stat.field(4) == Some(u64::from(ppid)) {
             out.push(pid);
         }
     }
@@ -147,10 +145,7 @@ pub fn anonymous_board(pid: u32) -> Option<PathBuf> {
 }
 
 pub fn alive(pid: u32) -> bool {
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        Ok(stat) => !stat.rsplit_once(')').is_some_and(|(_, r)| r.trim_start().starts_with('Z')),
-        Err(_) => false,
-    }
+    wavechain_agent::procstat::alive(u64::from(pid))
 }
 
 /// Waits up to `secs` for every pid to be gone.

@@ -40,11 +40,8 @@ impl Counters {
     /// thread group leader; `/proc/TID` of another thread gives that thread's): a robot
     /// has one thread, and the orchestrator supervises on its main thread.
     pub fn of_pid(pid: u32) -> Option<Counters> {
-        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-        // "pid (comm) S ppid ...": comm may hold spaces; fields after ')' start at 3.
-        let rest = stat.rsplit_once(')')?.1;
-        let f: Vec<&str> = rest.split_whitespace().collect();
-        let field = |n: usize| f.get(n - 3).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+        let stat = wavechain_agent::procstat::Stat::read(u64::from(pid))?;
+        let field = |n: usize| stat.field(n).unwrap_or(0);
         let schedstat = std::fs::read_to_string(format!("/proc/{pid}/schedstat")).ok()?;
         let mut s = schedstat.split_whitespace().map(|v| v.parse::<u64>().unwrap_or(0));
         let (cpu_ns, runqueue_ns) = (s.next().unwrap_or(0), s.next().unwrap_or(0));

@@ -24,6 +24,9 @@ fn read_pids(out: ChildStdout, count: usize, until: Instant, got: &mut dyn FnMut
         if left.is_zero() {
             return Err("no pids within the start-up deadline".into());
         }
+        if let Some(signal) = crate::signals::interrupted() {
+            return Err(format!("interrupted by signal {signal}"));
+        }
         let mut fds = [PollFd::new(&out, PollFlags::IN)];
         let timeout = Timespec::try_from(left.min(Duration::from_millis(500))).ok();
         match poll(&mut fds, timeout.as_ref()) {
