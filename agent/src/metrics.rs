@@ -45,13 +45,12 @@ impl Windows {
 }
 
 /// Max and sum of squares over the samples of one window, kept as squares: a sample is
-/// the squared error `q = |z - p|^2`, so no square root is taken per agent and step (with
-/// the per-window tests, a tenth to a fifth of the simulator's stepping at N = 100 on the
-/// 2026-12-21 host). The
-/// window's max is `sqrt(max q)` ([`ErrorAcc::max`]): the same bits as the max over the
-/// norms, since the root is monotone and correctly rounded (as for [`PeakSq`]). The sum of
-/// squares is the sum of the `q` themselves, one rounding fewer than squaring the rounded
-/// norm (until revision 9 of the board it was `sum sqrt(q)^2`: the last bits differ).
+/// the squared error `q = |z - p|^2`, so no square root is taken per agent and step (a
+/// root per agent and step is a visible share of the simulator's stepping inside the
+/// windows). The window's max is `sqrt(max q)` ([`ErrorAcc::max`]): the same bits as the
+/// max over the norms, since the root is monotone and correctly rounded (as for
+/// [`PeakSq`]). The sum of squares is the sum of the `q` themselves, one rounding fewer
+/// than squaring the rounded norm (`sum sqrt(q)^2` differs in the last bits).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[repr(C)]
 pub struct ErrorAcc {
@@ -317,7 +316,7 @@ mod tests {
     }
 
     /// A window's max kept as `sqrt(max q)` has the bits of the max over the norms, from
-    /// the same samples (what the accounting held until revision 9), and its sum of
+    /// the same samples (the max over the norms), and its sum of
     /// squares is the sum of the `q` in order.
     #[test]
     fn max_of_squares_is_the_max_of_the_norms() {

@@ -9,10 +9,10 @@
 //!    longer the orchestrator's pid; a `freeze` fault's SIGCONT leaves it alone). Every
 //!    robot of the chain gets its own parent-death signal, and the handler is installed
 //!    without `SA_RESTART`, so a robot asleep in a wait wakes with EINTR and finds the
-//!    stop word at once instead of at the end of its wait slice. Until 2026-12-22 a
-//!    thread per robot blocked on a pidfd of the orchestrator instead: starting and
-//!    ending it cost about 0.7 ms of CPU a robot on the 2-core VM, a tenth of a short
-//!    1000-robot run's CPU (see the README). Robots also check [`orphaned`] when a wait
+//!    stop word at once instead of at the end of its wait slice. A handler, not a thread
+//!    blocked on a pidfd of the orchestrator: a robot stays one thread, since starting and
+//!    ending a thread costs a large share of a robot's start-up CPU
+//!    (`docs/performance.md`, "Start-up"). Robots also check [`orphaned`] when a wait
 //!    slice runs out, a backstop only: a chain that steps freely never runs a slice out,
 //!    and with nothing raising the stop word it runs on to the end of its run
 //!    (`sigkill_of_the_orchestrator_leaves_no_process_no_shared_memory_and_no_board`

@@ -1,5 +1,7 @@
-//! A process's state letter from `/proc/PID/stat`: the one parser of that line, for the
-//! robots' leaving check ([`crate::orphan`]) and the orchestrator's supervision.
+//! A process's state letter from `/proc/PID/stat`, for the robots' leaving check
+//! ([`crate::orphan`]) and the orchestrator's supervision. (The bench reads the same
+//! line's counters in `bench::counters`, and the process tests' support has its own
+//! reader: neither wants the robot crate for it.)
 
 /// The state letter of process `pid` (R, S, D, T, Z, ...); `None` if it is gone.
 pub fn state(pid: u64) -> Option<char> {

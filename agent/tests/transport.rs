@@ -177,7 +177,7 @@ fn chain_of_processes_runs_lockstep_with_futex_events() {
 fn chain_of_processes(events: EventMechanism) {
     const N: usize = 5;
     // Enough steps for a reader to race its neighbour's writes many times: a peek that
-    // once took a step early (skipping one) showed up in about one run in ten at 200 steps.
+    // takes a step early (skipping one) shows up in about one run in ten at 200 steps.
     const STEPS: u64 = 4000;
     let tag = unique_tag("chain");
     let domain = Domain::with_events(&tag, events).unwrap();

@@ -66,7 +66,7 @@ pub struct Scenario {
     pub hosts: HostsSpec,
 }
 
-/// `[hosts]`: the hosts of a chain across hosts, in chain order (README "Across hosts").
+/// `[hosts]`: the hosts of a chain across hosts, in chain order (`docs/hosts.md`).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HostsSpec {
@@ -138,7 +138,7 @@ impl Scenario {
     }
 
     /// Resolved refinement: `refine`, else `discrete` for the Verlet chain (the plans
-    /// then arrive on the discrete chain, README "Decisions") and `none` for RK4.
+    /// then arrive on the discrete chain, `docs/refine.md`) and `none` for RK4.
     pub fn refine(&self) -> Refine {
         self.refine.unwrap_or(match self.integrator {
             Integrator::Verlet => Refine::Discrete,
@@ -460,14 +460,13 @@ pub struct RuntimeSpec {
     /// Time between TERM and KILL at shutdown (>= 0).
     pub shutdown_grace_secs: f64,
     /// Pin the robots to the CPUs in contiguous slices of the chain (neighbours share a
-    /// core, only the cuts cross cores). On 2 cores it uses less CPU per step; its
-    /// throughput against unpinned moved both ways between invocations on the earlier
-    /// hosts and was ahead in 9 of 10 comparisons on the 2026-12-21 one (README,
-    /// Performance): the default stays on.
+    /// core, only the cuts cross cores). On 2 cores it uses less CPU per step, and its
+    /// throughput is at or above the unpinned chain's in most invocations of `wavechain
+    /// bench` (`docs/performance.md`): the default is on.
     pub pin: bool,
     /// Fork the robots from one template process (a robot binary started once per
     /// launch) instead of starting each with its own `exec`: the same robots, started in
-    /// less than half the time on the 2-core hosts measured (README, Performance). Robots
+    /// markedly less time (`docs/performance.md`, "Start-up"). Robots
     /// of another build (`wavechain conform`'s mixed chains) are always started with exec.
     pub template: bool,
 }

@@ -4,7 +4,7 @@
 //! (`wavechain-agent`'s `wavechain-leader` binary): this crate depends on the scenario
 //! schema only.
 //!
-//! The planning contract is `shared/design/planning-math.md`; [`plan::Plan`] implements
+//! The planning math is `docs/planning.md`; [`plan::Plan`] implements
 //! its one-sided (the paper's, corrected) and two-sided plans for any start formation.
 
 pub mod curve;

@@ -1,5 +1,5 @@
 //! Plans refined for the discrete chain (`refine = "discrete"`; the math is in
-//! `leader/REFINE.md`).
+//! `docs/refine.md`).
 //!
 //! The continuum plan leaves the real chain (N robots, velocity Verlet with step dt) an
 //! O(h^2) residual at arrival that then rings for ever. The chain is linear and

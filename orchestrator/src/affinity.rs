@@ -3,7 +3,7 @@
 //! between slices cross cores. A wake then stays on its core (no inter-processor
 //! interrupt, the woken robot finds its neighbour's sample in the cache it was written
 //! to). Measured by `wavechain bench`, which runs both chains pinned and unpinned
-//! (README, Performance).
+//! (`docs/performance.md`).
 
 /// The CPUs this process may run on, in order.
 pub fn allowed_cpus() -> Vec<usize> {

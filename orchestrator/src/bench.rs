@@ -99,10 +99,10 @@ impl Probe {
     ///
     /// Why each process's own steps: a process runs up to N - 1 steps ahead of the
     /// slowest (each step waits for both neighbours' previous one), and in a chain of
-    /// 1000 pinned in two slices many did most of their steps before the window opened
-    /// by the slowest's count (a third of them used under 1 ms of CPU in it); counting
-    /// the window's steps as N times the slowest's put 0.09-0.8 us of CPU on an
-    /// agent-step instead of 5-8. So the window counts, for every process present at both
+    /// 1000 pinned in two slices many do most of their steps before the window opens
+    /// by the slowest's count (some use under 1 ms of CPU in it); counting the window's
+    /// steps as N times the slowest's would put a small fraction of the true CPU on an
+    /// agent-step. So the window counts, for every process present at both
     /// ends, its counters and its steps between its own two readings, and divides the
     /// one by the other; a process that ended in between drops out of both. The chain's
     /// rate over the window stays the slowest's steps over its time.
@@ -148,8 +148,8 @@ impl Probe {
 /// of the chain runs at most N - 1 steps ahead of the slowest (each step waits for
 /// both neighbours' previous one), and the progress a probe sees is the slowest's, or
 /// the middle one's: at the close (80 %) the leading ones of a chain of N >= 20 % of
-/// the steps may have ended (1000 robots, 2000 steps: 16 of a sample of 64 had, in
-/// one run, all of them in another), so such a chain is read at the opening (10 %),
+/// the steps may have ended (1000 robots, 2000 steps: from a quarter to all of a sample
+/// of 64), so such a chain is read at the opening (10 %),
 /// inside the window; a shorter one after it, outside.
 pub fn memory_at_opening(n_processes: usize, steps: f64) -> bool {
     n_processes as f64 >= 0.2 * steps
@@ -235,10 +235,9 @@ pub const SIM_BUDGET_SECS: f64 = 0.3;
 /// [`SIM_REPEATS_MIN`] or more runs, the two alternating. Why the best: at N = 100 a run is
 /// a few milliseconds, so one preemption on a shared machine can double it; the fastest of
 /// a few runs is the one least disturbed, and both sides get the same treatment. Why more
-/// than five where runs are short: on the shared host of 2026-12-21 the ratio of the best
-/// of five moved by 0.25x between invocations at N = 100 (1.51x-1.76x); a budget of time
-/// gives small chains as many tries as they need at a bounded cost (there, 46-59 runs of
-/// each at N = 100 and 7-8 at N = 1000).
+/// than five where runs are short: on a shared host the ratio of the best of five moves
+/// by a quarter between invocations at N = 100; a budget of time gives small chains as
+/// many tries as they need at a bounded cost (the counts are printed under the table).
 pub fn bench_sim(setup: &Setup) -> SimRow {
     let (mut plain_steps_per_sec, mut sim_steps_per_sec, mut sim_table_secs) = (0.0f64, 0.0f64, f64::INFINITY);
     let started = std::time::Instant::now();

@@ -81,7 +81,7 @@ pub enum Command {
     /// Stream a finished run directory to the Foxglove app (`--live`), at the pace of
     /// simulated time.
     Replay(ReplayArgs),
-    /// The daemon of one machine in a chain across hosts (see README "Across hosts").
+    /// The daemon of one machine in a chain across hosts (see docs/hosts.md).
     Host(HostArgs),
 }
 

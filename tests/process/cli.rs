@@ -352,8 +352,8 @@ fn help_describes_every_flag() {
 
 /// A reader that stops reading (`wavechain ... | head -1`, a closed terminal) does not stop
 /// a command: `--help` and a `run` with their stdout's read end closed before they print
-/// a line exit 0, and the run writes its directory (it used to panic, exit 101, on its
-/// first line: `println!`).
+/// a line exit 0, and the run writes its directory (a `println!` would panic on the
+/// first line, exit 101).
 #[test]
 fn a_closed_stdout_neither_fails_nor_cuts_a_command_short() {
     watchdog(240, "closed stdout", || {

@@ -644,7 +644,7 @@ impl Drop for Orchestrator {
 }
 
 /// A run long enough to be interfered with: 40 robots for 40 simulated seconds (several
-/// thousand steps, tens of seconds of wall time on this machine).
+/// thousand steps, tens of seconds of wall time on 2 cores).
 fn long_run_args<'a>(hosts: &'a str, out: &'a str) -> Vec<&'a str> {
     vec![
         "run",

@@ -1,14 +1,12 @@
 //! The robot template: one process the orchestrator spawns per launch, which forks the
 //! launch's robots `first..=last`, tells the orchestrator their pids and exits.
 //!
-//! Why: on a 2-core VM an `exec` of a robot costs more than the robot's own start-up
-//! (the kernel's `execve`, the dynamic loader, the page faults of a fresh image: about
-//! 2 ms of a robot's 3.3-3.9 ms from spawn to ready on the 2026-12-21 host), and the
-//! orchestrator's `posix_spawn` loop took 1.0-1.15 s for 1000 robots. A `fork` of this
-//! small, freshly started, single-threaded process costs 0.11-0.14 ms a child (exit
-//! included), and every child starts with the binary loaded and relocated. Measured: 1000
-//! robots ready in 1.13-1.20 s against 1.89-1.92 s with an exec each, 1.6-1.8 ms of CPU a
-//! robot against 2.9-3.1 ms (README, Performance).
+//! Why: an `exec` of a robot costs more than the robot's own start-up (the kernel's
+//! `execve`, the dynamic loader, the page faults of a fresh image), and the orchestrator's
+//! `posix_spawn` loop is serial. A `fork` of this small, freshly started, single-threaded
+//! process is a fraction of that a child, and every child starts with the binary loaded
+//! and relocated: 1000 robots are ready in well under the time an exec each takes
+//! (`docs/performance.md`, "Start-up").
 //!
 //! The protocol (the orchestrator's half is `runtime::children`):
 //! 1. The orchestrator makes itself a child subreaper, then spawns the template with

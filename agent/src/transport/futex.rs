@@ -3,15 +3,15 @@
 //! robots' readiness reports, instead of an iceoryx2 event service per robot and one for
 //! readiness.
 //!
-//! Why: profiled at N = 1000 on 2 cores (issue #11), a robot's user-space time per step
-//! went mostly to cold caches and TLB misses after its context switch, and the iceoryx2
-//! event ports were a large share of what it touched: the notifier's bookkeeping of its
+//! Why: at N = 1000 on 2 cores a robot's user-space time per step goes mostly to cold
+//! caches and TLB misses after its context switch, and iceoryx2's event ports are a
+//! large share of what it would touch: the notifier's bookkeeping of its
 //! listeners (their dynamic config), the listener's event bit set and semaphore, a
 //! deadline read from the clock per wait, in three services' mappings a robot. Here a
 //! wake is one atomic add on one cache line of one mapping and, only when the robot
 //! sleeps, one `futex` syscall; the wait is one `futex` syscall with a relative timeout.
-//! Start-up also drops three of a robot's seven services (its wake event and its two
-//! neighbours') and the ready event.
+//! Start-up needs three services a robot instead of seven (no wake event of its own or
+//! of its two neighbours) and no ready event.
 //!
 //! # The wake word, an event count
 //!

@@ -39,7 +39,7 @@
 //! With publish-subscribe every step cost a sample loan (an allocation), the
 //! subscribers' connection checks on every `receive` (also an empty one), chunk
 //! reclamation and per-connection queues, all in cold caches after a context switch:
-//! most of a robot's user-space time per step (profile in the README, issue #11). Two
+//! most of a robot's user-space time per step (`docs/performance.md`). Two
 //! entries suffice because lockstep keeps a robot at most one step ahead of each
 //! neighbour: it overwrites the entry of step k (with k+2) only after it had the
 //! neighbours' step k+1, which they published after reading its step k. [`Port::receive`]
@@ -199,8 +199,8 @@ pub enum EventMechanism {
 
 impl EventMechanism {
     /// The mechanism [`Domain::new`] uses unless [`EventMechanism::ENV`] says otherwise:
-    /// futex words (measured against semaphores in the README's "Performance"; semaphores
-    /// were measured about twice as fast as unix datagrams, `examples/chain_bench.rs`).
+    /// futex words (against semaphores in `docs/performance.md`; semaphores are about
+    /// twice as fast as unix datagrams, `examples/chain_bench.rs`).
     pub const DEFAULT: EventMechanism = EventMechanism::Futex;
 
     /// The environment variable that chooses the mechanism of [`Domain::new`]: `futex`,

@@ -151,11 +151,11 @@ impl PerAgentStep {
 }
 
 /// How many of a chain's processes the bench reads the memory of while the chain runs
-/// ([`Memory::of_sample`]). Why not all: reading 1000 `smaps_rollup`s took 0.5-0.6 s on 2
-/// loaded CPUs after the steady window, by which time most robots of a 2000-step run had
+/// ([`Memory::of_sample`]). Why not all: reading 1000 `smaps_rollup`s takes 0.5-0.6 s on 2
+/// loaded CPUs after the steady window, by which time most robots of a 2000-step run have
 /// ended (a robot's PSS rises as the sharers of its pages exit: 0.60 MB against 0.34 MB,
-/// file pages, in one such reading), and 2-9 s before it, which pushed the window out of
-/// the run; 64 take a few tens of milliseconds.
+/// file pages), and 2-9 s before it, which pushes the window out of the run; 64 take a
+/// few tens of milliseconds.
 pub const MEMORY_SAMPLE: usize = 64;
 
 /// `count` of a chain's `pids` (in chain order), evenly spaced along it and away from its

@@ -160,8 +160,8 @@ impl Swarm {
         // services cost O(N) per robot, O(N^2) in all (1.5 s of CPU at N = 1000). A robot
         // maps the board and waits on its slot's `services_ready` word; each is released
         // as soon as its own and its neighbours' services exist, while the rest are
-        // still being created (releasing all of them at the end measured slower: 1000
-        // robots opening their ports at once contend for the same files).
+        // still being created (releasing all of them at the end is slower: 1000 robots
+        // opening their ports at once contend for the same files).
         tracing::info!("run board created at {:.3} s", t0.elapsed().as_secs_f64());
         if rt.template && Swarm::can_template(&opts.robot_bin) {
             swarm.spawn_from_template(&opts.robot_bin, Duration::from_secs_f64(rt.startup_deadline_secs))?;

@@ -72,7 +72,7 @@ pub enum RobotBin {
 /// Where a run's board lives: tmpfs. Every robot writes the board every step; in a
 /// disk-backed file the kernel's writeback write-protects those pages, and a robot's next
 /// write can then block in the filesystem (state D) past the step deadline under heavy
-/// IO: a 2000-robot run on this machine stopped so with the board in its run directory.
+/// IO, and the run stops as hung.
 pub const BOARD_DIR: &str = "/dev/shm";
 
 /// The board file of the run tagged `tag` in `dir` (`wc_<tag>.board`: under `/dev/shm`

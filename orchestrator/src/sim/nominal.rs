@@ -154,11 +154,11 @@ impl Nominal<'_> {
         // What the neighbours check of each robot's message, screened in the drift pass on the
         // values it has just made: the absolute values of every component added up (three
         // running sums, `add_abs`), and only if their total is not within the bound each
-        // message tested as the receivers test it (`plausible_by_sum`: the same answer). The
-        // tests themselves in that loop were vectorised across agents and cost about a quarter
-        // of the step (the simulator 1.44x-1.64x the bare loop at N = 100, 1.30x-1.33x at N =
-        // 1000, against 1.29x-1.36x and 1.12x-1.15x with the sums, alternating, 2026-12-22);
-        // in the completion loop they slowed it by 5 % at N = 100 and 15 % at N = 1000.
+        // message tested as the receivers test it (`plausible_by_sum`: the same answer). Why
+        // a screen: the per-message tests, vectorised across agents, gather the components
+        // from the 72-byte agent structs and cost about a quarter of the step; three running
+        // sums cost a few additions an agent. Why here and not in the completion loop: there
+        // they slow the loop down (`docs/performance.md`, "The simulator").
         let screen = |acc: [f64; 3], x: Vec3, p: Vec3| add_abs(add_abs(acc, &x.into()), &p.into());
         let mut sums = screen(screen([0.0; 3], st[0].x, published[0]), st[n - 1].x, published[n - 1]);
         if k > 0 {
