@@ -153,7 +153,7 @@ fn composite(runs: &[RunData], refined: &[f64], out: &Path, mode: &str) -> Resul
     let _ = writeln!(
         md,
         "\n*Refined plan*: the same scenario with `refine = \"discrete\"` (simulator), the leaders' paths \
-         corrected for the discrete chain (`leader/REFINE.md`); every figure below is the paper's plan.\n"
+         corrected for the discrete chain (`docs/refine.md`); every figure below is the paper's plan.\n"
     );
     // The paper's claim, checked: the larger chain stays closer to the target after T.
     let mut targets: Vec<&str> = runs.iter().map(|r| r.scenario.target.kind_name()).collect();
