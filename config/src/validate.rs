@@ -187,6 +187,28 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
         );
     }
     c.problems.extend(crate::law::problems(&s.law));
+    if s.integrator == crate::Integrator::Rk4 {
+        // The RK4 chain is the paper's law on whole-chain stages: no robot steps, so
+        // nothing a fault or another law could act on.
+        for (i, f) in faults {
+            c.push(
+                &format!("fault[{i}].kind"),
+                format!(
+                    "integrator = \"rk4\" runs no faults (a `{}` fault acts on the robots' Verlet steps); use integrator = \"verlet\"",
+                    f.kind.name()
+                ),
+            );
+        }
+        if s.law.kind != crate::law::LawTable::default().kind {
+            c.push(
+                "law.kind",
+                format!(
+                    "integrator = \"rk4\" steps the paper's law only, not law `{}`; use integrator = \"verlet\"",
+                    s.law.kind
+                ),
+            );
+        }
+    }
     hosts(&mut c, s);
     if let Some(d) = s.dims {
         if !(1..=3).contains(&d) {

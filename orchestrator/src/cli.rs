@@ -5,9 +5,14 @@
 //! `--method two-sided`, `--courant 0.5`); nested fields take a dotted flag
 //! (`--target.radius 2`, `--runtime.step-deadline-secs 3`), or `--set KEY=VALUE`.
 //!
-//! Exit codes: 0 success; 1 failure while running or writing; 2 bad input (usage,
-//! scenario, plan); 3 the run was aborted (a robot died or hung); 130 interrupted by
-//! SIGINT/SIGTERM (what was recorded is still written).
+//! Exit codes: 0 success; 1 failure while running or writing (e.g. a leg with no plan
+//! from the chain's state at its hand-over, in `run` and `simulate` alike); 2 bad input
+//! known before anything runs (usage, scenario, plan, law parameters, a field the
+//! command cannot honour: `kill`/`freeze` faults in `simulate`, RK4 with faults or
+//! another law, RK4 in `run`); 3 the run was aborted (a robot died or hung; in
+//! `simulate`, a crash fault under `on_neighbor_loss = "abort"`); 130 interrupted by
+//! SIGINT/SIGTERM. A run that ends early still writes what was recorded, and
+//! `summary.json`'s `recording` says how it ended and through which step.
 
 use std::path::{Path, PathBuf};
 
@@ -615,13 +620,18 @@ fn cmd_plan(args: &ScenarioArgs) -> Result<(), CliError> {
 
 fn cmd_simulate(args: &ScenarioArgs) -> Result<(), CliError> {
     let setup = setup_of(args)?;
+    crate::execute::check_simulate_support(&setup).map_err(|e| CliError::bad_input(anyhow::anyhow!(e)))?;
     let dir = args.out_dir("simulate");
     // Listen first: a port in use fails before anything runs.
     let live = args.live.as_deref().map(start_live).transpose()?;
     let bar = crate::progress::bar(&setup, "simulate");
     let views = crate::execute::Views { no_mcap: args.no_mcap, live: None };
-    let summary = crate::execute::run_in_process_with(&setup, &dir, &mut |k| bar.set_position(k), views)?;
+    let crate::execute::Simulated { summary, fault_report, ended } =
+        crate::execute::run_in_process_with(&setup, &dir, &mut |k| bar.set_position(k), views)?;
     bar.finish_and_clear();
+    if let Some(report) = &fault_report {
+        print_fault_summary(&summary, report);
+    }
     print_summary(&summary, &dir);
     if args.plots {
         cmd_report(&dir)?;
@@ -630,7 +640,19 @@ fn cmd_simulate(args: &ScenarioArgs) -> Result<(), CliError> {
         stream_dir(&live, &dir, 60.0)?;
         live.stop();
     }
-    Ok(())
+    match ended {
+        crate::sim::Ended::Completed => Ok(()),
+        // As `run` ends on the same crash: exit 3, what was recorded kept.
+        crate::sim::Ended::Aborted { agent, step } => Err(ended_early(
+            false,
+            true,
+            anyhow::anyhow!(
+                "robot {agent} crashed after publishing step {step} (a crash fault; on_neighbor_loss = \"abort\")"
+            ),
+            &dir,
+        )),
+        crate::sim::Ended::Failed(e) => Err(ended_early(false, false, anyhow::Error::new(e), &dir)),
+    }
 }
 
 fn start_live(addr: &str) -> Result<crate::view::live::LiveServer, CliError> {
@@ -907,6 +929,9 @@ pub(crate) fn print_fault_summary(s: &Summary, r: &crate::faults::FaultReport) {
     );
     for e in r.faults.iter().filter(|e| !e.step_exact) {
         outln!("  {} fault #{}: {}", e.spec.kind.name(), e.index, e.takes_effect);
+    }
+    if r.trajectory_changed == Some(false) {
+        outln!("  the faults had no effect: the recorded trajectory equals the fault-free run's, bit for bit");
     }
 }
 

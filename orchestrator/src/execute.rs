@@ -7,10 +7,11 @@ use anyhow::{Context, Result};
 
 use crate::faults::FaultReport;
 use crate::output::write_run_dir;
+use crate::record::Recording;
 use crate::runtime::{LaunchOptions, RobotBin, RuntimeError, Swarm};
 use crate::setup::Setup;
-use crate::sim::simulate;
-use crate::summary::{PerfSummary, Summary};
+use crate::sim::{simulate, simulate_with_faults, Ended, Outcome, SimError};
+use crate::summary::{PerfSummary, RecordSummary, Summary};
 
 /// What the multi-process runtime does not do (yet), as a message for the user; the
 /// simulator does all of it.
@@ -38,19 +39,58 @@ pub struct Views<'a> {
     pub live: Option<&'a crate::view::live::LiveServer>,
 }
 
+/// What `simulate` does not do, as a message for the user: the faults whose meaning is
+/// a real process's (`kill` at a wall-clock time, `freeze` for a wall-clock duration),
+/// each named. Every other fault kind is step-exact and runs in-process as in `run`.
+pub fn check_simulate_support(setup: &Setup) -> Result<(), String> {
+    let wall: Vec<String> = setup
+        .scenario
+        .fault
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| f.kind.is_wall_clock())
+        .map(|(i, f)| format!("fault[{i}] (kind `{}`)", f.kind.name()))
+        .collect();
+    if wall.is_empty() {
+        return Ok(());
+    }
+    Err(format!(
+        "{}: acts on a real robot process at a wall-clock time, which `simulate` has none of; use `run` for it",
+        wall.join(", ")
+    ))
+}
+
 /// Simulate in-process and write the run directory (`simulate`, `paper --in-process`).
-pub fn run_in_process(setup: &Setup, dir: &Path, progress: &mut dyn FnMut(u64)) -> Result<Summary> {
+pub fn run_in_process(setup: &Setup, dir: &Path, progress: &mut dyn FnMut(u64)) -> Result<Simulated> {
     run_in_process_with(setup, dir, progress, Views::default())
 }
 
-/// `run_in_process`, with or without `trajectory.mcap`.
+/// A simulated run: its summary, its fault report, and how it ended.
+#[derive(Debug)]
+pub struct Simulated {
+    pub summary: Summary,
+    pub fault_report: Option<FaultReport>,
+    /// [`Ended::Aborted`]: a robot crashed under `abort` (the CLI's exit 3, as `run`);
+    /// [`Ended::Failed`]: the run could not go on (exit 1). The directory was written
+    /// all the same.
+    pub ended: Ended,
+}
+
+/// `run_in_process`, with or without `trajectory.mcap`. The scenario's step-exact faults
+/// run as `run` runs them (`faults.json`, the fault-free reference in the summary);
+/// wall-clock faults are refused ([`check_simulate_support`]). Errors when nothing could
+/// run (a law that could not be built) or the directory could not be written.
 pub fn run_in_process_with(
     setup: &Setup,
     dir: &Path,
     progress: &mut dyn FnMut(u64),
     views: Views<'_>,
-) -> Result<Summary> {
-    let outcome = simulate(setup, progress);
+) -> Result<Simulated> {
+    check_simulate_support(setup).map_err(anyhow::Error::msg)?;
+    let outcome = simulate_with_faults(setup, &crate::faults::records(&setup.scenario), progress);
+    if let Ended::Failed(e @ (SimError::Law { .. } | SimError::Rk4(_))) = &outcome.ended {
+        return Err(anyhow::Error::new(e.clone()));
+    }
     let steps = outcome.steps_done as f64;
     let perf = PerfSummary {
         wall_secs: outcome.wall_secs,
@@ -62,12 +102,26 @@ pub fn run_in_process_with(
     if setup.legs.len() > 1 {
         summary.legs = outcome.legs.clone();
     }
+    let ended = match &outcome.ended {
+        Ended::Completed => "completed",
+        Ended::Aborted { .. } => "aborted",
+        Ended::Failed(_) => "failed",
+    };
+    summary.recording = Some(RecordSummary::of(&outcome.recording, ended));
+    let info = FaultInfo::of_simulation(&outcome);
+    let fault_report = fault_report_of(setup, &outcome.metrics, &info, Some(&outcome.recording), &mut summary);
     write_run_dir(dir, setup, &outcome.recording, &summary)?;
-    crate::output::write_final_state(dir, outcome.steps_done, setup.t_of(outcome.steps_done), &outcome.final_state)?;
-    if !views.no_mcap {
-        crate::view::mcap::write(dir, setup, &outcome.recording, None)?;
+    if let Some(report) = &fault_report {
+        crate::output::write_json(&dir.join("faults.json"), report)?;
     }
-    Ok(summary)
+    // Only a completed run has one consistent final step (as in `run`).
+    if outcome.ended.is_completed() {
+        crate::output::write_final_state(dir, outcome.steps_done, setup.t_of(outcome.steps_done), &outcome.final_state)?;
+    }
+    if !views.no_mcap {
+        crate::view::mcap::write(dir, setup, &outcome.recording, fault_report.as_ref())?;
+    }
+    Ok(Simulated { summary, fault_report, ended: outcome.ended })
 }
 
 /// A finished (or aborted) run: its summary, its fault report, and how it ended.
@@ -113,6 +167,16 @@ pub fn run_multiprocess_with(
     });
     bar.finish_and_clear();
     let wall = swarm.running_secs();
+    // A robot's death or hang: the others go on as far as they can, and only then is the
+    // chain read, so that the same failure keeps the same frames and accounting whatever
+    // the timing (an interruption is read where it stopped).
+    let failed = match &result {
+        Err(RuntimeError::RobotDied { agent, .. } | RuntimeError::RobotHung { agent, .. }) => Some(*agent),
+        _ => None,
+    };
+    if let Some(agent) = failed {
+        swarm.settle_after_failure(agent, std::time::Duration::from_secs_f64(setup.scenario.runtime.step_deadline_secs));
+    }
     let (recording, last_step) = swarm.recording(setup);
     let metrics = swarm.metrics();
     let rss = swarm.peak_rss_bytes_per_agent();
@@ -131,7 +195,14 @@ pub fn run_multiprocess_with(
         rejected_samples: Some(fault_info.counters.rejected),
     };
     let mut summary = Summary::new("run", setup, &metrics, steps_done, perf);
-    let fault_report = fault_report(setup, &metrics, &fault_info, &mut summary);
+    let ended = match &result {
+        Ok(()) => "completed",
+        Err(RuntimeError::Interrupted { .. }) => "interrupted",
+        Err(e) if e.is_robot_failure() => "aborted",
+        Err(_) => "failed",
+    };
+    summary.recording = Some(RecordSummary::of(&recording, ended));
+    let fault_report = fault_report_of(setup, &metrics, &fault_info, Some(&recording), &mut summary);
     // What was recorded is kept, whatever ended the run.
     write_run_dir(dir, setup, &recording, &summary)?;
     if let Some(report) = &fault_report {
@@ -156,19 +227,46 @@ pub fn fault_report(
     info: &FaultInfo,
     summary: &mut Summary,
 ) -> Option<FaultReport> {
+    fault_report_of(setup, metrics, info, None, summary)
+}
+
+/// [`fault_report`], and with the run's `recording`, whether the faults changed the
+/// trajectory at all (`trajectory_changed` in both files: false when every recorded
+/// frame equals the fault-free run's bit for bit). Detections are listed by their last
+/// published step, then robot: the order the supervisor happened to see two losses of
+/// one step in is no fact of the run.
+pub fn fault_report_of(
+    setup: &Setup,
+    metrics: &[wavechain_agent::metrics::AgentMetrics],
+    info: &FaultInfo,
+    recording: Option<&Recording>,
+    summary: &mut Summary,
+) -> Option<FaultReport> {
     if setup.scenario.fault.is_empty() && info.lost.is_empty() {
         return None;
     }
     let nominal = simulate(setup, &mut |_| {});
-    summary.faults = Some(crate::faults::blast(&setup.scenario, metrics, &nominal.metrics, &info.lost));
+    let changed = recording.map(|r| !same_bits(r, &nominal.recording));
+    let mut faults = crate::faults::blast(&setup.scenario, metrics, &nominal.metrics, &info.lost);
+    faults.trajectory_changed = changed;
+    summary.faults = Some(faults);
+    let mut detections = info.detections.clone();
+    detections.sort_by_key(|d| (d.last_published_step, d.agent));
     Some(FaultReport {
         on_neighbor_loss: format!("{:?}", setup.scenario.on_neighbor_loss).to_lowercase(),
+        trajectory_changed: changed,
         faults: crate::faults::entries(&setup.scenario, &info.chaos),
         counters: info.counters.clone(),
-        detections: info.detections.clone(),
+        detections,
         per_robot: info.per_robot.clone(),
         signals: crate::faults::signals_sent(&info.chaos),
     })
+}
+
+/// Whether two recordings hold the same frames, bit for bit.
+fn same_bits(a: &Recording, b: &Recording) -> bool {
+    let bits = |r: &Recording| -> Vec<u64> { r.positions.iter().flatten().map(|x| x.to_bits()).collect() };
+    a.steps == b.steps && bits(a) == bits(b)
 }
 
 /// What a swarm knows about faults (its own robots': the whole chain on one host, a slice
@@ -206,6 +304,41 @@ impl FaultInfo {
             per_robot,
         }
         .totalled()
+    }
+
+    /// What a simulated run knows about its faults, as [`FaultInfo::of`] reads it off a
+    /// swarm: no processes, so a detection's `pid`, `detected_at_secs` and
+    /// `latency_secs` are 0 (the wall-clock facts of a real run); its `how` is what the
+    /// supervisor sees of a robot that crashed (SIGKILL by its own hand).
+    pub fn of_simulation(outcome: &Outcome) -> FaultInfo {
+        let mut lost = outcome.lost.clone();
+        lost.sort_unstable();
+        let detections = outcome
+            .losses
+            .iter()
+            .map(|l| crate::faults::Detection {
+                agent: l.agent,
+                pid: 0,
+                how: crate::faults::crash_how(l.bridged),
+                last_published_step: Some(l.last_published_step),
+                detected_at_secs: 0.0,
+                latency_secs: 0.0,
+            })
+            .collect();
+        let per_robot = outcome
+            .counters
+            .iter()
+            .enumerate()
+            .map(|(agent, c)| crate::faults::RobotCounters {
+                agent,
+                dropped: c.dropped,
+                rejected: c.rejected,
+                stale: c.stale,
+            })
+            .filter(|c| c.dropped + c.rejected + c.stale > 0)
+            .collect();
+        FaultInfo { lost, chaos: Vec::new(), detections, counters: crate::faults::Counters::default(), per_robot }
+            .totalled()
     }
 
     /// The slices' fault information as one chain's (slices in chain order).

@@ -110,6 +110,17 @@ pub struct Detection {
     pub latency_secs: f64,
 }
 
+/// A detection's `how` for a robot that crashed (a `crash` fault: it SIGKILLs itself
+/// after publishing its crash step), as the supervisor words an exit (`exited (...)`),
+/// and the bridge made around it. `simulate` reports its crashes with it.
+pub fn crash_how(bridged: Option<[usize; 2]>) -> String {
+    let mut how = format!("exited (killed by signal {})", libc::SIGKILL);
+    if let Some([l, r]) = bridged {
+        how.push_str(&format!("; bridged {l} <-> {r}"));
+    }
+    how
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct FaultEntry {
     pub index: usize,
@@ -133,6 +144,11 @@ pub struct Counters {
 #[derive(Debug, Clone, Serialize)]
 pub struct FaultReport {
     pub on_neighbor_loss: String,
+    /// Whether the faults changed the recorded trajectory (false: every frame equals the
+    /// fault-free run's bit for bit). Absent where the recording was not compared (a
+    /// chain across hosts).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trajectory_changed: Option<bool>,
     pub faults: Vec<FaultEntry>,
     pub counters: Counters,
     pub detections: Vec<Detection>,
@@ -194,6 +210,9 @@ pub struct FaultSummary {
     pub faulty_window_max: f64,
     pub blast_radius: BlastRadius,
     pub lost: Vec<usize>,
+    /// As `faults.json`'s: whether the faults changed the recorded trajectory.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trajectory_changed: Option<bool>,
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -254,5 +273,6 @@ pub fn blast(s: &Scenario, faulty: &[AgentMetrics], nominal: &[AgentMetrics], lo
         faulty_window_max: wmax(faulty),
         blast_radius: BlastRadius { robots: indices.len(), extent, tolerance: tol, indices },
         lost: lost.to_vec(),
+        trajectory_changed: None,
     }
 }

@@ -61,7 +61,12 @@ pub fn paper(plan: &PaperPlan) -> Result<PathBuf, CliError> {
             let bar = crate::progress::bar(setup, &format!("{target} {n}"));
             let s = crate::execute::run_in_process(setup, &dir, &mut |k| bar.set_position(k));
             bar.finish_and_clear();
-            s?
+            let s = s?;
+            if let crate::sim::Ended::Failed(e) = &s.ended {
+                let context = format!("{target}, N = {n}: recorded steps kept in {}", dir.display());
+                return Err(CliError::from(anyhow::Error::new(e.clone()).context(context)));
+            }
+            s.summary
         } else {
             // The runtime path `run` uses (its own progress bar, on a terminal).
             let x = crate::execute::run_multiprocess(setup, &dir, plan.robot_bin.clone(), true)?;

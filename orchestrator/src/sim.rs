@@ -46,6 +46,50 @@ pub struct Outcome {
     pub counters: Vec<Counters>,
     /// Robots lost to a crash fault, in the order they were lost.
     pub lost: Vec<usize>,
+    /// Each loss, as the orchestrator's detection reports it (`faults.json`).
+    pub losses: Vec<Loss>,
+    /// How the run ended.
+    pub ended: Ended,
+}
+
+/// How a simulated run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Ended {
+    /// Every step ran.
+    Completed,
+    /// A robot crashed under `on_neighbor_loss = "abort"` after publishing step `step`:
+    /// the run ends there, the frames of the steps before it kept (the runtime's
+    /// recording of the same abort).
+    Aborted { agent: usize, step: u64 },
+    /// The run could not go on (steps done and frames kept up to where it stopped).
+    Failed(SimError),
+}
+
+impl Ended {
+    pub fn is_completed(&self) -> bool {
+        *self == Ended::Completed
+    }
+}
+
+/// Why a simulated run could not go on: what the runtime fails with in the same case.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    #[error("law {law}: robot {agent}'s law could not be built: {reason}")]
+    Law { law: String, agent: usize, reason: String },
+    #[error("leg {leg}: no plan from the chain's state at step {step}: {reason}")]
+    Replan { leg: usize, step: u64, reason: String },
+    #[error("integrator = \"rk4\" {0}")]
+    Rk4(String),
+}
+
+/// A robot lost during the run (a crash fault under `hold` or `bridge`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Loss {
+    pub agent: usize,
+    /// Its last published step (its crash step).
+    pub last_published_step: u64,
+    /// The two robots linked around it under `bridge`.
+    pub bridged: Option<[usize; 2]>,
 }
 
 /// One leg's error against its own target: at its arrival, and over
@@ -193,6 +237,14 @@ pub fn simulate(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
 /// ([`Chain`]), the latter from step 0 again.
 pub fn simulate_with_faults(setup: &Setup, faults: &[FaultRecord], progress: &mut dyn FnMut(u64)) -> Outcome {
     if setup.scenario.integrator == Integrator::Rk4 {
+        // The scenario's checks refuse both; a caller with its own records is told too.
+        if !faults.is_empty() {
+            return failed(setup, SimError::Rk4("runs no faults: they act on the robots' Verlet steps".into()));
+        }
+        if setup.law.kind != law::REFERENCE {
+            let why = format!("steps the paper's law only, not law `{}`", setup.law.kind);
+            return failed(setup, SimError::Rk4(why));
+        }
         return simulate_rk4(setup, progress);
     }
     let started = Instant::now();
@@ -211,7 +263,28 @@ pub fn simulate_with_faults(setup: &Setup, faults: &[FaultRecord], progress: &mu
             Some(k) => tracing::debug!("step {k}: a robot publishes an unusable state; the chain of robots runs"),
         }
     }
-    run(setup, Chain::new(setup, faults), started, &mut progress).0
+    match Chain::new(setup, faults) {
+        Ok(chain) => run(setup, chain, started, &mut progress).0,
+        Err(e) => failed(setup, e),
+    }
+}
+
+/// A run that did not start: no step, no frame.
+fn failed(setup: &Setup, e: SimError) -> Outcome {
+    let n = setup.n_agents;
+    Outcome {
+        recording: Recording::new(setup),
+        metrics: vec![AgentMetrics::new(); n],
+        wall_secs: 0.0,
+        plan_table_secs: 0.0,
+        steps_done: 0,
+        legs: LegWindows::new(setup).errors,
+        final_state: Vec::new(),
+        counters: vec![Counters::default(); n],
+        lost: Vec::new(),
+        losses: Vec::new(),
+        ended: Ended::Failed(e),
+    }
 }
 
 /// What a step of a [`Stepper`] leads to.
@@ -219,8 +292,8 @@ pub fn simulate_with_faults(setup: &Setup, faults: &[FaultRecord], progress: &mu
 enum Flow {
     /// Step done.
     Go,
-    /// The run ends before this step (a robot crashed under `abort`).
-    Abort,
+    /// The run ends before this step: this robot published it and crashed, under `abort`.
+    Abort(usize),
     /// The stepper does not cover what happened at this step (its results stop here).
     Diverged,
 }
@@ -240,7 +313,7 @@ trait Stepper {
         None
     }
     /// The accounting, per-robot counters and the robots lost, in their order.
-    fn into_parts(self) -> (Vec<AgentMetrics>, Vec<Counters>, Vec<usize>);
+    fn into_parts(self) -> (Vec<AgentMetrics>, Vec<Counters>, Vec<Loss>);
 }
 
 /// The run's outer loop around a stepper: recording, leg windows, progress, hand-overs.
@@ -259,12 +332,14 @@ fn run(
     let every = (setup.steps / 100).max(1);
     let mut steps_done = setup.steps;
     let mut diverged = None;
+    let mut ended = Ended::Completed;
     for k in 0..=setup.steps {
         match chain.step(k, &leaders) {
             Flow::Go => {}
-            Flow::Abort => {
+            Flow::Abort(agent) => {
                 // The runtime ends the run on the death; what every robot completed stays.
                 steps_done = k.saturating_sub(1);
+                ended = Ended::Aborted { agent, step: k };
                 break;
             }
             Flow::Diverged => {
@@ -297,15 +372,16 @@ fn run(
                     plan_table_secs += tabulating.elapsed().as_secs_f64();
                 }
                 Err(e) => {
-                    tracing::error!("leg {leg}: no plan from the state at step {k}: {e}");
+                    // As the runtime: the run fails here, what was recorded is kept.
                     steps_done = k;
+                    ended = Ended::Failed(SimError::Replan { leg, step: k, reason: e.to_string() });
                     break;
                 }
             }
         }
     }
     let final_state = chain.states().collect();
-    let (metrics, counters, lost) = chain.into_parts();
+    let (metrics, counters, losses) = chain.into_parts();
     let outcome = Outcome {
         recording: rec,
         metrics,
@@ -315,7 +391,9 @@ fn run(
         legs: leg_windows.errors,
         final_state,
         counters,
-        lost,
+        lost: losses.iter().map(|l| l.agent).collect(),
+        losses,
+        ended,
     };
     (outcome, diverged)
 }
@@ -323,11 +401,11 @@ fn run(
 impl Stepper for Chain {
     fn step(&mut self, k: u64, leaders: &Leaders) -> Flow {
         let crashed = self.publish(k, leaders);
-        if !crashed.is_empty() && self.loss == NeighborLoss::Abort {
-            return Flow::Abort;
+        if let (Some(&first), NeighborLoss::Abort) = (crashed.first(), self.loss) {
+            return Flow::Abort(first);
         }
         self.complete(k, &crashed);
-        self.lose(&crashed, self.loss == NeighborLoss::Bridge);
+        self.lose(k, &crashed, self.loss == NeighborLoss::Bridge);
         Flow::Go
     }
 
@@ -339,9 +417,9 @@ impl Stepper for Chain {
         self.robots.iter().map(Robot::state)
     }
 
-    fn into_parts(self) -> (Vec<AgentMetrics>, Vec<Counters>, Vec<usize>) {
+    fn into_parts(self) -> (Vec<AgentMetrics>, Vec<Counters>, Vec<Loss>) {
         let metrics = self.board_metrics();
-        (metrics, self.robots.iter().map(Robot::counters).collect(), self.lost_order)
+        (metrics, self.robots.iter().map(Robot::counters).collect(), self.losses)
     }
 }
 
@@ -353,7 +431,8 @@ struct Chain {
     /// Step k's messages (`None`: the robot is gone).
     msgs: Vec<Option<AgentState>>,
     alive: Vec<bool>,
-    lost_order: Vec<usize>,
+    /// The robots lost, in the order they were lost.
+    losses: Vec<Loss>,
     /// What the run does when a robot is lost.
     loss: NeighborLoss,
     /// Per robot: position and accounting of its last recorded frame.
@@ -366,7 +445,7 @@ struct Chain {
 }
 
 impl Chain {
-    fn new(setup: &Setup, faults: &[FaultRecord]) -> Chain {
+    fn new(setup: &Setup, faults: &[FaultRecord]) -> Result<Chain, SimError> {
         let n = setup.n_agents;
         let bridge = law::bridge_forcings(setup.gain, &setup.targets);
         let post = setup.post;
@@ -402,27 +481,29 @@ impl Chain {
                     },
                     faults: faults.iter().filter(|f| f.agent as usize == j).copied().collect(),
                 };
-                // The law was built with this same context when the setup was made.
+                // The law was built with this same context when the setup was made; a
+                // factory that fails now fails the run (never another law in its place).
                 let cx = params.law_context();
-                let law = law::registry().build(&setup.law, &cx).unwrap_or_else(|e| {
-                    tracing::error!("law {}: {e}; the reference law is used", setup.law.to_text());
-                    Box::new(law::ReferenceLaw::reference(cx.damping))
-                });
-                Robot::with_law(params, law)
+                let law = law::registry().build(&setup.law, &cx).map_err(|reason| SimError::Law {
+                    law: setup.law.to_text(),
+                    agent: j,
+                    reason,
+                })?;
+                Ok(Robot::with_law(params, law))
             })
-            .collect();
-        Chain {
+            .collect::<Result<Vec<Robot>, SimError>>()?;
+        Ok(Chain {
             robots,
             links: (0..n).map(|j| [j.checked_sub(1), (j + 1 < n).then_some(j + 1)]).collect(),
             msgs: vec![None; n],
             alive: vec![true; n],
-            lost_order: Vec::new(),
+            losses: Vec::new(),
             loss: setup.scenario.on_neighbor_loss,
             recorded: vec![None; n],
             substeps: if post.damping_weight > 0.0 { post.damping_substeps.max(1) } else { 1 },
             v: vec![Vec3::zeros(); n],
             live: Vec::with_capacity(n),
-        }
+        })
     }
 
     /// Every live robot publishes step k. Returns the robots that crash after it.
@@ -504,24 +585,26 @@ impl Chain {
         self.live = live;
     }
 
-    /// Robots that crashed at this step are lost from the next one on.
-    fn lose(&mut self, crashed: &[usize], bridge: bool) {
+    /// Robots that crashed at step k are lost from the next one on.
+    fn lose(&mut self, k: u64, crashed: &[usize], bridge: bool) {
         let n = self.robots.len();
         for &j in crashed {
             self.alive[j] = false;
+            let mut bridged = None;
             // As the orchestrator decides: bridge a single lost follower whose
             // neighbours are alive and not bridged yet; otherwise hold it.
             let (l, r) = (j.checked_sub(1), (j + 1 < n).then_some(j + 1));
             if let (true, Some(l), Some(r)) = (bridge, l, r) {
                 let unbridged = self.links[l][RIGHT] == Some(j) && self.links[r][LEFT] == Some(j);
-                if self.alive[l] && self.alive[r] && unbridged && !self.lost_order.contains(&l) {
+                if self.alive[l] && self.alive[r] && unbridged && !self.losses.iter().any(|x| x.agent == l) {
                     self.links[l][RIGHT] = Some(r);
                     self.links[r][LEFT] = Some(l);
                     self.robots[l].bridge(RIGHT, r);
                     self.robots[r].bridge(LEFT, l);
+                    bridged = Some([l, r]);
                 }
             }
-            self.lost_order.push(j);
+            self.losses.push(Loss { agent: j, last_published_step: k, bridged });
         }
     }
 
@@ -601,6 +684,8 @@ fn simulate_rk4(setup: &Setup, progress: &mut dyn FnMut(u64)) -> Outcome {
         final_state: st,
         counters: vec![Counters::default(); n],
         lost: Vec::new(),
+        losses: Vec::new(),
+        ended: Ended::Completed,
     }
 }
 

@@ -28,6 +28,9 @@ pub struct Summary {
     pub error: ErrorSummary,
     pub effort: EffortSummary,
     pub perf: PerfSummary,
+    /// How the run ended and what of it was recorded (`simulate` and `run` on one host).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<RecordSummary>,
     /// With faults: faulty vs nominal window error, blast radius, lost robots.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub faults: Option<crate::faults::FaultSummary>,
@@ -37,6 +40,27 @@ pub struct Summary {
     /// A chain across hosts (`run --hosts`): each host's slice and figures.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub hosts: Vec<HostSummary>,
+}
+
+/// How a run ended and what its recording (`trajectory.{csv,npy}`) keeps.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct RecordSummary {
+    /// `completed`, `aborted` (a robot died or hung under `abort`: exit 3),
+    /// `interrupted` (exit 130) or `failed` (exit 1).
+    pub ended: String,
+    /// Frames kept: every recorded step that every robot completed. An aborted run keeps
+    /// the same frames for the same fault whatever the timing (a crash at step k: the
+    /// recorded steps before k), in `run` and `simulate` alike.
+    pub frames: usize,
+    /// The last step whose frame is kept (absent: none is).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recorded_through_step: Option<u64>,
+}
+
+impl RecordSummary {
+    pub fn of(rec: &crate::record::Recording, ended: &str) -> RecordSummary {
+        RecordSummary { ended: ended.into(), frames: rec.frames(), recorded_through_step: rec.steps.last().copied() }
+    }
 }
 
 /// One host of a chain across hosts, in `summary.json`.
@@ -179,6 +203,7 @@ impl Summary {
             },
             effort: EffortSummary { follower_accel_max: m.follower_accel_max, leader_accel_max: m.leader_accel_max },
             perf,
+            recording: None,
             faults: None,
             legs: Vec::new(),
             hosts: Vec::new(),

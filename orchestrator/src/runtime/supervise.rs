@@ -229,3 +229,57 @@ impl Swarm {
         RuntimeError::RobotHung { agent: j, pid, step: p.saturating_sub(1), secs, state }
     }
 }
+
+impl Swarm {
+    /// After the run ended on a robot's failure (`failed`: the robot the error names):
+    /// let the others run on as far as they can and wait, at most `max`, until the chain
+    /// is at rest, so that what is read of it next (the recording: every frame all robots
+    /// completed; the accounting) depends on the failure and not on how far each robot
+    /// happened to be when it was seen. Whether the chain came to rest.
+    ///
+    /// At rest: every robot neither failed nor lost has finished, waits on the budget, or
+    /// has published the step it is on and waits for a neighbour (failed, or at rest
+    /// itself) that has not published it. The words are read one robot after another, and
+    /// that is enough: a robot between sending a state and storing its `published` word
+    /// reads as not at rest itself, and a failed robot's words no longer move.
+    pub fn settle_after_failure(&mut self, failed: usize, max: Duration) -> bool {
+        let until = Instant::now() + max;
+        loop {
+            self.reap();
+            if self.at_rest(failed) {
+                return true;
+            }
+            if Instant::now() >= until {
+                tracing::warn!("the chain did not come to rest within {max:?} of robot {failed}'s failure");
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    fn at_rest(&self, failed: usize) -> bool {
+        let budget = self.board.budget().min(self.steps + 1);
+        let dead = |j: usize| {
+            j == failed
+                || self.child(j).is_some_and(|c| {
+                    c.exit.is_some_and(|e| !e.is_clean())
+                        || self.board.slot(j).status.load(Ordering::Acquire) == status::DONE
+                })
+        };
+        self.local.clone().filter(|&j| !self.lost[j] && !dead(j)).all(|j| {
+            let slot = self.board.slot(j);
+            let p = slot.progress.load(Ordering::Acquire);
+            if p >= budget {
+                return true;
+            }
+            if slot.published.load(Ordering::Acquire) != p + 1 {
+                return false;
+            }
+            [j.checked_sub(1), (j + 1 < self.n).then_some(j + 1)]
+                .into_iter()
+                .flatten()
+                .filter(|&i| !self.lost[i])
+                .any(|i| self.board.slot(i).published.load(Ordering::Acquire) <= p)
+        })
+    }
+}

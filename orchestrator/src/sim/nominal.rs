@@ -35,7 +35,7 @@ use wavechain_agent::robot::{
 };
 use wavechain_agent::Vec3;
 
-use super::{leader_state, wide, Flow, Leaders, Stepper};
+use super::{leader_state, wide, Flow, Leaders, Loss, Stepper};
 use crate::record::Recording;
 use crate::setup::{law_context, PostArrival, Setup};
 
@@ -227,7 +227,7 @@ impl Stepper for Nominal<'_> {
         self.largest
     }
 
-    fn into_parts(mut self) -> (Vec<AgentMetrics>, Vec<Counters>, Vec<usize>) {
+    fn into_parts(mut self) -> (Vec<AgentMetrics>, Vec<Counters>, Vec<Loss>) {
         if let Some(last) = self.last_step {
             for (m, p) in self.metrics.iter_mut().zip(&self.peak) {
                 m.observe_effort(*p, last);
@@ -276,7 +276,7 @@ mod tests {
         assert!(super::law_for(&s, &[]).is_some(), "covered at the start");
         let mut reported = Vec::new();
         let fast = simulate(&s, &mut |k| reported.push(k));
-        let (slow, diverged) = run(&s, Chain::new(&s, &[]), Instant::now(), &mut |_| {});
+        let (slow, diverged) = run(&s, Chain::new(&s, &[]).expect("the chain"), Instant::now(), &mut |_| {});
         assert_eq!(diverged, None);
         assert!(slow.counters.iter().any(|c| c.rejected > 0), "the case must refuse a state to test anything");
         assert_eq!(bits(&fast), bits(&slow));
@@ -308,7 +308,7 @@ mod tests {
         for s in &cases {
             assert!(super::law_for(s, &[]).is_some(), "covered");
             let fast = simulate(s, &mut |_| {});
-            let (slow, diverged) = run(s, Chain::new(s, &[]), Instant::now(), &mut |_| {});
+            let (slow, diverged) = run(s, Chain::new(s, &[]).expect("the chain"), Instant::now(), &mut |_| {});
             assert_eq!(diverged, None);
             assert_eq!(bits(&fast), bits(&slow));
             assert_eq!(fast.counters, slow.counters);
@@ -342,7 +342,7 @@ mod tests {
                 outcome
             };
             let baseline = build(false);
-            let (robots, _) = run(s, Chain::new(s, &[]), Instant::now(), &mut |_| {});
+            let (robots, _) = run(s, Chain::new(s, &[]).expect("the chain"), Instant::now(), &mut |_| {});
             assert_eq!(bits(&baseline), bits(&robots));
             if has_avx2 {
                 assert_eq!(bits(&build(true)), bits(&baseline));
