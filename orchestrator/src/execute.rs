@@ -55,7 +55,8 @@ pub fn check_simulate_support(setup: &Setup) -> Result<(), String> {
         return Ok(());
     }
     Err(format!(
-        "{}: acts on a real robot process at a wall-clock time, which `simulate` has none of; use `run` for it",
+        "{}: `kill` and `freeze` act on a real robot process at a wall-clock time, and `simulate` runs no processes; \
+         use `run` for them (every other fault kind is step-exact and runs in `simulate` as in `run`)",
         wall.join(", ")
     ))
 }

@@ -756,3 +756,75 @@ fn rk4_step(setup: &Setup, st: &mut [Kinematics], k: u64) {
     set_leaders(setup, st, k + 1);
     compute_accel(setup, st);
 }
+
+#[cfg(test)]
+mod tests {
+    use wavechain_config::{load, Source};
+
+    use super::*;
+
+    fn setup(overrides: &[(&str, &str)], faults: &[&str]) -> Setup {
+        let mut o: Vec<(String, String)> = overrides.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+        for f in faults {
+            o.push(("fault[]".into(), wavechain_config::fault_flag_to_toml(f).unwrap_or_else(|e| panic!("{f}: {e}"))));
+        }
+        let source = Source { preset: Some("circle".into()), file: None, overrides: o };
+        Setup::new(load(&source).unwrap_or_else(|e| panic!("{e}"))).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    const SHORT: &[(&str, &str)] = &[("agents", "12"), ("duration_secs", "2.5"), ("record_stride", "1")];
+
+    fn with_faults(s: &Setup) -> Outcome {
+        simulate_with_faults(s, &crate::faults::records(&s.scenario), &mut |_| {})
+    }
+
+    #[test]
+    fn a_crash_under_abort_ends_the_run_before_its_step() {
+        let s = setup(SHORT, &["crash:agent=5,at_step=40"]);
+        let o = with_faults(&s);
+        assert_eq!(o.ended, Ended::Aborted { agent: 5, step: 40 });
+        assert_eq!(o.steps_done, 39);
+        assert_eq!(o.recording.steps.last(), Some(&39), "the frames of the steps before the crash, no more");
+        assert!(o.losses.is_empty(), "an abort loses no robot: it ends the run");
+    }
+
+    #[test]
+    fn a_crash_under_hold_and_bridge_is_reported_as_a_loss() {
+        for (policy, bridged) in [("hold", None), ("bridge", Some([4, 6]))] {
+            let mut o = SHORT.to_vec();
+            o.push(("on_neighbor_loss", policy));
+            let out = with_faults(&setup(&o, &["crash:agent=5,at_step=40"]));
+            assert_eq!(out.ended, Ended::Completed, "{policy}");
+            assert_eq!(out.losses, vec![Loss { agent: 5, last_published_step: 40, bridged }], "{policy}");
+            assert_eq!(out.lost, vec![5]);
+        }
+    }
+
+    #[test]
+    fn a_law_that_cannot_be_built_fails_the_run_instead_of_another_law() {
+        let mut s = setup(SHORT, &["drop:agent=3,p=0.2"]);
+        // Past `Setup::new`'s own check, as a factory that fails only for a robot would.
+        s.law = law::LawSpec::new("paper", vec![("gain".into(), 2.0)]);
+        for faults in [crate::faults::records(&s.scenario), Vec::new()] {
+            let o = simulate_with_faults(&s, &faults, &mut |_| {});
+            match &o.ended {
+                Ended::Failed(SimError::Law { agent: 0, reason, .. }) => assert!(reason.contains("law.gain"), "{reason}"),
+                e => panic!("{e:?}"),
+            }
+            assert_eq!(o.recording.frames(), 0);
+        }
+    }
+
+    #[test]
+    fn rk4_runs_no_fault_records_and_no_other_law() {
+        let s = setup(&[("agents", "12"), ("duration_secs", "2.5"), ("integrator", "rk4")], &[]);
+        assert!(simulate(&s, &mut |_| {}).ended.is_completed());
+        let drop = setup(SHORT, &["drop:agent=3,p=0.2"]);
+        let o = simulate_with_faults(&s, &crate::faults::records(&drop.scenario), &mut |_| {});
+        assert!(matches!(o.ended, Ended::Failed(SimError::Rk4(_))), "{:?}", o.ended);
+        let mut other = setup(&[("agents", "12"), ("duration_secs", "2.5"), ("integrator", "rk4")], &[]);
+        other.law = law::LawSpec::new("saturated", vec![("a_max".into(), 20.0)]);
+        let o = simulate(&other, &mut |_| {});
+        assert!(matches!(o.ended, Ended::Failed(SimError::Rk4(_))), "{:?}", o.ended);
+    }
+}
