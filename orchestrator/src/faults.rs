@@ -95,6 +95,13 @@ pub fn chaos_schedule(s: &Scenario) -> Vec<ChaosEvent> {
     out
 }
 
+/// The fields of `faults.json` that are wall-clock facts of real processes, as paths
+/// (`list[].field`): a `run` and a `simulate` of the same step-exact faults write the
+/// same file but for these (`simulate` has no processes and writes 0 in them). The
+/// wall-clock faults' own fields (`signals`, their `takes_effect`) exist only in `run`,
+/// which alone runs them.
+pub const WALL_CLOCK_FIELDS: &[&str] = &["detections[].pid", "detections[].detected_at_secs", "detections[].latency_secs"];
+
 /// A lost robot, as the supervisor saw it.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Detection {
@@ -108,6 +115,17 @@ pub struct Detection {
     pub detected_at_secs: f64,
     /// Seconds from the loss (death seen, or last progress) to the detection.
     pub latency_secs: f64,
+}
+
+/// A detection's `how` for a robot that crashed (a `crash` fault: it SIGKILLs itself
+/// after publishing its crash step), as the supervisor words an exit (`exited (...)`),
+/// and the bridge made around it. `simulate` reports its crashes with it.
+pub fn crash_how(bridged: Option<[usize; 2]>) -> String {
+    let mut how = format!("exited (killed by signal {})", libc::SIGKILL);
+    if let Some([l, r]) = bridged {
+        how.push_str(&format!("; bridged {l} <-> {r}"));
+    }
+    how
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -133,6 +151,11 @@ pub struct Counters {
 #[derive(Debug, Clone, Serialize)]
 pub struct FaultReport {
     pub on_neighbor_loss: String,
+    /// Whether the faults changed the recorded trajectory (false: every frame equals the
+    /// fault-free run's bit for bit). Absent where the recording was not compared (a
+    /// chain across hosts).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trajectory_changed: Option<bool>,
     pub faults: Vec<FaultEntry>,
     pub counters: Counters,
     pub detections: Vec<Detection>,
@@ -194,6 +217,9 @@ pub struct FaultSummary {
     pub faulty_window_max: f64,
     pub blast_radius: BlastRadius,
     pub lost: Vec<usize>,
+    /// As `faults.json`'s: whether the faults changed the recorded trajectory.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trajectory_changed: Option<bool>,
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -254,5 +280,6 @@ pub fn blast(s: &Scenario, faulty: &[AgentMetrics], nominal: &[AgentMetrics], lo
         faulty_window_max: wmax(faulty),
         blast_radius: BlastRadius { robots: indices.len(), extent, tolerance: tol, indices },
         lost: lost.to_vec(),
+        trajectory_changed: None,
     }
 }
