@@ -534,7 +534,12 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
             out!("{e}");
             return Ok(());
         }
-        Err(e) => return Err(CliError::bad_input(anyhow::anyhow!("{e}"))),
+        Err(e) => {
+            // clap's text starts with its own "error: ", and `main_with` prints one.
+            let text = e.render().to_string();
+            let text = text.strip_prefix("error: ").unwrap_or(&text).trim_end().to_string();
+            return Err(CliError::bad_input(anyhow::anyhow!(text)));
+        }
     };
     // No subcommand: the main job, the default scenario through the multi-process runtime.
     let command = cli.command.unwrap_or(Command::Run(RunArgs::default()));

@@ -11,7 +11,8 @@
 //! method = ["one-sided", "two-sided"]
 //! ```
 //!
-//! Runs go one after another, reusing the built binaries; each run's directory is kept
+//! Runs go one after another (each multi-process run has the cores to itself), reusing the
+//! built binaries; each run's directory is kept
 //! under `OUT/runs/NNN` (so `wavechain report` can plot any of them), and every run
 //! releases all of its processes and shared memory before the next starts.
 
@@ -165,17 +166,12 @@ pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin, across: &crate::cli::H
     let mut csv = String::new();
     let _ = write!(csv, "run");
     for k in &keys {
-        let _ = write!(csv, ",{k}");
+        let _ = write!(csv, ",{}", csv_field(k));
     }
     csv.push_str(
         ",seed,status,window_max,nominal_window_max,blast_radius,blast_extent,lost,dropped,rejected,stale,wall_secs\n",
     );
-    let bar = indicatif::ProgressBar::new(runs.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("experiment [{bar:40}] {pos}/{len} runs ({eta}) {msg}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
+    let bar = crate::progress::runs_bar("experiment", runs.len() as u64);
     let csv_path = out.join("experiment.csv");
     for (i, r) in runs.iter().enumerate() {
         let label = r.values.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(" ");
@@ -222,7 +218,7 @@ pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin, across: &crate::cli::H
         let s = &summary;
         let _ = write!(csv, "{i}");
         for (_, v) in &r.values {
-            let _ = write!(csv, ",{}", v.replace(',', ";"));
+            let _ = write!(csv, ",{}", csv_field(v));
         }
         let (nominal, radius, extent, lost) = match &s.faults {
             Some(f) => (
@@ -237,8 +233,10 @@ pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin, across: &crate::cli::H
             fault_report.as_ref().map_or((0, 0, 0), |f| (f.counters.dropped, f.counters.rejected, f.counters.stale));
         let _ = writeln!(
             csv,
-            ",{seed},{status},{},{nominal},{radius},{extent},{lost},{d},{rj},{st},{}",
-            s.error.window_max, s.perf.wall_secs
+            ",{seed},{},{},{nominal},{radius},{extent},{lost},{d},{rj},{st},{}",
+            csv_field(&status),
+            s.error.window_max,
+            s.perf.wall_secs
         );
         // Rows so far are on disk after every run.
         std::fs::write(&csv_path, &csv)?;
@@ -248,4 +246,14 @@ pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin, across: &crate::cli::H
     outln!("{}", csv.trim_end());
     outln!("wrote {} ({} runs)", csv_path.display(), runs.len());
     Ok(runs.len())
+}
+
+/// A CSV field as RFC 4180 writes it: in double quotes (inner ones doubled) when it holds
+/// a comma, a quote or a line break, as is otherwise (a failed run's message may).
+fn csv_field(v: &str) -> std::borrow::Cow<'_, str> {
+    if v.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", v.replace('"', "\"\"")).into()
+    } else {
+        v.into()
+    }
 }

@@ -1,4 +1,5 @@
-//! Progress bars for long runs (hidden on short ones and when stderr is not a terminal).
+//! Progress bars for long runs and for sweeps of runs (hidden on short runs and when
+//! stderr is not a terminal).
 
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -18,6 +19,18 @@ pub fn bar(setup: &Setup, what: &str) -> ProgressBar {
     }
     let bar = ProgressBar::new(setup.steps);
     let style = ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} steps ({eta})")
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> ");
+    bar.set_style(style);
+    bar.set_prefix(what.to_string());
+    bar
+}
+
+/// A bar over the runs of a sweep (`study`, `experiment`); `{msg}` may name the run in
+/// progress. Hidden when stderr is not a terminal, as every indicatif bar on stderr.
+pub fn runs_bar(what: &str, runs: u64) -> ProgressBar {
+    let bar = ProgressBar::new(runs);
+    let style = ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} runs ({eta}) {msg}")
         .unwrap_or_else(|_| ProgressStyle::default_bar())
         .progress_chars("=> ");
     bar.set_style(style);

@@ -1,5 +1,7 @@
 //! `wavechain study`: planning and feedback studies on the in-process simulator, printed
-//! as markdown tables (and written to `study.md` with `--out DIR`).
+//! as markdown tables (and written to `study.md` with `--out DIR`). Every simulation of
+//! every study is queued first and run on all cores; the tables are made from the
+//! results in queue order, so they are the same as run one after another.
 //!
 //! 1. Error after arrival vs N, open loop and with each post-arrival feedback.
 //! 2. Window error vs T for the one-sided and two-sided plans ("refused" at T <= T_min).
@@ -8,7 +10,10 @@
 //!    (`refine = "discrete"`): window error, late window, effort and planning time vs N.
 
 use std::fmt::Write as _;
+use std::num::NonZeroUsize;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 use anyhow::Context;
 use clap::Args;
@@ -36,6 +41,9 @@ pub struct StudyArgs {
     /// Also write the tables to DIR/study.md.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Simulations run at once [default: one per core]; the tables do not depend on it.
+    #[arg(long)]
+    pub jobs: Option<std::num::NonZeroUsize>,
 }
 
 fn scenario(preset: &str, overrides: &[(&str, String)]) -> Result<Scenario, CliError> {
@@ -47,24 +55,143 @@ fn scenario(preset: &str, overrides: &[(&str, String)]) -> Result<Scenario, CliE
     load(&source).map_err(CliError::bad_input)
 }
 
-fn run(s: Scenario) -> Result<Summary, CliError> {
+/// One in-process run of a study and what it gave: its summary and how long making
+/// its plan took (`Setup::new`).
+struct Done {
+    summary: Summary,
+    plan_secs: f64,
+}
+
+/// Every run a study needs, queued in table order before any starts; each run's
+/// result is taken back by its index, so the tables come out as a sequential study's.
+#[derive(Default)]
+struct Runs {
+    scenarios: Vec<Scenario>,
+}
+
+impl Runs {
+    /// Queue a run; its index into [`Runs::run_all`]'s results.
+    fn add(&mut self, s: Scenario) -> usize {
+        self.scenarios.push(s);
+        self.scenarios.len() - 1
+    }
+
+    /// Run every queued scenario on `jobs` threads (default: one per core), each taking
+    /// the next simulation when it is free, with a progress bar; the results in queue
+    /// order. Each run is independent and deterministic, so the results are the
+    /// sequential run's; only the plan times see the other threads.
+    fn run_all(self, jobs: Option<NonZeroUsize>) -> Result<Vec<Done>, CliError> {
+        let total = self.scenarios.len();
+        let bar = crate::progress::runs_bar("study", total as u64);
+        let cores = std::thread::available_parallelism().map_or(1, NonZeroUsize::get);
+        let threads = jobs.map_or(cores, NonZeroUsize::get).min(total.max(1));
+        let next = AtomicUsize::new(0);
+        let slots: Vec<Mutex<Option<Result<Done, CliError>>>> = (0..total).map(|_| Mutex::new(None)).collect();
+        std::thread::scope(|scope| {
+            for _ in 0..threads {
+                scope.spawn(|| loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(s) = self.scenarios.get(i) else { return };
+                    if crate::signals::interrupted().is_some() {
+                        return;
+                    }
+                    let done = run(s.clone());
+                    if let Ok(mut slot) = slots[i].lock() {
+                        *slot = Some(done);
+                    }
+                    bar.inc(1);
+                });
+            }
+        });
+        bar.finish_and_clear();
+        slots
+            .into_iter()
+            .map(|m| {
+                m.into_inner()
+                    .ok()
+                    .flatten()
+                    .unwrap_or_else(|| Err(anyhow::anyhow!("the study was interrupted").into()))
+            })
+            .collect()
+    }
+}
+
+fn run(s: Scenario) -> Result<Done, CliError> {
+    let t0 = std::time::Instant::now();
     let setup = Setup::new(s).map_err(CliError::bad_input)?;
+    let plan_secs = t0.elapsed().as_secs_f64();
     let out = simulate(&setup, &mut |_| {});
-    Ok(Summary::new("simulate", &setup, &out.metrics, out.steps_done, PerfSummary::default()))
+    Ok(Done {
+        summary: Summary::new("simulate", &setup, &out.metrics, out.steps_done, PerfSummary::default()),
+        plan_secs,
+    })
 }
 
 fn e(v: Option<f64>) -> String {
     v.map_or("-".into(), |x| format!("{x:.2e}"))
 }
 
-/// Run the studies and print the tables.
+/// The feedback variants of study 1, in column order.
+const FEEDBACK: [&[(&str, &str)]; 5] = [
+    &[],
+    &[("post_arrival.damping", "BETA")],
+    &[("post_arrival.damping", "BETA"), ("post_arrival.damping_substeps", "1")],
+    &[("post_arrival.absorbing_leader", "true")],
+    &[("post_arrival.damping", "BETA"), ("post_arrival.absorbing_leader", "true")],
+];
+
+/// Run the studies (every simulation on all cores) and print the tables.
 pub fn cmd_study(a: &StudyArgs) -> Result<(), CliError> {
     let mut md = String::new();
     let p = &a.preset;
-    let c = scenario(p, &[])?.wave_speed;
-    let t = scenario(p, &[])?.t_arrive_secs;
+    let s0 = scenario(p, &[])?;
+    let (c, t) = (s0.wave_speed, s0.t_arrive_secs);
     let dur = format!("{}", t + 6.0 / c);
     let beta = format!("{}", a.damping);
+
+    // Every scenario first (a bad one is refused before any run), then all runs at once.
+    let mut runs = Runs::default();
+    let mut feedback = Vec::new();
+    for &n in &a.sizes {
+        let base = vec![("agents", n.to_string()), ("duration_secs", dur.clone())];
+        let mut row = Vec::new();
+        for extra in FEEDBACK {
+            let mut o = base.clone();
+            o.extend(extra.iter().map(|(k, v)| (*k, if *v == "BETA" { beta.clone() } else { v.to_string() })));
+            row.push(runs.add(scenario(p, &o)?));
+        }
+        feedback.push((n, row));
+    }
+    let mut by_t = Vec::new();
+    for &tt in &a.times {
+        let mut row = Vec::new();
+        for m in ["one-sided", "two-sided"] {
+            let o = [("t_arrive_secs", format!("{tt}")), ("method", m.to_string())];
+            row.push(match scenario(p, &o) {
+                Ok(s) => Ok(runs.add(s)),
+                Err(_) => Err(format!("refused (T <= T_min = {} s)", if m == "one-sided" { 2.0 / c } else { 1.0 / c })),
+            });
+        }
+        by_t.push((tt, row));
+    }
+    let refine_dur = format!("{}", t + 4.0 / c);
+    let mut refine = Vec::new();
+    for &n in &a.sizes {
+        for m in ["one-sided", "two-sided"] {
+            let mut pair = Vec::new();
+            for r in ["none", "discrete"] {
+                let o = [
+                    ("agents", n.to_string()),
+                    ("method", m.into()),
+                    ("duration_secs", refine_dur.clone()),
+                    ("refine", r.into()),
+                ];
+                pair.push(runs.add(scenario(p, &o)?));
+            }
+            refine.push((n, m, pair));
+        }
+    }
+    let done = runs.run_all(a.jobs)?;
 
     writeln!(md, "### Error after arrival vs N ({p}, one-sided, T = {t} s, c = {c}, beta = {beta})\n").ok();
     writeln!(
@@ -78,58 +205,40 @@ pub fn cmd_study(a: &StudyArgs) -> Result<(), CliError> {
         "| N | open loop | damping | damping, 1 sub-step | absorbing leader | damping + absorbing |\n|---|---|---|---|---|---|"
     )
     .ok();
-    let mut efforts = Vec::new();
-    for &n in &a.sizes {
-        let base = vec![("agents", n.to_string()), ("duration_secs", dur.clone())];
-        let with = |extra: &[(&'static str, &str)]| -> Result<Summary, CliError> {
-            let mut o = base.clone();
-            o.extend(extra.iter().map(|(k, v)| (*k, v.to_string())));
-            run(scenario(p, &o)?)
-        };
-        eprintln!("study: N = {n} ...");
-        let open = with(&[])?;
-        let damp = with(&[("post_arrival.damping", &beta)])?;
-        let damp1 = with(&[("post_arrival.damping", &beta), ("post_arrival.damping_substeps", "1")])?;
-        let absorb = with(&[("post_arrival.absorbing_leader", "true")])?;
-        let both = with(&[("post_arrival.damping", &beta), ("post_arrival.absorbing_leader", "true")])?;
-        let cell = |s: &Summary| format!("{} / {}", e(s.error.late_window_max), e(s.error.later_window_max));
-        writeln!(
-            md,
-            "| {n} | {} | {} | {} | {} | {} |",
-            cell(&open),
-            cell(&damp),
-            cell(&damp1),
-            cell(&absorb),
-            cell(&both)
-        )
-        .ok();
-        efforts.push((n, open.error.window_max, open.effort.follower_accel_max, open.effort.leader_accel_max));
+    let cell = |s: &Summary| format!("{} / {}", e(s.error.late_window_max), e(s.error.later_window_max));
+    for (n, row) in &feedback {
+        let cells: Vec<String> = row.iter().map(|&i| cell(&done[i].summary)).collect();
+        writeln!(md, "| {n} | {} |", cells.join(" | ")).ok();
     }
 
     writeln!(md, "\n### Window error vs T ({p}, N = 100, c = {c})\n").ok();
     writeln!(md, "Max error over [T, T+2/c]; T_min = 2/c = {} s one-sided, 1/c = {} s two-sided.\n", 2.0 / c, 1.0 / c)
         .ok();
     writeln!(md, "| T (s) | one-sided | two-sided |\n|---|---|---|").ok();
-    for &tt in &a.times {
-        let mut row = format!("| {tt} |");
-        for m in ["one-sided", "two-sided"] {
-            let o = [("t_arrive_secs", format!("{tt}")), ("method", m.to_string())];
-            let cell = match scenario(p, &o) {
-                Ok(s) => e(Some(run(s)?.error.window_max)),
-                Err(_) => format!("refused (T <= T_min = {} s)", if m == "one-sided" { 2.0 / c } else { 1.0 / c }),
-            };
-            write!(row, " {cell} |").ok();
-        }
-        writeln!(md, "{row}").ok();
+    for (tt, row) in &by_t {
+        let cells: Vec<String> = row
+            .iter()
+            .map(|r| match r {
+                Ok(i) => e(Some(done[*i].summary.error.window_max)),
+                Err(refused) => refused.clone(),
+            })
+            .collect();
+        writeln!(md, "| {tt} | {} |", cells.join(" | ")).ok();
     }
 
     writeln!(md, "\n### Peak accelerations vs N ({p}, one-sided, T = {t} s, open loop)\n").ok();
     writeln!(md, "| N | window error | peak follower accel | peak leader accel |\n|---|---|---|---|").ok();
-    for (n, w, f, l) in efforts {
-        writeln!(md, "| {n} | {w:.2e} | {f:.3} | {l:.3} |").ok();
+    for (n, row) in &feedback {
+        let open = &done[row[0]].summary;
+        writeln!(
+            md,
+            "| {n} | {:.2e} | {:.3} | {:.3} |",
+            open.error.window_max, open.effort.follower_accel_max, open.effort.leader_accel_max
+        )
+        .ok();
     }
 
-    refine_table(&mut md, a)?;
+    refine_table(&mut md, &s0, p, &refine, &done);
 
     out!("{md}");
     if let Some(dir) = &a.out {
@@ -142,11 +251,8 @@ pub fn cmd_study(a: &StudyArgs) -> Result<(), CliError> {
 }
 
 /// Study 4: `refine = "none"` vs `"discrete"`, both methods, at every size.
-fn refine_table(md: &mut String, a: &StudyArgs) -> Result<(), CliError> {
-    let p = &a.preset;
-    let s0 = scenario(p, &[])?;
+fn refine_table(md: &mut String, s0: &Scenario, p: &str, rows: &[(usize, &str, Vec<usize>)], done: &[Done]) {
     let (c, t) = (s0.wave_speed, s0.t_arrive_secs);
-    let dur = format!("{}", t + 4.0 / c);
     writeln!(
         md,
         "\n### Continuum plan vs plan refined for the discrete chain ({p}, T = {t} s, c = {c}, Courant {})\n",
@@ -164,46 +270,22 @@ fn refine_table(md: &mut String, a: &StudyArgs) -> Result<(), CliError> {
         "| N | method | none: window / late | discrete: window / late | gain | peak follower none / discrete | peak leader none / discrete | plan time none / discrete (s) |\n|---|---|---|---|---|---|---|---|"
     )
     .ok();
-    for &n in &a.sizes {
-        for m in ["one-sided", "two-sided"] {
-            eprintln!("study: refine, N = {n}, {m} ...");
-            let mut cells = Vec::new();
-            for r in ["none", "discrete"] {
-                let sc = scenario(
-                    p,
-                    &[
-                        ("agents", n.to_string()),
-                        ("method", m.into()),
-                        ("duration_secs", dur.clone()),
-                        ("refine", r.into()),
-                    ],
-                )?;
-                let t0 = std::time::Instant::now();
-                let setup = Setup::new(sc).map_err(CliError::bad_input)?;
-                let plan_secs = t0.elapsed().as_secs_f64();
-                let out = simulate(&setup, &mut |_| {});
-                cells.push((
-                    Summary::new("simulate", &setup, &out.metrics, out.steps_done, PerfSummary::default()),
-                    plan_secs,
-                ));
-            }
-            let (none, disc) = (&cells[0], &cells[1]);
-            let w = |s: &Summary| format!("{} / {}", e(Some(s.error.window_max)), e(s.error.late_window_max));
-            writeln!(
-                md,
-                "| {n} | {m} | {} | {} | {:.0}x | {:.3} / {:.3} | {:.3} / {:.3} | {:.3} / {:.3} |",
-                w(&none.0),
-                w(&disc.0),
-                none.0.error.window_max / disc.0.error.window_max,
-                none.0.effort.follower_accel_max,
-                disc.0.effort.follower_accel_max,
-                none.0.effort.leader_accel_max,
-                disc.0.effort.leader_accel_max,
-                none.1,
-                disc.1
-            )
-            .ok();
-        }
+    for (n, m, pair) in rows {
+        let (none, disc) = (&done[pair[0]], &done[pair[1]]);
+        let w = |s: &Summary| format!("{} / {}", e(Some(s.error.window_max)), e(s.error.late_window_max));
+        writeln!(
+            md,
+            "| {n} | {m} | {} | {} | {:.0}x | {:.3} / {:.3} | {:.3} / {:.3} | {:.3} / {:.3} |",
+            w(&none.summary),
+            w(&disc.summary),
+            none.summary.error.window_max / disc.summary.error.window_max,
+            none.summary.effort.follower_accel_max,
+            disc.summary.effort.follower_accel_max,
+            none.summary.effort.leader_accel_max,
+            disc.summary.effort.leader_accel_max,
+            none.plan_secs,
+            disc.plan_secs
+        )
+        .ok();
     }
-    Ok(())
 }

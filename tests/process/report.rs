@@ -175,6 +175,16 @@ fn experiment_csv_is_plotted_against_its_first_column() {
         let md = std::fs::read_to_string(dir.join("report.md")).unwrap_or_default();
         assert!(md.contains("| loss_rate | window_error_max |"), "{md}");
 
+        // A quoted field holds a comma (a failed run's message does): one field.
+        std::fs::write(
+            dir.join("experiment.csv"),
+            "agents,status,window_max\n10,ok,1e-3\n20,\"failed: robot 3, then 4\",2e-3\n",
+        )
+        .unwrap_or_default();
+        ok(&wavechain(&["report", s(&dir)]));
+        let md = std::fs::read_to_string(dir.join("report.md")).unwrap_or_default();
+        assert!(md.contains("| 20 | failed: robot 3, then 4 | 2e-3 |"), "{md}");
+
         // A non-numeric first column (categories) and errors only: one panel.
         std::fs::write(dir.join("experiment.csv"), "method,window_error_max\none-sided,1e-3\ntwo-sided,4e-4\n")
             .unwrap_or_default();
@@ -218,21 +228,34 @@ fn paper_in_process_writes_the_side_by_side_figures_and_table() {
     });
 }
 
-/// The rows of report.md's legs table: (target, at-arrival max, window max).
-fn report_legs(md: &str) -> Vec<(String, f64, f64)> {
-    let table =
-        md.split("### Legs: each against its own target").nth(1).unwrap_or_else(|| panic!("no legs table:\n{md}"));
-    table
-        .lines()
-        .skip_while(|l| !l.starts_with("|---"))
+/// report.md's per-leg tables, in order: (target, "max error at T_i" cell, "window max
+/// over [T_i, end]" cell).
+fn report_legs(md: &str) -> Vec<(String, String, String)> {
+    let legs =
+        md.split("### Legs: each against its own target").nth(1).unwrap_or_else(|| panic!("no legs tables:\n{md}"));
+    legs.split("#### Leg ")
         .skip(1)
-        .take_while(|l| l.starts_with('|'))
-        .map(|l| {
-            let c: Vec<&str> = l.split('|').map(str::trim).collect();
-            let num = |i: usize| c[i].parse::<f64>().unwrap_or_else(|e| panic!("`{}` in `{l}`: {e}", c[i]));
-            (c[2].to_string(), num(4), num(6))
+        .map(|section| {
+            let kind = section.lines().next().and_then(|l| l.split(": ").nth(1)).unwrap_or_default().to_string();
+            let cell = |name: &str| {
+                section
+                    .lines()
+                    .find(|l| l.starts_with(&format!("| {name}")))
+                    .and_then(|l| l.split('|').nth(2))
+                    .map(|c| c.trim().to_string())
+                    .unwrap_or_else(|| panic!("no `{name}` row in leg {section}"))
+            };
+            (kind, cell("max error at T_"), cell("window max over [T_"))
         })
         .collect()
+}
+
+/// The last number of a table cell ("1.2e-5", or "empty: ...: 1.2e-5").
+fn last_number(cell: &str) -> f64 {
+    cell.split([' ', ':', '('])
+        .filter_map(|w| w.trim_end_matches([')', ',', ';']).parse::<f64>().ok())
+        .next_back()
+        .unwrap_or_else(|| panic!("no number in `{cell}`"))
 }
 
 fn csv_rows(path: &Path) -> Vec<Vec<String>> {
@@ -243,6 +266,111 @@ fn csv_rows(path: &Path) -> Vec<Vec<String>> {
 /// `[[legs]]`: the report measures each leg against its own target (the numbers equal
 /// what the simulator accounted at every step, `summary.json`'s `legs`), and plan.csv
 /// holds each leg's own plan (the leaders' planned positions are where they were).
+/// `examples/reformation.toml` simulated (small N, every 5th step recorded, so the
+/// recorded frames alone would miss leg 0's one-step window): report.md has a table per
+/// leg whose window errors are summary.json's, leg 0's window (leg 1 takes over at its
+/// arrival) shown as empty with the reason, no raw JSON; the snapshots are at each T_i
+/// against that leg's target, and the error figures mark every T_i.
+#[test]
+fn report_of_the_reformation_example_has_a_table_per_leg_with_the_summarys_numbers() {
+    watchdog(300, "reformation report", || {
+        let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/reformation.toml");
+        let dir = scratch("reformation").join("run");
+        ok(&wavechain(&["simulate", s(&example), "--agents", "20", "--record-stride", "5", "--out", s(&dir)]));
+        ok(&wavechain(&["report", s(&dir)]));
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap_or_default())
+                .unwrap_or_else(|e| panic!("summary.json: {e}"));
+        let legs = summary["legs"].as_array().unwrap_or_else(|| panic!("no legs in {summary}"));
+        let md = std::fs::read_to_string(dir.join("report.md")).unwrap_or_default();
+        assert!(!md.contains("[{") && !md.contains("{\""), "raw JSON in report.md:\n{md}");
+        let reported = report_legs(&md);
+        assert_eq!(reported.len(), legs.len(), "{md}");
+        assert_eq!(reported.iter().map(|r| r.0.as_str()).collect::<Vec<_>>(), ["circle", "knot", "line"]);
+        for (i, (r, l)) in reported.iter().zip(legs).enumerate() {
+            let (at, window) = (l["at_arrival_max"].as_f64().unwrap_or(-1.0), l["window_max"].as_f64().unwrap_or(-1.0));
+            assert_eq!(last_number(&r.1), format!("{at:.6e}").parse::<f64>().unwrap_or(f64::NAN), "leg {i}: {}", r.1);
+            assert_eq!(
+                last_number(&r.2),
+                format!("{window:.6e}").parse::<f64>().unwrap_or(f64::NAN),
+                "leg {i}: {}",
+                r.2
+            );
+            assert!(window > 0.0, "leg {i}: summary window {window}");
+        }
+        // Legs 0 and 1 end where the next leg starts: at their arrival.
+        for i in [0, 1] {
+            assert!(
+                reported[i].2.starts_with("empty: leg ") && reported[i].2.contains("takes over at"),
+                "leg {i}'s window is not shown as empty with its reason: {}",
+                reported[i].2
+            );
+        }
+        assert!(!reported[2].2.starts_with("empty"), "{}", reported[2].2);
+        assert!(!md.contains("0.000000e0"), "{md}");
+
+        // Snapshots: 0.1 s and each T_i, titled with that leg's target.
+        check_png(&dir.join("snapshots.png"), 2000, 540);
+        let svg = std::fs::read_to_string(dir.join("snapshots.svg")).unwrap_or_default();
+        for title in
+            ["T_0 = 2 s: leg 0, circle target", "T_1 = 5 s: leg 1, knot target", "T_2 = 8 s: leg 2, line target"]
+        {
+            assert!(svg.contains(title), "snapshots.svg has no panel `{title}`");
+        }
+        for stem in ["error", "error_log"] {
+            let svg = std::fs::read_to_string(dir.join(format!("{stem}.svg"))).unwrap_or_default();
+            assert!(svg.contains("T_0 = 2 s, T_1 = 5 s, T_2 = 8 s"), "{stem}.svg does not mark every T_i");
+        }
+        let _ = std::fs::remove_dir_all(dir.parent().unwrap_or(&dir));
+    });
+}
+
+/// `study` runs its simulations on all cores: its tables are those of one simulation at
+/// a time (`--jobs 1`) but for the plan times, and no progress bar is drawn when stderr
+/// is not a terminal.
+#[test]
+fn study_on_all_cores_prints_the_tables_of_the_sequential_study() {
+    watchdog(400, "study", || {
+        let args = ["study", "--sizes", "20,30", "--times", "0.8,1.5"];
+        let study = |jobs: &str| {
+            let mut a = args.to_vec();
+            a.extend(["--jobs", jobs]);
+            let out = wavechain(&a);
+            ok(&out);
+            let err = String::from_utf8_lossy(&out.stderr).into_owned();
+            assert!(!err.contains(" runs ("), "a progress bar on a stderr that is no terminal: {err}");
+            String::from_utf8_lossy(&out.stdout).into_owned()
+        };
+        // The refinement table's last column is the planning time: wall clock.
+        let tables = |md: &str| -> Vec<String> {
+            md.lines()
+                .map(|l| match l.matches('|').count() {
+                    9 => l.rsplitn(3, '|').nth(2).unwrap_or(l).to_string(),
+                    _ => l.to_string(),
+                })
+                .collect()
+        };
+        let (one, all) = (study("1"), study("4"));
+        assert!(one.contains("### Continuum plan vs plan refined") && one.matches("\n| 30 |").count() >= 2, "{one}");
+        assert!(one.contains("refused (T <= T_min"), "{one}");
+        assert_eq!(tables(&one), tables(&all), "the parallel study differs from the sequential one");
+        let out = wavechain(&["study", "--sizes", "20", "--jobs", "0"]);
+        assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    });
+}
+
+/// clap's own errors print once (`error: ...`), with exit code 2.
+#[test]
+fn a_bad_flag_is_one_error_line_and_exit_2() {
+    watchdog(60, "clap error", || {
+        let out = wavechain(&["report", "--no-such-flag"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.starts_with("error: unexpected argument '--no-such-flag'"), "{err}");
+        assert_eq!(err.matches("error:").count(), 1, "{err}");
+    });
+}
+
 #[test]
 fn report_of_a_reformation_run_measures_each_leg_against_its_own_target() {
     watchdog(300, "re-formation report", || {
@@ -271,8 +399,9 @@ fn report_of_a_reformation_run_measures_each_leg_against_its_own_target() {
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * b.abs().max(1e-300);
         for (i, (r, l)) in reported.iter().zip(legs).enumerate() {
             let (at, window) = (l["at_arrival_max"].as_f64().unwrap_or(-1.0), l["window_max"].as_f64().unwrap_or(-1.0));
-            assert!(close(r.1, at), "leg {i}: report at arrival {} vs summary {at}", r.1);
-            assert!(close(r.2, window), "leg {i}: report window {} vs summary {window}", r.2);
+            let (r_at, r_window) = (last_number(&r.1), last_number(&r.2));
+            assert!(close(r_at, at), "leg {i}: report at arrival {r_at} vs summary {at}");
+            assert!(close(r_window, window), "leg {i}: report window {r_window} vs summary {window}");
         }
 
         // plan.csv: the leaders' planned position at each recorded step is where they

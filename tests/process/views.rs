@@ -190,6 +190,138 @@ fn run_live_serves_the_chain_over_the_foxglove_protocol_and_changes_nothing() {
     });
 }
 
+/// One message data a client received: its topic, log time, the step of `/error`, and
+/// the positions (as bits) of `/chain`.
+#[derive(Debug)]
+struct Received {
+    topic: String,
+    log_time: u64,
+    step: Option<u64>,
+    positions: Option<Vec<u64>>,
+}
+
+/// The independent peer: `tests/process/live_client.py` (the `websockets` package and
+/// Foxglove's published protobuf schemas, installed by `.ci/run`) subscribed to every
+/// channel until the server closes. A missing package fails the test.
+fn python_client(addr: &str) -> Vec<Received> {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/process/live_client.py");
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg(format!("ws://{addr}/"))
+        .arg("240")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap_or_else(|e| {
+            panic!(
+                "python3 {}: {e} (the live-view tests need python3; .ci/run installs its packages)",
+                script.display()
+            )
+        });
+    assert!(
+        out.status.success(),
+        "the Python client failed ({}): {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap_or_else(|e| panic!("client line {l:?}: {e}"));
+            Received {
+                topic: v["topic"].as_str().unwrap_or_default().to_string(),
+                log_time: v["log_time"].as_u64().unwrap_or_else(|| panic!("no log_time: {l}")),
+                step: v["step"].as_u64(),
+                positions: v["positions"].as_array().map(|a| {
+                    a.iter()
+                        .flat_map(|p| p.as_array().cloned().unwrap_or_default())
+                        .filter_map(|x| x.as_u64())
+                        .collect()
+                }),
+            }
+        })
+        .collect()
+}
+
+/// Run `args` (a command with `--live 127.0.0.1:0` streaming DIR's recording), receive it
+/// with the Python client, and check what arrived against `dir`'s recording: every frame
+/// the documented pace sends (at least one per 1/30 s of simulated time, one per slot
+/// but the last, the last always), in order, each scene's positions bit for bit those of
+/// trajectory.npy at its step, `/error` for the same steps. Returns the frames received.
+fn check_stream_of_recording(args: &[&str], dir: &Path) -> usize {
+    let mut child = Command::new(wavechain_exe())
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let addr = live_addr(&mut child);
+    let got = python_client(&addr);
+    let status = child.wait().unwrap_or_else(|e| panic!("{e}"));
+    assert!(status.success(), "{args:?} failed: {status}");
+
+    let frames = npy_frames(dir);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap_or_default())
+            .unwrap_or_default();
+    let (dt, stride, steps) = (
+        summary["dt_secs"].as_f64().unwrap_or(0.0),
+        summary["record_stride"].as_u64().unwrap_or(1),
+        summary["steps"].as_u64().unwrap_or(0),
+    );
+    let recorded: Vec<u64> = (0..=steps).filter(|k| k % stride == 0 || *k == steps).collect();
+    assert_eq!(recorded.len(), frames.len());
+    let t_ns = |k: u64| (k as f64 * dt * 1e9).round() as u64;
+    let frame_of = |log_time: u64| {
+        recorded
+            .iter()
+            .position(|&k| t_ns(k) == log_time)
+            .unwrap_or_else(|| panic!("{log_time} ns is no recorded step"))
+    };
+    let chain: Vec<&Received> = got.iter().filter(|m| m.topic == "/chain").collect();
+    let sent: Vec<usize> = chain.iter().map(|m| frame_of(m.log_time)).collect();
+    assert!(sent.windows(2).all(|w| w[0] < w[1]), "frames out of order or repeated: {sent:?}");
+    assert_eq!(sent.first(), Some(&0), "the first frame is missing");
+    assert_eq!(sent.last(), Some(&(frames.len() - 1)), "the last frame is missing");
+    // The pace, as docs/live-view.md states it: 1/30 s slots of simulated time.
+    let slot = |f: usize| (recorded[f] as f64 * dt * 30.0).floor() as i64;
+    for f in 0..frames.len() {
+        assert!(sent.iter().any(|&g| slot(g) == slot(f)), "no frame of the 1/30 s of simulated time of frame {f}");
+    }
+    let body = &sent[..sent.len() - 1];
+    assert!(body.windows(2).all(|w| slot(w[0]) < slot(w[1])), "more than one frame in a 1/30 s slot: {sent:?}");
+    for (m, &f) in chain.iter().zip(&sent) {
+        assert_eq!(
+            m.positions.as_deref(),
+            Some(&bits(&frames[f])[..]),
+            "frame {f}: positions differ from trajectory.npy"
+        );
+    }
+    let errors: Vec<u64> = got.iter().filter(|m| m.topic == "/error").filter_map(|m| m.step).collect();
+    let sent_steps: Vec<u64> = sent.iter().map(|&f| recorded[f]).collect();
+    assert_eq!(errors, sent_steps, "/error does not carry the frames /chain does");
+    assert!(got.iter().filter(|m| m.topic == "/error").all(|m| m.log_time == t_ns(m.step.unwrap_or(u64::MAX))));
+    sent.len()
+}
+
+#[test]
+fn replay_and_simulate_live_stream_every_frame_at_the_documented_pace_to_a_python_client() {
+    watchdog(420, "replay --live", || {
+        let dir = scratch("replay").join("run");
+        // 50 robots: 589 frames over 3 s of simulated time, 1/196 s apart.
+        let sim = ["simulate", "--preset", "circle", "--agents", "50", "--out", s(&dir), "--no-mcap"];
+        let mut live_sim = sim.to_vec();
+        live_sim.extend(["--live", "127.0.0.1:0"]);
+        let n = check_stream_of_recording(&live_sim, &dir);
+        assert!(npy_frames(&dir).len() > 500, "the recording is too short to test the pace");
+        // 3 s of simulated time at 30 a second, and the last.
+        assert!(n >= 90, "{n} frames");
+        let replayed = check_stream_of_recording(&["replay", s(&dir), "--live", "127.0.0.1:0"], &dir);
+        assert_eq!(replayed, n, "replay and simulate --live sent different frames");
+        let _ = std::fs::remove_dir_all(dir.parent().unwrap_or(&dir));
+    });
+}
+
 #[test]
 fn a_live_port_in_use_is_a_clear_error() {
     watchdog(60, "live port in use", || {

@@ -40,7 +40,7 @@ pub struct RunData {
     pub frame_leg: Vec<usize>,
     /// `|z_j - p_j|` against the target of the leg in charge, frame-major like `positions`.
     pub errors: Option<Vec<f64>>,
-    /// With `[[legs]]`: each leg's error against its own target, from the recorded frames.
+    /// With `[[legs]]`: each leg's error against its own target.
     pub leg_errors: Vec<LegReport>,
     pub plan: PlanTable,
     /// Things the report could not show, said in `report.md`.
@@ -59,19 +59,30 @@ pub struct LegTarget {
     pub curve: Vec<[f64; 3]>,
 }
 
-/// One leg's error against its own target, read from the recorded frames with the
-/// simulator's windows (`sim::LegWindows`): equal to `summary.json`'s `legs` when every
-/// step is recorded (`record_stride = 1`); otherwise over the recorded steps only.
+/// One leg's error against its own target. The numbers are `summary.json`'s `legs`
+/// (the simulator's accounting at every step) when it has them; otherwise (a `run`
+/// directory) they are read from the recorded frames with the simulator's windows
+/// (`sim::LegWindows`): equal to the simulator's when every step is recorded
+/// (`record_stride = 1`), over the recorded steps only otherwise.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LegReport {
     pub kind: &'static str,
+    /// The leg's hand-over: when it takes charge (0 for leg 0).
+    pub start_secs: f64,
     pub t_arrive_secs: f64,
-    /// At the recorded frame nearest the arrival step (`at_arrival_secs`).
+    /// The error at the arrival step (`from_summary`), else at the recorded frame
+    /// nearest it (`at_arrival_secs`).
     pub at_arrival_max: f64,
     pub at_arrival_secs: f64,
-    /// Max over the recorded frames in `[T_i, window_end_secs]`.
-    pub window_max: f64,
+    /// Max over `[T_i, window_end_secs]`; `None` when no step (or, read from the frames,
+    /// no recorded frame) falls in it.
+    pub window_max: Option<f64>,
     pub window_end_secs: f64,
+    /// The next leg's hand-over, when it cuts this leg's window `[T_i, T_i + 2/c]`
+    /// short: at `T_i` itself no step after the arrival is this leg's.
+    pub cut_by_next: Option<f64>,
+    /// The numbers are `summary.json`'s (every step), not the recorded frames'.
+    pub from_summary: bool,
 }
 
 /// `plan.csv`: a header and numeric rows.
@@ -138,8 +149,18 @@ impl RunData {
         format!("{}, N = {}", self.scenario.target.kind_name(), self.n)
     }
 
+    /// Every arrival time: T, or with `[[legs]]` each leg's T_i.
+    pub fn arrivals(&self) -> Vec<f64> {
+        if self.legs.len() > 1 {
+            self.legs.iter().map(|l| l.t_arrive_secs).collect()
+        } else {
+            vec![self.t_arrive]
+        }
+    }
+
+    /// The end of the last arrival's window, T + 2/c (with `[[legs]]`: the last leg's).
     pub fn window_end(&self) -> f64 {
-        self.t_arrive + 2.0 / self.wave_speed
+        self.arrivals().last().copied().unwrap_or(self.t_arrive) + 2.0 / self.wave_speed
     }
 
     /// A number of summary.json by dotted path ("error.window_max").
@@ -263,7 +284,7 @@ pub fn load_run(dir: &Path) -> Result<RunData, ReportError> {
                         .collect::<Vec<f64>>(),
                 );
                 if setup.legs.len() > 1 {
-                    leg_errors = leg_reports(&setup, &frame_steps, &frame, &legs);
+                    leg_errors = leg_reports(&setup, &summary, &frame_steps, &frame, &legs);
                 }
             }
             Err(e) => notes.push(format!("the target could not be rebuilt from scenario.json ({e}): no error figures")),
@@ -290,29 +311,59 @@ pub fn load_run(dir: &Path) -> Result<RunData, ReportError> {
     })
 }
 
-/// Each leg against its own target over the recorded frames, with the simulator's
-/// windows (the same rule, `sim::LegWindows`).
+/// Each leg against its own target: `summary.json`'s `legs` where it has them (every
+/// step), else the recorded frames with the simulator's windows (the same rule,
+/// `sim::LegWindows`).
 fn leg_reports<I: Iterator<Item = [f64; 3]> + Clone>(
     setup: &Setup,
+    summary: &Value,
     frame_steps: &[u64],
     frame: &dyn Fn(usize) -> I,
     legs: &[LegTarget],
 ) -> Vec<LegReport> {
     let windows = LegWindows::new(setup);
+    let accounted = summary.get("legs").and_then(Value::as_array).filter(|l| l.len() == setup.legs.len());
     (0..setup.legs.len())
         .map(|i| {
             let targets = &setup.legs[i].targets;
-            let in_window = (0..frame_steps.len()).filter(|&f| windows.in_window(i, frame_steps[f]));
-            let window_max = in_window.map(|f| max_error(frame(f), targets)).fold(0.0f64, f64::max);
+            let [lo, hi] = windows.bounds[i];
+            let t_arrive_secs = setup.legs[i].t_arrive_secs;
+            let next = setup.legs.get(i + 1).map(|l| l.handover_step);
+            let cut_by_next = next.filter(|&k| k <= hi).map(|k| setup.t_of(k));
+            let start_secs = if i == 0 { 0.0 } else { setup.t_of(setup.legs[i].handover_step) };
+            let from = |l: &Value, key: &str| l.get(key).and_then(Value::as_f64);
+            if let Some(l) = accounted.map(|a| &a[i]) {
+                if let (Some(at), Some(window), Some(end)) =
+                    (from(l, "at_arrival_max"), from(l, "window_max"), from(l, "window_end_secs"))
+                {
+                    return LegReport {
+                        kind: legs[i].kind,
+                        start_secs,
+                        t_arrive_secs,
+                        at_arrival_max: at,
+                        at_arrival_secs: setup.t_of(windows.arrive[i]),
+                        window_max: (lo <= hi).then_some(window),
+                        window_end_secs: end,
+                        cut_by_next,
+                        from_summary: true,
+                    };
+                }
+            }
+            let in_window: Vec<usize> = (0..frame_steps.len()).filter(|&f| windows.in_window(i, frame_steps[f])).collect();
+            let window_max =
+                (!in_window.is_empty()).then(|| in_window.iter().map(|&f| max_error(frame(f), targets)).fold(0.0f64, f64::max));
             let arrive = windows.arrive[i];
             let nearest = (0..frame_steps.len()).min_by_key(|&f| frame_steps[f].abs_diff(arrive)).unwrap_or(0);
             LegReport {
                 kind: legs[i].kind,
-                t_arrive_secs: setup.legs[i].t_arrive_secs,
+                start_secs,
+                t_arrive_secs,
                 at_arrival_max: max_error(frame(nearest), targets),
                 at_arrival_secs: setup.t_of(frame_steps[nearest]),
                 window_max,
                 window_end_secs: windows.errors[i].window_end_secs,
+                cut_by_next,
+                from_summary: false,
             }
         })
         .collect()
@@ -404,20 +455,104 @@ pub struct CsvTable {
 
 pub fn read_numeric_csv(f: &Path) -> Result<CsvTable, ReportError> {
     let text = read_text(f)?;
-    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
-    let header = lines.next().ok_or_else(|| corrupt(f, "is empty"))?;
-    let columns: Vec<String> = header.split(',').map(|c| c.trim().trim_matches('"').to_string()).collect();
+    let mut records = parse_csv(&text)
+        .map_err(|(line, reason)| corrupt(f, format!("line {line}: {reason}")))?
+        .into_iter()
+        .filter(|(_, r)| !(r.len() == 1 && r[0].trim().is_empty()));
+    let (_, header) = records.next().ok_or_else(|| corrupt(f, "is empty"))?;
+    let columns: Vec<String> = header.iter().map(|c| c.trim().to_string()).collect();
     let (mut rows, mut raw) = (Vec::new(), Vec::new());
-    for (i, line) in lines.enumerate() {
-        let cells: Vec<String> = line.split(',').map(|c| c.trim().trim_matches('"').to_string()).collect();
+    for (line, record) in records {
+        let cells: Vec<String> = record.iter().map(|c| c.trim().to_string()).collect();
         if cells.len() != columns.len() {
-            return Err(corrupt(
-                f,
-                format!("line {}: {} fields, the header has {}", i + 2, cells.len(), columns.len()),
-            ));
+            return Err(corrupt(f, format!("line {line}: {} fields, the header has {}", cells.len(), columns.len())));
         }
         rows.push(cells.iter().map(|c| c.parse::<f64>().ok().filter(|v| v.is_finite())).collect());
         raw.push(cells);
     }
     Ok(CsvTable { columns, rows, raw })
+}
+
+/// CSV records (RFC 4180) with the line each starts on: fields separated by commas,
+/// records by LF or CRLF; a field in double quotes may hold commas, line breaks and
+/// doubled quotes (`""` for one `"`). An unclosed quote, or text after a closing quote
+/// before the next separator, is an error at its line.
+pub fn parse_csv(text: &str) -> Result<Vec<(usize, Vec<String>)>, (usize, String)> {
+    let mut records = Vec::new();
+    let (mut record, mut field) = (Vec::new(), String::new());
+    let (mut line, mut start) = (1usize, 1usize);
+    let mut chars = text.chars().peekable();
+    // Whether the current field was quoted (and its closing quote seen).
+    let mut quoted_done = false;
+    while let Some(c) = chars.next() {
+        match c {
+            '"' if field.is_empty() && !quoted_done => {
+                let opened = line;
+                loop {
+                    match chars.next() {
+                        Some('"') if chars.peek() == Some(&'"') => {
+                            chars.next();
+                            field.push('"');
+                        }
+                        Some('"') => break,
+                        Some(ch) => {
+                            if ch == '\n' {
+                                line += 1;
+                            }
+                            field.push(ch);
+                        }
+                        None => return Err((opened, "a quoted field is not closed".into())),
+                    }
+                }
+                quoted_done = true;
+            }
+            ',' => {
+                record.push(std::mem::take(&mut field));
+                quoted_done = false;
+            }
+            '\r' if chars.peek() == Some(&'\n') => {}
+            '\n' => {
+                record.push(std::mem::take(&mut field));
+                records.push((start, std::mem::take(&mut record)));
+                quoted_done = false;
+                line += 1;
+                start = line;
+            }
+            _ if quoted_done => return Err((line, format!("`{c}` after a closing quote"))),
+            _ => field.push(c),
+        }
+    }
+    if !field.is_empty() || !record.is_empty() || quoted_done {
+        record.push(field);
+        records.push((start, record));
+    }
+    Ok(records)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_csv;
+
+    fn fields(text: &str) -> Vec<Vec<String>> {
+        parse_csv(text).unwrap_or_else(|e| panic!("{e:?}")).into_iter().map(|(_, r)| r).collect()
+    }
+
+    #[test]
+    fn quoted_fields_keep_their_commas_quotes_and_line_breaks() {
+        let rows = fields("run,status,x\r\n0,\"failed: a, b\",1.5\n1,\"say \"\"hi\"\"\",2\n2,\"two\nlines\",3");
+        assert_eq!(rows[0], ["run", "status", "x"]);
+        assert_eq!(rows[1], ["0", "failed: a, b", "1.5"]);
+        assert_eq!(rows[2], ["1", "say \"hi\"", "2"]);
+        assert_eq!(rows[3], ["2", "two\nlines", "3"]);
+        assert_eq!(rows.len(), 4);
+        let lines: Vec<usize> = parse_csv("a\n\"b\nc\"\nd\n").unwrap_or_default().iter().map(|r| r.0).collect();
+        assert_eq!(lines, [1, 2, 4]);
+        assert_eq!(fields("a,,\"\"\n"), [["a", "", ""]]);
+    }
+
+    #[test]
+    fn broken_quotes_are_errors_at_their_line() {
+        assert_eq!(parse_csv("a\n\"open,1\n2").map(|_| ()), Err((2, "a quoted field is not closed".into())));
+        assert!(parse_csv("a\n\"x\"y,1").is_err_and(|e| e.0 == 2));
+    }
 }

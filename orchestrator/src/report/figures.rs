@@ -35,6 +35,7 @@ pub enum Figure<'a> {
     /// Paper Fig. 1: trajectories of 10 agents (planar view), one panel per run.
     Trajectories(Vec<&'a RunData>),
     /// Paper Fig. 2: all agents at t = 0.1 s, 0.5 s, T with the target; one row per run.
+    /// With `[[legs]]`: at 0.1 s and at each leg's arrival T_i against that leg's target.
     Snapshots(Vec<&'a RunData>),
     /// Paper Fig. 3: |z_j - p_j| of 10 agents over time; one panel per run.
     Errors { runs: Vec<&'a RunData>, log: bool },
@@ -52,7 +53,10 @@ impl Figure<'_> {
     pub fn size(&self) -> (u32, u32) {
         match self {
             Figure::Trajectories(r) => grid_size(r.len(), 640, 600),
-            Figure::Snapshots(r) => (1500, 40 + 500 * r.len().max(1) as u32),
+            Figure::Snapshots(r) => {
+                let panels = r.iter().map(|run| snapshot_panels(run).len()).max().unwrap_or(3);
+                (500 * panels.max(3) as u32, 40 + 500 * r.len().max(1) as u32)
+            }
             Figure::Errors { runs, .. } => (if runs.len() > 1 { 1500 } else { 1000 }, 600),
             Figure::Plan(_) => (1000, 1000),
             Figure::Heatmap(_) => (1100, 700),
@@ -279,16 +283,29 @@ where
     X: Ranged<ValueType = f64>,
     Y: Ranged<ValueType = f64>,
 {
-    let t = run.t_arrive;
+    // Every arrival: T, or with `[[legs]]` each leg's T_i; the window end after the last.
+    let arrivals = run.arrivals();
     let w = run.window_end();
-    chart
-        .draw_series(DashedLineSeries::new(vec![(t, y0), (t, y1)], 8, 5, BLACK.stroke_width(2)))?
-        .label(format!("T = {}", fmt_secs(t)))
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+    let label = if arrivals.len() > 1 {
+        arrivals.iter().enumerate().map(|(i, &t)| format!("T_{i} = {}", fmt_secs(t))).collect::<Vec<_>>().join(", ")
+    } else {
+        format!("T = {}", fmt_secs(run.t_arrive))
+    };
+    for (i, &t) in arrivals.iter().enumerate() {
+        let s = chart.draw_series(DashedLineSeries::new(vec![(t, y0), (t, y1)], 8, 5, BLACK.stroke_width(2)))?;
+        if i == 0 {
+            s.label(label.clone())
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+        }
+    }
     if w <= run.times.last().copied().unwrap_or(0.0) + 1e-9 {
         chart
             .draw_series(DashedLineSeries::new(vec![(w, y0), (w, y1)], 3, 4, BLACK.stroke_width(1)))?
-            .label(format!("T + 2/c = {}", fmt_secs(w)))
+            .label(if arrivals.len() > 1 {
+                format!("T_{} + 2/c = {}", arrivals.len() - 1, fmt_secs(w))
+            } else {
+                format!("T + 2/c = {}", fmt_secs(w))
+            })
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(1)));
     }
     Ok(())
@@ -404,17 +421,62 @@ where
 // ---------------------------------------------------------------------------------------
 // Fig. 2: snapshots
 
+/// One snapshot panel: a frame, and the leg whose target it is drawn against when that is
+/// not simply the leg in charge at the frame.
+#[derive(Debug, Clone, Copy)]
+struct Panel {
+    frame: usize,
+    /// With `[[legs]]`: the leg whose target is drawn, and whether the panel is that
+    /// leg's arrival T_i.
+    leg: Option<(usize, bool)>,
+}
+
+/// The snapshot panels of a run. One manoeuvre: t = 0.1 s, 0.5 s and T against the
+/// target. With `[[legs]]`: 0.1 s against leg 0's target, then each leg's arrival T_i
+/// against that leg's own target (at T_i the next leg may already be in charge: its
+/// hand-over is at T_i).
+fn snapshot_panels(run: &RunData) -> Vec<Panel> {
+    if run.legs.len() <= 1 {
+        return [0.1, 0.5, run.t_arrive].iter().map(|&t| Panel { frame: run.frame_near(t), leg: None }).collect();
+    }
+    std::iter::once(Panel { frame: run.frame_near(0.1), leg: Some((0, false)) })
+        .chain(
+            run.legs
+                .iter()
+                .enumerate()
+                .map(|(i, l)| Panel { frame: run.frame_near(l.t_arrive_secs), leg: Some((i, true)) }),
+        )
+        .collect()
+}
+
 fn snapshots<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, run: &RunData) -> DrawResult
 where
     DB::ErrorType: 'static,
 {
-    let times = [0.1, 0.5, run.t_arrive];
-    let frames: Vec<usize> = times.iter().map(|&t| run.frame_near(t)).collect();
-    let all = frames.iter().flat_map(|&f| (0..run.n).map(move |j| run.at(f, j)));
-    let curves = frames.iter().filter_map(|&f| run.leg_target(f)).flat_map(|l| l.curve.iter().copied());
+    let panels = snapshot_panels(run);
+    let target_of = |p: &Panel| match p.leg {
+        Some((i, _)) => run.legs.get(i),
+        None => run.leg_target(p.frame),
+    };
+    let all = panels.iter().flat_map(|p| (0..run.n).map(move |j| run.at(p.frame, j)));
+    let curves = panels.iter().filter_map(target_of).flat_map(|l| l.curve.iter().copied());
     let (lo, hi) = bounds(all.chain(curves));
-    for (panel, &f) in area.split_evenly((1, 3)).iter().zip(&frames) {
-        let caption = format!("{}: t = {}", run.label(), fmt_secs(run.times[f]));
+    for (panel, p) in area.split_evenly((1, panels.len())).iter().zip(&panels) {
+        let f = p.frame;
+        let target = target_of(p);
+        let caption = match (p.leg, target) {
+            (Some((i, true)), Some(t)) => {
+                // The recorded frame nearest T_i, when it is not T_i itself, says its time.
+                let at = if (run.times[f] - t.t_arrive_secs).abs() > 1e-9 {
+                    format!(" (frame at {})", fmt_secs(run.times[f]))
+                } else {
+                    String::new()
+                };
+                format!("T_{i} = {}: leg {i}, {} target{at}", fmt_secs(t.t_arrive_secs), t.kind)
+            }
+            (Some((i, false)), Some(t)) => format!("t = {}: leg {i}, {} target", fmt_secs(run.times[f]), t.kind),
+            _ => format!("{}: t = {}", run.label(), fmt_secs(run.times[f])),
+        };
         if run.dims >= 3 {
             let (x0, x1) = padded(lo[0], hi[0], 0.05);
             let (y0, y1) = padded(lo[1], hi[1], 0.05);
@@ -432,7 +494,7 @@ where
                 p.into_matrix()
             });
             chart.configure_axes().label_style((SANS, 13)).max_light_lines(3).draw()?;
-            if let Some(curve) = run.leg_target(f).map(|l| &l.curve) {
+            if let Some(curve) = target.map(|l| &l.curve) {
                 chart
                     .draw_series(LineSeries::new(curve.iter().map(|p| (p[0], p[2], p[1])), BLACK.stroke_width(2)))?
                     .label("target")
@@ -474,7 +536,7 @@ where
                 .y_label_formatter(&tick)
                 .label_style(label_font())
                 .draw()?;
-            if let Some(curve) = run.leg_target(f).map(|l| &l.curve) {
+            if let Some(curve) = target.map(|l| &l.curve) {
                 chart
                     .draw_series(LineSeries::new(curve.iter().map(|p| (p[0], p[1])), BLACK.stroke_width(2)))?
                     .label("target")
@@ -679,13 +741,16 @@ where
             Rectangle::new([(t_of(c), a0), (x1, a1)], color(cells[r * cols + c]).filled())
         })
     }))?;
-    let (t, w) = (run.t_arrive, run.window_end());
-    chart.draw_series(DashedLineSeries::new(vec![(t, 0.0), (t, run.n as f64)], 8, 5, WHITE.stroke_width(2)))?;
+    let (arrivals, w) = (run.arrivals(), run.window_end());
+    let label = (SANS, 16).into_font().color(&WHITE).pos(Pos::new(HPos::Right, VPos::Top));
+    for (i, &t) in arrivals.iter().enumerate() {
+        chart.draw_series(DashedLineSeries::new(vec![(t, 0.0), (t, run.n as f64)], 8, 5, WHITE.stroke_width(2)))?;
+        let name = if arrivals.len() > 1 { format!("T_{i} ") } else { "T ".to_string() };
+        chart.draw_series(std::iter::once(Text::new(name, (t, run.n as f64 * 0.98), label.clone())))?;
+    }
     if w <= t1 + 1e-9 {
         chart.draw_series(DashedLineSeries::new(vec![(w, 0.0), (w, run.n as f64)], 3, 4, WHITE.stroke_width(1)))?;
     }
-    let label = (SANS, 16).into_font().color(&WHITE).pos(Pos::new(HPos::Right, VPos::Top));
-    chart.draw_series(std::iter::once(Text::new("T ", (t, run.n as f64 * 0.98), label)))?;
     // Colour bar.
     let mut cb = ChartBuilder::on(&bar)
         .margin_top(50)

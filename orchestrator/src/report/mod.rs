@@ -4,7 +4,9 @@
 //! Figures of a run directory (`simulate`, `run`):
 //! - `trajectories`: 10 evenly spaced agents from the start to the target (paper Fig. 1);
 //! - `snapshots`: all agents at t = 0.1 s, 0.5 s and T with the target (paper Fig. 2);
-//! - `error`, `error_log`: |z_j - p_j| of 10 agents over time (paper Fig. 3);
+//!   with `[[legs]]`, at 0.1 s and at each leg's arrival T_i against that leg's target;
+//! - `error`, `error_log`: |z_j - p_j| of 10 agents over time (paper Fig. 3), every
+//!   arrival (each T_i with `[[legs]]`) marked;
 //! - `plan`: the leaders' planned position, velocity and acceleration (plan.csv);
 //! - `error_heatmap`: the error over (time, agent): waves and fault blast radii.
 //!
@@ -138,52 +140,117 @@ pub fn run_markdown(run: &RunData, prefix: &str) -> String {
         if run.errors.is_none() && stem.starts_with("error") {
             continue;
         }
+        // With `[[legs]]` the snapshots and the markers are per leg.
+        let caption = match stem {
+            _ if run.legs.len() <= 1 => caption,
+            "snapshots" => "All agents at t = 0.1 s and at each leg's arrival T_i, against that leg's target curve.",
+            "error" => "Tracking error |z_j - p_j| of 10 agents over time, against the leg in charge; dashed: each T_i and the last T_i + 2/c.",
+            _ => caption,
+        };
         let _ = writeln!(md, "![{caption}]({prefix}{stem}.png)\n\n*{caption}* ([SVG]({prefix}{stem}.svg))\n");
     }
     md
 }
 
-/// With `[[legs]]`: each leg's error against its own target (from the recorded frames;
-/// equal to `summary.json`'s `legs` of `simulate` when every step is recorded).
+/// With `[[legs]]`: a table per leg, each against its own target: `summary.json`'s
+/// numbers (the simulator's, every step) when it has them, else the recorded frames'.
 fn legs_markdown(run: &RunData) -> String {
     let mut md = String::new();
     if run.leg_errors.is_empty() {
         return md;
     }
-    let _ = writeln!(
-        md,
-        "### Legs: each against its own target
-"
-    );
-    let _ = writeln!(
-        md,
-        "| leg | target | arrival T_i [s] | max error at T_i | at frame t [s] | window max over [T_i, end] | window end [s] |"
-    );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|");
-    for (i, l) in run.leg_errors.iter().enumerate() {
-        let _ = writeln!(
-            md,
-            "| {i} | {} | {} | {:.6e} | {} | {:.6e} | {} |",
-            l.kind, l.t_arrive_secs, l.at_arrival_max, l.at_arrival_secs, l.window_max, l.window_end_secs
-        );
-    }
+    let _ = writeln!(md, "### Legs: each against its own target\n");
+    let c = run.wave_speed;
     let stride = run.summary.get("record_stride").and_then(Value::as_u64).unwrap_or(0);
-    if stride != 1 {
-        let _ = writeln!(
-            md,
-            "\nRead from the recorded frames (every {stride} steps): `record_stride = 1` gives the figures of every step."
-        );
+    for (i, l) in run.leg_errors.iter().enumerate() {
+        let _ = writeln!(md, "#### Leg {i}: {}\n", l.kind);
+        let _ = writeln!(md, "| quantity | value |\n|---|---|");
+        let _ = writeln!(md, "| target | {} |", l.kind);
+        if i == 0 {
+            let _ = writeln!(md, "| in charge from [s] | 0 |");
+        } else {
+            let _ = writeln!(md, "| in charge from [s] | {} (hand-over from leg {}) |", secs(l.start_secs), i - 1);
+        }
+        let _ = writeln!(md, "| arrival T_{i} [s] | {} |", secs(l.t_arrive_secs));
+        let at = if l.from_summary || (l.at_arrival_secs - l.t_arrive_secs).abs() < 1e-9 {
+            format!("{:.6e}", l.at_arrival_max)
+        } else {
+            format!("{:.6e} (at the recorded frame t = {} s)", l.at_arrival_max, secs(l.at_arrival_secs))
+        };
+        let _ = writeln!(md, "| max error at T_{i} | {at} |");
+        let taken_over_at_arrival = l.cut_by_next.filter(|&next| next <= l.t_arrive_secs + 1e-9);
+        let window = match (l.window_max, taken_over_at_arrival) {
+            (Some(w), Some(next)) => format!(
+                "empty: leg {} takes over at {} s, the arrival, so no step after it is this leg's; the arrival step alone: {w:.6e}",
+                i + 1,
+                secs(next)
+            ),
+            (Some(w), None) => format!("{w:.6e}"),
+            (None, Some(next)) => format!(
+                "empty: leg {} takes over at {} s, the arrival, so no step after it is this leg's{}",
+                i + 1,
+                secs(next),
+                if l.from_summary { "" } else { " (and the recorded frames miss the arrival step)" }
+            ),
+            (None, None) => format!(
+                "empty: no recorded frame in [T_{i}, {} s] (every {stride} steps recorded; `record_stride = 1` records every step)",
+                secs(l.window_end_secs)
+            ),
+        };
+        let _ = writeln!(md, "| window max over [T_{i}, end] | {window} |");
+        let end = match l.cut_by_next {
+            Some(next) if taken_over_at_arrival.is_none() => {
+                format!("{} (leg {} takes over at {} s, before T_{i} + 2/c)", secs(l.window_end_secs), i + 1, secs(next))
+            }
+            Some(_) => secs(l.window_end_secs),
+            None => format!("{} (T_{i} + 2/c = {} s, or the run's end)", secs(l.window_end_secs), secs(l.t_arrive_secs + 2.0 / c)),
+        };
+        let _ = writeln!(md, "| window end [s] | {end} |");
+        let source = if l.from_summary {
+            "summary.json's `legs` (every step)".to_string()
+        } else if stride == 1 {
+            "the recorded frames (every step)".to_string()
+        } else {
+            format!("the recorded frames (every {stride} steps; `record_stride = 1` gives every step)")
+        };
+        let _ = writeln!(md, "| from | {source} |\n");
     }
-    md.push('\n');
     md
 }
 
+/// Seconds as the tables show them: up to 6 decimals, no trailing zeros.
+fn secs(t: f64) -> String {
+    format!("{}", (t * 1e6).round() / 1e6)
+}
+
+/// The summary's fields as table rows: nested objects by dotted key, lists of numbers
+/// or words joined, lists of objects one row per field (`key[i].field`). `legs` is left
+/// out: it has a table per leg.
 fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, String)>) {
     match v {
         Value::Object(m) => {
             for (k, v) in m {
+                if prefix.is_empty() && k == "legs" {
+                    continue;
+                }
                 let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
                 flatten(&key, v, out);
+            }
+        }
+        Value::Array(a) if a.iter().all(|x| !x.is_object() && !x.is_array()) => {
+            let cells: Vec<String> = a
+                .iter()
+                .map(|x| {
+                    let mut one = Vec::new();
+                    flatten("", x, &mut one);
+                    one.pop().map(|(_, s)| s).unwrap_or_default()
+                })
+                .collect();
+            out.push((prefix.to_string(), if cells.is_empty() { "—".into() } else { cells.join(", ") }));
+        }
+        Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                flatten(&format!("{prefix}[{i}]"), x, out);
             }
         }
         Value::Number(n) => {
@@ -198,16 +265,18 @@ fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, String)>) {
         }
         Value::Null => out.push((prefix.to_string(), "—".into())),
         Value::String(s) => out.push((prefix.to_string(), s.clone())),
-        other => out.push((prefix.to_string(), other.to_string())),
+        Value::Bool(b) => out.push((prefix.to_string(), b.to_string())),
     }
 }
 
 fn csv_markdown(t: &data::CsvTable) -> String {
     let mut md = String::new();
-    let _ = writeln!(md, "| {} |", t.columns.join(" | "));
+    // A quoted field may hold a `|`: escaped, it stays in its cell.
+    let cell = |c: &String| c.replace('|', "\\|").replace('\n', " ");
+    let _ = writeln!(md, "| {} |", t.columns.iter().map(cell).collect::<Vec<_>>().join(" | "));
     let _ = writeln!(md, "|{}|", vec!["---"; t.columns.len()].join("|"));
     for r in &t.raw {
-        let _ = writeln!(md, "| {} |", r.join(" | "));
+        let _ = writeln!(md, "| {} |", r.iter().map(cell).collect::<Vec<_>>().join(" | "));
     }
     md
 }

@@ -5,7 +5,9 @@
 //! A running chain is read from its run board by a thread of the orchestrator that maps
 //! the board read-only in spirit (it only loads): the newest recorded frame that every
 //! robot has completed, at most [`MAX_FPS`] times a second of wall clock. Robots do not
-//! know it is there: the trajectory is the same with and without `--live`.
+//! know it is there: the trajectory is the same with and without `--live`. A finished
+//! recording streams at the pace of simulated time ([`LiveServer::stream`],
+//! [`paced_frames`]).
 
 use std::net::{SocketAddr, TcpListener, ToSocketAddrs};
 use std::path::Path;
@@ -24,6 +26,9 @@ use crate::setup::Setup;
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 /// At most this many frames a second of wall clock.
 pub const MAX_FPS: f64 = 30.0;
+/// How long a finished stream waits after its last frame before the caller may stop the
+/// server (which drops the messages still queued for a client).
+const DRAIN: Duration = Duration::from_secs(1);
 
 #[derive(Debug, thiserror::Error)]
 pub enum LiveError {
@@ -84,37 +89,48 @@ impl LiveServer {
         self.channels.log_frame(spec, setup, step, positions, None);
     }
 
-    /// Stream a finished recording at the pace of simulated time (at most [`MAX_FPS`]
-    /// frames a wall second), after waiting up to `wait` for a first client.
+    /// Stream a finished recording at the pace of simulated time, after waiting up to
+    /// `wait` for a client to subscribe to a channel. The frames sent are
+    /// [`paced_frames`]: every recorded frame when they are 1/[`MAX_FPS`] s of simulated
+    /// time apart or more, otherwise the first of each 1/[`MAX_FPS`] s of simulated time;
+    /// the last frame always. Each goes out at its simulated time from the start, and
+    /// never sooner than 1/[`MAX_FPS`] s of wall clock after the one before (a slow
+    /// machine makes the stream late, not faster).
     pub fn stream(&self, setup: &Setup, rec: &Recording, wait: Duration) {
         let until = Instant::now() + wait;
-        while self.handle.as_ref().is_some_and(|h| h.client_count() == 0) && Instant::now() < until {
+        let subscribed = || {
+            self.channels.chain.has_sinks() || self.channels.error.has_sinks() || self.channels.plan.has_sinks()
+        };
+        while !subscribed() && Instant::now() < until {
             if crate::signals::interrupted().is_some() {
                 return;
             }
             std::thread::sleep(Duration::from_millis(20));
         }
-        // Let a fresh client subscribe before the first frame.
+        // A client that subscribes panel by panel (the Foxglove app) gets its other
+        // channels in before the first frame.
         std::thread::sleep(Duration::from_millis(300));
         let spec = SceneSpec::new(setup);
         let n = rec.n_agents;
+        let times: Vec<f64> = rec.steps.iter().map(|&k| setup.t_of(k)).collect();
+        let min_gap = Duration::from_secs_f64(1.0 / MAX_FPS);
         let start = Instant::now();
         let mut last_sent: Option<Instant> = None;
-        for (f, &step) in rec.steps.iter().enumerate() {
-            let last = f + 1 == rec.frames();
-            let due = Duration::from_secs_f64(setup.t_of(step));
-            if !last && last_sent.is_some_and(|t| t.elapsed().as_secs_f64() < 1.0 / MAX_FPS) {
-                continue;
-            }
-            if let Some(wait) = due.checked_sub(start.elapsed()) {
+        for f in paced_frames(&times) {
+            let due = start + Duration::from_secs_f64(times[f].max(0.0));
+            let due = last_sent.map_or(due, |t| due.max(t + min_gap));
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
                 std::thread::sleep(wait);
             }
             if crate::signals::interrupted().is_some() {
                 return;
             }
-            self.channels.log_frame(&spec, setup, step, &rec.positions[f * n..(f + 1) * n], rec.leaders.get(f));
+            self.channels.log_frame(&spec, setup, rec.steps[f], &rec.positions[f * n..(f + 1) * n], rec.leaders.get(f));
             last_sent = Some(Instant::now());
         }
+        // Logging only queues a message for each client; the SDK drops what is still
+        // queued when the server stops, so the last frames get time to go out.
+        std::thread::sleep(DRAIN);
     }
 
     /// Close the listening socket and the connections.
@@ -181,7 +197,55 @@ pub fn watch_board(server: &LiveServer, setup: &Setup, board_path: &Path, stop: 
     }
 }
 
+/// The frames a finished recording streams, by their simulated times (seconds, in
+/// order): the first frame of each 1/[`MAX_FPS`] s slot of simulated time
+/// (`floor(t * MAX_FPS)`), so at least one frame per 1/[`MAX_FPS`] s of simulated time
+/// wherever the recording has one and at most [`MAX_FPS`] a simulated second, and the
+/// last frame always.
+pub fn paced_frames(times: &[f64]) -> Vec<usize> {
+    let slot = |t: f64| (t * MAX_FPS).floor();
+    let mut frames = Vec::new();
+    for (f, &t) in times.iter().enumerate() {
+        let first_of_slot = f == 0 || slot(t) > slot(times[f - 1]);
+        if first_of_slot || f + 1 == times.len() {
+            frames.push(f);
+        }
+    }
+    frames
+}
+
 /// Simulated time of a step in nanoseconds (re-exported for the tests' matching).
 pub fn t_ns(setup: &Setup, step: u64) -> u64 {
     step_ns(setup, step)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dense_frames_stream_one_per_slot_and_the_last() {
+        // 595 frames 1/180 s apart: 3.3 s of simulated time.
+        let times: Vec<f64> = (0..595).map(|f| f as f64 / 180.0).collect();
+        let sent = paced_frames(&times);
+        assert_eq!(sent.first(), Some(&0));
+        assert_eq!(sent.last(), Some(&594));
+        assert!(sent.windows(2).all(|w| w[0] < w[1]));
+        // Every slot of 1/30 s holding a frame holds a sent one, and only one (but the last).
+        let slot = |f: usize| (times[f] * MAX_FPS).floor() as i64;
+        for f in 0..times.len() {
+            assert!(sent.iter().any(|&g| slot(g) == slot(f)), "slot of frame {f} has no sent frame");
+        }
+        let body = &sent[..sent.len() - 1];
+        assert!(body.windows(2).all(|w| slot(w[0]) < slot(w[1])));
+        assert_eq!(body.len(), slot(594) as usize + 1);
+    }
+
+    #[test]
+    fn sparse_frames_all_stream() {
+        let times: Vec<f64> = (0..40).map(|f| f as f64 * 0.05).collect();
+        assert_eq!(paced_frames(&times), (0..40).collect::<Vec<_>>());
+        assert_eq!(paced_frames(&[0.0]), vec![0]);
+        assert!(paced_frames(&[]).is_empty());
+    }
 }
