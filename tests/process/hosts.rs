@@ -893,6 +893,23 @@ impl Namespaced {
             }
         }
     }
+
+    /// Lets held daemon `i` exec, and waits (bounded) until it listens at `target`.
+    fn release(&mut self, i: usize, target: &str) {
+        let h = &mut self.hosts[i];
+        let mut stdin = h.child.stdin.take().expect("stdin");
+        stdin.write_all(b"go\n").expect("release the daemon");
+        drop(stdin);
+        let target: std::net::SocketAddr = target.parse().expect("addr");
+        let until = Instant::now() + Duration::from_secs(60);
+        while TcpStream::connect_timeout(&target, Duration::from_millis(500)).is_err() {
+            if let Ok(Some(s)) = h.child.try_wait() {
+                panic!("host daemon at {target} exited early: {s}");
+            }
+            assert!(Instant::now() < until, "host daemon at {target} never listened");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
 }
 
 impl Drop for Namespaced {
@@ -959,19 +976,7 @@ fn hosts_in_their_own_network_and_mount_namespaces_record_what_simulate_records(
         }
         // Release A, then B, each once it listens on its link to us (bounded).
         for (i, k) in [(0, 2), (1, 6)] {
-            let h = &mut ns.hosts[i];
-            let mut stdin = h.child.stdin.take().expect("stdin");
-            stdin.write_all(b"go\n").expect("release the daemon");
-            drop(stdin);
-            let target: std::net::SocketAddr = format!("{}:{port}", addr(k)).parse().expect("addr");
-            let until = Instant::now() + Duration::from_secs(60);
-            while TcpStream::connect_timeout(&target, Duration::from_millis(500)).is_err() {
-                if let Ok(Some(s)) = h.child.try_wait() {
-                    panic!("host daemon at {target} exited early: {s}");
-                }
-                assert!(Instant::now() < until, "host daemon at {target} never listened");
-                std::thread::sleep(Duration::from_millis(50));
-            }
+            ns.release(i, &format!("{}:{port}", addr(k)));
         }
 
         run_is_simulate("namespaces", &dir, &[endpoint(2), endpoint(6)], &["--preset", "line", "--agents", "40"], None);
@@ -990,6 +995,229 @@ fn hosts_in_their_own_network_and_mount_namespaces_record_what_simulate_records(
                 std::thread::sleep(Duration::from_millis(100));
             }
         }
+        for h in &mut ns.hosts {
+            let s = h.stop();
+            assert!(s.success(), "host daemon {} exited with {s}", h.child.id());
+        }
+        drop(ns);
+        let _ = std::fs::remove_dir_all(&dir);
+    });
+}
+
+/// Waits (bounded) until no robot in `robots` is left and each daemon's private /dev/shm
+/// holds no file: nothing of a run remains in any namespace.
+fn namespaces_clean(tag: &str, daemons: &[u32], robots: &[u32]) {
+    if let Err(left) = all_gone_within(robots, 30.0) {
+        panic!("{tag}: robots {left:?} outlived the run");
+    }
+    for &pid in daemons {
+        assert!(children_of(pid).is_empty(), "{tag}: host daemon {pid} has robots left: {:?}", children_of(pid));
+        let until = Instant::now() + Duration::from_secs(30);
+        loop {
+            let left = files_in_private_shm(pid);
+            if left.is_empty() {
+                break;
+            }
+            assert!(Instant::now() < until, "{tag}: host daemon {pid} left in its /dev/shm: {left:?}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+/// Waits (bounded) until the hosts at `hosts` run a small run: after a partition, zenoh
+/// reconnects the hosts' sessions in its own time, and until it has, the pre-flight
+/// refuses (exit 2, nothing started) because neighbouring hosts are not connected.
+fn until_reconnected(tag: &str, hosts: &str, probe: &Path) {
+    let probe_s = probe.display().to_string();
+    let until = Instant::now() + Duration::from_secs(120);
+    loop {
+        let o =
+            wavechain(&["run", "--preset", "line", "--agents", "6", "--no-mcap", "--hosts", hosts, "--out", &probe_s]);
+        if o.status.success() {
+            return;
+        }
+        let e = stderr(&o);
+        eprintln!("PROBE {tag}: {:?}: {e}", o.status.code());
+        if o.status.code() == Some(3) { std::thread::sleep(Duration::from_millis(500)); continue; }
+        assert!(
+            o.status.code() == Some(2) && e.contains("not connected to each other"),
+            "{tag}: once the links are up, the hosts refuse for another reason: {e}"
+        );
+        assert!(Instant::now() < until, "{tag}: the hosts never reconnected: {e}");
+        std::thread::sleep(Duration::from_millis(500));
+    }
+}
+
+/// The robots `faults.json` of a run directory has a detection of, in order.
+fn detected(run: &TestDir) -> Vec<u64> {
+    let f = run.json("faults.json");
+    let mut agents: Vec<u64> = f["detections"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no detections: {f}"))
+        .iter()
+        .map(|d| d["agent"].as_u64().unwrap_or(u64::MAX))
+        .collect();
+    agents.sort_unstable();
+    agents
+}
+
+/// Three host daemons in network and mount namespaces of their own, chained A - B - C by
+/// veth pairs (each also linked to us, where the orchestrator runs). Mid-run, B's network
+/// is cut: its links are set down inside its namespace, its daemon stays up (a partition,
+/// not a death). Under `hold` the run ends with exit 0 and only B's slice is lost: the cut
+/// robots of A and C hold their neighbours across the cut and run on; under `abort` it
+/// ends with exit 3 naming B. Either way nothing of the run is left in any namespace, B's
+/// included (it stops its slice once it no longer sees the orchestrator), and once B's
+/// links are up again the three hosts run the next run as `simulate` does.
+#[test]
+fn a_host_cut_off_the_network_mid_run_loses_only_its_slice() {
+    watchdog(600, "host partitioned", || {
+        if let Err(why) = namespaces_prerequisites() {
+            panic!("this test runs three host daemons in network and mount namespaces of their own; {why}");
+        }
+        let me = std::process::id();
+        // Our own addresses, apart from the other namespace test's (.0/28): .32/27 in /30s.
+        let net = format!("10.{}.{}", 200 + me % 50, (me / 50) % 256);
+        let addr = |k: u32| format!("{net}.{k}");
+        let port = 7450;
+        let endpoint = |k: u32| format!("tcp/{}:{port}", addr(k));
+        let mut ns = Namespaced { hosts: Vec::new(), veths: Vec::new() };
+        let dir = scratch("hosts-partition");
+
+        // A listens on its links to us (.34) and to B (.45); B on its links to us (.38) and
+        // to C (.49), and connects to A; C listens on its link to us (.42), connects to B.
+        let args: [Vec<String>; 3] = [
+            vec!["--listen".into(), format!("{},{}", endpoint(34), endpoint(45))],
+            vec!["--listen".into(), format!("{},{}", endpoint(38), endpoint(49)), "--connect".into(), endpoint(45)],
+            vec!["--listen".into(), endpoint(42), "--connect".into(), endpoint(49)],
+        ];
+        for mut a in args {
+            a.extend(["--board-dir".into(), "/dev/shm/work".into()]);
+            ns.hosts.push(Host { child: Namespaced::spawn_held(&a), port });
+        }
+        let pids: Vec<u32> = ns.hosts.iter().map(|h| h.child.id()).collect();
+        let (pa, pb, pc) = (pids[0], pids[1], pids[2]);
+        let v = |s: &str| format!("wc{me}{s}");
+        let cidr = |k: u32| format!("{}/30", addr(k));
+        ns.link((&v("qa"), None, &cidr(33)), (&v("xa"), Some(pa), &cidr(34)));
+        ns.link((&v("qb"), None, &cidr(37)), (&v("xb"), Some(pb), &cidr(38)));
+        ns.link((&v("qc"), None, &cidr(41)), (&v("xc"), Some(pc), &cidr(42)));
+        ns.link((&v("ya"), Some(pa), &cidr(45)), (&v("yb"), Some(pb), &cidr(46)));
+        ns.link((&v("zb"), Some(pb), &cidr(49)), (&v("zc"), Some(pc), &cidr(50)));
+        for (i, k) in [(0, 34), (1, 38), (2, 42)] {
+            ns.release(i, &format!("{}:{port}", addr(k)));
+        }
+        let endpoints = [endpoint(34), endpoint(38), endpoint(42)];
+        let hosts_s = endpoints.join(",");
+        // B's ends of its links, set down and up from inside its namespace: all three (B
+        // is cut off), or only the one to A (A and B each still reach the orchestrator).
+        let set_b = |devs: &[String], state: &str| {
+            let t = pb.to_string();
+            for dev in devs {
+                sh("nsenter", &["--target", &t, "--net", "ip", "link", "set", dev, state]);
+            }
+        };
+        let (whole, a_to_b) = ([v("xb"), v("yb"), v("zb")], [v("yb")]);
+        let named = format!("host {}_{port} (robots 10..=19)", addr(38));
+
+        for (cut_off, policy) in [(true, "hold"), (true, "abort"), (false, "hold"), (false, "abort")] {
+            let tag = format!("{} under {policy}", if cut_off { "B cut off" } else { "link A-B cut" });
+            let out = dir.join(format!("run-{}-{policy}", if cut_off { "b" } else { "ab" }));
+            let out_s = out.display().to_string();
+            let run_args = [
+                "run",
+                "--preset",
+                "line",
+                "--agents",
+                "30",
+                "--duration-secs",
+                "40",
+                "--no-mcap",
+                "--on-neighbor-loss",
+                policy,
+                "--hosts",
+                &hosts_s,
+                "--out",
+                &out_s,
+            ];
+            let devs: &[String] = if cut_off { &whole } else { &a_to_b };
+            let mut orch = Orchestrator::start(&run_args);
+            orch.wait_under_way(3, Duration::from_millis(1500));
+            let robots: Vec<u32> = pids.iter().flat_map(|&d| children_of(d)).collect();
+            assert_eq!(robots.len(), 30, "{tag}: robots of the three hosts");
+            set_b(devs, "down");
+            let cut = Instant::now();
+            let status = orch.exit_within(Duration::from_secs(300)).unwrap_or_else(|| {
+                panic!("{tag}: the orchestrator did not end within 300 s of the partition: {}", orch.stderr())
+            });
+            let e = orch.stderr();
+            eprintln!("{tag}: orchestrator ended {:.2} s after the partition", cut.elapsed().as_secs_f64());
+            let run = TestDir { dir: out.clone(), out };
+            match (cut_off, policy) {
+                (true, "hold") => {
+                    assert!(e.contains(&named) && e.contains("lost"), "{tag}: stderr names B and its slice: {e}");
+                    assert_eq!(status.code(), Some(0), "{tag}: the rest of the chain runs to the end: {e}");
+                    assert!(e.contains("held as a block"), "{tag}: {e}");
+                    let s = run.json("summary.json");
+                    assert_eq!(s["steps_done"], s["steps"], "{tag}: {s}");
+                    // Only the unreachable slice: not the cut robots 9 and 20 next to it.
+                    let lost: Vec<u64> = (10..20).collect();
+                    assert_eq!(s["faults"]["lost"], serde_json::json!(lost), "{tag}: only B's slice is lost: {s}");
+                    assert!(s["hosts"][1]["lost"].is_string(), "{tag}: {s}");
+                    assert!(s["hosts"][0]["lost"].is_null() && s["hosts"][2]["lost"].is_null(), "{tag}: {s}");
+                    assert_eq!(detected(&run), lost, "{tag}: one detection per robot of B, none else");
+                    // B's block stands still from some frame on; A's and C's robots, their
+                    // cut robots included, keep moving to the end.
+                    let frames = run.frames(30);
+                    let last = frames.len() - 1;
+                    let still_from = (0..=last)
+                        .rev()
+                        .take_while(|&f| frames[f][10..20] == frames[last][10..20])
+                        .last()
+                        .unwrap_or(last);
+                    assert!(
+                        still_from > 0 && still_from < last,
+                        "{tag}: the block is held from frame {still_from} of {last}"
+                    );
+                    for j in [0, 9, 20, 29] {
+                        assert_ne!(
+                            frames[still_from][j], frames[last][j],
+                            "{tag}: robot {j} ran on after the partition"
+                        );
+                    }
+                }
+                (true, _) => {
+                    assert!(e.contains(&named) && e.contains("lost"), "{tag}: stderr names B and its slice: {e}");
+                    assert_eq!(status.code(), Some(3), "{tag}: a lost host aborts the run: {e}");
+                }
+                // Every host still answers the orchestrator: the relays on each side of
+                // the silent link give up on it, without the orchestrator.
+                (false, "hold") => {
+                    assert_eq!(status.code(), Some(0), "{tag}: the chain runs to the end, held at the cut: {e}");
+                    assert!(!e.contains("held as a block"), "{tag}: no host was lost: {e}");
+                    let s = run.json("summary.json");
+                    assert_eq!(s["steps_done"], s["steps"], "{tag}: {s}");
+                    // Each side held the other's cut robot: A robot 10, B robot 9.
+                    assert_eq!(s["faults"]["lost"], serde_json::json!([9, 10]), "{tag}: {s}");
+                    assert!((0..3).all(|i| s["hosts"][i]["lost"].is_null()), "{tag}: {s}");
+                    assert_eq!(detected(&run), vec![9, 10], "{tag}");
+                    let f = run.json("faults.json");
+                    let hows = f["detections"].to_string();
+                    assert!(hows.contains("nothing came over the link"), "{tag}: {f}");
+                }
+                _ => {
+                    assert_eq!(status.code(), Some(3), "{tag}: the silent link aborts the run: {e}");
+                    assert!(e.contains("nothing came over the link"), "{tag}: stderr says why: {e}");
+                }
+            }
+            namespaces_clean(&tag, &pids, &robots);
+            set_b(devs, "up");
+            until_reconnected(&tag, &hosts_s, &dir.join(format!("probe-{}-{policy}", u8::from(cut_off))));
+        }
+
+        // The three hosts serve the next run as they did before the partitions.
+        run_is_simulate("after a partition", &dir, &endpoints, &["--preset", "line", "--agents", "30"], None);
+        namespaces_clean("after a partition", &pids, &[]);
         for h in &mut ns.hosts {
             let s = h.stop();
             assert!(s.success(), "host daemon {} exited with {s}", h.child.id());

@@ -124,6 +124,12 @@ impl Client {
             secs: timeout.as_secs_f64(),
         };
         let reply = rx.recv_deadline(Instant::now() + timeout).ok().flatten().ok_or_else(no_reply)?;
+        // A query nobody answered in time ends with zenoh's own error reply ("Timeout"),
+        // e.g. when the host's queryable is still known but its network is gone: no answer
+        // from the host, as when nothing came at all (a host answers with `Reply::Error`).
+        if reply.result().is_err_and(|e| e.payload().try_to_string().is_ok_and(|m| m == "Timeout")) {
+            return Err(no_reply());
+        }
         match reply_of(reply, &self.host)? {
             Reply::Error { kind, message } => {
                 Err(HostError::Refused { host: self.host.clone(), reason: format!("{message} ({kind:?})") })
@@ -247,5 +253,46 @@ mod tests {
             Client::new(&orch, "h2").expect("client").call(&Request::Stop { run: "r".into() }, Duration::from_secs(2));
         let e = e.expect_err("no such host").to_string();
         assert!(e.contains("h2") && e.contains("stop"), "{e}");
+    }
+
+    #[test]
+    fn a_host_that_gets_the_request_but_never_answers_is_no_reply() {
+        // What a host cut off the network looks like to the orchestrator: its queryable is
+        // still known, nothing comes back, and zenoh ends the query with its own timeout.
+        use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+        use std::sync::Arc;
+        let ep = free_local_endpoint().expect("port");
+        let host = SessionSpec { listen: vec![ep.clone()], ..Default::default() }.open().expect("host session");
+        let server = Server::new(&host, "h1").expect("server");
+        let orch =
+            SessionSpec { connect: vec![ep], connect_deadline: Some(Duration::from_secs(10)), ..Default::default() }
+                .open()
+                .expect("orchestrator session");
+        let client = Client::new(&orch, "h1").expect("client");
+        let (seen, done) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicBool::new(false)));
+        let (s, d) = (seen.clone(), done.clone());
+        let mute = std::thread::spawn(move || {
+            // Takes requests and keeps them unanswered (a dropped query would end it).
+            let mut held = Vec::new();
+            while !d.load(Ordering::SeqCst) {
+                if let Some(inc) = server.next(Duration::from_millis(50)) {
+                    held.push(inc);
+                    s.fetch_add(1, Ordering::SeqCst);
+                }
+            }
+        });
+        // Until the host's queryable is known here (before that a call ends at once).
+        let until = Instant::now() + Duration::from_secs(20);
+        let result = loop {
+            let before = seen.load(Ordering::SeqCst);
+            let r = client.call(&Request::Status { run: "r".into() }, Duration::from_millis(500));
+            if seen.load(Ordering::SeqCst) > before || Instant::now() > until {
+                break r;
+            }
+        };
+        done.store(true, Ordering::SeqCst);
+        mute.join().expect("mute host");
+        assert!(seen.load(Ordering::SeqCst) > 0, "the request never reached the host");
+        assert!(matches!(result, Err(HostError::NoReply { .. })), "{result:?}");
     }
 }

@@ -23,6 +23,16 @@
 //! cannot compute step k+1 before it has `remote`'s step k, so this is how long it waited
 //! at the cut, less the few microseconds between its publish and the relay seeing it.
 //! Kept in a bounded reservoir ([`super::latency`]), read by [`Relay::latency`].
+//!
+//! A silent link: when `local` has waited [`RelaySpec::silence`] for `remote`'s state and
+//! nothing at all came over the link meanwhile, the other host is out of reach (a network
+//! partition: its daemon may be up, its link is not). The relay then does what it does
+//! when the orchestrator says the other host was lost: under `hold`/`bridge` it marks
+//! `remote` lost after the last state that reached this host, so `local` holds it and
+//! runs on ([`Relay::gave_up`] says so, for the slice's fault report); under `abort` the
+//! relay fails, and with it the slice. `silence` is longer than the step deadline of the
+//! other host (whose supervisor judges its own robots first: a robot it loses at the cut
+//! crosses the link as a notice), so only a link that carries nothing is given up on.
 
 use std::collections::VecDeque;
 use std::path::PathBuf;
@@ -56,6 +66,22 @@ struct Shared {
     remote_host_lost: AtomicBool,
     /// `local`'s per-step wait for `remote`'s state (see the module doc).
     waits: Mutex<Reservoir>,
+    /// The link went silent and `remote` is held (under `hold`/`bridge`).
+    gave_up: Mutex<Option<GaveUp>>,
+}
+
+/// The relay gave up on a silent link: `remote` is held from its last state that came.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaveUp {
+    /// The robot across the cut, now held, and the cut robot of this host holding it.
+    pub remote: usize,
+    pub local: usize,
+    /// `remote`'s last step that reached this host (`None`: none did).
+    pub last_step: Option<u64>,
+    /// How long the link carried nothing while `local` waited for it.
+    pub silent_secs: f64,
+    /// When the relay gave up.
+    pub at: Instant,
 }
 
 /// Matches `local`'s forwarded states with `remote`'s states of the same step.
@@ -110,6 +136,11 @@ pub struct RelaySpec {
     pub steps: u64,
     pub local: usize,
     pub remote: usize,
+    /// How long `local` may wait for `remote` with nothing coming over the link before
+    /// the relay gives up on the link (see the module doc).
+    pub silence: Duration,
+    /// The loss policy is `hold` or `bridge`: a silent link's robot is held, not an error.
+    pub hold: bool,
 }
 
 impl Relay {
@@ -157,6 +188,11 @@ impl Relay {
     /// The remote robot's host was lost: `local` holds it from the last state relayed.
     pub fn remote_host_lost(&self) {
         self.shared.remote_host_lost.store(true, Ordering::Release);
+    }
+
+    /// Whether (and how) the relay gave up on a silent link and holds `remote`.
+    pub fn gave_up(&self) -> Option<GaveUp> {
+        self.shared.gave_up.lock().ok().and_then(|g| *g)
     }
 
     /// The cut's per-step waits so far (`from` the remote robot, `to` the local one).
@@ -258,6 +294,8 @@ fn relay(
     // Steps forwarded / republished so far (a re-sent step counts once).
     let (mut sent, mut got) = (0u64, 0u64);
     let mut clock = WaitClock { forwarded: VecDeque::with_capacity(WaitClock::BOUND) };
+    // Since when `local` has waited for `remote` with nothing coming over the link.
+    let mut silent_since: Option<Instant> = None;
     loop {
         if stopped() {
             return Ok(());
@@ -305,6 +343,32 @@ fn relay(
                 port.wake(ends.towards()).map_err(|e| what(&e))?;
             }
         }
+        // `local` published step `sent - 1` and waits for `remote`'s state of it.
+        if ends.local_lost || ends.remote_lost || got >= all || sent <= got {
+            silent_since = None;
+        } else if let Some(silent) = silent_since.get_or_insert_with(Instant::now).elapsed().checked_sub(spec.silence) {
+            let secs = (silent + spec.silence).as_secs_f64();
+            let (l, r) = (ends.local, ends.remote);
+            if !spec.hold {
+                return Err(what(&format!(
+                    "nothing came over the link for {secs:.1} s while robot {l} waited for robot {r}'s step {}: the other host is out of reach",
+                    sent - 1
+                )));
+            }
+            // As for a lost host: `remote` is held after its last state that reached us.
+            board.slot(r).lost_after.store(got + 1, Ordering::SeqCst);
+            ends.remote_lost = true;
+            let g =
+                GaveUp { remote: r, local: l, last_step: got.checked_sub(1), silent_secs: secs, at: Instant::now() };
+            if let Ok(mut slot) = shared.gave_up.lock() {
+                *slot = Some(g);
+            }
+            eprintln!(
+                "relay {l} <-> {r}: nothing came over the link for {secs:.1} s; robot {r} is held from its step {:?}",
+                g.last_step
+            );
+            port.wake(ends.towards()).map_err(|e| what(&e))?;
+        }
         let mut incoming = cut.rx.try_recv();
         if incoming.is_none() {
             let sent_done = ends.local_lost || sent >= all;
@@ -323,6 +387,8 @@ fn relay(
             }
         }
         let Some(msg) = incoming else { continue };
+        // The link carries something: the other host is there.
+        silent_since = None;
         match msg {
             LinkMsg::State(s) => {
                 got = got.max(s.step + 1);

@@ -176,8 +176,10 @@ fn supervise(
         h.client.call(&Request::Budget { run: run.clone(), to_step: handovers.budget() }, CONTROL_TIMEOUT)?;
     }
     *t0 = Some(Instant::now());
+    // A host answers a release once its slice's links are connected (bounded by its own
+    // timeout, which it then reports as such): wait for that answer.
     for h in &assigned.hosts {
-        h.client.call(&Request::Release { run: run.clone() }, CONTROL_TIMEOUT)?;
+        h.client.call(&Request::Release { run: run.clone() }, CONTROL_TIMEOUT + super::slice::CONNECT_TIMEOUT)?;
     }
     let mut deadline = Duration::from_secs_f64(setup.scenario.runtime.step_deadline_secs);
     let rtf = setup.scenario.runtime.real_time_factor;
@@ -356,6 +358,10 @@ fn assemble(
     let mut final_state = Vec::with_capacity(n);
     let mut parts = Vec::new();
     let mut summaries = Vec::new();
+    // A robot of a lost host's slice is lost as part of that block (below), not by what a
+    // relay of another host saw of it (a silent link next to it).
+    let blocks: Vec<_> = hosts.iter().zip(held).filter(|(_, k)| k.lost.is_some()).map(|(h, _)| h.slice).collect();
+    let in_block = |j: usize| blocks.iter().any(|s| s.contains(j));
     for (h, k) in hosts.iter().zip(held) {
         let m = h.slice.len();
         let last = k.last.as_ref();
@@ -367,7 +373,12 @@ fn assemble(
                     velocity: *v,
                     acceleration: [0.0; 3],
                 }));
-                parts.push(r.faults.clone());
+                let mut f = r.faults.clone();
+                if k.lost.is_none() {
+                    f.lost.retain(|&j| !in_block(j));
+                    f.detections.retain(|d| !in_block(d.agent));
+                }
+                parts.push(f);
             }
             Some(r) => {
                 return Err(RunAcrossError::Control(HostError::Malformed {
@@ -426,12 +437,19 @@ fn assemble(
         });
     }
     let steps_done = if finished { setup.steps } else { frames.checked_sub(1).map_or(0, |f| steps[f]) };
+    // Each robot once: a lost host's robot it had lost itself before is listed (and
+    // detected) as it said, not again with its block.
+    let mut faults = FaultInfo::merge(parts);
+    faults.lost.sort_unstable();
+    faults.lost.dedup();
+    let mut seen = std::collections::BTreeSet::new();
+    faults.detections.retain(|d| seen.insert(d.agent));
     Ok(Some(Collected {
         recording,
         metrics,
         final_state: finished.then_some(final_state),
         hosts: summaries,
-        faults: FaultInfo::merge(parts),
+        faults,
         wall_secs,
         steps_done,
     }))

@@ -9,13 +9,22 @@ use std::time::{Duration, Instant};
 
 use zenoh::Session;
 
+use super::assign::CONTROL_TIMEOUT;
 use super::protocol::{replay_fingerprint, Assignment, Handover, Slice, SliceRecording, SliceStates, WireMetrics};
 use super::relay::{Relay, RelaySpec};
 use crate::runtime::{LaunchOptions, RobotBin, SliceLaunch, Swarm};
 use crate::setup::Setup;
 
 /// How long the links of a slice may take to connect once it is released.
-const CONNECT_TIMEOUT: Duration = Duration::from_secs(20);
+pub(crate) const CONNECT_TIMEOUT: Duration = Duration::from_secs(20);
+
+/// How much longer than the step deadline a cut robot waits on a link that carries
+/// nothing before its relay gives up on the link (`relay::RelaySpec::silence`): the other
+/// host's supervisor has its step deadline to judge its own robots (a loss it finds comes
+/// over the link as a notice) and this much more; the orchestrator's hung check (the step
+/// deadline plus its control timeout) comes later, so under `hold` the chain runs on
+/// before the orchestrator would call it hung.
+const LINK_GRACE: Duration = Duration::from_secs(CONTROL_TIMEOUT.as_secs() / 2);
 
 /// A slice on this host.
 pub struct SliceRun {
@@ -48,6 +57,14 @@ impl SliceRun {
         if a.slice.last + 1 < n {
             cuts.push((a.slice.last, a.slice.last + 1));
         }
+        // The step deadline as the orchestrator applies it (a paced step may take its
+        // wall-clock period before anything moves), then the grace.
+        let rt = &setup.scenario.runtime;
+        let mut deadline = Duration::from_secs_f64(rt.step_deadline_secs);
+        if rt.real_time_factor > 0.0 {
+            deadline += Duration::from_secs_f64((setup.dt_secs / rt.real_time_factor).min(3600.0));
+        }
+        let hold = setup.scenario.on_neighbor_loss != wavechain_config::NeighborLoss::Abort;
         let mut relays = Vec::new();
         for (local, remote) in cuts {
             let spec = RelaySpec {
@@ -58,6 +75,8 @@ impl SliceRun {
                 steps: setup.steps,
                 local,
                 remote,
+                silence: deadline + LINK_GRACE,
+                hold,
             };
             relays.push(Relay::start(session, spec)?);
         }
@@ -135,9 +154,35 @@ impl SliceRun {
         (p.iter().copied().min().unwrap_or(0), p.iter().copied().max().unwrap_or(0))
     }
 
-    /// The slice's robots lost so far (under `hold`/`bridge`).
+    /// The slice's robots lost so far (under `hold`/`bridge`), and the robots across a
+    /// cut whose silent link a relay gave up on (held here).
     pub fn lost(&self) -> Vec<usize> {
-        self.swarm.lost_robots()
+        let mut lost = self.swarm.lost_robots();
+        lost.extend(self.relays.iter().filter_map(Relay::gave_up).map(|g| g.remote));
+        lost.sort_unstable();
+        lost
+    }
+
+    /// The slice's fault information: its supervisor's, plus one detection per robot
+    /// across a cut held because its link went silent.
+    fn faults(&self) -> crate::execute::FaultInfo {
+        let mut f = crate::execute::FaultInfo::of(&self.swarm);
+        for g in self.relays.iter().filter_map(Relay::gave_up) {
+            f.lost.push(g.remote);
+            f.detections.push(crate::faults::Detection {
+                agent: g.remote,
+                pid: 0,
+                how: format!(
+                    "across the cut from robot {}: nothing came over the link for {:.1} s (its host out of reach); held",
+                    g.local, g.silent_secs
+                ),
+                last_published_step: g.last_step,
+                detected_at_secs: self.released_at.map_or(0.0, |t| g.at.saturating_duration_since(t).as_secs_f64()),
+                latency_secs: g.silent_secs,
+            });
+        }
+        f.lost.sort_unstable();
+        f
     }
 
     /// Each cut's per-step waits so far, the left cut first.
@@ -241,7 +286,7 @@ impl SliceRun {
             wall_secs: self.wall_secs.unwrap_or_else(|| self.released_at.map_or(0.0, |t| t.elapsed().as_secs_f64())),
             startup_secs: self.startup_secs,
             links: self.links(),
-            faults: crate::execute::FaultInfo::of(&self.swarm),
+            faults: self.faults(),
         }
     }
 

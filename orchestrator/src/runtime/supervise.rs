@@ -153,6 +153,19 @@ impl Swarm {
             self.reap();
             self.handle_exits()?;
             let hung = self.hung_error((now - self.last_progress.1).as_secs_f64());
+            if let RuntimeError::RobotHung { agent, secs, .. } = &hung {
+                if let Some(remote) = self.waits_across_cut(*agent) {
+                    // Not this robot's stall: its host supervises the remote robot, and the
+                    // link's silence is the relay's to judge (`hosts::relay`). The deadline
+                    // runs again from now.
+                    tracing::info!(
+                        "robot {agent} has waited {secs:.1} s for robot {remote} across the cut; its host or the link decides"
+                    );
+                    self.last_progress = (p, now);
+                    self.last_tick = now;
+                    return Ok(false);
+                }
+            }
             match (&hung, self.hold) {
                 (RuntimeError::RobotHung { agent, secs, .. }, true) => {
                     // Loss by deadline: make it a real loss, then hold it fixed.
@@ -202,6 +215,27 @@ impl Swarm {
                 step: slot.progress.load(Ordering::Acquire).saturating_sub(1),
                 how: describe_exit(Some(st)),
             })
+        })
+    }
+
+    /// On a host's slice: the neighbour across a cut that robot `j` is waiting for, if it
+    /// is (the relay playing it on this board has not republished the state `j`'s current
+    /// step needs, and it is not lost). Robot j, in `gather(k)` with `progress` k, needs
+    /// its neighbours' step-k states, i.e. each one's `published` > k; a neighbour is the
+    /// adjacent robot or, once bridged over a lost one, the robot `bridge_to` names.
+    fn waits_across_cut(&self, j: usize) -> Option<usize> {
+        let me = self.board.slot(j);
+        let need = me.progress.load(Ordering::Acquire);
+        let neighbour = |side: usize| match me.bridge_to[side].load(Ordering::Acquire) {
+            0 if side == 0 => j.checked_sub(1),
+            0 => Some(j + 1),
+            to => usize::try_from(to - 1).ok(),
+        };
+        [neighbour(0), neighbour(1)].into_iter().flatten().find(|&r| {
+            r < self.n && !self.local.contains(&r) && {
+                let slot = self.board.slot(r);
+                slot.lost_after.load(Ordering::Acquire) == 0 && slot.published.load(Ordering::Acquire) <= need
+            }
         })
     }
 
