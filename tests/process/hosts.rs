@@ -1037,8 +1037,7 @@ fn until_reconnected(tag: &str, hosts: &str, probe: &Path) {
             return;
         }
         let e = stderr(&o);
-        eprintln!("PROBE {tag}: {:?}: {e}", o.status.code());
-        if o.status.code() == Some(3) { std::thread::sleep(Duration::from_millis(500)); continue; }
+        eprintln!("{tag}: probe run ended with {:?}: {e}", o.status.code());
         assert!(
             o.status.code() == Some(2) && e.contains("not connected to each other"),
             "{tag}: once the links are up, the hosts refuse for another reason: {e}"
@@ -1166,8 +1165,9 @@ fn a_host_cut_off_the_network_mid_run_loses_only_its_slice() {
                     assert!(s["hosts"][1]["lost"].is_string(), "{tag}: {s}");
                     assert!(s["hosts"][0]["lost"].is_null() && s["hosts"][2]["lost"].is_null(), "{tag}: {s}");
                     assert_eq!(detected(&run), lost, "{tag}: one detection per robot of B, none else");
-                    // B's block stands still from some frame on; A's and C's robots, their
-                    // cut robots included, keep moving to the end.
+                    // B's block stands still from some frame on; A's and C's followers,
+                    // their cut robots included, move on after it (robot 0 never moves on
+                    // the line and the leaders may have arrived: followers are checked).
                     let frames = run.frames(30);
                     let last = frames.len() - 1;
                     let still_from = (0..=last)
@@ -1179,7 +1179,7 @@ fn a_host_cut_off_the_network_mid_run_loses_only_its_slice() {
                         still_from > 0 && still_from < last,
                         "{tag}: the block is held from frame {still_from} of {last}"
                     );
-                    for j in [0, 9, 20, 29] {
+                    for j in [1, 9, 20, 28] {
                         assert_ne!(
                             frames[still_from][j], frames[last][j],
                             "{tag}: robot {j} ran on after the partition"
