@@ -1,4 +1,4 @@
-//! The three patched iceoryx2 crates (`agent/patches/`, README there): each patched function
+//! The three patched iceoryx2 crates (`vendor/`, README there): each patched function
 //! gives what the original gives, and does what the patch is for (checked without timing).
 
 use std::alloc::{GlobalAlloc, Layout, System};
