@@ -10,9 +10,11 @@
 //! at the other end); whether a state may be used (run, step, finite, flags) is decided by
 //! the receiving robot with `AgentState::validate`, exactly as for a local neighbour.
 //!
-//! Besides states a cut carries two notices ([`LinkMsg`], 24 bytes, told apart from a
+//! Besides states a cut carries three notices ([`LinkMsg`], 24 bytes, told apart from a
 //! state by their length): a robot at the cut was lost (what the board says of it on the
-//! host that lost it, for the other host's board), and a bridge handshake's `bridged_at`.
+//! host that lost it, for the other host's board), a bridge handshake's `bridged_at`, and
+//! `Alive`, which a relay sends when it has sent nothing for a while, so that a link that
+//! carries nothing means the other host is out of reach, not that its robots wait.
 //! They go on the same publication as the states, so they arrive after every state the
 //! robot published: a notice never overtakes the last state before a loss. A bridge over
 //! a robot at a cut moves the robots at the link's ends, not its key: the key names the
@@ -52,6 +54,7 @@ pub fn encode_state(s: &AgentState) -> [u8; STATE_BYTES] {
 pub const NOTICE_BYTES: usize = 24;
 const LOST: u32 = 1;
 const BRIDGED: u32 = 2;
+const ALIVE: u32 = 3;
 
 /// What a cut carries.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -71,14 +74,23 @@ pub enum LinkMsg {
         agent: usize,
         at: u64,
     },
+    /// The sender's relay is there, with `agent` at its end of the cut: sent when the
+    /// link has carried nothing from it for [`ALIVE_EVERY`] (its robots may be waiting
+    /// for a neighbour, across another cut, say).
+    Alive {
+        agent: usize,
+    },
 }
+
+/// How often a relay that has nothing else to send says it is there.
+pub const ALIVE_EVERY: Duration = Duration::from_millis(200);
 
 impl LinkMsg {
     /// The robot the message speaks for (the sender's robot at the cut).
     pub fn agent(&self) -> usize {
         match self {
             LinkMsg::State(s) => s.agent as usize,
-            LinkMsg::Lost { agent, .. } | LinkMsg::Bridged { agent, .. } => *agent,
+            LinkMsg::Lost { agent, .. } | LinkMsg::Bridged { agent, .. } | LinkMsg::Alive { agent } => *agent,
         }
     }
 
@@ -97,6 +109,7 @@ impl LinkMsg {
                 notice(LOST, agent, after, bridge_to.map_or(0, |p| p as u64 + 1))
             }
             LinkMsg::Bridged { agent, at } => notice(BRIDGED, agent, at, 0),
+            LinkMsg::Alive { agent } => notice(ALIVE, agent, 0, 0),
         }
     }
 
@@ -115,6 +128,7 @@ impl LinkMsg {
                 Ok(LinkMsg::Lost { agent, after: u64_at(8), bridge_to: u64_at(16).checked_sub(1).map(|p| p as usize) })
             }
             BRIDGED => Ok(LinkMsg::Bridged { agent, at: u64_at(8) }),
+            ALIVE => Ok(LinkMsg::Alive { agent }),
             k => Err(format!("notice of unknown kind {k}")),
         }
     }
@@ -335,6 +349,7 @@ mod tests {
             LinkMsg::Lost { agent: 7, after: 151, bridge_to: None },
             LinkMsg::Lost { agent: 0, after: u64::MAX, bridge_to: Some(0) },
             LinkMsg::Bridged { agent: 1999, at: 3 },
+            LinkMsg::Alive { agent: 12 },
         ] {
             let b = m.encode();
             assert_eq!(b.len(), NOTICE_BYTES);

@@ -24,8 +24,8 @@ use crate::setup::Setup;
 /// `Handover` (re-formations across hosts). 6: loss and bridge notices on a cut's link,
 /// `Lost`, `Collect` from a frame (collected during the run), a slice's recording
 /// carries its fault information. 7: [`WireAcc`] carries the squared errors' max
-/// (`max_sq`, as `ErrorAcc` does).
-pub const PROTOCOL_VERSION: u32 = 7;
+/// (`max_sq`, as `ErrorAcc` does). 8: the `Alive` notice on a cut's link.
+pub const PROTOCOL_VERSION: u32 = 8;
 
 /// This build as a host sees it: the crate version, the robots' wire/board layout
 /// (`wavechain_agent::protocol::LAYOUT_VERSION`) and the host protocol version. Hosts that

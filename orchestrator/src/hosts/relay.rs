@@ -26,7 +26,9 @@
 //!
 //! A silent link: when `local` has waited [`RelaySpec::silence`] for `remote`'s state and
 //! nothing at all came over the link meanwhile, the other host is out of reach (a network
-//! partition: its daemon may be up, its link is not). The relay then does what it does
+//! partition: its daemon may be up, its link is not). A relay that has sent nothing for
+//! [`ALIVE_EVERY`] sends [`LinkMsg::Alive`], so a host whose robots wait (for a host
+//! partitioned off on its other side, say) is never taken for one out of reach. The relay then does what it does
 //! when the orchestrator says the other host was lost: under `hold`/`bridge` it marks
 //! `remote` lost after the last state that reached this host, so `local` holds it and
 //! runs on ([`Relay::gave_up`] says so, for the slice's fault report); under `abort` the
@@ -46,7 +48,7 @@ use wavechain_agent::transport::{Domain, Port, Side, TransportError};
 use zenoh::Session;
 
 use super::latency::Reservoir;
-use super::link::{Cut, LinkMsg};
+use super::link::{Cut, LinkMsg, ALIVE_EVERY};
 use super::protocol::LinkLatency;
 
 /// How long one wait of the relay lasts before it looks at the stop flag.
@@ -296,9 +298,15 @@ fn relay(
     let mut clock = WaitClock { forwarded: VecDeque::with_capacity(WaitClock::BOUND) };
     // Since when `local` has waited for `remote` with nothing coming over the link.
     let mut silent_since: Option<Instant> = None;
+    // When this relay last sent something over the link.
+    let mut last_sent = Instant::now();
     loop {
         if stopped() {
             return Ok(());
+        }
+        if !ends.local_lost && last_sent.elapsed() >= ALIVE_EVERY {
+            cut.tx.send_msg(&LinkMsg::Alive { agent: ends.local }).map_err(|e| what(&e))?;
+            last_sent = Instant::now();
         }
         // `local`'s states first: before a loss notice, every state it published.
         if !ends.local_lost {
@@ -306,6 +314,7 @@ fn relay(
                 // The clock starts as the state leaves, so the wait includes the send.
                 clock.forwarded(s.step);
                 cut.tx.send(&s).map_err(|e| what(&e))?;
+                last_sent = Instant::now();
                 sent = sent.max(s.step + 1);
             }
             let after = board.slot(ends.local).lost_after.load(Ordering::Acquire);
@@ -433,6 +442,8 @@ fn relay(
                     port.wake(ends.towards()).map_err(|e| what(&e))?;
                 }
             }
+            // Only that the other host is there (`silent_since` was reset above).
+            LinkMsg::Alive { .. } => {}
         }
     }
     if ends.local_lost {
