@@ -1026,7 +1026,9 @@ fn namespaces_clean(tag: &str, daemons: &[u32], robots: &[u32]) {
 
 /// Waits (bounded) until the hosts at `hosts` run a small run: after a partition, zenoh
 /// reconnects the hosts' sessions in its own time, and until it has, the pre-flight
-/// refuses (exit 2, nothing started) because neighbouring hosts are not connected.
+/// refuses (exit 2, nothing started) because neighbouring hosts are not connected, or,
+/// while a host still takes a dead session for a live one, the run's cut links do not
+/// connect within their bound (exit 3, said so).
 fn until_reconnected(tag: &str, hosts: &str, probe: &Path) {
     let probe_s = probe.display().to_string();
     let until = Instant::now() + Duration::from_secs(120);
@@ -1039,7 +1041,8 @@ fn until_reconnected(tag: &str, hosts: &str, probe: &Path) {
         let e = stderr(&o);
         eprintln!("{tag}: probe run ended with {:?}: {e}", o.status.code());
         assert!(
-            o.status.code() == Some(2) && e.contains("not connected to each other"),
+            (o.status.code() == Some(2) && e.contains("not connected to each other"))
+                || (o.status.code() == Some(3) && e.contains("did not connect within")),
             "{tag}: once the links are up, the hosts refuse for another reason: {e}"
         );
         assert!(Instant::now() < until, "{tag}: the hosts never reconnected: {e}");
