@@ -68,7 +68,8 @@ fn parse_patch(text: &str) -> Result<Vec<FilePatch>, String> {
             .ok_or_else(|| format!("line {}: `--- ` without `+++ `", i + 1))?;
         let old = strip_label(old_label.trim_end_matches('\n'), "a/");
         let new = strip_label(new_label.trim_end_matches('\n'), "b/");
-        let path = new.clone().or_else(|| old.clone()).ok_or_else(|| format!("line {}: /dev/null to /dev/null", i + 1))?;
+        let path =
+            new.clone().or_else(|| old.clone()).ok_or_else(|| format!("line {}: /dev/null to /dev/null", i + 1))?;
         if let (Some(o), Some(n)) = (&old, &new) {
             if o != n {
                 return Err(format!("line {}: a rename ({o} to {n})", i + 1));
@@ -132,7 +133,10 @@ fn apply(original: &str, patch: &FilePatch) -> Result<String, String> {
         }
         out.extend(lines[next..at].iter().copied());
         if lines[at..at + hunk.old.len()].iter().zip(&hunk.old).any(|(a, b)| a != b) {
-            return Err(format!("{}: the hunk at line {} does not match the released file", patch.path, hunk.old_start));
+            return Err(format!(
+                "{}: the hunk at line {} does not match the released file",
+                patch.path, hunk.old_start
+            ));
         }
         out.extend(hunk.new.iter().map(String::as_str));
         next = at + hunk.old.len();
@@ -301,7 +305,8 @@ fn version_of(manifest: &Path) -> String {
 fn every_vendored_crate_is_the_released_one_plus_its_patch() {
     let vendor = workspace().join("vendor");
     let cargo_toml = std::fs::read_to_string(workspace().join("Cargo.toml")).expect("the workspace's Cargo.toml");
-    let released_toml = std::fs::read_to_string(vendor.join("released/Cargo.toml")).expect("vendor/released/Cargo.toml");
+    let released_toml =
+        std::fs::read_to_string(vendor.join("released/Cargo.toml")).expect("vendor/released/Cargo.toml");
     let released = released_crates();
     let mut vendored = Vec::new();
     for entry in std::fs::read_dir(&vendor).expect("vendor/") {
@@ -334,12 +339,19 @@ fn every_vendored_crate_is_the_released_one_plus_its_patch() {
             std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
         };
         let patch = read("patch");
-        assert!(patch.contains("\n@@ -"), "vendor/patches/{name}.patch changes nothing: then {name} need not be vendored");
+        assert!(
+            patch.contains("\n@@ -"),
+            "vendor/patches/{name}.patch changes nothing: then {name} need not be vendored"
+        );
         for p in differences(released_dir, &vendor.join(name), &patch, &read("omit")) {
             problems.push(format!("vendor/{name}/{p}"));
         }
     }
-    assert!(problems.is_empty(), "vendor/ is not the released crates plus vendor/patches/:\n  {}", problems.join("\n  "));
+    assert!(
+        problems.is_empty(),
+        "vendor/ is not the released crates plus vendor/patches/:\n  {}",
+        problems.join("\n  ")
+    );
 }
 
 /// The check above finds each kind of difference (a test of the test, on crates of its own).

@@ -117,7 +117,12 @@ pub fn run_in_process_with(
     }
     // Only a completed run has one consistent final step (as in `run`).
     if outcome.ended.is_completed() {
-        crate::output::write_final_state(dir, outcome.steps_done, setup.t_of(outcome.steps_done), &outcome.final_state)?;
+        crate::output::write_final_state(
+            dir,
+            outcome.steps_done,
+            setup.t_of(outcome.steps_done),
+            &outcome.final_state,
+        )?;
     }
     if !views.no_mcap {
         crate::view::mcap::write(dir, setup, &outcome.recording, fault_report.as_ref())?;
@@ -176,7 +181,8 @@ pub fn run_multiprocess_with(
         _ => None,
     };
     if let Some(agent) = failed {
-        swarm.settle_after_failure(agent, std::time::Duration::from_secs_f64(setup.scenario.runtime.step_deadline_secs));
+        swarm
+            .settle_after_failure(agent, std::time::Duration::from_secs_f64(setup.scenario.runtime.step_deadline_secs));
     }
     let (recording, last_step) = swarm.recording(setup);
     let metrics = swarm.metrics();

@@ -100,7 +100,8 @@ pub fn chaos_schedule(s: &Scenario) -> Vec<ChaosEvent> {
 /// same file but for these (`simulate` has no processes and writes 0 in them). The
 /// wall-clock faults' own fields (`signals`, their `takes_effect`) exist only in `run`,
 /// which alone runs them.
-pub const WALL_CLOCK_FIELDS: &[&str] = &["detections[].pid", "detections[].detected_at_secs", "detections[].latency_secs"];
+pub const WALL_CLOCK_FIELDS: &[&str] =
+    &["detections[].pid", "detections[].detected_at_secs", "detections[].latency_secs"];
 
 /// A lost robot, as the supervisor saw it.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
