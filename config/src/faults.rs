@@ -30,7 +30,7 @@ use serde::ser::SerializeMap as _;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use toml::{Table, Value};
 
-use crate::{Problem, Scenario};
+use crate::Problem;
 
 /// What a robot does when a neighbour is lost (crashed, killed, or frozen past the deadline).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -708,9 +708,4 @@ pub fn fault_flag_to_toml(spec: &str) -> Result<String, String> {
 
 fn quote(s: &str) -> String {
     format!("\"{}\"", s.replace('\\', "\\\\").replace('"', "\\\""))
-}
-
-/// The scenario's faults with their indices, as [`validate`] takes them.
-pub(crate) fn indexed(s: &Scenario) -> Vec<(usize, &Fault)> {
-    s.fault.iter().enumerate().collect()
 }

@@ -18,8 +18,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::types::{Scenario, TargetSpec};
-
+use crate::formation::TargetSpec;
 use crate::Problem;
 
 /// Feedback switched on at the first step `k` with `k dt >= ` the last arrival time.
@@ -106,16 +105,39 @@ pub fn max_stable_damping(h: f64, dt_secs: f64, courant: f64) -> Option<f64> {
     Some(-(1.0 - 2.0 * bound).ln() * h * h / (4.0 * dt_secs))
 }
 
-/// Problems of `post_arrival` and `legs`. `timing_ok`: dt and T are sound, so
-/// durations and stability can be checked.
+/// What the checks of `post_arrival` and `legs` take from the rest of the scenario.
+pub(crate) struct Context<'a> {
+    pub post_arrival: &'a PostArrivalSpec,
+    pub legs: &'a [LegSpec],
+    /// The first target's arrival time (s).
+    pub t_arrive_secs: f64,
+    /// Whether the integrator is RK4 (which runs neither feedback nor legs).
+    pub rk4: bool,
+    /// The timing, when dt and T are sound (else durations and stability go unchecked).
+    pub timing: Option<Timing>,
+}
+
+/// The resolved timing of a scenario whose dt and T are sound.
+pub(crate) struct Timing {
+    pub agents: usize,
+    pub h: f64,
+    pub dt_secs: f64,
+    pub courant: f64,
+    /// The method's minimum arrival time (s) and its name.
+    pub t_min_secs: f64,
+    pub method: &'static str,
+    pub wave_speed: f64,
+}
+
+/// Problems of `post_arrival` and `legs`.
 /// (The legs' target curves are checked with the others, in `validate.rs`.)
-pub(crate) fn validate(s: &Scenario, timing_ok: bool, out: &mut Vec<Problem>) {
-    let pa = &s.post_arrival;
+pub(crate) fn validate(cx: &Context, out: &mut Vec<Problem>) {
+    let pa = cx.post_arrival;
     let beta = pa.damping;
     if !beta.is_finite() || beta < 0.0 {
         out.push(Problem::new("post_arrival.damping", format!("must be a finite number >= 0, got {beta}")));
-    } else if beta > 0.0 && timing_ok {
-        let (h, dt, nu) = (s.h(), s.dt_secs(), s.courant());
+    } else if let (true, Some(tm)) = (beta > 0.0, &cx.timing) {
+        let (h, dt, nu) = (tm.h, tm.dt_secs, tm.courant);
         if let Some(max) = max_stable_damping(h, dt, nu) {
             if beta > max {
                 out.push(Problem::new(
@@ -124,14 +146,14 @@ pub(crate) fn validate(s: &Scenario, timing_ok: bool, out: &mut Vec<Problem>) {
                         "beta = {beta} is unstable at Courant number {nu} (N = {}, dt = {dt} s): the split damping \
                          update needs exp(-4 beta dt/h^2) >= 2 nu^2 - 1; the largest stable damping here is \
                          beta = {max:.6e}; any beta is stable with courant <= 0.7071",
-                        s.agents
+                        tm.agents
                     ),
                 ));
             }
         }
     }
 
-    if s.integrator == crate::Integrator::Rk4 && (pa.is_active() || !s.legs.is_empty()) {
+    if cx.rk4 && (pa.is_active() || !cx.legs.is_empty()) {
         out.push(Problem::new(
             "integrator",
             "post_arrival feedback and legs need integrator = \"verlet\" (the laws are defined on its steps)"
@@ -148,9 +170,8 @@ pub(crate) fn validate(s: &Scenario, timing_ok: bool, out: &mut Vec<Problem>) {
         }
     }
 
-    let t_min = s.t_min_secs();
-    let mut prev_arrival = s.t_arrive_secs;
-    for (i, leg) in s.legs.iter().enumerate() {
+    let mut prev_arrival = cx.t_arrive_secs;
+    for (i, leg) in cx.legs.iter().enumerate() {
         let key = |f: &str| format!("legs[{i}].{f}");
         let t = leg.t_arrive_secs;
         if !t.is_finite() {
@@ -168,9 +189,9 @@ pub(crate) fn validate(s: &Scenario, timing_ok: bool, out: &mut Vec<Problem>) {
                 continue;
             }
         }
-        if timing_ok {
+        if let Some(tm) = &cx.timing {
             // The leg starts at its hand-over step, which may be a fraction of dt late.
-            let dt = s.dt_secs();
+            let (dt, t_min) = (tm.dt_secs, tm.t_min_secs);
             let handover = first_step_at(start, dt) as f64 * dt;
             let duration = t - handover;
             if duration <= t_min * (1.0 + 1e-9) {
@@ -179,8 +200,7 @@ pub(crate) fn validate(s: &Scenario, timing_ok: bool, out: &mut Vec<Problem>) {
                     format!(
                         "{t} s leaves this leg {duration} s from its hand-over at {handover} s, at or below the \
                          minimum time T_min = {t_min} s of method {} (c = {})",
-                        s.method.name(),
-                        s.wave_speed
+                        tm.method, tm.wave_speed
                     ),
                 ));
             }

@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 
 use toml::{Table, Value};
 
-use crate::types::{InitialSpec, Scenario, TargetSpec};
+use crate::formation::{InitialSpec, TargetSpec};
+use crate::types::Scenario;
 use crate::{ConfigError, Problem, Source};
 
 /// Where a key's value came from.

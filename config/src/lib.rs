@@ -20,6 +20,7 @@
 mod error;
 mod faults;
 mod feedback;
+mod formation;
 mod law;
 mod layer;
 mod points;
@@ -37,14 +38,14 @@ pub use faults::{
     MAX_DELAY_STEPS, MAX_FAULTS,
 };
 pub use feedback::{auto_substeps, first_step_at, max_stable_damping, LegSpec, PostArrivalSpec, MAX_DAMPING_SUBSTEPS};
+pub use formation::{InitialSpec, Plane, TargetSpec, INITIAL_KINDS, TARGET_KINDS};
 pub use law::LawTable;
 pub use points::parse_points;
 pub use presets::{preset_names, preset_toml};
 pub use schema::{Field, FIELDS};
 pub use state_file::{read as read_state, write as write_state, ChainState};
 pub use types::{
-    ClosedCurve, HostsSpec, InitialSpec, Integrator, Method, Plane, Refine, RuntimeSpec, Scenario, SmoothStep,
-    TargetSpec, DEFAULT_COURANT, INITIAL_KINDS, TARGET_KINDS,
+    ClosedCurve, HostsSpec, Integrator, Method, Refine, RuntimeSpec, Scenario, SmoothStep, DEFAULT_COURANT,
 };
 pub use validate::{
     AGENTS_RANGE, MAX_AGENT_STEPS, MAX_RECORDED_SAMPLES, MAX_SINE_ROWS, MAX_SINE_TERMS, MAX_STEPS, MIN_POINTS,

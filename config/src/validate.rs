@@ -2,7 +2,8 @@
 //! and a check that needs a sound value of another field (N, the timing) is skipped only
 //! when that field is itself reported.
 
-use crate::types::{InitialSpec, Scenario, TargetSpec};
+use crate::formation::{InitialSpec, TargetSpec};
+use crate::types::Scenario;
 use crate::Problem;
 
 /// Smallest and largest number of agents.
@@ -166,9 +167,17 @@ fn hosts(c: &mut Checker, s: &Scenario) {
     }
 }
 
+impl Scenario {
+    /// The semantic checks (origin `scenario`, no line information).
+    pub fn validate(&self) -> Vec<Problem> {
+        validate(self)
+    }
+}
+
 /// Validate a scenario; see [`Scenario::validate`].
 pub fn validate(s: &Scenario) -> Vec<Problem> {
-    validate_with(s, &crate::faults::indexed(s))
+    let faults: Vec<(usize, &crate::Fault)> = s.fault.iter().enumerate().collect();
+    validate_with(s, &faults)
 }
 
 /// Validate a scenario whose faults are `faults` (each with its index as written: the
@@ -343,7 +352,23 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
     for (i, leg) in s.legs.iter().enumerate() {
         c.curve(&format!("legs[{i}].target"), &leg.target);
     }
-    crate::feedback::validate(s, agents_ok && c_ok && t_ok && dt_ok, &mut c.problems);
+    let feedback_timing_ok = agents_ok && c_ok && t_ok && dt_ok;
+    let cx = crate::feedback::Context {
+        post_arrival: &s.post_arrival,
+        legs: &s.legs,
+        t_arrive_secs: s.t_arrive_secs,
+        rk4: s.integrator == crate::Integrator::Rk4,
+        timing: feedback_timing_ok.then(|| crate::feedback::Timing {
+            agents: s.agents,
+            h: s.h(),
+            dt_secs: s.dt_secs(),
+            courant: s.courant(),
+            t_min_secs: s.t_min_secs(),
+            method: s.method.name(),
+            wave_speed: s.wave_speed,
+        }),
+    };
+    crate::feedback::validate(&cx, &mut c.problems);
     if s.refine == Some(crate::Refine::Discrete) && s.integrator != crate::Integrator::Verlet {
         c.push(
             "refine",
