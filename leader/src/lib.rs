@@ -7,6 +7,7 @@
 //! The planning math is `docs/planning.md`; [`plan::Plan`] implements
 //! its one-sided (the paper's, corrected) and two-sided plans for any start formation.
 
+pub mod correction;
 pub mod curve;
 pub mod handover;
 pub mod jet;

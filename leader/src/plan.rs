@@ -6,9 +6,9 @@
 //! whole design. Everything here is evaluated on jets, so each leader's velocity and
 //! acceleration are exact derivatives of its position.
 
+use crate::correction::{Correction, RefineReport};
 use crate::curve::Curve;
 use crate::jet::{add3, const3, mul3, scale3, sub3, value3, Jet, Jet3};
-use crate::refine::{Correction, RefineReport};
 use crate::step::Step;
 
 /// Which leaders steer.
