@@ -17,6 +17,9 @@
 //! assert_eq!(s.dims(), 2);
 //! ```
 
+// No unsafe code here: the crates that need it (agent, orchestrator) document each block.
+#![forbid(unsafe_code)]
+
 mod error;
 mod faults;
 mod feedback;
