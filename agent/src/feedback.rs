@@ -50,7 +50,7 @@
 //! `u_k` as its velocity at step k+1 ([`absorbing_step`]).
 
 use crate::integrate::State;
-use crate::law::Sensed;
+use crate::sensed::Sensed;
 use crate::Vec3;
 
 /// The post-arrival feedback a run's robots apply (on the board as the header's words).

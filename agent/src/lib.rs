@@ -14,6 +14,7 @@ pub mod process;
 pub mod procstat;
 pub mod protocol;
 pub mod robot;
+pub mod sensed;
 pub mod transport;
 
 pub use protocol::message;

@@ -150,20 +150,3 @@ fn list(agents: &[usize]) -> String {
     }
     s.join(", ")
 }
-
-/// iceoryx2's creation errors do not carry errno. When one happens, look at the process
-/// and the system: an exhausted descriptor table or a full /dev/shm is the likely cause
-/// at scale, and deserves its own error.
-pub(super) fn classify(error: TransportError) -> TransportError {
-    if let Some((open, limit)) = super::fs::fd_usage() {
-        if open + 4 >= limit {
-            return TransportError::FdLimit { what: error.to_string(), open, limit };
-        }
-    }
-    if let Some(free_bytes) = super::fs::shm_free_bytes() {
-        if free_bytes < 1 << 20 {
-            return TransportError::ShmFull { what: error.to_string(), free_bytes };
-        }
-    }
-    error
-}

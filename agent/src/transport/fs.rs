@@ -1,6 +1,7 @@
 //! Looks at the file system and process limits: the files of a domain (by prefix), the
 //! descriptors of this process, and the monitor of a node that died before writing its
-//! details ([`remove_dead_node_monitor`]), which iceoryx2 0.10 cannot find.
+//! details ([`remove_dead_node_monitor`]), which iceoryx2 0.10 cannot find; and what
+//! they say about a failed creation ([`classify`]).
 
 use std::collections::BTreeSet;
 use std::os::fd::BorrowedFd;
@@ -11,10 +12,27 @@ use rustix::io::{fcntl_getfd, fcntl_setfd, FdFlags};
 use rustix::net::{getpeername, getsockname, SocketAddrUnix};
 use rustix::process::{getrlimit, setrlimit, Resource, Rlimit};
 
-use super::names;
+use super::{names, TransportError};
 
 /// Where POSIX shared memory objects live on Linux.
 const SHM_DIR: &str = "/dev/shm";
+
+/// iceoryx2's creation errors do not carry errno. When one happens, look at the process
+/// and the system: an exhausted descriptor table or a full /dev/shm is the likely cause
+/// at scale, and deserves its own error.
+pub(super) fn classify(error: TransportError) -> TransportError {
+    if let Some((open, limit)) = fd_usage() {
+        if open + 4 >= limit {
+            return TransportError::FdLimit { what: error.to_string(), open, limit };
+        }
+    }
+    if let Some(free_bytes) = shm_free_bytes() {
+        if free_bytes < 1 << 20 {
+            return TransportError::ShmFull { what: error.to_string(), free_bytes };
+        }
+    }
+    error
+}
 
 fn iceoryx2_root() -> PathBuf {
     match names::domain_config("wc_probe_") {

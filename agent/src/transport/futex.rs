@@ -54,7 +54,7 @@ use memmap2::MmapRaw;
 use rustix::io::Errno;
 use rustix::thread::futex;
 
-use super::iox::{WaitError, Waited};
+use super::wait::{WaitError, Waited};
 use super::{Domain, TransportError};
 
 /// "wcwakes1" in ASCII.

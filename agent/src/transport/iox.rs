@@ -18,7 +18,8 @@ use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::Service;
 
 use super::futex::{ChainWakes, RobotWakes};
-use super::{error, limits, names, neighbour_of, Domain, EventMechanism, Side, TransportError};
+use super::wait::{WaitError, Waited};
+use super::{fs, limits, names, neighbour_of, Domain, EventMechanism, Side, TransportError};
 use crate::message::AgentState;
 
 /// Wake event ids (informational; `Port::wait` does not distinguish them).
@@ -66,25 +67,6 @@ pub(super) trait PortBackend {
     fn try_wait(&mut self) -> Result<bool, WaitError>;
 }
 
-/// How one wait on a robot's wake event ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(super) enum Waited {
-    /// A wake was consumed.
-    Woken,
-    /// The whole timeout passed without one.
-    TimedOut,
-    /// It returned without a wake before the timeout (a spurious return): wait on.
-    Early,
-}
-
-/// A failed listener wait.
-pub(super) enum WaitError {
-    /// A signal interrupted the wait (EINTR).
-    Interrupted,
-    /// Anything else, rendered.
-    Other(String),
-}
-
 fn wait_error(e: iceoryx2::port::listener::ListenerWaitError) -> WaitError {
     if e == iceoryx2::port::listener::ListenerWaitError::InterruptSignal {
         WaitError::Interrupted
@@ -106,7 +88,7 @@ pub(super) fn create_node<S: Service>(
         // The runtime decides what SIGINT/SIGTERM do; iceoryx2 must not swallow them.
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<S>()
-        .map_err(|e| error::classify(TransportError::NodeCreation { agent, detail: format!("{e:?}") }))
+        .map_err(|e| fs::classify(TransportError::NodeCreation { agent, detail: format!("{e:?}") }))
 }
 
 fn service_name(name: &str) -> Result<ServiceName, TransportError> {
@@ -117,7 +99,7 @@ fn service_name(name: &str) -> Result<ServiceName, TransportError> {
 }
 
 fn create_err(service: &str) -> impl FnOnce(String) -> TransportError + '_ {
-    move |detail| error::classify(TransportError::CreateService { service: service.to_owned(), detail })
+    move |detail| fs::classify(TransportError::CreateService { service: service.to_owned(), detail })
 }
 
 fn port_err<'a>(
@@ -125,11 +107,11 @@ fn port_err<'a>(
     service: &'a str,
     agent: Option<usize>,
 ) -> impl FnOnce(String) -> TransportError + 'a {
-    move |detail| error::classify(TransportError::CreatePort { port, service: service.to_owned(), agent, detail })
+    move |detail| fs::classify(TransportError::CreatePort { port, service: service.to_owned(), agent, detail })
 }
 
 fn open_err(service: &str, agent: usize) -> impl FnOnce(String) -> TransportError + '_ {
-    move |detail| error::classify(TransportError::OpenService { service: service.to_owned(), agent, detail })
+    move |detail| fs::classify(TransportError::OpenService { service: service.to_owned(), agent, detail })
 }
 
 // ---------------------------------------------------------------------------------------

@@ -158,6 +158,7 @@ mod iox;
 mod names;
 mod semaphore;
 mod trigger;
+mod wait;
 
 use std::ops::Range;
 use std::sync::Once;
@@ -172,8 +173,9 @@ use cleanup::remove_domain_if_unused;
 pub use cleanup::{cleanup_dead_nodes, cleanup_stale_domains, remove_domain_if_last};
 pub use error::TransportError;
 pub(crate) use futex::timeout as futex_timeout;
-use iox::{ChainBackend, IoxChain, IoxPort, PortBackend, WaitError, Waited};
+use iox::{ChainBackend, IoxChain, IoxPort, PortBackend};
 use semaphore::SemaphoreService;
+use wait::{WaitError, Waited};
 
 /// iceoryx2's IPC service type with unix datagram events (only the notifier differs from
 /// the stock `ipc::Service`, see `trigger`). Node monitoring, static and dynamic storage
