@@ -45,9 +45,10 @@ pub struct Board {
     anonymous: Option<std::fs::File>,
 }
 
-// Safety: the board is plain shared memory; after `create` every field that any process
+// SAFETY: the board is plain shared memory; after `create` every field that any process
 // writes is an atomic, and the others are never written again (see `protocol::layout`).
 unsafe impl Send for Board {}
+// SAFETY: as for `Send`: shared references only read plain fields or use atomics.
 unsafe impl Sync for Board {}
 
 #[derive(Debug, thiserror::Error)]
@@ -170,7 +171,7 @@ impl Board {
         let anonymous = anonymous.then_some(file);
         let board = Board { map, n, steps, frames, faults, layout: l, anonymous };
         let feedback = &init.feedback;
-        // Safety: fresh zeroed mapping of the right size; nothing else maps it yet. These
+        // SAFETY: fresh zeroed mapping of the right size; nothing else maps it yet. These
         // are the only plain writes to the board; everything written later is atomic.
         unsafe {
             let h = board.map.as_mut_ptr() as *mut Header;
@@ -261,7 +262,7 @@ impl Board {
         }
         // The header's first words, read before any reference to it exists: only once the
         // version matches is the rest known to be laid out as `Header` says.
-        // Safety: in bounds (checked above), aligned (page-aligned mapping).
+        // SAFETY: in bounds (checked above), aligned (page-aligned mapping).
         let word = |i: usize| unsafe { std::ptr::read_volatile((map.as_ptr() as *const u64).add(i)) };
         if word(0) != MAGIC {
             return Err(BoardError::NotABoard { path: name() });
@@ -269,7 +270,7 @@ impl Board {
         if word(1) != LAYOUT_VERSION {
             return Err(BoardError::OtherVersion { path: name(), found: word(1), expected: LAYOUT_VERSION });
         }
-        // Safety: size and version checked; the header's plain fields were written before
+        // SAFETY: size and version checked; the header's plain fields were written before
         // any robot existed and are never written again.
         let h = unsafe { &*(map.as_ptr() as *const Header) };
         let count = |key: &'static str, v: u64| {
@@ -319,7 +320,7 @@ impl Board {
     }
 
     pub fn header(&self) -> &Header {
-        // Safety: validated at open/create; the mapping outlives the reference; plain
+        // SAFETY: validated at open/create; the mapping outlives the reference; plain
         // fields are constant, the control words atomic.
         unsafe { &*(self.map.as_ptr() as *const Header) }
     }
@@ -329,21 +330,21 @@ impl Board {
     }
 
     fn region<T>(&self, offset: usize) -> *mut T {
-        // Safety: every region offset is within the mapping (checked at open/create).
+        // SAFETY: every region offset is within the mapping (checked at open/create).
         unsafe { self.map.as_mut_ptr().add(offset) as *mut T }
     }
 
     fn slot_ptr(&self, j: usize) -> *mut Slot {
         assert!(j < self.n, "slot {j} out of range ({} agents)", self.n);
         let l = self.layout;
-        // Safety: in bounds by the assert and the layout.
+        // SAFETY: in bounds by the assert and the layout.
         unsafe { self.region::<Slot>(l.slots).add(j) }
     }
 
     fn replay_ptr(&self, side: usize) -> *mut ReplayEntry {
         assert!(side < 2);
         let l = self.layout;
-        // Safety: in bounds by the layout.
+        // SAFETY: in bounds by the layout.
         unsafe { self.region::<ReplayEntry>(l.replay).add(side * (self.steps + 1)) }
     }
 
@@ -357,7 +358,7 @@ impl Board {
         let (first, count) = (slot.fault_first as usize, slot.fault_count as usize);
         // Checked at open and create: `first + count <= faults`.
         assert!(first.checked_add(count).is_some_and(|e| e <= self.faults), "fault records of robot {j} out of range");
-        // Safety: in bounds by the assert; written once before spawning.
+        // SAFETY: in bounds by the assert; written once before spawning.
         unsafe { std::slice::from_raw_parts(self.fault_ptr().add(first), count).to_vec() }
     }
 
@@ -365,13 +366,13 @@ impl Board {
     fn records_of(&self, j: usize) -> &[RecordEntry] {
         let _ = self.slot(j);
         let l = self.layout;
-        // Safety: j < n (checked by `slot`); records are agent-major; atomics only.
+        // SAFETY: j < n (checked by `slot`); records are agent-major; atomics only.
         unsafe { std::slice::from_raw_parts(self.region::<RecordEntry>(l.records).add(j * self.frames), self.frames) }
     }
 
     /// Shared view of robot j's slot: atomics, and parameters that are never written again.
     pub fn slot(&self, j: usize) -> &Slot {
-        // Safety: in bounds; see `protocol::layout` for why a reference is sound.
+        // SAFETY: in bounds; see `protocol::layout` for why a reference is sound.
         unsafe { &*self.slot_ptr(j) }
     }
 
@@ -397,7 +398,7 @@ impl Board {
     /// Leader replay entry: side 0 = left (agent 0), 1 = right (agent N-1).
     pub fn replay(&self, side: usize, step: u64) -> Kinematics {
         assert!(step as usize <= self.steps, "replay step {step} past the run's {} steps", self.steps);
-        // Safety: in bounds; atomics.
+        // SAFETY: in bounds; atomics.
         unsafe { (*self.replay_ptr(side).add(step as usize)).load() }
     }
 
@@ -408,7 +409,7 @@ impl Board {
         let from = from_step as usize;
         assert!(from + entries.len() <= self.steps + 1, "replay past the run's last step");
         for (i, e) in entries.iter().enumerate() {
-            // Safety: in bounds by the assert; atomics.
+            // SAFETY: in bounds by the assert; atomics.
             unsafe { (*self.replay_ptr(side).add(from + i)).store(e) }
         }
     }
@@ -651,7 +652,7 @@ mod tests {
         let k = Kinematics { position: [1.0, -2.0, 0.5], velocity: [0.25; 3], acceleration: [-0.0; 3] };
         let mut m = AgentMetrics::new();
         m.observe(&board.header().windows, 2, [1.0; 3], [0.0; 3], [3.0; 3]);
-        // Safety: the only writer of slot 1 in this test.
+        // SAFETY: the only writer of slot 1 in this test.
         let w = unsafe { board.writer(1) };
         w.complete(2, &k, &m, Some(2));
         assert_eq!(board.state(1), k);

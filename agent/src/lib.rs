@@ -3,6 +3,9 @@
 //! process), the types that cross a process boundary ([`protocol`]), the run board
 //! ([`board`]), the transport, and the robot process around the kernel ([`process`]).
 
+// Every unsafe block states, in a `// SAFETY:` comment above it, why it is sound.
+#![deny(clippy::undocumented_unsafe_blocks)]
+
 pub mod board;
 pub mod fault;
 pub mod feedback;

@@ -7,6 +7,9 @@
 //! The planning math is `docs/planning.md`; [`plan::Plan`] implements
 //! its one-sided (the paper's, corrected) and two-sided plans for any start formation.
 
+// No unsafe code here: the crates that need it (agent, orchestrator) document each block.
+#![forbid(unsafe_code)]
+
 pub mod correction;
 pub mod curve;
 pub mod handover;

@@ -7,7 +7,7 @@
 
 /// The CPUs this process may run on, in order.
 pub fn allowed_cpus() -> Vec<usize> {
-    // Safety: sched_getaffinity fills the set for our own process.
+    // SAFETY: sched_getaffinity fills the set for our own process.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
         if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
@@ -19,7 +19,7 @@ pub fn allowed_cpus() -> Vec<usize> {
 
 /// Restrict process `pid` to `cpus` (`sched_setaffinity`).
 pub fn set_cpus(pid: u32, cpus: &[usize]) -> std::io::Result<()> {
-    // Safety: a zeroed cpu_set_t is the empty set; CPU_SET writes inside it.
+    // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET writes inside it.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
         for &c in cpus {
@@ -71,7 +71,7 @@ mod tests {
         let cpus = allowed_cpus();
         assert!(!cpus.is_empty());
         // The test runs in a thread of its own: pin that thread (its tid), not the process.
-        // Safety: gettid has no preconditions.
+        // SAFETY: gettid has no preconditions.
         let me = unsafe { libc::gettid() } as u32;
         set_cpus(me, &cpus[..1]).expect("pin to one allowed CPU");
         assert_eq!(allowed_cpus(), cpus[..1].to_vec());

@@ -341,7 +341,7 @@ fn run_runtime(setup: &Setup, robot_bin: &RobotBin, pin: Option<bool>) -> Result
 /// the end of the run), so a launch's difference counts the template's forking too.
 fn own_cpu_secs() -> f64 {
     let of = |who| {
-        // Safety: getrusage fills the struct for our own process or its reaped children.
+        // SAFETY: getrusage fills the struct for our own process or its reaped children.
         let ru = unsafe {
             let mut ru: libc::rusage = std::mem::zeroed();
             libc::getrusage(who, &mut ru);

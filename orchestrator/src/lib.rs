@@ -4,6 +4,9 @@
 //!
 //! See `ARCHITECTURE.md` at the repository root for the map and the invariants.
 
+// Every unsafe block states, in a `// SAFETY:` comment above it, why it is sound.
+#![deny(clippy::undocumented_unsafe_blocks)]
+
 // First: the stdout macros (`outln!`, `out!`) are in scope in every module below.
 #[macro_use]
 mod stdout;

@@ -21,7 +21,7 @@ pub fn node_main(args: &[String]) -> i32 {
         eprintln!("usage: wavechain __pipe-node STEPS HAS_LEFT HAS_RIGHT");
         return 2;
     };
-    // Safety: the parent dup2'ed these fds for us (see `run_chain`).
+    // SAFETY: the parent dup2'ed these fds for us (see `run_chain`).
     let open = |fd: RawFd| unsafe { std::fs::File::from_raw_fd(fd) };
     let mut left = (l == 1).then(|| (open(FD_BASE), open(FD_BASE + 1)));
     let mut right = (r == 1).then(|| (open(FD_BASE + 2), open(FD_BASE + 3)));
@@ -47,7 +47,7 @@ pub fn node_main(args: &[String]) -> i32 {
 
 fn pipe() -> std::io::Result<(RawFd, RawFd)> {
     let mut fds = [0 as libc::c_int; 2];
-    // Safety: pipe2 writes two fds into the array.
+    // SAFETY: pipe2 writes two fds into the array.
     if unsafe { libc::pipe2(fds.as_mut_ptr(), libc::O_CLOEXEC) } != 0 {
         return Err(std::io::Error::last_os_error());
     }
@@ -104,7 +104,7 @@ pub fn run_chain_measured(exe: &Path, n: usize, steps: u64, pin: bool) -> std::i
             .stdin(Stdio::piped())
             .stdout(Stdio::null());
         let fds = [lr, lw, rr, rw];
-        // Safety: only dup2/prctl between fork and exec.
+        // SAFETY: only dup2/prctl between fork and exec.
         unsafe {
             cmd.pre_exec(move || {
                 libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
@@ -129,7 +129,7 @@ pub fn run_chain_measured(exe: &Path, n: usize, steps: u64, pin: bool) -> std::i
         children.push(cmd.spawn()?);
     }
     for (a, b) in to_right.iter().chain(&to_left) {
-        // Safety: closing our copies of the pipe ends.
+        // SAFETY: closing our copies of the pipe ends.
         unsafe {
             libc::close(*a);
             libc::close(*b);

@@ -79,7 +79,7 @@ fn run_on_board(board: &Board, args: &RobotArgs) -> Result<RobotEnd, RobotError>
     if j >= n {
         return Err(RobotError::BadIndex { index: j, n });
     }
-    // Safety: the orchestrator spawns exactly one process per index.
+    // SAFETY: the orchestrator spawns exactly one process per index.
     let me = unsafe { board.writer(j) };
     me.slot().pid.store(u64::from(std::process::id()), Ordering::Relaxed);
     let result = board.check_law(&args.law).map_err(RobotError::from).and_then(|()| {

@@ -128,7 +128,10 @@ mod tests {
     fn layout_is_fixed() {
         assert_eq!(core::mem::size_of::<AgentState>(), 72);
         assert_eq!(core::mem::align_of::<AgentState>(), 8);
-        assert_eq!(unsafe { <AgentState as ZeroCopySend>::type_name() }, "wavechain::AgentState");
+        // SAFETY: `type_name` only returns the derive's `#[type_name]` string; it is unsafe
+        // because a wrong name would let iceoryx2 map another type, and this reads it only.
+        let name = unsafe { <AgentState as ZeroCopySend>::type_name() };
+        assert_eq!(name, "wavechain::AgentState");
     }
 
     #[test]

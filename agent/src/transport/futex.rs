@@ -108,9 +108,10 @@ pub(super) struct Wakes {
     owned: Option<PathBuf>,
 }
 
-// Safety: the mapping is plain shared memory whose every field is accessed through
+// SAFETY: the mapping is plain shared memory whose every field is accessed through
 // atomics; the mapping itself never moves while `Wakes` lives.
 unsafe impl Send for Wakes {}
+// SAFETY: as for `Send`: shared references touch the mapping through atomics only.
 unsafe impl Sync for Wakes {}
 
 impl Wakes {
@@ -161,7 +162,7 @@ impl Wakes {
     }
 
     fn header(&self) -> &Header {
-        // Safety: the mapping is at least `bytes_for(n)` long, page aligned, and holds only
+        // SAFETY: the mapping is at least `bytes_for(n)` long, page aligned, and holds only
         // atomics (any bit pattern is valid); it lives as long as `self`.
         unsafe { &*(self.map.as_ptr() as *const Header) }
     }
@@ -169,7 +170,7 @@ impl Wakes {
     fn word(&self, agent: usize) -> &Word {
         // Release-mode check: an index past the segment would touch memory of someone else.
         assert!(agent < self.n_agents, "wake word {agent} of {}", self.n_agents);
-        // Safety: in bounds (above); as for `header`.
+        // SAFETY: in bounds (above); as for `header`.
         unsafe { &*(self.map.as_ptr().add(std::mem::size_of::<Header>()) as *const Word).add(agent) }
     }
 

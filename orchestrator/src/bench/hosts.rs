@@ -81,7 +81,7 @@ impl LocalHosts {
                 cmd.args(["--connect", &prev.endpoint]);
             }
             cmd.env("RUST_LOG", "warn").stdin(Stdio::null()).stdout(Stdio::null()).stderr(err);
-            // Safety: one prctl between fork and exec (async-signal-safe, no allocation):
+            // SAFETY: one prctl between fork and exec (async-signal-safe, no allocation):
             // the daemon gets SIGTERM (a clean stop) if this process dies without stopping
             // it, even by SIGKILL.
             unsafe {
