@@ -417,18 +417,12 @@ fn load_points(
     }
 }
 
-/// Parse, layer, deserialize, load points files and validate.
-fn build(
-    layers: Vec<Layer>,
-    overrides: &[(String, String)],
-    ctx: PathContext<'_>,
-    default_origin: &str,
-    mut problems: Vec<Problem>,
-    fatal: bool,
-) -> Result<Scenario, ConfigError> {
+/// The layers parsed and merged in order, then the overrides applied (`kind` first);
+/// `None` if a layer did not parse (or `fatal`), its problems added to `problems`.
+fn merge(layers: &[Layer], overrides: &[(String, String)], fatal: bool, problems: &mut Vec<Problem>) -> Option<Merged> {
     let mut merged = Merged::default();
     let mut parse_failed = fatal;
-    for layer in &layers {
+    for layer in layers {
         match parse_layer(layer) {
             Ok(m) => merged.apply_layer(m),
             Err(mut e) => {
@@ -438,7 +432,7 @@ fn build(
         }
     }
     if parse_failed {
-        return Err(ConfigError { problems });
+        return None;
     }
     // `kind` overrides first, so the other keys land in the right variant.
     let mut ordered: Vec<&(String, String)> = overrides.iter().collect();
@@ -448,6 +442,59 @@ fn build(
             problems.push(p);
         }
     }
+    Some(merged)
+}
+
+/// The files a scenario names, read into it: the `points` of every curve and the start
+/// state; their problems at the key that names the file (or inside the file).
+fn load_files(
+    s: &mut Scenario,
+    merged: &Merged,
+    ctx: &PathContext<'_>,
+    default_origin: &str,
+    problems: &mut Vec<Problem>,
+) {
+    load_points(&mut s.target, "target", merged, ctx, default_origin, problems);
+    if let InitialSpec::Curve { curve } = &mut s.initial {
+        load_points(curve, "initial.curve", merged, ctx, default_origin, problems);
+    }
+    if let InitialSpec::State { file, state } = &mut s.initial {
+        let loc = merged.locate("initial.file", default_origin);
+        if file.is_relative() {
+            if let (Some(fo), Some(dir)) = (ctx.file_origin, ctx.file_dir) {
+                if loc.origin == fo {
+                    *file = dir.join(&*file);
+                }
+            }
+        }
+        match crate::state_file::read(file) {
+            Ok(st) => *state = st,
+            Err(message) => problems.push(Problem {
+                origin: loc.origin,
+                line: loc.line,
+                column: loc.column,
+                key: "initial.file".into(),
+                message: format!("{}: {message}", file.display()),
+            }),
+        }
+    }
+    for (i, leg) in s.legs.iter_mut().enumerate() {
+        load_points(&mut leg.target, &format!("legs[{i}].target"), merged, ctx, default_origin, problems);
+    }
+}
+
+/// Parse, layer, deserialize, load points files and validate.
+fn build(
+    layers: Vec<Layer>,
+    overrides: &[(String, String)],
+    ctx: PathContext<'_>,
+    default_origin: &str,
+    mut problems: Vec<Problem>,
+    fatal: bool,
+) -> Result<Scenario, ConfigError> {
+    let Some(mut merged) = merge(&layers, overrides, fatal, &mut problems) else {
+        return Err(ConfigError { problems });
+    };
 
     // The faults are parsed on their own, table by table, so that each problem names
     // its own key (`fault[2].p`) and the good faults are still checked against the rest.
@@ -493,33 +540,7 @@ fn build(
     if let Some(s) = scenario.as_mut() {
         s.fault = faults.iter().map(|(_, f)| f.clone()).collect();
         let before = problems.len();
-        load_points(&mut s.target, "target", &merged, &ctx, default_origin, &mut problems);
-        if let InitialSpec::Curve { curve } = &mut s.initial {
-            load_points(curve, "initial.curve", &merged, &ctx, default_origin, &mut problems);
-        }
-        if let InitialSpec::State { file, state } = &mut s.initial {
-            let loc = merged.locate("initial.file", default_origin);
-            if file.is_relative() {
-                if let (Some(fo), Some(dir)) = (ctx.file_origin, ctx.file_dir) {
-                    if loc.origin == fo {
-                        *file = dir.join(&*file);
-                    }
-                }
-            }
-            match crate::state_file::read(file) {
-                Ok(st) => *state = st,
-                Err(message) => problems.push(Problem {
-                    origin: loc.origin,
-                    line: loc.line,
-                    column: loc.column,
-                    key: "initial.file".into(),
-                    message: format!("{}: {message}", file.display()),
-                }),
-            }
-        }
-        for (i, leg) in s.legs.iter_mut().enumerate() {
-            load_points(&mut leg.target, &format!("legs[{i}].target"), &merged, &ctx, default_origin, &mut problems);
-        }
+        load_files(s, &merged, &ctx, default_origin, &mut problems);
         let file_keys: Vec<String> = problems[before..].iter().map(|p| p.key.clone()).collect();
         let indexed: Vec<(usize, &crate::Fault)> = faults.iter().map(|(i, f)| (*i, f)).collect();
         for p in crate::validate::validate_with(s, &indexed) {

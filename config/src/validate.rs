@@ -184,7 +184,38 @@ pub fn validate(s: &Scenario) -> Vec<Problem> {
 /// loader passes the ones that parsed when others did not).
 pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> Vec<Problem> {
     let mut c = Checker { problems: Vec::new() };
+    let agents_ok = agents(&mut c, s);
+    c.problems.extend(crate::law::problems(&s.law));
+    rk4_limits(&mut c, s, faults);
+    hosts(&mut c, s);
+    dims(&mut c, s);
+    let (c_ok, t_ok) = arrival(&mut c, s);
+    gevrey(&mut c, s);
+    let dt_ok = time_step(&mut c, s, agents_ok, c_ok);
+    let dur_ok = duration(&mut c, s, t_ok, c_ok);
+    if agents_ok && c_ok && dt_ok && dur_ok {
+        work(&mut c, s);
+    }
+    c.curve("target", &s.target);
+    for (i, leg) in s.legs.iter().enumerate() {
+        c.curve(&format!("legs[{i}].target"), &leg.target);
+    }
+    feedback(&mut c, s, agents_ok && c_ok && t_ok && dt_ok);
+    if s.refine == Some(crate::Refine::Discrete) && s.integrator != crate::Integrator::Verlet {
+        c.push(
+            "refine",
+            "refine = \"discrete\" models the chain's Verlet steps: it needs integrator = \"verlet\"".into(),
+        );
+    }
+    initial(&mut c, s);
+    runtime(&mut c, s);
+    let timing_ok = agents_ok && c_ok && t_ok && dt_ok && dur_ok && s.duration_secs().is_finite();
+    self::faults(&mut c, s, faults, agents_ok, timing_ok);
+    c.problems
+}
 
+/// N within [`AGENTS_RANGE`]; whether it is.
+fn agents(c: &mut Checker, s: &Scenario) -> bool {
     let agents_ok = (AGENTS_RANGE.0..=AGENTS_RANGE.1).contains(&s.agents);
     if !agents_ok {
         c.push(
@@ -195,7 +226,11 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
             ),
         );
     }
-    c.problems.extend(crate::law::problems(&s.law));
+    agents_ok
+}
+
+/// What the RK4 chain cannot run: faults and laws other than the paper's.
+fn rk4_limits(c: &mut Checker, s: &Scenario, faults: &[(usize, &crate::Fault)]) {
     if s.integrator == crate::Integrator::Rk4 {
         // The RK4 chain is the paper's law on whole-chain stages: no robot steps, so
         // nothing a fault or another law could act on.
@@ -218,13 +253,19 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
             );
         }
     }
-    hosts(&mut c, s);
+}
+
+fn dims(c: &mut Checker, s: &Scenario) {
     if let Some(d) = s.dims {
         if !(1..=3).contains(&d) {
             c.push("dims", format!("must be 1, 2 or 3, got {d}"));
         }
     }
+}
 
+/// The wave speed and the arrival time, against the method's minimum; whether each is
+/// sound: `(c_ok, t_ok)`.
+fn arrival(c: &mut Checker, s: &Scenario) -> (bool, bool) {
     let c_ok = c.positive("wave_speed", s.wave_speed);
     let t_ok = c.finite("t_arrive_secs", s.t_arrive_secs);
     if c_ok && t_ok {
@@ -247,7 +288,10 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
             );
         }
     }
+    (c_ok, t_ok)
+}
 
+fn gevrey(c: &mut Checker, s: &Scenario) {
     if c.finite("gevrey_sigma", s.gevrey_sigma) && s.gevrey_sigma <= 1.0 {
         c.push(
             "gevrey_sigma",
@@ -257,8 +301,11 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
             ),
         );
     }
+}
 
-    // Time step.
+/// `courant` or `dt_secs` (not both), within the chain's stability; whether the time
+/// step is sound. `agents_ok`, `c_ok`: N and c are sound (needed for h and nu).
+fn time_step(c: &mut Checker, s: &Scenario, agents_ok: bool, c_ok: bool) -> bool {
     let mut dt_ok = true;
     if s.courant.is_some() && s.dt_secs.is_some() {
         c.push("dt_secs", "`courant` and `dt_secs` are both set; give one of them (dt = courant * h / c)".to_string());
@@ -298,6 +345,12 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
             }
         }
     }
+    dt_ok
+}
+
+/// The duration (sound if unset when c and T are) and the record stride; whether the
+/// duration is sound.
+fn duration(c: &mut Checker, s: &Scenario, t_ok: bool, c_ok: bool) -> bool {
     let mut dur_ok = t_ok && c_ok;
     if let Some(d) = s.duration_secs {
         dur_ok = c.positive("duration_secs", d);
@@ -305,60 +358,61 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
     if s.record_stride == Some(0) {
         c.push("record_stride", "must be >= 1, got 0".to_string());
     }
+    dur_ok
+}
 
-    // Bounds on the amount of work.
-    if agents_ok && c_ok && dt_ok && dur_ok {
-        let steps = s.steps();
-        let (dt, dur) = (s.dt_secs(), s.duration_secs());
-        if steps > MAX_STEPS {
+/// Bounds on the amount of work: steps, agent-steps, recorded samples. Only for a
+/// sound N, c, dt and duration.
+fn work(c: &mut Checker, s: &Scenario) {
+    let steps = s.steps();
+    let (dt, dur) = (s.dt_secs(), s.duration_secs());
+    if steps > MAX_STEPS {
+        c.push(
+            "duration_secs",
+            format!(
+                "the run needs {steps} steps (duration {dur} s / dt {dt} s), more than the limit of {MAX_STEPS}; \
+                 shorten duration_secs, lower agents (dt scales with h = 1/(N-1)) or raise courant"
+            ),
+        );
+    } else {
+        let work = s.agents as f64 * steps as f64;
+        if work > MAX_AGENT_STEPS {
             c.push(
-                "duration_secs",
+                "agents",
                 format!(
-                    "the run needs {steps} steps (duration {dur} s / dt {dt} s), more than the limit of {MAX_STEPS}; \
-                     shorten duration_secs, lower agents (dt scales with h = 1/(N-1)) or raise courant"
+                    "agents x steps = {} x {steps} = {work:e} exceeds the limit of {MAX_AGENT_STEPS:e} agent-steps \
+                     (the step count grows with N, so the work grows like N^2); lower agents or duration_secs",
+                    s.agents
                 ),
             );
-        } else {
-            let work = s.agents as f64 * steps as f64;
-            if work > MAX_AGENT_STEPS {
+        }
+        let stride = s.record_stride();
+        if stride >= 1 {
+            let frames = (steps / stride + 1) as f64;
+            let samples = frames * s.agents as f64;
+            if samples > MAX_RECORDED_SAMPLES {
                 c.push(
-                    "agents",
+                    "record_stride",
                     format!(
-                        "agents x steps = {} x {steps} = {work:e} exceeds the limit of {MAX_AGENT_STEPS:e} agent-steps \
-                         (the step count grows with N, so the work grows like N^2); lower agents or duration_secs",
+                        "would record {frames} frames x {} agents = {samples:e} samples, more than the limit of \
+                         {MAX_RECORDED_SAMPLES:e}; raise record_stride or leave it unset (auto)",
                         s.agents
                     ),
                 );
             }
-            let stride = s.record_stride();
-            if stride >= 1 {
-                let frames = (steps / stride + 1) as f64;
-                let samples = frames * s.agents as f64;
-                if samples > MAX_RECORDED_SAMPLES {
-                    c.push(
-                        "record_stride",
-                        format!(
-                            "would record {frames} frames x {} agents = {samples:e} samples, more than the limit of \
-                             {MAX_RECORDED_SAMPLES:e}; raise record_stride or leave it unset (auto)",
-                            s.agents
-                        ),
-                    );
-                }
-            }
         }
     }
+}
 
-    c.curve("target", &s.target);
-    for (i, leg) in s.legs.iter().enumerate() {
-        c.curve(&format!("legs[{i}].target"), &leg.target);
-    }
-    let feedback_timing_ok = agents_ok && c_ok && t_ok && dt_ok;
+/// `post_arrival` and `legs` (`crate::feedback`), with the timing when N, c, T and dt are
+/// sound.
+fn feedback(c: &mut Checker, s: &Scenario, timing_ok: bool) {
     let cx = crate::feedback::Context {
         post_arrival: &s.post_arrival,
         legs: &s.legs,
         t_arrive_secs: s.t_arrive_secs,
         rk4: s.integrator == crate::Integrator::Rk4,
-        timing: feedback_timing_ok.then(|| crate::feedback::Timing {
+        timing: timing_ok.then(|| crate::feedback::Timing {
             agents: s.agents,
             h: s.h(),
             dt_secs: s.dt_secs(),
@@ -369,12 +423,10 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
         }),
     };
     crate::feedback::validate(&cx, &mut c.problems);
-    if s.refine == Some(crate::Refine::Discrete) && s.integrator != crate::Integrator::Verlet {
-        c.push(
-            "refine",
-            "refine = \"discrete\" models the chain's Verlet steps: it needs integrator = \"verlet\"".into(),
-        );
-    }
+}
+
+/// The start formation: a finite point, a sound curve, a state of N robots.
+fn initial(c: &mut Checker, s: &Scenario) {
     match &s.initial {
         InitialSpec::Origin => {}
         InitialSpec::Point { at } => {
@@ -394,7 +446,10 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
             }
         }
     }
+}
 
+/// The runtime's knobs, the loss policy with legs, the blast tolerance.
+fn runtime(c: &mut Checker, s: &Scenario) {
     let r = &s.runtime;
     c.positive("runtime.step_deadline_secs", r.step_deadline_secs);
     c.positive("runtime.startup_deadline_secs", r.startup_deadline_secs);
@@ -411,15 +466,14 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
     if !(tol.is_finite() && tol > 0.0) {
         c.push("blast_tolerance", format!("must be finite and > 0, got {tol}"));
     }
+}
 
-    // The faults are checked whatever else is wrong; what they need of N and of the
-    // timing only when that is sound itself.
-    let timing_ok = agents_ok && c_ok && t_ok && dt_ok && dur_ok && s.duration_secs().is_finite();
+/// The faults are checked whatever else is wrong; what they need of N and of the timing
+/// only when that is sound itself (`agents_ok`, `timing_ok`).
+fn faults(c: &mut Checker, s: &Scenario, faults: &[(usize, &crate::Fault)], agents_ok: bool, timing_ok: bool) {
     let cx = crate::faults::Context {
         agents: agents_ok.then_some(s.agents),
         timing: timing_ok.then(|| (s.dt_secs(), s.steps(), s.duration_secs())),
     };
     crate::faults::validate(faults, &cx, &mut c.problems);
-
-    c.problems
 }
