@@ -150,32 +150,28 @@ macro_rules! ipc_service_with_event {
     };
 }
 
+mod chain;
 mod cleanup;
 mod error;
 mod fs;
 mod futex;
 mod iox;
 mod names;
+mod port;
 mod semaphore;
 mod trigger;
 mod wait;
 
-use std::ops::Range;
 use std::sync::Once;
-use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
 use iceoryx2::prelude::LogLevel;
 
-use crate::message::AgentState;
-
-use cleanup::remove_domain_if_unused;
+pub use chain::ChainServices;
 pub use cleanup::{cleanup_dead_nodes, cleanup_stale_domains, remove_domain_if_last};
 pub use error::TransportError;
 pub(crate) use futex::timeout as futex_timeout;
-use iox::{ChainBackend, IoxChain, IoxPort, PortBackend};
-use semaphore::SemaphoreService;
-use wait::{WaitError, Waited};
+pub use port::{Port, PortStats};
 
 /// iceoryx2's IPC service type with unix datagram events (only the notifier differs from
 /// the stock `ipc::Service`, see `trigger`). Node monitoring, static and dynamic storage
@@ -348,184 +344,7 @@ impl Domain {
 }
 
 // ---------------------------------------------------------------------------------------
-// ChainServices (orchestrator side)
-// ---------------------------------------------------------------------------------------
-
-/// Every service of a run, created by the orchestrator before any robot opens a port (the
-/// runtime spawns the robots first and releases each once its services exist, see
-/// [`ChainServices::create_with`]), and kept alive until this value is dropped. When it
-/// drops (and every robot has dropped its [`Port`] or died and been cleaned up), iceoryx2
-/// removes all files of the services.
-pub struct ChainServices {
-    n_agents: usize,
-    /// Descriptors marked close-on-exec so far (diagnostics).
-    cloexec_marked: usize,
-    ready_seen: Vec<bool>,
-    ready_count: usize,
-    /// `None` only while dropping.
-    backend: Option<Box<dyn ChainBackend>>,
-    domain: Domain,
-}
-
-impl core::fmt::Debug for ChainServices {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("ChainServices")
-            .field("domain", &self.domain.tag)
-            .field("events", &self.domain.events)
-            .field("n_agents", &self.n_agents)
-            .field("ready", &self.ready_count)
-            .field("cloexec_marked", &self.cloexec_marked)
-            .finish()
-    }
-}
-
-impl ChainServices {
-    /// Creates the state and wake services of `n_agents` robots and the ready service.
-    /// Fails if any of them already exists (a domain belongs to one run).
-    ///
-    /// Also raises this process's soft file-descriptor limit to the hard limit (the
-    /// orchestrator holds about 6 descriptors per robot) and marks every descriptor of
-    /// the domain close-on-exec, so that processes spawned afterwards do not inherit
-    /// them (they still copy the descriptor table and close it at exec: spawn before).
-    pub fn create(domain: &Domain, n_agents: usize) -> Result<Self, TransportError> {
-        Self::create_with(domain, n_agents, &mut |_| {})
-    }
-
-    /// [`ChainServices::create`], calling `created(j)` as soon as the ready service and
-    /// the state and wake services of robots `0..=j` exist (in order of j), so that a
-    /// caller that spawned the robots first can let each one open its ports at once.
-    pub fn create_with(
-        domain: &Domain,
-        n_agents: usize,
-        created: &mut dyn FnMut(usize),
-    ) -> Result<Self, TransportError> {
-        if n_agents == 0 {
-            return Err(TransportError::NoSuchAgent { agent: 0, n_agents });
-        }
-        fs::raise_fd_limit();
-        let backend: Result<Box<dyn ChainBackend>, TransportError> = match domain.events {
-            EventMechanism::UnixDatagram | EventMechanism::Futex => {
-                IoxChain::<Svc>::create(domain, n_agents, created).map(|c| Box::new(c) as _)
-            }
-            EventMechanism::Semaphore => {
-                IoxChain::<SemaphoreService>::create(domain, n_agents, created).map(|c| Box::new(c) as _)
-            }
-        };
-        match backend {
-            Ok(backend) => Ok(ChainServices {
-                cloexec_marked: fs::set_cloexec_on_domain_fds(&domain.prefix),
-                n_agents,
-                ready_seen: vec![false; n_agents],
-                ready_count: 0,
-                backend: Some(backend),
-                domain: domain.clone(),
-            }),
-            Err(e) => {
-                // whatever was created is gone again; drop the domain's last file too
-                remove_domain_if_unused(domain);
-                Err(e)
-            }
-        }
-    }
-
-    fn backend(&mut self) -> &mut dyn ChainBackend {
-        self.backend.as_deref_mut().expect("ChainServices is alive")
-    }
-
-    /// Number of robots the services were created for.
-    pub fn n_agents(&self) -> usize {
-        self.n_agents
-    }
-
-    /// The domain the services live in.
-    pub fn domain(&self) -> &Domain {
-        &self.domain
-    }
-
-    /// Wakes robot `agent` (the orchestrator uses it to release or resume the leaders).
-    /// The notifier is created on first use and kept, so repeated calls cost one
-    /// notification each (nothing at all while the robot has an unconsumed wake pending).
-    pub fn notify(&mut self, agent: usize) -> Result<(), TransportError> {
-        if agent >= self.n_agents {
-            return Err(TransportError::NoSuchAgent { agent, n_agents: self.n_agents });
-        }
-        if self.backend().notify(agent)? {
-            // a new notifier's socket to the robot's listener exists only after a notify
-            self.cloexec_marked += fs::set_cloexec_on_domain_fds(&self.domain.prefix);
-        }
-        Ok(())
-    }
-
-    /// Blocks until every robot has opened its [`Port`] (each reports once, from
-    /// [`Port::open`]), or fails with [`TransportError::NotReady`] naming the missing
-    /// robots when `timeout` expires. Returns at once if all have reported already.
-    pub fn wait_ready(&mut self, timeout: Duration) -> Result<(), TransportError> {
-        self.wait_ready_among(0..self.n_agents, timeout)
-    }
-
-    /// [`ChainServices::wait_ready`] for the robots `agents` only: a host of a chain
-    /// across hosts runs a slice of the chain, and only that slice reports to it.
-    pub fn wait_ready_among(&mut self, agents: Range<usize>, timeout: Duration) -> Result<(), TransportError> {
-        let deadline = Instant::now() + timeout;
-        let agents = agents.start.min(self.n_agents)..agents.end.min(self.n_agents);
-        loop {
-            self.drain_ready(None)?;
-            if self.ready_seen[agents.clone()].iter().all(|s| *s) {
-                return Ok(());
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                let missing = agents.clone().filter(|&j| !self.ready_seen[j]).collect();
-                return Err(TransportError::NotReady { missing, n_agents: agents.len() });
-            }
-            self.drain_ready(Some(deadline - now))?;
-        }
-    }
-
-    /// Robots that have opened their [`Port`] so far (non-blocking).
-    pub fn ready_agents(&mut self) -> Result<usize, TransportError> {
-        self.drain_ready(None)?;
-        Ok(self.ready_count)
-    }
-
-    /// Robots that have not reported ready yet, as of the last drain.
-    pub fn missing_agents(&self) -> Vec<usize> {
-        (0..self.n_agents).filter(|&j| !self.ready_seen[j]).collect()
-    }
-
-    fn drain_ready(&mut self, timeout: Option<Duration>) -> Result<(), TransportError> {
-        let seen = &mut self.ready_seen;
-        let count = &mut self.ready_count;
-        let mut mark = |id: usize| {
-            if let Some(s) = seen.get_mut(id) {
-                if !*s {
-                    *s = true;
-                    *count += 1;
-                }
-            }
-        };
-        self.backend.as_deref_mut().expect("ChainServices is alive").drain_ready(timeout, &mut mark)
-    }
-
-    /// Removes what dead processes of this domain left (see [`cleanup_dead_nodes`]).
-    pub fn cleanup_dead_nodes(&self) -> Result<usize, TransportError> {
-        cleanup_dead_nodes(&self.domain)
-    }
-}
-
-impl Drop for ChainServices {
-    /// Cleans up dead robots' nodes (a killed robot still counts as a user of its services
-    /// until then), drops every service handle (iceoryx2 removes a service with its last
-    /// user) and, if no process of the domain is left, the domain's last file.
-    fn drop(&mut self) {
-        let _ = cleanup_dead_nodes(&self.domain);
-        drop(self.backend.take());
-        remove_domain_if_unused(&self.domain);
-    }
-}
-
-// ---------------------------------------------------------------------------------------
-// Port (robot side)
+// Side
 // ---------------------------------------------------------------------------------------
 
 /// A neighbour of a robot in the chain.
@@ -550,182 +369,6 @@ fn neighbour_of(agent: usize, n_agents: usize, side: Side) -> Option<usize> {
     match side {
         Side::Left => agent.checked_sub(1),
         Side::Right => (agent + 1 < n_agents).then_some(agent + 1),
-    }
-}
-
-/// Counters a [`Port`] keeps; cheap, for the robot's own accounting.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct PortStats {
-    /// Samples published.
-    pub published: u64,
-    /// Samples received from both sides.
-    pub received: u64,
-    /// [`Port::wait`] calls that were woken by a notification.
-    pub wakes: u64,
-    /// [`Port::wait`] calls that timed out.
-    pub timeouts: u64,
-    /// Early returns of the underlying listener without any event (absorbed by
-    /// [`Port::wait`], which keeps waiting).
-    pub empty_wakes: u64,
-}
-
-/// One robot's ports. Only [`Port::open`]s services created by [`ChainServices`].
-pub struct Port {
-    agent: usize,
-    n_agents: usize,
-    stats: PortStats,
-    backend: Box<dyn PortBackend>,
-}
-
-impl core::fmt::Debug for Port {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("Port")
-            .field("agent", &self.agent)
-            .field("n_agents", &self.n_agents)
-            .field("stats", &self.stats)
-            .finish()
-    }
-}
-
-impl Port {
-    /// Opens robot `agent`'s ports in a chain of `n_agents`, then reports the robot ready to
-    /// the orchestrator ([`ChainServices::wait_ready`]). Never creates a service, so any
-    /// number of robots may call it concurrently.
-    pub fn open(domain: &Domain, agent: usize, n_agents: usize) -> Result<Port, TransportError> {
-        if agent >= n_agents {
-            return Err(TransportError::NoSuchAgent { agent, n_agents });
-        }
-        let backend: Box<dyn PortBackend> = match domain.events {
-            EventMechanism::UnixDatagram | EventMechanism::Futex => {
-                Box::new(IoxPort::<Svc>::open(domain, agent, n_agents)?)
-            }
-            EventMechanism::Semaphore => Box::new(IoxPort::<SemaphoreService>::open(domain, agent, n_agents)?),
-        };
-        Ok(Port { agent, n_agents, stats: PortStats::default(), backend })
-    }
-
-    /// This robot's index.
-    pub fn agent(&self) -> usize {
-        self.agent
-    }
-
-    /// The chain length the port was opened for.
-    pub fn n_agents(&self) -> usize {
-        self.n_agents
-    }
-
-    /// Whether this robot has a neighbour on `side`.
-    pub fn has_neighbour(&self, side: Side) -> bool {
-        self.backend.has_neighbour(side)
-    }
-
-    /// The counters of this port.
-    pub fn stats(&self) -> PortStats {
-        self.stats
-    }
-
-    /// Publishes this robot's state, then wakes both neighbours.
-    ///
-    /// The state goes into the entry of its step's parity (see `iox::STATE_KEYS`):
-    /// neighbours read it whenever they look, also after this robot exited. A neighbour
-    /// that fell two steps behind would miss a step, which lockstep rules out.
-    pub fn publish(&mut self, state: &AgentState) -> Result<(), TransportError> {
-        self.publish_quiet(state)?;
-        self.backend.notify_neighbours().map_err(|detail| TransportError::Notify { agent: self.agent, detail })
-    }
-
-    /// Publishes this robot's state without waking anyone: the caller decides which
-    /// neighbour needs a wake (see `agent::process`: a neighbour is woken only when this
-    /// sample completes what it is waiting for).
-    pub fn publish_quiet(&mut self, state: &AgentState) -> Result<(), TransportError> {
-        self.backend.send(state);
-        self.stats.published += 1;
-        Ok(())
-    }
-
-    /// Whether the neighbour on `side` has unread samples (no syscall).
-    pub fn has_pending(&self, side: Side) -> bool {
-        self.backend.has_samples(side)
-    }
-
-    /// Re-point this robot's `side` ports (reader and notifier) at robot `other`: the
-    /// `bridge` loss policy links the two robots around a lost one. `other`'s steps from
-    /// `from_step` on are received (the step the two re-synchronise at).
-    pub fn rebind(&mut self, side: Side, other: usize, from_step: u64) -> Result<(), TransportError> {
-        if other >= self.n_agents {
-            return Err(TransportError::NoSuchAgent { agent: other, n_agents: self.n_agents });
-        }
-        self.backend.rebind(side, other, from_step)
-    }
-
-    /// Wakes the neighbour on `side` (no-op if there is none).
-    pub fn wake(&mut self, side: Side) -> Result<(), TransportError> {
-        self.backend.notify_side(side).map_err(|detail| TransportError::Notify { agent: self.agent, detail })
-    }
-
-    /// The oldest unread step from the neighbour on `side` (each step once, in order, of
-    /// the last two it wrote); `Ok(None)` if there is none or the robot has no neighbour
-    /// there. Samples are copied out; nothing is borrowed.
-    pub fn receive(&mut self, side: Side) -> Result<Option<AgentState>, TransportError> {
-        let r =
-            self.backend.receive(side).map_err(|detail| TransportError::Receive { agent: self.agent, side, detail })?;
-        if r.is_some() {
-            self.stats.received += 1;
-        }
-        Ok(r)
-    }
-
-    /// Blocks on this robot's wake event until it is notified (`Ok(true)`) or `timeout`
-    /// passes (`Ok(false)`). Returns at once if a notification is already pending, and
-    /// consumes every pending notification, so one wait absorbs any number of notifies.
-    ///
-    /// The underlying wait can return early without a wake (iceoryx2's listener with zero
-    /// events, when an earlier wait drained the notification's bits; a spurious futex
-    /// return); such a return is not a wake, and the wait continues until a real
-    /// notification or the deadline. A signal delivered to the process (with a handler
-    /// installed) ends the wait with [`TransportError::Interrupted`], so the caller can
-    /// check its termination flag.
-    ///
-    /// The clock is read only after an early return (a robot waits about every other
-    /// step, and after a context switch the read cost several percent of its CPU at
-    /// N = 1000): the deadline is then taken from that moment, so a wait that returned
-    /// early lasts at most twice `timeout` in all.
-    pub fn wait(&mut self, timeout: Duration) -> Result<bool, TransportError> {
-        let mut deadline: Option<Instant> = None;
-        let mut remaining = timeout;
-        loop {
-            match self.backend.timed_wait(remaining).map_err(|e| self.wait_error(e))? {
-                Waited::Woken => {
-                    self.stats.wakes += 1;
-                    return Ok(true);
-                }
-                Waited::TimedOut => {
-                    self.stats.timeouts += 1;
-                    return Ok(false);
-                }
-                Waited::Early => {}
-            }
-            let now = Instant::now();
-            let until = *deadline.get_or_insert(now + timeout);
-            if now >= until {
-                self.stats.timeouts += 1;
-                return Ok(false);
-            }
-            self.stats.empty_wakes += 1;
-            remaining = until - now;
-        }
-    }
-
-    /// Consumes pending notifications without blocking; true if there were any.
-    pub fn try_wait(&mut self) -> Result<bool, TransportError> {
-        self.backend.try_wait().map_err(|e| self.wait_error(e))
-    }
-
-    fn wait_error(&self, e: WaitError) -> TransportError {
-        match e {
-            WaitError::Interrupted => TransportError::Interrupted { agent: self.agent },
-            WaitError::Other(detail) => TransportError::Wait { agent: Some(self.agent), detail },
-        }
     }
 }
 
