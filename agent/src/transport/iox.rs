@@ -1,7 +1,7 @@
 //! The iceoryx2 backend, generic over the iceoryx2 service type `S` (which selects
 //! iceoryx2's event mechanism: unix datagram sockets or shared-memory semaphores), with
 //! the wakes either on iceoryx2 event services or, by default, on the futex words of
-//! `futex` (then no event service exists). The public types in `mod.rs` hold these
+//! `futex` (then no event service exists). The public types (`ChainServices`, `Port`) hold these
 //! behind trait objects, so no iceoryx2 type leaks out.
 
 use std::time::Duration;
