@@ -473,11 +473,14 @@ pub fn read_numeric_csv(f: &Path) -> Result<CsvTable, ReportError> {
     Ok(CsvTable { columns, rows, raw })
 }
 
+/// One CSV record: the line it starts on and its fields.
+pub type CsvRecord = (usize, Vec<String>);
+
 /// CSV records (RFC 4180) with the line each starts on: fields separated by commas,
 /// records by LF or CRLF; a field in double quotes may hold commas, line breaks and
 /// doubled quotes (`""` for one `"`). An unclosed quote, or text after a closing quote
 /// before the next separator, is an error at its line.
-pub fn parse_csv(text: &str) -> Result<Vec<(usize, Vec<String>)>, (usize, String)> {
+pub fn parse_csv(text: &str) -> Result<Vec<CsvRecord>, (usize, String)> {
     let mut records = Vec::new();
     let (mut record, mut field) = (Vec::new(), String::new());
     let (mut line, mut start) = (1usize, 1usize);
