@@ -10,10 +10,11 @@
 //! robots by default (`runtime.pin`), pinned in contiguous slices per CPU too (`--pinned`
 //! asks for the pinned pair with `runtime.pin = false`). `--hosts COUNT` instead
 //! compares one host with a chain cut across COUNT host daemons the bench starts itself
-//! ([`hosts`]).
+//! ([`hosts`]). The pipe chain is [`pipes`].
 
 pub mod counters;
 pub mod hosts;
+pub mod pipes;
 mod table;
 pub mod transport_costs;
 
@@ -25,10 +26,10 @@ use anyhow::{Context, Result};
 use counters::{Counters, Memory, PerAgentStep};
 pub use table::{machine_line, print_sim_table, print_table};
 
-use crate::pipes::ChainRun;
 use crate::runtime::{LaunchOptions, RobotBin, Swarm};
 use crate::setup::Setup;
 use crate::sim::simulate;
+use pipes::ChainRun;
 
 /// Counters over a steady-state stretch of a run.
 #[derive(Debug, Clone, Copy, Default)]
@@ -275,15 +276,15 @@ pub fn bench_one(setup: &Setup, robot_bin: &RobotBin, opts: BenchOptions) -> Res
     let sim = bench_sim(setup);
     let exe = std::env::current_exe().context("locating the wavechain binary")?;
     let run = run_runtime(setup, robot_bin, Some(false))?;
-    let pipe = crate::pipes::run_chain_measured(&exe, setup.n_agents, setup.steps, false)
-        .context("running the pipe baseline")?;
+    let pipe =
+        pipes::run_chain_measured(&exe, setup.n_agents, setup.steps, false).context("running the pipe baseline")?;
     let (mut run_pinned, mut pipe_pinned) = (None, None);
     // The runtime as `run` runs it: pinned when the scenario says so (the default).
     let run_pins = setup.scenario.runtime.pin;
     if opts.pinned || run_pins {
         run_pinned = Some(run_runtime(setup, robot_bin, Some(true))?);
         pipe_pinned = Some(
-            crate::pipes::run_chain_measured(&exe, setup.n_agents, setup.steps, true)
+            pipes::run_chain_measured(&exe, setup.n_agents, setup.steps, true)
                 .context("running the pinned pipe baseline")?,
         );
     }

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use crate::faults::FaultReport;
+use crate::faults::{FaultInfo, FaultReport};
 use crate::output::write_run_dir;
 use crate::record::Recording;
 use crate::runtime::{LaunchOptions, RobotBin, RuntimeError, Swarm};
@@ -109,7 +109,7 @@ pub fn run_in_process_with(
         Ended::Failed(_) => "failed",
     };
     summary.recording = Some(RecordSummary::of(&outcome.recording, ended));
-    let info = FaultInfo::of_simulation(&outcome);
+    let info = fault_info_of_simulation(&outcome);
     let fault_report = fault_report_of(setup, &outcome.metrics, &info, Some(&outcome.recording), &mut summary);
     write_run_dir(dir, setup, &outcome.recording, &summary)?;
     if let Some(report) = &fault_report {
@@ -117,7 +117,12 @@ pub fn run_in_process_with(
     }
     // Only a completed run has one consistent final step (as in `run`).
     if outcome.ended.is_completed() {
-        crate::output::write_final_state(dir, outcome.steps_done, setup.t_of(outcome.steps_done), &outcome.final_state)?;
+        crate::output::write_final_state(
+            dir,
+            outcome.steps_done,
+            setup.t_of(outcome.steps_done),
+            &outcome.final_state,
+        )?;
     }
     if !views.no_mcap {
         crate::view::mcap::write(dir, setup, &outcome.recording, fault_report.as_ref())?;
@@ -176,12 +181,13 @@ pub fn run_multiprocess_with(
         _ => None,
     };
     if let Some(agent) = failed {
-        swarm.settle_after_failure(agent, std::time::Duration::from_secs_f64(setup.scenario.runtime.step_deadline_secs));
+        swarm
+            .settle_after_failure(agent, std::time::Duration::from_secs_f64(setup.scenario.runtime.step_deadline_secs));
     }
     let (recording, last_step) = swarm.recording(setup);
     let metrics = swarm.metrics();
     let rss = swarm.peak_rss_bytes_per_agent();
-    let fault_info = FaultInfo::of(&swarm);
+    let fault_info = swarm.fault_info();
     // Only a completed run has one consistent final step.
     let final_state = result.is_ok().then(|| swarm.states());
     swarm.shutdown();
@@ -270,97 +276,37 @@ fn same_bits(a: &Recording, b: &Recording) -> bool {
     a.steps == b.steps && bits(a) == bits(b)
 }
 
-/// What a swarm knows about faults (its own robots': the whole chain on one host, a slice
-/// on a host of a chain across hosts), taken before it shuts down.
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct FaultInfo {
-    pub lost: Vec<usize>,
-    pub chaos: Vec<crate::faults::ChaosEvent>,
-    pub detections: Vec<crate::faults::Detection>,
-    pub counters: crate::faults::Counters,
-    pub per_robot: Vec<crate::faults::RobotCounters>,
-}
-
-impl FaultInfo {
-    pub fn of(swarm: &Swarm) -> FaultInfo {
-        let per_robot: Vec<crate::faults::RobotCounters> = swarm
-            .local()
-            .map(|j| {
-                let s = swarm.board().slot(j);
-                let load = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
-                crate::faults::RobotCounters {
-                    agent: j,
-                    dropped: load(&s.dropped),
-                    rejected: load(&s.rejected),
-                    stale: load(&s.stale),
-                }
-            })
-            .filter(|c| c.dropped + c.rejected + c.stale > 0)
-            .collect();
-        FaultInfo {
-            lost: swarm.lost_robots(),
-            chaos: swarm.chaos().to_vec(),
-            detections: swarm.detections().to_vec(),
-            counters: crate::faults::Counters::default(),
-            per_robot,
-        }
+/// What a simulated run knows about its faults, as [`Swarm::fault_info`] reads it off a
+/// swarm: no processes, so a detection's `pid`, `detected_at_secs` and
+/// `latency_secs` are 0 (the wall-clock facts of a real run); its `how` is what the
+/// supervisor sees of a robot that crashed (SIGKILL by its own hand).
+fn fault_info_of_simulation(outcome: &Outcome) -> FaultInfo {
+    let mut lost = outcome.lost.clone();
+    lost.sort_unstable();
+    let detections = outcome
+        .losses
+        .iter()
+        .map(|l| crate::faults::Detection {
+            agent: l.agent,
+            pid: 0,
+            how: crate::faults::crash_how(l.bridged),
+            last_published_step: Some(l.last_published_step),
+            detected_at_secs: 0.0,
+            latency_secs: 0.0,
+        })
+        .collect();
+    let per_robot = outcome
+        .counters
+        .iter()
+        .enumerate()
+        .map(|(agent, c)| crate::faults::RobotCounters {
+            agent,
+            dropped: c.dropped,
+            rejected: c.rejected,
+            stale: c.stale,
+        })
+        .filter(|c| c.dropped + c.rejected + c.stale > 0)
+        .collect();
+    FaultInfo { lost, chaos: Vec::new(), detections, counters: crate::faults::Counters::default(), per_robot }
         .totalled()
-    }
-
-    /// What a simulated run knows about its faults, as [`FaultInfo::of`] reads it off a
-    /// swarm: no processes, so a detection's `pid`, `detected_at_secs` and
-    /// `latency_secs` are 0 (the wall-clock facts of a real run); its `how` is what the
-    /// supervisor sees of a robot that crashed (SIGKILL by its own hand).
-    pub fn of_simulation(outcome: &Outcome) -> FaultInfo {
-        let mut lost = outcome.lost.clone();
-        lost.sort_unstable();
-        let detections = outcome
-            .losses
-            .iter()
-            .map(|l| crate::faults::Detection {
-                agent: l.agent,
-                pid: 0,
-                how: crate::faults::crash_how(l.bridged),
-                last_published_step: Some(l.last_published_step),
-                detected_at_secs: 0.0,
-                latency_secs: 0.0,
-            })
-            .collect();
-        let per_robot = outcome
-            .counters
-            .iter()
-            .enumerate()
-            .map(|(agent, c)| crate::faults::RobotCounters {
-                agent,
-                dropped: c.dropped,
-                rejected: c.rejected,
-                stale: c.stale,
-            })
-            .filter(|c| c.dropped + c.rejected + c.stale > 0)
-            .collect();
-        FaultInfo { lost, chaos: Vec::new(), detections, counters: crate::faults::Counters::default(), per_robot }
-            .totalled()
-    }
-
-    /// The slices' fault information as one chain's (slices in chain order).
-    pub fn merge(parts: impl IntoIterator<Item = FaultInfo>) -> FaultInfo {
-        let mut all = FaultInfo::default();
-        for p in parts {
-            all.lost.extend(p.lost);
-            all.chaos.extend(p.chaos);
-            all.detections.extend(p.detections);
-            all.per_robot.extend(p.per_robot);
-        }
-        all.chaos.sort_by(|a, b| a.at_secs.total_cmp(&b.at_secs));
-        all.totalled()
-    }
-
-    fn totalled(mut self) -> FaultInfo {
-        self.counters = crate::faults::Counters {
-            dropped: self.per_robot.iter().map(|c| c.dropped).sum(),
-            rejected: self.per_robot.iter().map(|c| c.rejected).sum(),
-            stale: self.per_robot.iter().map(|c| c.stale).sum(),
-        };
-        self
-    }
 }

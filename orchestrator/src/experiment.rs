@@ -160,7 +160,12 @@ enum Ending {
 
 /// Run the experiment; write `OUT/experiment.csv` and `OUT/runs/NNN/`. With hosts (the
 /// flags, or the scenario's `[hosts]`), every run goes across them.
-pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin, across: &crate::cli::HostsArgs) -> anyhow::Result<usize> {
+pub fn run(
+    path: &Path,
+    out: &Path,
+    robot_bin: &RobotBin,
+    across: &crate::hosts::assign::HostsArgs,
+) -> anyhow::Result<usize> {
     let (keys, runs) = plan(path)?;
     std::fs::create_dir_all(out)?;
     let mut csv = String::new();
@@ -194,11 +199,11 @@ pub fn run(path: &Path, out: &Path, robot_bin: &RobotBin, across: &crate::cli::H
                 (ex.summary, ex.fault_report, ending)
             }
             Some(req) => {
-                let ex = crate::hosts::cli::execute_across(&setup, &req, &dir, true, &mut |_| {})
+                let ex = crate::hosts::across::execute_across(&setup, &req, &dir, true, &mut |_| {})
                     .map_err(|e| e.error.context(format!("run {i} across hosts")))?;
                 let ending = match &ex.result {
                     Ok(()) => Ending::Ok,
-                    Err(crate::hosts::run::RunAcrossError::Interrupted { .. }) => Ending::Interrupted,
+                    Err(crate::hosts::RunAcrossError::Interrupted { .. }) => Ending::Interrupted,
                     Err(e) if e.is_host_failure() => Ending::Aborted,
                     Err(e) => Ending::Failed(e.to_string()),
                 };

@@ -100,7 +100,8 @@ pub fn chaos_schedule(s: &Scenario) -> Vec<ChaosEvent> {
 /// same file but for these (`simulate` has no processes and writes 0 in them). The
 /// wall-clock faults' own fields (`signals`, their `takes_effect`) exist only in `run`,
 /// which alone runs them.
-pub const WALL_CLOCK_FIELDS: &[&str] = &["detections[].pid", "detections[].detected_at_secs", "detections[].latency_secs"];
+pub const WALL_CLOCK_FIELDS: &[&str] =
+    &["detections[].pid", "detections[].detected_at_secs", "detections[].latency_secs"];
 
 /// A lost robot, as the supervisor saw it.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -281,5 +282,40 @@ pub fn blast(s: &Scenario, faulty: &[AgentMetrics], nominal: &[AgentMetrics], lo
         blast_radius: BlastRadius { robots: indices.len(), extent, tolerance: tol, indices },
         lost: lost.to_vec(),
         trajectory_changed: None,
+    }
+}
+
+/// What a swarm knows about faults (its own robots': the whole chain on one host, a slice
+/// on a host of a chain across hosts), taken before it shuts down.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FaultInfo {
+    pub lost: Vec<usize>,
+    pub chaos: Vec<ChaosEvent>,
+    pub detections: Vec<Detection>,
+    pub counters: Counters,
+    pub per_robot: Vec<RobotCounters>,
+}
+
+impl FaultInfo {
+    /// The slices' fault information as one chain's (slices in chain order).
+    pub fn merge(parts: impl IntoIterator<Item = FaultInfo>) -> FaultInfo {
+        let mut all = FaultInfo::default();
+        for p in parts {
+            all.lost.extend(p.lost);
+            all.chaos.extend(p.chaos);
+            all.detections.extend(p.detections);
+            all.per_robot.extend(p.per_robot);
+        }
+        all.chaos.sort_by(|a, b| a.at_secs.total_cmp(&b.at_secs));
+        all.totalled()
+    }
+
+    pub(crate) fn totalled(mut self) -> FaultInfo {
+        self.counters = Counters {
+            dropped: self.per_robot.iter().map(|c| c.dropped).sum(),
+            rejected: self.per_robot.iter().map(|c| c.rejected).sum(),
+            stale: self.per_robot.iter().map(|c| c.stale).sum(),
+        };
+        self
     }
 }

@@ -12,7 +12,7 @@ use std::time::Instant;
 use anyhow::Context;
 use wavechain_config::Source;
 
-use crate::cli::CliError;
+use crate::error::CliError;
 use crate::report::{self, Figure, RunData};
 use crate::runtime::{RobotBin, RuntimeError};
 use crate::setup::Setup;
@@ -72,9 +72,9 @@ pub fn paper(plan: &PaperPlan) -> Result<PathBuf, CliError> {
             let x = crate::execute::run_multiprocess(setup, &dir, plan.robot_bin.clone(), true)?;
             if let Err(e) = x.result {
                 let code = match &e {
-                    RuntimeError::Interrupted { .. } => crate::cli::EXIT_INTERRUPTED,
-                    e if e.is_robot_failure() => crate::cli::EXIT_ABORTED,
-                    _ => crate::cli::EXIT_FAILURE,
+                    RuntimeError::Interrupted { .. } => crate::error::EXIT_INTERRUPTED,
+                    e if e.is_robot_failure() => crate::error::EXIT_ABORTED,
+                    _ => crate::error::EXIT_FAILURE,
                 };
                 let context = format!("{target}, N = {n}: run aborted; recorded steps kept in {}", dir.display());
                 return Err(CliError { code, error: anyhow::Error::new(e).context(context) });

@@ -808,7 +808,9 @@ mod tests {
         for faults in [crate::faults::records(&s.scenario), Vec::new()] {
             let o = simulate_with_faults(&s, &faults, &mut |_| {});
             match &o.ended {
-                Ended::Failed(SimError::Law { agent: 0, reason, .. }) => assert!(reason.contains("law.gain"), "{reason}"),
+                Ended::Failed(SimError::Law { agent: 0, reason, .. }) => {
+                    assert!(reason.contains("law.gain"), "{reason}")
+                }
                 e => panic!("{e:?}"),
             }
             assert_eq!(o.recording.frames(), 0);

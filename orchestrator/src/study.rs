@@ -19,7 +19,7 @@ use anyhow::Context;
 use clap::Args;
 use wavechain_config::{load, Scenario, Source};
 
-use crate::cli::CliError;
+use crate::error::CliError;
 use crate::setup::Setup;
 use crate::sim::simulate;
 use crate::summary::{PerfSummary, Summary};

@@ -1,6 +1,6 @@
 //! `summary.json`: the figures of one run, the same file for `simulate` and `run`.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use wavechain_agent::metrics::{AgentMetrics, ChainMetrics, WINDOW_NAMES};
 
 use crate::setup::Setup;
@@ -80,7 +80,7 @@ pub struct HostSummary {
     /// Per cut of the slice, how long the host's cut robot waited per step for its
     /// remote neighbour's state (median, p99, max in us; see `LinkLatency`). Empty for a
     /// host without a cut (a chain on one host).
-    pub links: Vec<crate::hosts::protocol::LinkLatency>,
+    pub links: Vec<LinkLatency>,
     /// Set when the host was lost mid-run (its slice then held as a block under `hold`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lost: Option<String>,
@@ -209,4 +209,25 @@ impl Summary {
             hosts: Vec::new(),
         }
     }
+}
+
+/// Per-step wait of one cut as the host of robot `to` measured it (microseconds): for
+/// each step k, from the moment its relay forwarded `to`'s step-k state over the link to
+/// the moment it republished `from`'s step-k state to `to` (0 when `from`'s state was
+/// there first). Both instants are read from the one host's monotonic clock, so no clock
+/// is shared between hosts; it is the link's round trip plus whatever the other side
+/// took, i.e. what lockstep across the cut costs `to` per step. See `hosts::relay`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct LinkLatency {
+    /// The remote robot (on the other host).
+    pub from: usize,
+    /// The local cut robot (on the measuring host).
+    pub to: usize,
+    /// Steps measured (every step of the run; the quantiles come from a bounded
+    /// reservoir of them, `hosts::latency`).
+    pub samples: u64,
+    pub median_us: f64,
+    pub p99_us: f64,
+    pub max_us: f64,
+    pub mean_us: f64,
 }

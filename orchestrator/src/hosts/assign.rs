@@ -20,6 +20,48 @@ use crate::setup::Setup;
 /// How long a host may take to answer during start-up.
 pub const CONTROL_TIMEOUT: Duration = Duration::from_secs(10);
 
+/// A chain across hosts: the flags that override the scenario's `[hosts]` table.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct HostsArgs {
+    /// Run the chain across hosts: each host's endpoint (tcp/ADDR:PORT of a running
+    /// `wavechain host`), in chain order (overrides `hosts.endpoints`). For `bench`: a
+    /// COUNT of host daemons the bench starts itself on 127.0.0.1 (`bench --hosts 2`).
+    #[arg(long, value_delimiter = ',', value_name = "ENDPOINT,...")]
+    pub hosts: Vec<String>,
+    /// Slice sizes, one per host, adding up to the chain length [default: equal slices].
+    #[arg(long, value_delimiter = ',', value_name = "N,...")]
+    pub slices: Option<Vec<usize>>,
+    /// Slice weights, one per host (sizes proportional to them).
+    #[arg(long, value_delimiter = ',', value_name = "W,...")]
+    pub slice_weights: Option<Vec<f64>>,
+    /// A zenoh configuration file (JSON5) for the orchestrator's session, passed as is.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<std::path::PathBuf>,
+}
+
+impl HostsArgs {
+    /// The hosts of a run: the scenario's `[hosts]` table, each key overridden by its flag
+    /// when given (slice sizes and weights together: either flag replaces both keys).
+    /// `None`: the chain runs on this host.
+    pub fn request(&self, spec: &wavechain_config::HostsSpec) -> Option<HostsRequest> {
+        let endpoints = if self.hosts.is_empty() { spec.endpoints.clone() } else { self.hosts.clone() };
+        if endpoints.is_empty() {
+            return None;
+        }
+        let (sizes, weights) = if self.slices.is_some() || self.slice_weights.is_some() {
+            (self.slices.clone(), self.slice_weights.clone())
+        } else {
+            (spec.slices.clone(), spec.slice_weights.clone())
+        };
+        Some(HostsRequest {
+            endpoints,
+            sizes,
+            weights,
+            zenoh_config: self.zenoh_config.clone().or_else(|| spec.zenoh_config.clone()),
+        })
+    }
+}
+
 /// The hosts of a run, as the user named them.
 #[derive(Debug, Clone, Default)]
 pub struct HostsRequest {

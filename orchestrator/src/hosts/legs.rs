@@ -15,8 +15,8 @@ use wavechain_leader::End;
 
 use super::assign::{AssignedHost, CONTROL_TIMEOUT};
 use super::protocol::{replay_fingerprint, Handover, Reply, Request};
-use super::run::RunAcrossError;
 use super::HostError;
+use super::RunAcrossError;
 use crate::runtime::{handover_replay, handovers};
 use crate::setup::Setup;
 

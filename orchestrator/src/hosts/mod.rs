@@ -27,11 +27,13 @@
 //! - [`legs`]: re-formations across hosts, the orchestrator's side: pause every slice at
 //!   a hand-over, gather the chain's states, re-plan, have the leaders' hosts rewrite
 //!   their replay, go on.
+//! - [`across`]: a run across hosts from assigning the slices to its run directory
+//!   (`run --hosts`, `experiment`).
 //! - [`ping`]: the link's round trip next to a raw TCP ping-pong (`wavechain bench --link`).
 
+pub mod across;
 pub mod alive;
 pub mod assign;
-pub mod cli;
 pub mod control;
 pub mod daemon;
 pub mod keys;
@@ -71,5 +73,38 @@ pub enum HostError {
 impl HostError {
     pub(crate) fn zenoh(what: impl Into<String>, e: impl std::fmt::Display) -> HostError {
         HostError::Zenoh { what: what.into(), reason: e.to_string() }
+    }
+}
+
+/// How a chain across hosts ended early.
+#[derive(Debug, thiserror::Error)]
+pub enum RunAcrossError {
+    /// A host's slice failed (a robot died or hung, a link broke): the run is aborted.
+    #[error("host {host} ({slice}) failed: {reason}")]
+    HostFailed { host: String, slice: String, reason: String },
+    /// A host vanished (its liveliness token is gone: the daemon died or lost its network)
+    /// or stopped answering mid-run (its token can outlive it for a while when zenoh
+    /// learnt it over more than one peer).
+    #[error("host {host} ({slice}) was lost at step {step}: {why}")]
+    HostLost { host: String, slice: String, step: u64, why: &'static str },
+    /// No host made progress for the step deadline.
+    #[error("the chain is hung: host {host} ({slice}) made no progress past step {step} for {secs:.1} s")]
+    Hung { host: String, slice: String, step: u64, secs: f64 },
+    #[error("interrupted by signal {signal} at step {step}")]
+    Interrupted { signal: i32, step: u64 },
+    #[error(transparent)]
+    Control(#[from] HostError),
+    /// A re-formation's plan could not be made from the chain's state.
+    #[error(transparent)]
+    Replan(#[from] crate::runtime::RuntimeError),
+}
+
+impl RunAcrossError {
+    /// Whether the run was aborted by what happened on a host (exit code 3).
+    pub fn is_host_failure(&self) -> bool {
+        matches!(
+            self,
+            RunAcrossError::HostFailed { .. } | RunAcrossError::HostLost { .. } | RunAcrossError::Hung { .. }
+        )
     }
 }

@@ -387,26 +387,7 @@ pub enum Phase {
     Failed,
 }
 
-/// Per-step wait of one cut as the host of robot `to` measured it (microseconds): for
-/// each step k, from the moment its relay forwarded `to`'s step-k state over the link to
-/// the moment it republished `from`'s step-k state to `to` (0 when `from`'s state was
-/// there first). Both instants are read from the one host's monotonic clock, so no clock
-/// is shared between hosts; it is the link's round trip plus whatever the other side
-/// took, i.e. what lockstep across the cut costs `to` per step. See `hosts::relay`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-pub struct LinkLatency {
-    /// The remote robot (on the other host).
-    pub from: usize,
-    /// The local cut robot (on the measuring host).
-    pub to: usize,
-    /// Steps measured (every step of the run; the quantiles come from a bounded
-    /// reservoir of them, `hosts::latency`).
-    pub samples: u64,
-    pub median_us: f64,
-    pub p99_us: f64,
-    pub max_us: f64,
-    pub mean_us: f64,
-}
+pub use crate::summary::LinkLatency;
 
 /// A host's progress and state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -446,7 +427,7 @@ pub struct SliceRecording {
     pub links: Vec<LinkLatency>,
     /// What the slice's supervisor saw of faults: its lost robots, detections, the
     /// signals it sent, its robots' counters.
-    pub faults: crate::execute::FaultInfo,
+    pub faults: crate::faults::FaultInfo,
 }
 
 /// One window's accumulator of `wavechain_agent::metrics::ErrorAcc`, on the wire.

@@ -12,47 +12,14 @@ use super::alive::Watch;
 use super::assign::{Assigned, AssignedHost, CONTROL_TIMEOUT};
 use super::legs::Handovers;
 use super::protocol::{HostStatus, Phase, Reply, Request, SliceRecording};
-use super::{keys, HostError};
-use crate::execute::FaultInfo;
+use super::{keys, HostError, RunAcrossError};
+use crate::faults::FaultInfo;
 use crate::record::Recording;
 use crate::setup::Setup;
 use crate::summary::HostSummary;
 
 /// How often the orchestrator asks the hosts how far they are.
 const POLL: Duration = Duration::from_millis(50);
-
-/// How a chain across hosts ended early.
-#[derive(Debug, thiserror::Error)]
-pub enum RunAcrossError {
-    /// A host's slice failed (a robot died or hung, a link broke): the run is aborted.
-    #[error("host {host} ({slice}) failed: {reason}")]
-    HostFailed { host: String, slice: String, reason: String },
-    /// A host vanished (its liveliness token is gone: the daemon died or lost its network)
-    /// or stopped answering mid-run (its token can outlive it for a while when zenoh
-    /// learnt it over more than one peer).
-    #[error("host {host} ({slice}) was lost at step {step}: {why}")]
-    HostLost { host: String, slice: String, step: u64, why: &'static str },
-    /// No host made progress for the step deadline.
-    #[error("the chain is hung: host {host} ({slice}) made no progress past step {step} for {secs:.1} s")]
-    Hung { host: String, slice: String, step: u64, secs: f64 },
-    #[error("interrupted by signal {signal} at step {step}")]
-    Interrupted { signal: i32, step: u64 },
-    #[error(transparent)]
-    Control(#[from] HostError),
-    /// A re-formation's plan could not be made from the chain's state.
-    #[error(transparent)]
-    Replan(#[from] crate::runtime::RuntimeError),
-}
-
-impl RunAcrossError {
-    /// Whether the run was aborted by what happened on a host (exit code 3).
-    pub fn is_host_failure(&self) -> bool {
-        matches!(
-            self,
-            RunAcrossError::HostFailed { .. } | RunAcrossError::HostLost { .. } | RunAcrossError::Hung { .. }
-        )
-    }
-}
 
 /// A chain across hosts put together: finished, or what was recorded up to a failure.
 pub struct Collected {

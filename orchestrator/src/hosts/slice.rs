@@ -173,8 +173,8 @@ impl SliceRun {
 
     /// The slice's fault information: its supervisor's, plus one detection per robot
     /// across a cut held because its link went silent.
-    fn faults(&self) -> crate::execute::FaultInfo {
-        let mut f = crate::execute::FaultInfo::of(&self.swarm);
+    fn faults(&self) -> crate::faults::FaultInfo {
+        let mut f = self.swarm.fault_info();
         for g in self.relays.iter().filter_map(Relay::gave_up) {
             f.lost.push(g.remote);
             f.detections.push(crate::faults::Detection {

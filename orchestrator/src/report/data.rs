@@ -349,9 +349,10 @@ fn leg_reports<I: Iterator<Item = [f64; 3]> + Clone>(
                     };
                 }
             }
-            let in_window: Vec<usize> = (0..frame_steps.len()).filter(|&f| windows.in_window(i, frame_steps[f])).collect();
-            let window_max =
-                (!in_window.is_empty()).then(|| in_window.iter().map(|&f| max_error(frame(f), targets)).fold(0.0f64, f64::max));
+            let in_window: Vec<usize> =
+                (0..frame_steps.len()).filter(|&f| windows.in_window(i, frame_steps[f])).collect();
+            let window_max = (!in_window.is_empty())
+                .then(|| in_window.iter().map(|&f| max_error(frame(f), targets)).fold(0.0f64, f64::max));
             let arrive = windows.arrive[i];
             let nearest = (0..frame_steps.len()).min_by_key(|&f| frame_steps[f].abs_diff(arrive)).unwrap_or(0);
             LegReport {

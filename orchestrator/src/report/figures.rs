@@ -294,8 +294,7 @@ where
     for (i, &t) in arrivals.iter().enumerate() {
         let s = chart.draw_series(DashedLineSeries::new(vec![(t, y0), (t, y1)], 8, 5, BLACK.stroke_width(2)))?;
         if i == 0 {
-            s.label(label.clone())
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+            s.label(label.clone()).legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
         }
     }
     if w <= run.times.last().copied().unwrap_or(0.0) + 1e-9 {

@@ -200,10 +200,19 @@ fn legs_markdown(run: &RunData) -> String {
         let _ = writeln!(md, "| window max over [T_{i}, end] | {window} |");
         let end = match l.cut_by_next {
             Some(next) if taken_over_at_arrival.is_none() => {
-                format!("{} (leg {} takes over at {} s, before T_{i} + 2/c)", secs(l.window_end_secs), i + 1, secs(next))
+                format!(
+                    "{} (leg {} takes over at {} s, before T_{i} + 2/c)",
+                    secs(l.window_end_secs),
+                    i + 1,
+                    secs(next)
+                )
             }
             Some(_) => secs(l.window_end_secs),
-            None => format!("{} (T_{i} + 2/c = {} s, or the run's end)", secs(l.window_end_secs), secs(l.t_arrive_secs + 2.0 / c)),
+            None => format!(
+                "{} (T_{i} + 2/c = {} s, or the run's end)",
+                secs(l.window_end_secs),
+                secs(l.t_arrive_secs + 2.0 / c)
+            ),
         };
         let _ = writeln!(md, "| window end [s] | {end} |");
         let source = if l.from_summary {

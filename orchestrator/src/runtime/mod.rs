@@ -35,7 +35,7 @@ use wavechain_agent::integrate::Kinematics;
 use wavechain_agent::metrics::AgentMetrics;
 use wavechain_agent::transport::{ChainServices, Domain, TransportError};
 
-use crate::faults::{ChaosEvent, Detection};
+use crate::faults::{ChaosEvent, Counters, Detection, FaultInfo, RobotCounters};
 use crate::record::Recording;
 use crate::setup::Setup;
 
@@ -172,6 +172,32 @@ impl std::fmt::Debug for Swarm {
 }
 
 impl Swarm {
+    /// What this swarm knows about faults, taken before it shuts down.
+    pub fn fault_info(&self) -> FaultInfo {
+        let per_robot: Vec<RobotCounters> = self
+            .local()
+            .map(|j| {
+                let s = self.board().slot(j);
+                let load = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
+                RobotCounters {
+                    agent: j,
+                    dropped: load(&s.dropped),
+                    rejected: load(&s.rejected),
+                    stale: load(&s.stale),
+                }
+            })
+            .filter(|c| c.dropped + c.rejected + c.stale > 0)
+            .collect();
+        FaultInfo {
+            lost: self.lost_robots(),
+            chaos: self.chaos().to_vec(),
+            detections: self.detections().to_vec(),
+            counters: Counters::default(),
+            per_robot,
+        }
+        .totalled()
+    }
+
     /// Seconds from launch to all robots connected.
     pub fn startup_secs(&self) -> f64 {
         self.startup_secs

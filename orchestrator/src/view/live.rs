@@ -98,9 +98,8 @@ impl LiveServer {
     /// machine makes the stream late, not faster).
     pub fn stream(&self, setup: &Setup, rec: &Recording, wait: Duration) {
         let until = Instant::now() + wait;
-        let subscribed = || {
-            self.channels.chain.has_sinks() || self.channels.error.has_sinks() || self.channels.plan.has_sinks()
-        };
+        let subscribed =
+            || self.channels.chain.has_sinks() || self.channels.error.has_sinks() || self.channels.plan.has_sinks();
         while !subscribed() && Instant::now() < until {
             if crate::signals::interrupted().is_some() {
                 return;

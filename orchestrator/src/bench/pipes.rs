@@ -61,10 +61,10 @@ pub struct ChainRun {
     pub steps_per_sec: f64,
     /// Seconds from the first spawn to all nodes started and waiting for the release.
     pub startup_secs: f64,
-    /// The steady-state window (see [`crate::bench::Window`]), if the run was long enough.
-    pub window: Option<crate::bench::Window>,
-    /// Memory of a sample of the nodes, read while they run (see [`crate::bench::Probe`]).
-    pub memory: Option<crate::bench::counters::Memory>,
+    /// The steady-state window (see [`super::Window`]), if the run was long enough.
+    pub window: Option<super::Window>,
+    /// Memory of a sample of the nodes, read while they run (see [`super::Probe`]).
+    pub memory: Option<super::counters::Memory>,
 }
 
 /// Run the pipe chain of `n` processes for `steps` steps; returns steps per second
@@ -78,8 +78,8 @@ pub fn run_chain(exe: &Path, n: usize, steps: u64) -> std::io::Result<f64> {
 /// are taken at 10 % and 80 % of the steps, memory after that. `pin`: contiguous slices
 /// of the chain per CPU (see [`crate::affinity::pin_chain`]).
 pub fn run_chain_measured(exe: &Path, n: usize, steps: u64, pin: bool) -> std::io::Result<ChainRun> {
+    use super::counters::read_syscalls;
     use crate::affinity::pin_chain;
-    use crate::bench::counters::read_syscalls;
     let spawn_t0 = Instant::now();
     // links[i] joins node i and i+1: (read end for i, write end for i+1) both ways.
     let mut to_right = Vec::new(); // i -> i+1
@@ -159,7 +159,7 @@ pub fn run_chain_measured(exe: &Path, n: usize, steps: u64, pin: bool) -> std::i
     let reads_per_step = |j: usize| (usize::from(j > 0) + usize::from(j + 1 < n)).max(1) as f64;
     let steps_of = |j: usize| Some(read_syscalls(*pids.get(j)?)? as f64 / reads_per_step(j));
     // Watch the middle node until the window closed (or it exited).
-    let mut probe = crate::bench::Probe::new(pids.clone(), steps);
+    let mut probe = super::Probe::new(pids.clone(), steps);
     let watch_until = Instant::now() + std::time::Duration::from_secs(600);
     while probe.window.is_none() && Instant::now() < watch_until {
         let Some(r) = read_syscalls(mid) else { break };

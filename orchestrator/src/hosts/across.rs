@@ -1,53 +1,23 @@
-//! The `host` subcommand and `run --hosts`: the CLI's thin layer over [`super::daemon`]
-//! and [`super::assign`] (error to exit-code mapping stays in `crate::cli`).
+//! A run across hosts from start to its run directory: every host reached, checked and
+//! assigned its slice, the chain run to its end, and what was recorded written as a
+//! one-host run writes it. `wavechain run --hosts` and `experiment` run through here.
 
 use anyhow::anyhow;
 
 use super::assign::{assign, HostsRequest};
-use super::daemon::{Daemon, DaemonOptions};
-use super::protocol::build_fingerprint;
-use super::run::{run_to_end, RunAcrossError};
-use super::session::SessionSpec;
-use super::HostError;
-use crate::cli::{CliError, HostArgs, RunArgs};
+use super::run::run_to_end;
+use super::{HostError, RunAcrossError};
+use crate::error::CliError;
 use crate::output::write_run_dir;
 use crate::setup::Setup;
 use crate::summary::{PerfSummary, Summary};
 
 /// Errors before anything ran: bad input (exit 2); others are failures (exit 1).
-fn before_start(e: HostError) -> CliError {
+pub(crate) fn before_start(e: HostError) -> CliError {
     match e {
         HostError::Zenoh { .. } => CliError::from(anyhow!(e)),
         e => CliError::bad_input(anyhow!(e)),
     }
-}
-
-/// `wavechain host --listen tcp/ADDR:PORT [--connect ...] [--zenoh-config FILE]`.
-pub fn cmd_host(args: &HostArgs) -> Result<(), CliError> {
-    let opts = DaemonOptions {
-        session: SessionSpec {
-            listen: args.listen.clone(),
-            connect: args.connect.clone(),
-            config_file: args.zenoh_config.clone(),
-            // Hosts may start in any order: connects are retried in the background.
-            connect_deadline: None,
-        },
-        name: args.name.clone(),
-        pretend_build: args.pretend_build.clone(),
-        board_dir: args.board_dir.clone(),
-    };
-    crate::signals::install_handlers(true);
-    let mut daemon = Daemon::start(&opts).map_err(before_start)?;
-    eprintln!(
-        "wavechain host {}: listening on {} (connect {}); {}",
-        daemon.name(),
-        args.listen.join(","),
-        if args.connect.is_empty() { "-".into() } else { args.connect.join(",") },
-        args.pretend_build.clone().unwrap_or_else(build_fingerprint)
-    );
-    daemon.serve_until(|| crate::signals::interrupted().is_some()).map_err(|e| CliError::from(anyhow!(e)))?;
-    daemon.close().map_err(|e| CliError::from(anyhow!(e)))?;
-    Ok(())
 }
 
 /// A run across hosts, recorded: what `execute::Executed` is for a one-host run.
@@ -112,30 +82,4 @@ pub fn execute_across(
             .map_err(|e| CliError::from(anyhow!(e).context("writing trajectory.mcap")))?;
     }
     Ok(ExecutedAcross { summary, fault_report, result: ended.result })
-}
-
-/// `wavechain run --hosts A,B,...` (or a scenario's `[hosts]`): [`execute_across`], then
-/// the summary printed as for a one-host run, and the run's end as the exit code.
-pub fn cmd_run_hosts(setup: &Setup, args: &RunArgs, req: &HostsRequest) -> Result<(), CliError> {
-    if args.scenario.live.is_some() {
-        return Err(CliError::bad_input(anyhow!(
-            "--live watches the run board of a chain on this host; a chain across hosts has one board per host"
-        )));
-    }
-    let dir = args.scenario.out_dir("run");
-    let bar = crate::progress::bar(setup, "run");
-    let ex = execute_across(setup, req, &dir, args.scenario.no_mcap, &mut |k| bar.set_position(k));
-    bar.finish_and_clear();
-    let ex = ex?;
-    if let Some(report) = &ex.fault_report {
-        crate::cli::print_fault_summary(&ex.summary, report);
-    }
-    crate::cli::print_summary(&ex.summary, &dir);
-    if args.scenario.plots {
-        crate::cli::cmd_report(&dir)?;
-    }
-    ex.result.map_err(|e| {
-        let (interrupted, aborted) = (matches!(e, RunAcrossError::Interrupted { .. }), e.is_host_failure());
-        crate::cli::ended_early(interrupted, aborted, anyhow!(e).context("running the chain across hosts"), &dir)
-    })
 }
