@@ -1038,7 +1038,10 @@ fn until_reconnected(tag: &str, hosts: &str, probe: &Path) {
         }
         let e = stderr(&o);
         eprintln!("PROBE {tag}: {:?}: {e}", o.status.code());
-        if o.status.code() == Some(3) { std::thread::sleep(Duration::from_millis(500)); continue; }
+        if o.status.code() == Some(3) {
+            std::thread::sleep(Duration::from_millis(500));
+            continue;
+        }
         assert!(
             o.status.code() == Some(2) && e.contains("not connected to each other"),
             "{tag}: once the links are up, the hosts refuse for another reason: {e}"

@@ -131,7 +131,8 @@ fn crash_under_hold_is_the_same_in_simulate_and_run() {
 #[test]
 fn crash_under_bridge_is_the_same_in_simulate_and_run() {
     watchdog(180, "crash bridge", || {
-        let r = same_in_both("crash-bridge", &["--on-neighbor-loss", "bridge", "--fault", "crash:agent=9,at_step=50"], 0);
+        let r =
+            same_in_both("crash-bridge", &["--on-neighbor-loss", "bridge", "--fault", "crash:agent=9,at_step=50"], 0);
         let how = r.json("faults.json")["detections"][0]["how"].as_str().unwrap_or_default().to_string();
         assert!(how.contains("bridged 8 <-> 10"), "{how}");
     });
@@ -218,7 +219,8 @@ fn simulate_refuses_kill_and_freeze_by_name() {
 #[test]
 fn the_same_abort_gives_the_same_run_directory_every_time() {
     watchdog(300, "abort determinism", || {
-        let args = ["--preset", "circle", "--agents", "40", "--duration-secs", "3", "--fault", "crash:agent=20,at_step=150"];
+        let args =
+            ["--preset", "circle", "--agents", "40", "--duration-secs", "3", "--fault", "crash:agent=20,at_step=150"];
         let runs: Vec<Cmd> = (0..3).map(|i| wc("run", &format!("abort-{i}"), &args)).collect();
         for r in &runs {
             assert_eq!(r.code(), Some(3), "{}", r.stderr());
@@ -286,10 +288,17 @@ fn rk4_with_a_fault_or_another_law_is_refused() {
 fn bad_law_parameters_are_refused_by_both_commands() {
     watchdog(60, "bad law parameters", || {
         for command in ["simulate", "run"] {
-            let r = wc(command, &format!("law-{command}"), &["--preset", "circle", "--agents", "12", "--set", "law.gain=3"]);
+            let r = wc(
+                command,
+                &format!("law-{command}"),
+                &["--preset", "circle", "--agents", "12", "--set", "law.gain=3"],
+            );
             let err = r.stderr();
             assert_eq!(r.code(), Some(2), "{command}: {err}");
-            assert!(err.contains("law.kind") && err.contains("takes no parameters") && err.contains("law.gain"), "{err}");
+            assert!(
+                err.contains("law.kind") && err.contains("takes no parameters") && err.contains("law.gain"),
+                "{err}"
+            );
             assert!(!r.dir.exists(), "{command}: wrote output");
         }
     });
@@ -302,8 +311,8 @@ fn bad_law_parameters_are_refused_by_both_commands() {
 fn a_failed_replan_fails_simulate_as_run() {
     watchdog(180, "failed re-plan", || {
         let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/reformation.toml");
-        let args =
-            [s(&file), "--agents", "14", "--fault", "actuator-noise:agent=4,sigma=1e308,until_step=3"].map(String::from);
+        let args = [s(&file), "--agents", "14", "--fault", "actuator-noise:agent=4,sigma=1e308,until_step=3"]
+            .map(String::from);
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         let run = wc("run", "replan-run", &args);
         let sim = wc("simulate", "replan-sim", &args);
