@@ -270,139 +270,237 @@ fn relay(
     shared: &Shared,
     opened: &mpsc::SyncSender<Result<(), String>>,
 ) -> Result<(), String> {
-    let (local, remote) = (spec.local, spec.remote);
-    let what = |e: &dyn std::fmt::Display| format!("relay of robots {local} <-> {remote}: {e}");
-    let board = Board::open(&spec.board).map_err(|e| what(&e))?;
-    let domain = Domain::new(&spec.domain).map_err(|e| what(&e))?;
-    let mut cut = Cut::open(session, &spec.run, local, remote).map_err(|e| what(&e))?;
-    // Wake me after every publish: `local` checks this before it decides to wake us.
-    board.slot(remote).wait_mask.store(wait::ANY, Ordering::SeqCst);
-    let mut port = Port::open(&domain, remote, spec.n_agents).map_err(|e| what(&e))?;
-    // The host spawns robots: they must not inherit the relay's descriptors.
-    domain.close_on_exec();
-    let mut ends =
-        Ends { local, remote, ls: usize::from(local < remote), local_lost: false, remote_lost: false, bridged_sent: 0 };
+    let mut r = Relaying::open(session, spec, shared)?;
     let _ = opened.try_send(Ok(()));
     let stopped = || shared.stop.load(Ordering::Acquire);
-    while !cut.tx.wait_connected(SLICE) {
+    while !r.cut.tx.wait_connected(SLICE) {
         if stopped() {
             return Ok(());
         }
     }
     shared.connected.store(true, Ordering::Release);
-    let all = spec.steps + 1;
-    // Steps forwarded / republished so far (a re-sent step counts once).
-    let (mut sent, mut got) = (0u64, 0u64);
-    let mut clock = WaitClock { forwarded: VecDeque::with_capacity(WaitClock::BOUND) };
-    // Since when `local` has waited for `remote` with nothing coming over the link.
-    let mut silent_since: Option<Instant> = None;
     loop {
         if stopped() {
             return Ok(());
         }
         // `local`'s states first: before a loss notice, every state it published.
-        if !ends.local_lost {
-            while let Some(s) = port.receive(ends.towards()).map_err(|e| what(&e))? {
-                // The clock starts as the state leaves, so the wait includes the send.
-                clock.forwarded(s.step);
-                cut.tx.send(&s).map_err(|e| what(&e))?;
-                sent = sent.max(s.step + 1);
-            }
-            let after = board.slot(ends.local).lost_after.load(Ordering::Acquire);
-            if after != 0 {
-                // Written before `lost_after` by the supervisor, as a bridge is.
-                let to = board.slot(ends.remote).bridge_to[1 - ends.ls].load(Ordering::Acquire);
-                // (A bridge partner lost in turn leaves the old `bridge_to`: it is held.)
-                let bridge_to = to.checked_sub(1).map(|p| p as usize).filter(|&p| p != ends.local);
-                let notice = LinkMsg::Lost { agent: ends.local, after, bridge_to };
-                cut.tx.send_msg(&notice).map_err(|e| what(&e))?;
-                match bridge_to {
-                    Some(p) => {
-                        // From the step the two bridge at: `local`'s first unpublished one.
-                        port.rebind(ends.towards(), p, after - 1).map_err(|e| what(&e))?;
-                        domain.close_on_exec();
-                        ends.local = p;
-                        ends.bridged_sent = 0;
-                    }
-                    None => ends.local_lost = true,
-                }
-                continue;
-            }
-            let at = board.slot(ends.local).bridged_at[ends.ls].load(Ordering::SeqCst);
-            if at != 0 && at != ends.bridged_sent {
-                cut.tx.send_msg(&LinkMsg::Bridged { agent: ends.local, at }).map_err(|e| what(&e))?;
-                ends.bridged_sent = at;
-            }
+        if !r.ends.local_lost && r.forward_local()? {
+            continue;
         }
-        if !ends.remote_lost && shared.remote_host_lost.load(Ordering::Acquire) {
+        r.take_remote_host_loss()?;
+        r.judge_silence()?;
+        match r.next_message()? {
+            Next::Done => break,
+            Next::Nothing => continue,
+            Next::Message(msg) => r.deliver(msg)?,
+        }
+    }
+    if r.ends.local_lost {
+        return Ok(());
+    }
+    r.linger(&stopped)
+}
+
+/// What the relay does next, once its own robot's side is forwarded.
+enum Next {
+    /// Both directions carried every step (or ended with a loss).
+    Done,
+    /// A wait ended with nothing to deliver.
+    Nothing,
+    /// Something came over the link.
+    Message(LinkMsg),
+}
+
+/// A relay at work ([`relay`]'s steps): its board, domain, port and side of the link, its
+/// ends, and how far each direction got.
+struct Relaying<'a> {
+    spec: &'a RelaySpec,
+    shared: &'a Shared,
+    board: Board,
+    domain: Domain,
+    cut: Cut,
+    port: Port,
+    ends: Ends,
+    /// Steps of the run, step 0 included.
+    all: u64,
+    /// Steps forwarded / republished so far (a re-sent step counts once).
+    sent: u64,
+    got: u64,
+    clock: WaitClock,
+    /// Since when `local` has waited for `remote` with nothing coming over the link.
+    silent_since: Option<Instant>,
+}
+
+impl<'a> Relaying<'a> {
+    /// The board, the domain, the link and `remote`'s port opened (in that order).
+    fn open(session: &Session, spec: &'a RelaySpec, shared: &'a Shared) -> Result<Relaying<'a>, String> {
+        let (local, remote) = (spec.local, spec.remote);
+        let what = |e: &dyn std::fmt::Display| what(spec, e);
+        let board = Board::open(&spec.board).map_err(|e| what(&e))?;
+        let domain = Domain::new(&spec.domain).map_err(|e| what(&e))?;
+        let cut = Cut::open(session, &spec.run, local, remote).map_err(|e| what(&e))?;
+        // Wake me after every publish: `local` checks this before it decides to wake us.
+        board.slot(remote).wait_mask.store(wait::ANY, Ordering::SeqCst);
+        let port = Port::open(&domain, remote, spec.n_agents).map_err(|e| what(&e))?;
+        // The host spawns robots: they must not inherit the relay's descriptors.
+        domain.close_on_exec();
+        let ends = Ends {
+            local,
+            remote,
+            ls: usize::from(local < remote),
+            local_lost: false,
+            remote_lost: false,
+            bridged_sent: 0,
+        };
+        Ok(Relaying {
+            spec,
+            shared,
+            board,
+            domain,
+            cut,
+            port,
+            ends,
+            all: spec.steps + 1,
+            sent: 0,
+            got: 0,
+            clock: WaitClock { forwarded: VecDeque::with_capacity(WaitClock::BOUND) },
+            silent_since: None,
+        })
+    }
+
+    fn what(&self, e: &dyn std::fmt::Display) -> String {
+        what(self.spec, e)
+    }
+
+    /// Every state `local` published, over the link; then a loss of `local` as a notice
+    /// (true: the relay now listens to the bridge partner, or to nobody), or its
+    /// `bridged_at` if it changed.
+    fn forward_local(&mut self) -> Result<bool, String> {
+        let ends = &mut self.ends;
+        while let Some(s) = self.port.receive(ends.towards()).map_err(|e| what(self.spec, &e))? {
+            // The clock starts as the state leaves, so the wait includes the send.
+            self.clock.forwarded(s.step);
+            self.cut.tx.send(&s).map_err(|e| what(self.spec, &e))?;
+            self.sent = self.sent.max(s.step + 1);
+        }
+        let after = self.board.slot(ends.local).lost_after.load(Ordering::Acquire);
+        if after != 0 {
+            // Written before `lost_after` by the supervisor, as a bridge is.
+            let to = self.board.slot(ends.remote).bridge_to[1 - ends.ls].load(Ordering::Acquire);
+            // (A bridge partner lost in turn leaves the old `bridge_to`: it is held.)
+            let bridge_to = to.checked_sub(1).map(|p| p as usize).filter(|&p| p != ends.local);
+            let notice = LinkMsg::Lost { agent: ends.local, after, bridge_to };
+            self.cut.tx.send_msg(&notice).map_err(|e| what(self.spec, &e))?;
+            match bridge_to {
+                Some(p) => {
+                    // From the step the two bridge at: `local`'s first unpublished one.
+                    self.port.rebind(ends.towards(), p, after - 1).map_err(|e| what(self.spec, &e))?;
+                    self.domain.close_on_exec();
+                    ends.local = p;
+                    ends.bridged_sent = 0;
+                }
+                None => ends.local_lost = true,
+            }
+            return Ok(true);
+        }
+        let at = self.board.slot(ends.local).bridged_at[ends.ls].load(Ordering::SeqCst);
+        if at != 0 && at != ends.bridged_sent {
+            self.cut.tx.send_msg(&LinkMsg::Bridged { agent: ends.local, at }).map_err(|e| what(self.spec, &e))?;
+            ends.bridged_sent = at;
+        }
+        Ok(false)
+    }
+
+    /// The orchestrator said the other host was lost: `remote` is marked lost after its
+    /// last state that reached this host.
+    fn take_remote_host_loss(&mut self) -> Result<(), String> {
+        if !self.ends.remote_lost && self.shared.remote_host_lost.load(Ordering::Acquire) {
             // As a supervisor marks a lost robot: `lost_after` is (steps it published) + 1,
             // here the steps of it that reached this host.
-            board.slot(ends.remote).lost_after.store(got + 1, Ordering::SeqCst);
-            ends.remote_lost = true;
-            if !ends.local_lost {
-                port.wake(ends.towards()).map_err(|e| what(&e))?;
+            self.board.slot(self.ends.remote).lost_after.store(self.got + 1, Ordering::SeqCst);
+            self.ends.remote_lost = true;
+            if !self.ends.local_lost {
+                self.port.wake(self.ends.towards()).map_err(|e| self.what(&e))?;
             }
         }
+        Ok(())
+    }
+
+    /// A link silent for [`RelaySpec::silence`] while `local` waits: `remote` held (hold,
+    /// bridge) or the relay failed (abort).
+    fn judge_silence(&mut self) -> Result<(), String> {
+        let (sent, got) = (self.sent, self.got);
         // `local` published step `sent - 1` and waits for `remote`'s state of it.
-        if ends.local_lost || ends.remote_lost || got >= all || sent <= got {
-            silent_since = None;
-        } else if let Some(silent) = silent_since.get_or_insert_with(Instant::now).elapsed().checked_sub(spec.silence) {
-            let secs = (silent + spec.silence).as_secs_f64();
-            let (l, r) = (ends.local, ends.remote);
-            if !spec.hold {
-                return Err(what(&format!(
-                    "nothing came over the link for {secs:.1} s while robot {l} waited for robot {r}'s step {}: the other host is out of reach",
-                    sent - 1
-                )));
-            }
-            // As for a lost host: `remote` is held after its last state that reached us.
-            board.slot(r).lost_after.store(got + 1, Ordering::SeqCst);
-            ends.remote_lost = true;
-            let g =
-                GaveUp { remote: r, local: l, last_step: got.checked_sub(1), silent_secs: secs, at: Instant::now() };
-            if let Ok(mut slot) = shared.gave_up.lock() {
-                *slot = Some(g);
-            }
-            eprintln!(
-                "relay {l} <-> {r}: nothing came over the link for {secs:.1} s; robot {r} is held from its step {:?}",
-                g.last_step
-            );
-            port.wake(ends.towards()).map_err(|e| what(&e))?;
+        if self.ends.local_lost || self.ends.remote_lost || got >= self.all || sent <= got {
+            self.silent_since = None;
+            return Ok(());
         }
-        let mut incoming = cut.rx.try_recv();
-        if incoming.is_none() {
-            let sent_done = ends.local_lost || sent >= all;
-            let got_done = ends.remote_lost || got >= all;
-            if sent_done && got_done {
-                break;
-            }
-            if !got_done && (sent_done || sent > got) {
-                // `local` waits for the remote robot's state: it comes over the link.
-                incoming = cut.rx.recv_timeout(SLICE);
-            } else {
-                match port.wait(SLICE) {
-                    Ok(_) | Err(TransportError::Interrupted { .. }) => {}
-                    Err(e) => return Err(what(&e)),
-                }
-            }
+        let spec = self.spec;
+        let Some(silent) = self.silent_since.get_or_insert_with(Instant::now).elapsed().checked_sub(spec.silence)
+        else {
+            return Ok(());
+        };
+        let secs = (silent + spec.silence).as_secs_f64();
+        let (l, r) = (self.ends.local, self.ends.remote);
+        if !spec.hold {
+            return Err(self.what(&format!(
+                "nothing came over the link for {secs:.1} s while robot {l} waited for robot {r}'s step {}: the other host is out of reach",
+                sent - 1
+            )));
         }
-        let Some(msg) = incoming else { continue };
+        // As for a lost host: `remote` is held after its last state that reached us.
+        self.board.slot(r).lost_after.store(got + 1, Ordering::SeqCst);
+        self.ends.remote_lost = true;
+        let g = GaveUp { remote: r, local: l, last_step: got.checked_sub(1), silent_secs: secs, at: Instant::now() };
+        if let Ok(mut slot) = self.shared.gave_up.lock() {
+            *slot = Some(g);
+        }
+        eprintln!(
+            "relay {l} <-> {r}: nothing came over the link for {secs:.1} s; robot {r} is held from its step {:?}",
+            g.last_step
+        );
+        self.port.wake(self.ends.towards()).map_err(|e| self.what(&e))
+    }
+
+    /// What came over the link, else a sliced wait for whichever can come next (lockstep
+    /// says which: see the module's doc).
+    fn next_message(&mut self) -> Result<Next, String> {
+        if let Some(msg) = self.cut.rx.try_recv() {
+            return Ok(Next::Message(msg));
+        }
+        let sent_done = self.ends.local_lost || self.sent >= self.all;
+        let got_done = self.ends.remote_lost || self.got >= self.all;
+        if sent_done && got_done {
+            return Ok(Next::Done);
+        }
+        if !got_done && (sent_done || self.sent > self.got) {
+            // `local` waits for the remote robot's state: it comes over the link.
+            return Ok(self.cut.rx.recv_timeout(SLICE).map_or(Next::Nothing, Next::Message));
+        }
+        match self.port.wait(SLICE) {
+            Ok(_) | Err(TransportError::Interrupted { .. }) => Ok(Next::Nothing),
+            Err(e) => Err(self.what(&e)),
+        }
+    }
+
+    /// A message from the other host, delivered on this host's side of the cut.
+    fn deliver(&mut self, msg: LinkMsg) -> Result<(), String> {
         // The link carries something: the other host is there.
-        silent_since = None;
+        self.silent_since = None;
         match msg {
             LinkMsg::State(s) => {
-                got = got.max(s.step + 1);
-                if ends.local_lost {
+                self.got = self.got.max(s.step + 1);
+                if self.ends.local_lost {
                     // Nobody here listens any more; the link is drained all the same.
-                    continue;
+                    return Ok(());
                 }
-                port.publish_quiet(&s).map_err(|e| what(&e))?;
+                self.port.publish_quiet(&s).map_err(|e| self.what(&e))?;
                 // As the robot itself would: `local` receives only what this counts.
-                board.slot(ends.remote).published.fetch_max(s.step + 1, Ordering::Release);
-                wavechain_agent::process::wake_after_publish(&board, &mut port, &ends.neighbour())
-                    .map_err(|e| what(&e))?;
-                let waited_secs = clock.answered(s.step);
-                if let Ok(mut w) = shared.waits.lock() {
+                self.board.slot(self.ends.remote).published.fetch_max(s.step + 1, Ordering::Release);
+                wavechain_agent::process::wake_after_publish(&self.board, &mut self.port, &self.ends.neighbour())
+                    .map_err(|e| what(self.spec, &e))?;
+                let waited_secs = self.clock.answered(s.step);
+                if let Ok(mut w) = self.shared.waits.lock() {
                     w.record(waited_secs);
                 }
             }
@@ -410,43 +508,54 @@ fn relay(
                 if let Some(p) = bridge_to {
                     // Play `p` from now on: its port, linked to our robot, is there before
                     // our robot can see the loss and rebind to it.
-                    let mut p_port = Port::open(&domain, p, spec.n_agents).map_err(|e| what(&e))?;
+                    let mut p_port = Port::open(&self.domain, p, self.spec.n_agents).map_err(|e| self.what(&e))?;
                     // From the bridge step: the remote robot's first unpublished one.
-                    p_port.rebind(ends.towards(), ends.local, after.saturating_sub(1)).map_err(|e| what(&e))?;
-                    board.slot(p).wait_mask.store(wait::ANY, Ordering::SeqCst);
-                    domain.close_on_exec();
-                    port = p_port;
-                    board.slot(ends.local).bridge_to[ends.ls].store(p as u64 + 1, Ordering::SeqCst);
-                    ends.remote = p;
-                    cut.rx.from = p;
+                    p_port
+                        .rebind(self.ends.towards(), self.ends.local, after.saturating_sub(1))
+                        .map_err(|e| self.what(&e))?;
+                    self.board.slot(p).wait_mask.store(wait::ANY, Ordering::SeqCst);
+                    self.domain.close_on_exec();
+                    self.port = p_port;
+                    self.board.slot(self.ends.local).bridge_to[self.ends.ls].store(p as u64 + 1, Ordering::SeqCst);
+                    self.ends.remote = p;
+                    self.cut.rx.from = p;
                 } else {
-                    ends.remote_lost = true;
+                    self.ends.remote_lost = true;
                 }
-                board.slot(agent).lost_after.store(after, Ordering::SeqCst);
-                if !ends.local_lost {
-                    port.wake(ends.towards()).map_err(|e| what(&e))?;
+                self.board.slot(agent).lost_after.store(after, Ordering::SeqCst);
+                if !self.ends.local_lost {
+                    self.port.wake(self.ends.towards()).map_err(|e| self.what(&e))?;
                 }
             }
             LinkMsg::Bridged { agent, at } => {
-                board.slot(agent).bridged_at[1 - ends.ls].store(at, Ordering::SeqCst);
-                if !ends.local_lost {
-                    port.wake(ends.towards()).map_err(|e| what(&e))?;
+                self.board.slot(agent).bridged_at[1 - self.ends.ls].store(at, Ordering::SeqCst);
+                if !self.ends.local_lost {
+                    self.port.wake(self.ends.towards()).map_err(|e| self.what(&e))?;
                 }
             }
         }
+        Ok(())
     }
-    if ends.local_lost {
-        return Ok(());
-    }
-    // Our part is done; stay until `local` has read our last state (dropping the port
-    // could take it away), as a robot lingers for its neighbours.
-    board.slot(ends.remote).status.store(status::DONE, Ordering::Release);
-    let until = Instant::now() + LINGER;
-    while board.slot(ends.local).status.load(Ordering::Acquire) < status::DONE && Instant::now() < until && !stopped() {
-        match port.wait(SLICE) {
-            Ok(_) | Err(TransportError::Interrupted { .. }) => {}
-            Err(e) => return Err(what(&e)),
+
+    /// Our part is done; stay until `local` has read our last state (dropping the port
+    /// could take it away), as a robot lingers for its neighbours.
+    fn linger(&mut self, stopped: &dyn Fn() -> bool) -> Result<(), String> {
+        self.board.slot(self.ends.remote).status.store(status::DONE, Ordering::Release);
+        let until = Instant::now() + LINGER;
+        while self.board.slot(self.ends.local).status.load(Ordering::Acquire) < status::DONE
+            && Instant::now() < until
+            && !stopped()
+        {
+            match self.port.wait(SLICE) {
+                Ok(_) | Err(TransportError::Interrupted { .. }) => {}
+                Err(e) => return Err(self.what(&e)),
+            }
         }
+        Ok(())
     }
-    Ok(())
+}
+
+/// An error of the relay of this cut, naming its robots as the relay was started with.
+fn what(spec: &RelaySpec, e: &dyn std::fmt::Display) -> String {
+    format!("relay of robots {} <-> {}: {e}", spec.local, spec.remote)
 }
