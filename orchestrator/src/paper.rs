@@ -124,6 +124,8 @@ fn find<'a>(runs: &'a [RunData], target: &str) -> Vec<&'a RunData> {
 }
 
 /// The side-by-side figures and paper.md.
+/// Kept whole: it writes paper.md top to bottom (table, the paper's claim checked,
+/// figures), in the order the file reads.
 fn composite(runs: &[RunData], refined: &[f64], out: &Path, mode: &str) -> Result<String, report::ReportError> {
     let mut md = String::new();
     let _ = writeln!(md, "# The paper's evidence, regenerated\n");

@@ -141,6 +141,8 @@ const FEEDBACK: [&[(&str, &str)]; 5] = [
 ];
 
 /// Run the studies (every simulation on all cores) and print the tables.
+/// Kept whole: every study's runs are queued here, run at once, and their tables printed
+/// in queue order; split, the queue and its results would pass from part to part.
 pub fn cmd_study(a: &StudyArgs) -> Result<(), CliError> {
     let mut md = String::new();
     let p = &a.preset;

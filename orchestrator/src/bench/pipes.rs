@@ -77,6 +77,8 @@ pub fn run_chain(exe: &Path, n: usize, steps: u64) -> std::io::Result<f64> {
 /// (a middle node's `read` syscalls tell the chain's progress: two per step), counters
 /// are taken at 10 % and 80 % of the steps, memory after that. `pin`: contiguous slices
 /// of the chain per CPU (see [`crate::affinity::pin_chain`]).
+/// Kept whole: spawn, start-up, the two counter windows and memory are taken in one
+/// sequence against the same children, as the runtime's bench takes them.
 pub fn run_chain_measured(exe: &Path, n: usize, steps: u64, pin: bool) -> std::io::Result<ChainRun> {
     use super::counters::read_syscalls;
     use crate::affinity::pin_chain;

@@ -160,6 +160,8 @@ impl Daemon {
         Ok((mine, setup))
     }
 
+    /// One reply per request: kept as one match, one arm per `Request`, so that the
+    /// host's side of the protocol reads in one place.
     fn handle(&mut self, request: Result<Request, String>) -> Reply {
         let request = match request {
             Ok(r) => r,

@@ -121,6 +121,8 @@ fn collect(assigned: &Assigned, h: &AssignedHost, k: &mut Held, timeout: Duratio
 }
 
 /// The run from the release of step 0 to its end or its first failure.
+/// Kept whole: one polling loop whose checks (signals, liveliness, status, collection,
+/// the step deadline, hand-overs) share its state and run in this order every tick.
 fn supervise(
     setup: &Setup,
     assigned: &Assigned,
@@ -281,6 +283,8 @@ fn lost(h: &AssignedHost, step: u64, why: &'static str) -> RunAcrossError {
 /// still running completed; a lost host's robots at their last collected position from
 /// then on (where their neighbours hold them). `Ok(None)` when no host's recording came
 /// back at all.
+/// Kept whole: one pass over the slices' frames, the held positions of lost slices
+/// shared by the recording, the metrics and the final state it makes.
 fn assemble(
     setup: &Setup,
     hosts: &[AssignedHost],

@@ -200,6 +200,8 @@ pub fn is_run_dir(dir: &Path) -> bool {
 }
 
 /// Load and check a run directory.
+/// Kept whole: it reads the directory's files one after another, each check and note
+/// naming the file it is about.
 pub fn load_run(dir: &Path) -> Result<RunData, ReportError> {
     let mut notes = Vec::new();
 

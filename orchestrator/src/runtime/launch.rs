@@ -51,6 +51,8 @@ impl Swarm {
     /// supervisor, progress and teardown cover those robots; the robots at the slice's ends
     /// see the neighbours beyond it through whoever opens those robots' ports (the relay
     /// of a chain across hosts, `crate::hosts::relay`). They do not know they are at a cut.
+    /// Kept whole: one ordered sequence on the swarm it builds (stale resources, board,
+    /// spawn, services released as they appear, pinning) whose order its comments explain.
     pub fn launch_slice(
         setup: &Setup,
         opts: &LaunchOptions,

@@ -9,6 +9,8 @@ use super::{
     agent_color, bounds, equal_ranges, fmt_secs, label_font, padded, tick, time_markers, title_font, DrawResult, SANS,
 };
 
+/// Paper Fig. 1: trajectories of up to 10 agents. Kept whole: one chart's axes and
+/// layers, for 1-, 2- and 3-dimensional chains.
 pub(super) fn trajectories<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, run: &RunData) -> DrawResult
 where
     DB::ErrorType: 'static,
@@ -141,6 +143,8 @@ pub(super) fn snapshot_panels(run: &RunData) -> Vec<Panel> {
         .collect()
 }
 
+/// Paper Fig. 2: every agent at each panel's frame against its target. Kept whole: one
+/// panel's caption, axes and layers, for 1-, 2- and 3-dimensional chains.
 pub(super) fn snapshots<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, run: &RunData) -> DrawResult
 where
     DB::ErrorType: 'static,
