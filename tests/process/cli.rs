@@ -209,7 +209,7 @@ fn sigkill_of_the_orchestrator_leaves_no_process_no_shared_memory_and_no_board()
         let board_dir = Path::new(wavechain::runtime::BOARD_DIR);
         assert!(wavechain::runtime::board_files(board_dir, &tag).is_empty(), "a board file in /dev/shm");
         assert!(wavechain::runtime::board_files(&dir, "").is_empty(), "a board in the run directory");
-        let boards = vec![anonymous_board(child.id()).unwrap_or_else(|| panic!("the orchestrator holds no board"))];
+        let boards = [anonymous_board(child.id()).unwrap_or_else(|| panic!("the orchestrator holds no board"))];
         let until = Instant::now() + Duration::from_secs(120);
         loop {
             let board = wavechain_agent::board::Board::open(&boards[0]).unwrap_or_else(|e| panic!("{e}"));
