@@ -284,3 +284,38 @@ pub fn blast(s: &Scenario, faulty: &[AgentMetrics], nominal: &[AgentMetrics], lo
         trajectory_changed: None,
     }
 }
+
+/// What a swarm knows about faults (its own robots': the whole chain on one host, a slice
+/// on a host of a chain across hosts), taken before it shuts down.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FaultInfo {
+    pub lost: Vec<usize>,
+    pub chaos: Vec<ChaosEvent>,
+    pub detections: Vec<Detection>,
+    pub counters: Counters,
+    pub per_robot: Vec<RobotCounters>,
+}
+
+impl FaultInfo {
+    /// The slices' fault information as one chain's (slices in chain order).
+    pub fn merge(parts: impl IntoIterator<Item = FaultInfo>) -> FaultInfo {
+        let mut all = FaultInfo::default();
+        for p in parts {
+            all.lost.extend(p.lost);
+            all.chaos.extend(p.chaos);
+            all.detections.extend(p.detections);
+            all.per_robot.extend(p.per_robot);
+        }
+        all.chaos.sort_by(|a, b| a.at_secs.total_cmp(&b.at_secs));
+        all.totalled()
+    }
+
+    pub(crate) fn totalled(mut self) -> FaultInfo {
+        self.counters = Counters {
+            dropped: self.per_robot.iter().map(|c| c.dropped).sum(),
+            rejected: self.per_robot.iter().map(|c| c.rejected).sum(),
+            stale: self.per_robot.iter().map(|c| c.stale).sum(),
+        };
+        self
+    }
+}
