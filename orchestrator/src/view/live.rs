@@ -237,7 +237,10 @@ mod tests {
         }
         let body = &sent[..sent.len() - 1];
         assert!(body.windows(2).all(|w| slot(w[0]) < slot(w[1])));
-        assert_eq!(body.len(), slot(594) as usize + 1);
+        // One frame a slot from slot 0 to the last frame's (which may be its slot's first).
+        let slots: std::collections::BTreeSet<i64> = sent.iter().map(|&f| slot(f)).collect();
+        assert_eq!(slots.len(), slot(594) as usize + 1);
+        assert!(sent.len() - slots.len() <= 1, "only the last frame may share its slot");
     }
 
     #[test]
