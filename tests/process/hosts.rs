@@ -146,6 +146,32 @@ fn bad_hosts_are_refused_before_any_robot_starts() {
         let e = refused(&[ep(pa), ep(pd)], &[], &out);
         assert!(e.contains("not connected") && e.contains("--connect"), "{e}");
 
+        // A host that runs at most 5 robots refuses a slice of 10 before it parses or
+        // plans anything, naming its limit, and starts none; a slice it can take runs.
+        let pe = free_port();
+        let mut e_host = Host::start(pe, &["--connect", &ep(pa), "--max-robots", "5"]);
+        let e = refused(&[ep(pa), ep(pe)], &[], &out);
+        assert!(e.contains("for 10 robots") && e.contains("at most 5 (--max-robots)"), "{e}");
+        assert!(children_of(e_host.child.id()).is_empty(), "robots started on a refusing host");
+        let out_s = out.to_string_lossy().into_owned();
+        let hosts_ae = format!("{},{}", ep(pa), ep(pe));
+        let o = wavechain(&[
+            "run",
+            "--preset",
+            "line",
+            "--agents",
+            "20",
+            "--slices",
+            "15,5",
+            "--no-mcap",
+            "--hosts",
+            &hosts_ae,
+            "--out",
+            &out_s,
+        ]);
+        assert!(o.status.success(), "a slice within the limit runs: {}", stderr(&o));
+        let _ = std::fs::remove_dir_all(&out);
+
         // A port in use: the daemon refuses to start, naming it.
         let held = TcpListener::bind("127.0.0.1:0").expect("bind");
         let busy = held.local_addr().expect("addr").port();
@@ -155,7 +181,7 @@ fn bad_hosts_are_refused_before_any_robot_starts() {
         drop(held);
 
         // Daemons stop cleanly on SIGTERM and leave no listening socket.
-        for h in [&mut a, &mut b, &mut c, &mut d] {
+        for h in [&mut a, &mut b, &mut c, &mut d, &mut e_host] {
             let s = h.stop();
             assert!(s.success(), "host on {} exited with {s}", h.port);
             TcpListener::bind(("127.0.0.1", h.port)).unwrap_or_else(|e| panic!("port {} still taken: {e}", h.port));

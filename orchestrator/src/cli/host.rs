@@ -22,6 +22,7 @@ pub(super) fn cmd_host(args: &HostArgs) -> Result<(), CliError> {
         name: args.name.clone(),
         pretend_build: args.pretend_build.clone(),
         board_dir: args.board_dir.clone(),
+        max_robots: args.max_robots.map(|n| usize::try_from(n).unwrap_or(usize::MAX)),
     };
     crate::signals::install_handlers(true);
     let mut daemon = Daemon::start(&opts).map_err(before_start)?;

@@ -28,6 +28,30 @@ pub struct DaemonOptions {
     pub pretend_build: Option<String>,
     /// Where slices' run boards go [default: anonymous boards, see `runtime::LaunchOptions`].
     pub board_dir: Option<std::path::PathBuf>,
+    /// The most robots one assignment may start here [default: [`default_max_robots`]].
+    pub max_robots: Option<usize>,
+}
+
+/// Memory a robot process is budgeted on a host, for the default `--max-robots`: its
+/// resident set (about 4 MB, most of it shared) rather than its proportional share (under
+/// 0.4 MB), so that the bound holds however little the robots share.
+const ROBOT_BUDGET_BYTES: u64 = 4 << 20;
+
+/// The most robots a host starts by default: as many as half its available memory holds
+/// at [`ROBOT_BUDGET_BYTES`] each, and half the processes its user may still start
+/// (`RLIMIT_NPROC`), whichever is fewer; never above the scenario's own bound on N.
+pub fn default_max_robots() -> usize {
+    let by_memory = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|m| {
+            m.lines()
+                .find_map(|l| l.strip_prefix("MemAvailable:")?.trim().strip_suffix("kB")?.trim().parse::<u64>().ok())
+        })
+        .map_or(usize::MAX, |kb| usize::try_from(kb * 1024 / 2 / ROBOT_BUDGET_BYTES).unwrap_or(usize::MAX));
+    let by_processes = rustix::process::getrlimit(rustix::process::Resource::Nproc)
+        .current
+        .map_or(usize::MAX, |n| usize::try_from(n / 2).unwrap_or(usize::MAX));
+    by_memory.min(by_processes).min(wavechain_config::AGENTS_RANGE.1)
 }
 
 impl DaemonOptions {
@@ -75,6 +99,7 @@ pub struct Daemon {
     _token: zenoh::liveliness::LivelinessToken,
     run: Option<Hosted>,
     board_dir: Option<std::path::PathBuf>,
+    max_robots: usize,
 }
 
 fn error(kind: ErrorKind, message: impl Into<String>) -> Reply {
@@ -100,6 +125,7 @@ impl Daemon {
             _token: token,
             run: None,
             board_dir,
+            max_robots: opts.max_robots.unwrap_or_else(default_max_robots),
         })
     }
 
@@ -135,6 +161,19 @@ impl Daemon {
             return Err(error(ErrorKind::Busy, format!("host {} is running {}", self.name, r.assignment.run)));
         }
         keys::check_name(&a.run).map_err(|e| error(ErrorKind::BadRequest, e.to_string()))?;
+        // Before the scenario is parsed or planned: both cost in proportion to N.
+        if a.slice.len() > self.max_robots {
+            return Err(error(
+                ErrorKind::BadSlice,
+                format!(
+                    "{} asks host {} for {} robots; it runs at most {} (--max-robots)",
+                    a.slice,
+                    self.name,
+                    a.slice.len(),
+                    self.max_robots
+                ),
+            ));
+        }
         let scenario: wavechain_config::Scenario = serde_json::from_value(a.scenario.clone())
             .map_err(|e| error(ErrorKind::BadScenario, format!("the scenario does not parse here: {e}")))?;
         let problems = scenario.validate();
