@@ -128,8 +128,8 @@ pub struct HostArgs {
     #[arg(long, value_name = "DIR")]
     pub board_dir: Option<PathBuf>,
     /// The most robots one run may start on this host; an assignment of more is refused,
-    /// naming the limit [default: what half the available memory and half the user's
-    /// process limit allow, at most 100000].
+    /// naming the limit [default: what half the available memory (1 MB a robot) and half
+    /// the user's process limit allow, at most 100000].
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     pub max_robots: Option<u64>,
 }

@@ -33,9 +33,10 @@ pub struct DaemonOptions {
 }
 
 /// Memory a robot process is budgeted on a host, for the default `--max-robots`: its
-/// resident set (about 4 MB, most of it shared) rather than its proportional share (under
-/// 0.4 MB), so that the bound holds however little the robots share.
-const ROBOT_BUDGET_BYTES: u64 = 4 << 20;
+/// proportional share is under 0.4 MB (`docs/performance.md`), its resident set about
+/// 4 MB, most of it pages every robot shares; 1 MB leaves room for a robot that shares
+/// less without refusing the chains a machine runs well.
+const ROBOT_BUDGET_BYTES: u64 = 1 << 20;
 
 /// The most robots a host starts by default: as many as half its available memory holds
 /// at [`ROBOT_BUDGET_BYTES`] each, and half the processes its user may still start
