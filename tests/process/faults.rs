@@ -52,20 +52,6 @@ fn run(name: &str, args: &[&str]) -> Run {
     Run { out, dir, pid_tag }
 }
 
-/// Pids of processes whose command line mentions `needle` (a run's domain tag).
-fn processes_with(needle: &str) -> Vec<u32> {
-    let mut out = Vec::new();
-    let Ok(rd) = std::fs::read_dir("/proc") else { return out };
-    for e in rd.flatten() {
-        let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else { continue };
-        let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-        if String::from_utf8_lossy(&cmd).contains(needle) {
-            out.push(pid);
-        }
-    }
-    out
-}
-
 const BASE: &[&str] = &["--preset", "circle", "--agents", "30"];
 
 fn with(extra: &[&'static str]) -> Vec<&'static str> {

@@ -25,7 +25,9 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use support::{all_gone_within, children_of, scratch, shm_files_with, watchdog, wavechain, wavechain_exe};
+use support::{
+    all_gone_within, children_of, processes_with, scratch, shm_files_with, watchdog, wavechain, wavechain_exe,
+};
 
 fn free_port() -> u16 {
     TcpListener::bind("127.0.0.1:0").expect("bind").local_addr().expect("addr").port()
@@ -1254,21 +1256,6 @@ fn a_host_cut_off_the_network_mid_run_loses_only_its_slice() {
         drop(ns);
         let _ = std::fs::remove_dir_all(&dir);
     });
-}
-
-/// Processes whose command line contains `needle` (this test's own excepted).
-fn processes_with(needle: &str) -> Vec<u32> {
-    let mut out = Vec::new();
-    let Ok(rd) = std::fs::read_dir("/proc") else { return out };
-    for e in rd.flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
-        let cmdline = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
-        let text = String::from_utf8_lossy(&cmdline).replace('\0', " ");
-        if pid != std::process::id() && text.contains(needle) {
-            out.push(pid);
-        }
-    }
-    out
 }
 
 #[test]

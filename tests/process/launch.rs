@@ -37,14 +37,7 @@ fn tag_of(orchestrator: u32) -> String {
 /// Robot processes of the run whose tag starts with `tag` (spawned or forked, the robot
 /// template included: every one carries `--domain <tag>` on its command line).
 fn robots_of(tag: &str) -> Vec<u32> {
-    let Ok(rd) = std::fs::read_dir("/proc") else { return Vec::new() };
-    rd.flatten()
-        .filter_map(|e| e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()))
-        .filter(|&pid| {
-            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-            String::from_utf8_lossy(&cmdline).contains(tag) && alive(pid)
-        })
-        .collect()
+    processes_with(tag).into_iter().filter(|&pid| alive(pid)).collect()
 }
 
 /// Everything of the run still on the machine: its robots, its files (iceoryx2's, the

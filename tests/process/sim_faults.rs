@@ -60,20 +60,6 @@ fn wc(command: &str, name: &str, args: &[&str]) -> Cmd {
     Cmd { out, dir }
 }
 
-/// Pids of processes whose command line mentions `needle` (a run's domain tag).
-fn processes_with(needle: &str) -> Vec<u32> {
-    let mut out = Vec::new();
-    let Ok(rd) = std::fs::read_dir("/proc") else { return out };
-    for e in rd.flatten() {
-        let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else { continue };
-        let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-        if String::from_utf8_lossy(&cmd).contains(needle) {
-            out.push(pid);
-        }
-    }
-    out
-}
-
 /// `faults.json` without exactly the documented wall-clock fields.
 fn without_wall_clock(mut v: Value) -> Value {
     for path in wavechain::faults::WALL_CLOCK_FIELDS {

@@ -118,6 +118,22 @@ pub fn watchdog<T>(secs: u64, what: &str, f: impl FnOnce() -> T) -> T {
     out
 }
 
+/// Processes whose command line contains `needle` (this test's own excepted):
+/// a run's robots, by the domain tag on their command line.
+pub fn processes_with(needle: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    let Ok(rd) = std::fs::read_dir("/proc") else { return out };
+    for e in rd.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let cmdline = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
+        let text = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+        if pid != std::process::id() && text.contains(needle) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
 /// Pids whose parent is `ppid` (from /proc).
 pub fn children_of(ppid: u32) -> Vec<u32> {
     let mut out = Vec::new();
