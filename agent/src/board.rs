@@ -25,7 +25,7 @@ use rustix::thread::futex;
 use crate::integrate::Kinematics;
 use crate::metrics::{AgentMetrics, Windows};
 pub use crate::protocol::layout::{
-    loss, status, wait, AtomicKinematics, AtomicMetrics, FaultRecord, Header, LegParams, RecordEntry, ReplayEntry,
+    loss, status, wait, AtomicKinematics, AtomicLegParams, AtomicMetrics, FaultRecord, Header, LegParams, RecordEntry, ReplayEntry,
     Slot, MAX_LEGS,
 };
 use crate::protocol::LAYOUT_VERSION;
@@ -197,11 +197,13 @@ impl Board {
                 absorbing: u64::from(feedback.absorbing),
                 c_over_h: feedback.c_over_h,
                 absorb_offset: feedback.absorb_offset,
-                n_legs: init.legs.len().clamp(1, MAX_LEGS) as u64,
-                handover_steps: std::array::from_fn(|i| match init.legs.get(i) {
-                    Some(l) => l.0,
-                    None if i == 0 => 0,
-                    None => u64::MAX,
+                n_legs: AtomicU64::new(init.legs.len().clamp(1, MAX_LEGS) as u64),
+                handover_steps: std::array::from_fn(|i| {
+                    AtomicU64::new(match init.legs.get(i) {
+                        Some(l) => l.0,
+                        None if i == 0 => 0,
+                        None => u64::MAX,
+                    })
                 }),
                 budget: AtomicU64::new(0),
                 stop: AtomicU64::new(0),
@@ -213,7 +215,7 @@ impl Board {
                 let leg0 = LegParams { forcing: init.forcing[j], target: init.targets[j] };
                 board.slot_ptr(j).write(Slot {
                     start: init.start[j],
-                    legs: std::array::from_fn(|i| init.legs.get(i).map_or(leg0, |l| l.1[j])),
+                    legs: std::array::from_fn(|i| AtomicLegParams::new(&init.legs.get(i).map_or(leg0, |l| l.1[j]))),
                     bridge_forcing: init.bridge_forcing.get(j).copied().unwrap_or([[0.0; 3]; 3]),
                     fault_first: first as u64,
                     fault_count: count as u64,
@@ -400,6 +402,36 @@ impl Board {
         assert!(step as usize <= self.steps, "replay step {step} past the run's {} steps", self.steps);
         // SAFETY: in bounds; atomics.
         unsafe { (*self.replay_ptr(side).add(step as usize)).load() }
+    }
+
+    /// Legs on the board now (at least 1; grows in a served run, see [`Header::n_legs`]).
+    pub fn n_legs(&self) -> usize {
+        (self.header().n_legs.load(Ordering::Acquire) as usize).clamp(1, MAX_LEGS)
+    }
+
+    /// Robot j's legs `from..n_legs()`: each one's hand-over step and (forcing, target).
+    pub fn legs_of(&self, j: usize, from: usize) -> Vec<(u64, LegParams)> {
+        let (h, slot) = (self.header(), self.slot(j));
+        (from..self.n_legs()).map(|i| (h.handover_steps[i].load(Ordering::Relaxed), slot.legs[i].load())).collect()
+    }
+
+    /// Add leg `n_legs()` (a served run): its hand-over step and every robot's (forcing,
+    /// target), published with `n_legs` (Release). Only while the budget is at or below
+    /// `handover_step`: a robot picks the leg up after its next budget wait, before it
+    /// computes that step. `false` (nothing written) when the table is full or `params`
+    /// is not one entry a robot.
+    pub fn push_leg(&self, handover_step: u64, params: &[LegParams]) -> bool {
+        let i = self.n_legs();
+        if i >= MAX_LEGS || params.len() != self.n_agents() || self.budget() > handover_step {
+            return false;
+        }
+        for (j, p) in params.iter().enumerate() {
+            self.slot(j).legs[i].store(p);
+        }
+        let h = self.header();
+        h.handover_steps[i].store(handover_step, Ordering::Relaxed);
+        h.n_legs.store(i as u64 + 1, Ordering::Release);
+        true
     }
 
     /// Overwrite the leaders' replay from `from_step` on (re-formation: the orchestrator

@@ -403,6 +403,18 @@ impl Robot {
         self.legs.iter().rposition(|l| l.0 <= step).unwrap_or(0)
     }
 
+    /// Legs this robot knows.
+    pub fn n_legs(&self) -> usize {
+        self.legs.len()
+    }
+
+    /// Legs added while the chain runs (a served run): each one's hand-over step (after
+    /// the last known one's) and this robot's forcing and target. Only before the robot
+    /// computes the first new hand-over step.
+    pub fn add_legs(&mut self, legs: Vec<(u64, LegParams)>) {
+        self.legs.extend(legs);
+    }
+
     /// Bridge policy: from now on the neighbour on `side` is robot `other` (over a lost
     /// one): the link is `|other - index|` long, and the law becomes the spaced one.
     pub fn bridge(&mut self, side: usize, other: usize) {

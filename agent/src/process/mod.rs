@@ -29,7 +29,7 @@ use std::time::Duration;
 pub use args::RobotArgs;
 pub use wake::wake_after_publish;
 
-use crate::board::{status, Board, BoardError, LegParams, MAX_LEGS};
+use crate::board::{status, Board, BoardError};
 use crate::robot::{Robot, RobotParams, Role, LEFT, RIGHT};
 use crate::transport::TransportError;
 use gather::Links;
@@ -105,8 +105,7 @@ fn run_on_board(board: &Board, args: &RobotArgs) -> Result<RobotEnd, RobotError>
 fn params_of(board: &Board, j: usize) -> RobotParams {
     let (h, slot) = (board.header(), board.slot(j));
     let n = board.n_agents();
-    let legs: Vec<(u64, LegParams)> =
-        (0..(h.n_legs as usize).clamp(1, MAX_LEGS)).map(|i| (h.handover_steps[i], slot.legs[i])).collect();
+    let legs = board.legs_of(j, 0);
     RobotParams {
         run_id: h.run_id,
         index: j,
@@ -142,6 +141,12 @@ fn run_loop(io: &mut Io, mut robot: Robot) -> Result<RobotEnd, RobotError> {
         }
         if k == 0 {
             io.me.set_status(status::RUNNING);
+        }
+        // A served run adds legs while the chain runs, each before the budget passes its
+        // hand-over step: the budget just read (Acquire) makes a new one visible here.
+        let have = robot.n_legs();
+        if io.board.n_legs() > have {
+            robot.add_legs(io.board.legs_of(io.j, have));
         }
         // A replaying leader reads its plan only now, within the budget: at a re-formation
         // hand-over the orchestrator rewrites the plan while the leaders wait for it.

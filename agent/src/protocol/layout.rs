@@ -58,8 +58,9 @@ pub mod corrupt {
     pub const ABSURD: u32 = 2;
 }
 
-/// Most manoeuvres (legs) a run on the board may have.
-pub const MAX_LEGS: usize = 8;
+/// Most manoeuvres (legs) a run on the board may have: a scenario's `[[legs]]`, or the
+/// targets a served run accepts (`wavechain run --serve`: leg 0 and up to 31 more).
+pub const MAX_LEGS: usize = 32;
 
 /// A robot's state at one step, as it crosses a process boundary (start states, leader
 /// replay entries, the latest state on the board, final-state files).
@@ -101,6 +102,30 @@ pub struct FaultRecord {
     /// noise: standard deviation and bias.
     pub sigma: f64,
     pub bias: [f64; 3],
+}
+
+/// [`LegParams`] shared between processes: a served run (`--serve`) adds a leg while the
+/// robots run, before it raises the budget past the leg's hand-over step.
+#[repr(C)]
+#[derive(Debug, Default)]
+pub struct AtomicLegParams {
+    forcing: AtomicVec3,
+    target: AtomicVec3,
+}
+
+impl AtomicLegParams {
+    pub fn new(p: &LegParams) -> AtomicLegParams {
+        AtomicLegParams { forcing: AtomicVec3::new(p.forcing), target: AtomicVec3::new(p.target) }
+    }
+    #[inline]
+    pub fn load(&self) -> LegParams {
+        LegParams { forcing: self.forcing.load(), target: self.target.load() }
+    }
+    #[inline]
+    pub fn store(&self, p: &LegParams) {
+        self.forcing.store(p.forcing);
+        self.target.store(p.target);
+    }
 }
 
 /// An f64 shared between processes: its bits in an `AtomicU64`.
@@ -263,8 +288,12 @@ pub struct Header {
     pub c_over_h: f64,
     pub absorb_offset: [f64; 3],
     /// Re-formation: manoeuvres (legs) and the step each takes over at (leg 0 at 0).
-    pub n_legs: u64,
-    pub handover_steps: [u64; MAX_LEGS],
+    /// Live in a served run: the orchestrator writes a new leg's `handover_steps` entry
+    /// and every slot's `legs` entry, then stores `n_legs` (Release), and only then
+    /// raises the budget past that hand-over step; a robot loads `n_legs` (Acquire) after
+    /// each budget wait and picks up the legs it does not have yet.
+    pub n_legs: AtomicU64,
+    pub handover_steps: [AtomicU64; MAX_LEGS],
     // --- control words: written by the orchestrator while the robots run ---
     /// Robots may publish states of steps `< budget` (the orchestrator owns time).
     pub budget: AtomicU64,
@@ -280,8 +309,9 @@ pub struct Header {
 pub struct Slot {
     // --- parameters: written by the orchestrator before the robot exists ---
     pub start: Kinematics,
-    /// Per leg (see [`Header::handover_steps`]).
-    pub legs: [LegParams; MAX_LEGS],
+    /// Per leg (see [`Header::handover_steps`]); a served run writes a new leg's entry
+    /// while the robot runs (see [`Header::n_legs`]).
+    pub legs: [AtomicLegParams; MAX_LEGS],
     /// Forcing for bridged links (spacing 2 on the left, on the right, on both), leg 0.
     pub bridge_forcing: [[f64; 3]; 3],
     /// This robot's fault records: `fault_count` entries from `fault_first`.

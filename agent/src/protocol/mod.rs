@@ -12,7 +12,7 @@ pub mod message;
 
 use std::mem::{align_of, offset_of, size_of};
 
-use layout::{AtomicKinematics, AtomicMetrics, AtomicVec3, FaultRecord, Header, Kinematics, LegParams, Slot, MAX_LEGS};
+use layout::{AtomicKinematics, AtomicLegParams, AtomicMetrics, AtomicVec3, FaultRecord, Header, Kinematics, LegParams, Slot, MAX_LEGS};
 use message::AgentState;
 
 use crate::metrics::{AgentMetrics, ErrorAcc, Windows};
@@ -20,7 +20,9 @@ use crate::metrics::{AgentMetrics, ErrorAcc, Windows};
 /// Bumped by hand when a field's meaning changes but no size or offset does.
 /// 8: the state services are blackboards (two entries by step parity), not pub-sub.
 /// 9: an `ErrorAcc` holds squared errors (`max_sq`, and `sum_sq` the sum of them).
-pub const REVISION: u64 = 9;
+/// 10: `n_legs`, `handover_steps` and a slot's `legs` are live words (a served run adds
+/// legs while the robots run).
+pub const REVISION: u64 = 10;
 
 /// `[size, align, offset of each field...]` of a `#[repr(C)]` type.
 macro_rules! shape {
@@ -58,8 +60,12 @@ const SLOT: [u64; 24] = shape!(Slot;
     published, lost_after, wait_mask, bridge_to, bridged_at, wait_timeouts, peak_rss_kib, services_ready,
     reserved, state, metrics,
 );
-const SHARED: [u64; 3] =
-    [size_of::<AtomicVec3>() as u64, size_of::<AtomicKinematics>() as u64, size_of::<AtomicMetrics>() as u64];
+const SHARED: [u64; 4] = [
+    size_of::<AtomicVec3>() as u64,
+    size_of::<AtomicKinematics>() as u64,
+    size_of::<AtomicMetrics>() as u64,
+    size_of::<AtomicLegParams>() as u64,
+];
 
 /// The layout version: a hash of every boundary type's size, alignment and field
 /// offsets (and of [`REVISION`] and [`MAX_LEGS`]).
@@ -91,7 +97,7 @@ const _: () = {
     assert!(size_of::<Kinematics>() == 72 && size_of::<AtomicKinematics>() == 72);
     assert!(size_of::<AtomicVec3>() == 24);
     assert!(size_of::<AtomicMetrics>() == size_of::<AgentMetrics>() && size_of::<AgentMetrics>() == 96);
-    assert!(size_of::<LegParams>() == 48);
+    assert!(size_of::<LegParams>() == 48 && size_of::<AtomicLegParams>() == 48);
     assert!(size_of::<FaultRecord>() == 88);
     assert!(size_of::<Windows>() == 56);
     assert!(size_of::<Header>() == 8 * 23 + 56 + 8 * MAX_LEGS + 24);
