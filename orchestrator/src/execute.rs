@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use crate::faults::{FaultInfo, FaultReport};
 use crate::output::write_run_dir;
 use crate::record::Recording;
-use crate::runtime::{LaunchOptions, RobotBin, RuntimeError, Swarm};
+use crate::runtime::{LaunchOptions, RobotBin, RuntimeError, ServeEnd, ServeEvent, ServeOptions, Swarm};
 use crate::setup::Setup;
 use crate::sim::{simulate, simulate_with_faults, Ended, Outcome, SimError};
 use crate::summary::{PerfSummary, RecordSummary, Summary};
@@ -172,6 +172,35 @@ pub fn run_multiprocess_with(
         result
     });
     bar.finish_and_clear();
+    let end = match &result {
+        Ok(()) => End::Completed,
+        Err(_) => End::Early,
+    };
+    finish(setup, dir, swarm, startup, result, end, views)
+}
+
+/// How a run on this host ended, for [`finish`].
+enum End {
+    /// Every step of the run.
+    Completed,
+    /// A served run ended cleanly at this step: `consistent` when every robot completed
+    /// it and waits on the budget (then it has a final state).
+    Served { step: u64, consistent: bool, how: &'static str },
+    /// An error ended it (`result` says which).
+    Early,
+}
+
+/// After a run on this host: settle after a robot's failure, record, shut down, write
+/// `dir` (the one ending of `run` and of a served run).
+fn finish(
+    setup: &Setup,
+    dir: &Path,
+    mut swarm: Swarm,
+    startup: f64,
+    result: Result<(), RuntimeError>,
+    end: End,
+    views: Views<'_>,
+) -> Result<Executed> {
     let wall = swarm.running_secs();
     // A robot's death or hang: the others go on as far as they can, and only then is the
     // chain read, so that the same failure keeps the same frames and accounting whatever
@@ -189,9 +218,12 @@ pub fn run_multiprocess_with(
     let rss = swarm.peak_rss_bytes_per_agent();
     let fault_info = swarm.fault_info();
     // Only a completed run has one consistent final step.
-    let final_state = result.is_ok().then(|| swarm.states());
+    let (steps_done, final_state) = match end {
+        End::Completed => (setup.steps, Some(swarm.states())),
+        End::Served { step, consistent, .. } => (step, consistent.then(|| swarm.states())),
+        End::Early => (last_step, None),
+    };
     swarm.shutdown();
-    let steps_done = if result.is_ok() { setup.steps } else { last_step };
     let perf = PerfSummary {
         wall_secs: wall,
         steps_per_sec: steps_done as f64 / wall.max(1e-12),
@@ -202,13 +234,18 @@ pub fn run_multiprocess_with(
         rejected_samples: Some(fault_info.counters.rejected),
     };
     let mut summary = Summary::new("run", setup, &metrics, steps_done, perf);
-    let ended = match &result {
-        Ok(()) => "completed",
-        Err(RuntimeError::Interrupted { .. }) => "interrupted",
-        Err(e) if e.is_robot_failure() => "aborted",
-        Err(_) => "failed",
+    let ended = match (&result, &end) {
+        (Ok(()), End::Served { how, .. }) => *how,
+        (Ok(()), _) => "completed",
+        (Err(RuntimeError::Interrupted { .. }), _) => "interrupted",
+        (Err(e), _) if e.is_robot_failure() => "aborted",
+        (Err(_), _) => "failed",
     };
     summary.recording = Some(RecordSummary::of(&recording, ended));
+    if matches!(end, End::Served { .. }) {
+        summary.legs = crate::sim::LegWindows::of_recording(setup, &recording);
+        write_leg_points(dir, setup)?;
+    }
     let fault_report = fault_report_of(setup, &metrics, &fault_info, Some(&recording), &mut summary);
     // What was recorded is kept, whatever ended the run.
     write_run_dir(dir, setup, &recording, &summary)?;
@@ -216,12 +253,87 @@ pub fn run_multiprocess_with(
         crate::output::write_json(&dir.join("faults.json"), report)?;
     }
     if let Some(states) = &final_state {
-        crate::output::write_final_state(dir, setup.steps, setup.t_of(setup.steps), states)?;
+        crate::output::write_final_state(dir, steps_done, setup.t_of(steps_done), states)?;
     }
     if !views.no_mcap {
         crate::view::mcap::write(dir, setup, &recording, fault_report.as_ref())?;
     }
     Ok(Executed { summary, fault_report, result })
+}
+
+/// Serve a chain on this host (`run --serve`, [`Swarm::serve`]): launch, serve the
+/// targets from `targets` at `opts`' pace until SIGINT (with `handle_interrupts`), the
+/// source's close or the run's last step, then record as `run` does; every accepted
+/// target is a leg of the recorded scenario (`scenario.json`'s `legs`, its points in
+/// `leg_<i>.csv`), and `summary.json`'s `legs` has each one's error. `setup` must have
+/// `runtime.real_time_factor = 0` (the robots step in lockstep; `opts` is the pace) and
+/// a fixed `duration_secs` (the run's horizon); [`serve_setup`] makes one so.
+pub fn serve_multiprocess(
+    setup: &mut Setup,
+    dir: &Path,
+    robot_bin: RobotBin,
+    handle_interrupts: bool,
+    targets: &std::sync::mpsc::Receiver<Vec<[f64; 3]>>,
+    opts: &ServeOptions,
+    events: &mut dyn FnMut(ServeEvent),
+) -> Result<Executed> {
+    let launch = LaunchOptions { robot_bin, board_dir: None, handle_interrupts };
+    let mut swarm = Swarm::launch(setup, &launch).context("starting the robot processes")?;
+    let startup = swarm.startup_secs();
+    tracing::info!("{} robots connected in {startup:.3} s; serving", setup.n_agents);
+    let served = swarm.serve(setup, targets, opts, events);
+    let (result, end) = match served {
+        Ok(e @ ServeEnd::Interrupted { step }) => {
+            (Ok(()), End::Served { step, consistent: false, how: serve_end_name(&e) })
+        }
+        Ok(e) => (Ok(()), End::Served { step: e.step(), consistent: true, how: serve_end_name(&e) }),
+        Err(e) => (Err(e), End::Early),
+    };
+    finish(setup, dir, swarm, startup, result, end, Views::default())
+}
+
+/// `summary.json`'s `recording.ended` of a served run.
+fn serve_end_name(end: &ServeEnd) -> &'static str {
+    match end {
+        ServeEnd::Interrupted { .. } => "interrupted",
+        ServeEnd::Drained { .. } => "drained",
+        ServeEnd::Horizon { .. } => "completed",
+    }
+}
+
+/// A scenario made ready to serve: its horizon fixed (`duration_secs`, which later legs
+/// would otherwise move) and its robots in lockstep; returns the setup and the pace
+/// (`runtime.real_time_factor`, 0: real time).
+/// Refused: post-arrival feedback (its switch step is fixed at launch, where a
+/// `[[legs]]` run has its last leg's arrival), and what `run` does not do.
+pub fn serve_setup(mut scenario: wavechain_config::Scenario) -> Result<(Setup, f64)> {
+    if scenario.post_arrival.is_active() {
+        anyhow::bail!(
+            "a served run takes no post_arrival feedback yet: its switch step is fixed at launch, and a leg served \
+             later would run under it unplanned; set post_arrival.damping = 0 and post_arrival.absorbing_leader = false"
+        );
+    }
+    scenario.duration_secs = Some(scenario.duration_secs());
+    let rtf = std::mem::take(&mut scenario.runtime.real_time_factor);
+    let setup = Setup::new(scenario)?;
+    check_runtime_support(&setup).map_err(anyhow::Error::msg)?;
+    Ok((setup, rtf))
+}
+
+/// Each served leg's points as `leg_<i>.csv` in `dir`, the file its `[[legs]]` entry in
+/// `scenario.json` names.
+fn write_leg_points(dir: &Path, setup: &Setup) -> Result<()> {
+    for (i, leg) in setup.scenario.legs.iter().enumerate() {
+        if let wavechain_config::TargetSpec::Points { points, file, .. } = &leg.target {
+            if file.as_os_str() != crate::serve::leg_file_name(i + 1).as_str() {
+                continue;
+            }
+            let text: String =
+                std::iter::once("x,y,z\n".to_string()).chain(points.iter().map(|p| format!("{:?},{:?},{:?}\n", p[0], p[1], p[2]))).collect();
+            std::fs::write(dir.join(file), text).with_context(|| format!("writing {}", dir.join(file).display()))?;
+        }
+    }
+    Ok(())
 }
 
 /// With faults in the scenario, or robots lost without one (a robot or a whole host

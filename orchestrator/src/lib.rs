@@ -26,6 +26,7 @@ pub mod progress;
 pub mod record;
 pub mod report;
 pub mod runtime;
+pub mod serve;
 pub mod setup;
 pub mod signals;
 pub mod sim;

@@ -5,7 +5,7 @@
 use wavechain_agent::integrate::Kinematics;
 use wavechain_agent::law::{self, LawContext, LawSpec};
 use wavechain_agent::metrics::Windows;
-use wavechain_config::{first_step_at, Refine, Scenario};
+use wavechain_config::{first_step_at, LegSpec, Refine, Scenario, TargetSpec};
 use wavechain_leader::plan::x_of;
 use wavechain_leader::refine::{self, RefineError};
 use wavechain_leader::{handover, scenario as plan_of, End, Plan, PlanError};
@@ -109,15 +109,8 @@ impl Setup {
             forcing: forcing.clone(),
         }];
         for leg in &scenario.legs {
-            let curve = plan_of::shaped(&leg.target, &scenario);
-            let p: Vec<[f64; 3]> = (0..n).map(|j| curve.point(x_of(j, n))).collect();
             let start = leg.t_start_secs.unwrap_or(legs.last().map_or(0.0, |l: &Leg| l.t_arrive_secs));
-            legs.push(Leg {
-                handover_step: first_step_at(start, dt_secs),
-                t_arrive_secs: leg.t_arrive_secs,
-                forcing: law::chain_forcing(gain, &p),
-                targets: p,
-            });
+            legs.push(leg_of(&scenario, gain, leg, first_step_at(start, dt_secs)));
         }
         let last = legs.last().map_or(&targets, |l| &l.targets);
         let pa = &scenario.post_arrival;
@@ -178,6 +171,40 @@ impl Setup {
         refined(s, plan, positions, velocities)
     }
 
+    /// Add a leg at the end (a served run's accepted target, `crate::serve`): `spec` goes
+    /// into the scenario's `[[legs]]` as it would be written there, so that
+    /// `Setup::new(scenario)` makes the same legs (the simulator's replay of a served
+    /// run). `spec.t_start_secs` must give `handover_step`.
+    pub fn push_leg(&mut self, spec: LegSpec, handover_step: u64) -> &Leg {
+        let leg = leg_of(&self.scenario, self.gain, &spec, handover_step);
+        self.scenario.legs.push(spec);
+        self.legs.push(leg);
+        &self.legs[self.legs.len() - 1]
+    }
+
+    /// The plan a leg to `target` taking over at `handover_step` and arriving at
+    /// `t_arrive_secs` (absolute) would have from the chain state `(positions,
+    /// velocities)`, not refined (a served target's check: refining changes no verdict).
+    pub fn trial_plan(
+        &self,
+        target: &TargetSpec,
+        handover_step: u64,
+        t_arrive_secs: f64,
+        positions: &[[f64; 3]],
+        velocities: &[[f64; 3]],
+    ) -> Result<Plan, PlanError> {
+        let s = &self.scenario;
+        handover::leg_plan(
+            s.wave_speed,
+            t_arrive_secs - self.t_of(handover_step),
+            plan_of::method(s),
+            plan_of::step(s),
+            plan_of::shaped(target, s),
+            positions,
+            velocities,
+        )
+    }
+
     /// Leader `end`'s replay table over `steps` from `plan`, the plan of leg `leg` (leg 0:
     /// the setup's own plan, on the run's clock; a later leg on its own clock). The one
     /// copy of the tabulation: the runtime writes these entries on the board and the
@@ -214,6 +241,15 @@ impl Setup {
     pub fn recorded_steps(&self) -> Vec<u64> {
         (0..=self.steps).filter(|k| self.records(*k)).collect()
     }
+}
+
+/// A leg of `scenario` to `spec`'s target, taking over at `handover_step`: each robot's
+/// target point and forcing (they do not depend on the chain's state).
+fn leg_of(scenario: &Scenario, gain: f64, spec: &LegSpec, handover_step: u64) -> Leg {
+    let n = scenario.agents;
+    let curve = plan_of::shaped(&spec.target, scenario);
+    let p: Vec<[f64; 3]> = (0..n).map(|j| curve.point(x_of(j, n))).collect();
+    Leg { handover_step, t_arrive_secs: spec.t_arrive_secs, forcing: law::chain_forcing(gain, &p), targets: p }
 }
 
 /// The plan as the scenario's `refine` wants it, for a chain starting from `(positions,

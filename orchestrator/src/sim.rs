@@ -133,6 +133,19 @@ impl LegWindows {
         LegWindows { arrive, bounds, errors }
     }
 
+    /// Each leg's error from the frames of `rec` (the recorded steps in a leg's window
+    /// or at its arrival; a served run's `summary.json` `legs`).
+    pub fn of_recording(setup: &Setup, rec: &crate::record::Recording) -> Vec<LegError> {
+        let mut w = LegWindows::new(setup);
+        let n = rec.n_agents;
+        for (f, &step) in rec.steps.iter().enumerate() {
+            if w.wants(step) {
+                w.observe(setup, rec.positions[f * n..(f + 1) * n].iter().copied(), step, None);
+            }
+        }
+        w.errors
+    }
+
     /// Whether step `step` falls in some leg's window or is its arrival.
     fn wants(&self, step: u64) -> bool {
         (0..self.arrive.len()).any(|i| self.in_window(i, step) || step == self.arrive[i])

@@ -221,6 +221,12 @@ pub struct RunArgs {
     pub robots: Robots,
     #[command(flatten)]
     pub across: HostsArgs,
+    /// Keep the chain alive, paced at real time, and start a new leg for each target
+    /// received while it runs, until SIGINT (docs/serve.md). Needs a target source (a
+    /// ROS 2 `nav_msgs/msg/Path` subscription, `--ros2`), which this build does not
+    /// have: refused.
+    #[arg(long)]
+    pub serve: bool,
 }
 
 /// `--robots`: which executable the robot processes run.

@@ -15,6 +15,13 @@ use crate::runtime::RuntimeError;
 use crate::setup::Setup;
 
 pub(super) fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
+    if args.serve {
+        // The engine is `execute::serve_multiprocess`; it needs a source of targets.
+        return Err(CliError::bad_input(anyhow!(
+            "--serve needs a source of targets (--ros2: a nav_msgs/msg/Path subscription), and this build has none; \
+             nothing was run (see docs/serve.md)"
+        )));
+    }
     let setup = setup_of(&args.scenario)?;
     crate::execute::check_runtime_support(&setup).map_err(|e| CliError::bad_input(anyhow::anyhow!(e)))?;
     if let Some(req) = args.across.request(&setup.scenario.hosts) {

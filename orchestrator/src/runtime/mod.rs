@@ -21,6 +21,8 @@
 //!   linking the two robots around it.
 //! - [`legs`]: re-formation: pause at each hand-over, re-plan from the chain's state,
 //!   rewrite the leaders' replay.
+//! - [`serve`]: a served run: the budget paced by the wall clock, new targets made legs
+//!   while the chain runs (`Swarm::serve`).
 //!
 //! On any end, robots get the stop word, then SIGTERM, then SIGKILL after the grace;
 //! all are reaped, dead nodes are cleaned up, and the services are removed.
@@ -43,10 +45,12 @@ mod children;
 mod launch;
 mod legs;
 mod loss;
+mod serve;
 mod supervise;
 
 pub use launch::{robots_speak, SliceLaunch};
 pub use legs::{handover_replay, handovers};
+pub use serve::{ServeEnd, ServeEvent, ServeOptions};
 
 /// Domain tags of wavechain runs start with this (stale ones are cleaned at launch).
 pub const TAG_BASE: &str = "wcrun-";
@@ -116,6 +120,8 @@ pub enum RuntimeError {
     Interrupted { signal: i32, step: u64 },
     #[error("the run's robots are already finished or stopped")]
     Finished,
+    #[error("a served run paces the chain itself: its robots must step in lockstep (runtime.real_time_factor = 0 on the board)")]
+    ServePaced,
     #[error("leg {leg}: no plan from the chain's state at step {step}: {reason}")]
     Replan { leg: usize, step: u64, reason: String },
 }

@@ -1,0 +1,165 @@
+//! A served chain (`execute::serve_multiprocess`, `Swarm::serve`) on real processes: a
+//! line chain paced at real time re-formed into a circle sent while it runs, bad targets
+//! refused with the formation kept, the accepted leg in `summary.json`, the simulator's
+//! replay of the recorded legs bit-identical, nothing left behind. Under a watchdog.
+
+mod support;
+
+use std::sync::mpsc;
+use std::time::Duration;
+
+use support::*;
+use wavechain::execute::{serve_multiprocess, serve_setup};
+use wavechain::runtime::{RobotBin, ServeEvent, ServeOptions};
+use wavechain::serve::TargetError;
+use wavechain::sim::simulate;
+use wavechain::Setup;
+
+/// The circle of radius 0.7 about (0.5, 0.5), sampled at 200 points.
+fn circle() -> Vec<[f64; 3]> {
+    (0..200)
+        .map(|i| {
+            let a = std::f64::consts::TAU * i as f64 / 200.0;
+            [0.5 + 0.7 * a.cos(), 0.5 + 0.7 * a.sin(), 0.0]
+        })
+        .collect()
+}
+
+/// The positions in a run directory's `trajectory.npy` (frames x N x 3, f64 LE).
+fn npy_positions(path: &std::path::Path) -> Vec<u64> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(&bytes[..6], b"\x93NUMPY", "{}: not an npy file", path.display());
+    let header = usize::from(u16::from_le_bytes([bytes[8], bytes[9]]));
+    bytes[10 + header..].chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect()
+}
+
+/// Waits (bounded) for the first event `want` accepts.
+fn wait_for(rx: &mpsc::Receiver<ServeEvent>, what: &str, want: impl Fn(&ServeEvent) -> bool) -> ServeEvent {
+    loop {
+        match rx.recv_timeout(Duration::from_secs(120)) {
+            Ok(e) if want(&e) => return e,
+            Ok(_) => {}
+            Err(e) => panic!("waiting for {what}: {e}"),
+        }
+    }
+}
+
+#[test]
+fn a_served_line_chain_re_forms_into_a_circle_sent_while_it_runs() {
+    watchdog(400, "served line chain", || {
+        let scenario = support::scenario(
+            "line",
+            &[("agents", "50"), ("refine", "discrete"), ("duration_secs", "12"), ("runtime.real_time_factor", "1")],
+        );
+        let (mut setup, rtf) = serve_setup(scenario).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(rtf, 1.0, "the pace is the scenario's real_time_factor");
+        assert_eq!(setup.scenario.runtime.real_time_factor, 0.0, "the robots step in lockstep");
+        let opts = ServeOptions::paced(&setup, rtf);
+        let dir = scratch("serve-circle");
+        let (target_tx, target_rx) = mpsc::channel();
+        let (event_tx, event_rx) = mpsc::channel();
+        // The feeder: a target once the line has formed, two bad ones once the circle is
+        // accepted, then the source closes (the run ends after the circle's window).
+        let feeder = std::thread::spawn(move || {
+            wait_for(&event_rx, "leg 0's arrival", |e| matches!(e, ServeEvent::Arrived { leg: 0, .. }));
+            target_tx.send(circle()).unwrap_or_else(|e| panic!("{e}"));
+            let accepted = wait_for(&event_rx, "the circle accepted", |e| {
+                matches!(e, ServeEvent::Accepted { .. } | ServeEvent::Refused(_))
+            });
+            target_tx.send(vec![[0.0; 3]]).unwrap_or_else(|e| panic!("{e}"));
+            let mut bad = circle();
+            bad[17][1] = f64::NAN;
+            target_tx.send(bad).unwrap_or_else(|e| panic!("{e}"));
+            drop(target_tx);
+            // The two refusals and leg 1's arrival, in whatever order they come.
+            let (mut refused, mut arrived) = (Vec::new(), None);
+            while refused.len() < 2 || arrived.is_none() {
+                match wait_for(&event_rx, "two refusals and leg 1's arrival", |_| true) {
+                    e @ ServeEvent::Refused(_) => refused.push(e),
+                    e @ ServeEvent::Arrived { leg: 1, .. } => arrived = Some(e),
+                    _ => {}
+                }
+            }
+            (accepted, refused, arrived)
+        });
+        let mut events = |e: ServeEvent| {
+            let _ = event_tx.send(e);
+        };
+        let ex = serve_multiprocess(
+            &mut setup,
+            &dir,
+            RobotBin::Exe(wavechain_exe()),
+            false,
+            &target_rx,
+            &opts,
+            &mut events,
+        )
+        .unwrap_or_else(|e| panic!("serve: {e:#}"));
+        let (accepted, refused, arrived) = feeder.join().unwrap_or_else(|_| panic!("the feeder panicked"));
+        assert!(ex.result.is_ok(), "the served run failed: {:?}", ex.result);
+        let ServeEvent::Accepted { leg: 1, handover_step, arrive_step } = accepted else {
+            panic!("the circle was not accepted: {accepted:?}")
+        };
+        assert_eq!(arrived, Some(ServeEvent::Arrived { leg: 1, step: arrive_step }));
+        assert_eq!(refused[0], ServeEvent::Refused(TargetError::TooFewPoints(1)));
+        assert!(matches!(refused[1], ServeEvent::Refused(TargetError::NotFinite { index: 17, .. })), "{refused:?}");
+        assert_eq!(setup.legs.len(), 2, "only the circle became a leg");
+        assert_eq!(setup.legs[1].handover_step, handover_step);
+
+        // summary.json: the leg, its error against the circle within 1e-3 after arrival.
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("summary.json")).unwrap_or_else(|e| panic!("summary.json: {e}")),
+        )
+        .unwrap_or_else(|e| panic!("summary.json: {e}"));
+        let legs = summary["legs"].as_array().unwrap_or_else(|| panic!("no legs in {summary}"));
+        assert_eq!(legs.len(), 2, "{summary}");
+        let window = legs[1]["window_max"].as_f64().unwrap_or(f64::NAN);
+        assert!(window < 1e-3, "window error against the circle {window} (summary {summary})");
+        assert!(window > 0.0, "the window error was not measured: {summary}");
+        // The line held its formation until the hand-over (the refused targets did not touch it).
+        let line_window = legs[0]["window_max"].as_f64().unwrap_or(f64::NAN);
+        assert!(line_window < 1e-3, "window error against the line {line_window}");
+        assert_eq!(summary["recording"]["ended"], "drained", "{summary}");
+        // scenario.json has the leg, its points next to it.
+        let sc: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("scenario.json")).unwrap_or_else(|e| panic!("scenario.json: {e}")),
+        )
+        .unwrap_or_else(|e| panic!("scenario.json: {e}"));
+        assert_eq!(sc["legs"].as_array().map(Vec::len), Some(1), "{sc}");
+        let (points, _) = wavechain_config::parse_points(
+            &std::fs::read_to_string(dir.join("leg_1.csv")).unwrap_or_else(|e| panic!("leg_1.csv: {e}")),
+            "leg_1.csv",
+            "legs[0].target.file",
+        )
+        .unwrap_or_else(|e| panic!("{e:?}"));
+        assert_eq!(points, circle(), "leg_1.csv holds the points sent");
+
+        // The simulator replays the recorded legs (same hand-over step, same target) and
+        // gives the run's frames bit for bit.
+        let sim_setup = Setup::new(setup.scenario.clone()).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(sim_setup.legs.len(), 2);
+        assert_eq!(sim_setup.legs[1].handover_step, handover_step);
+        let sim = simulate(&sim_setup, &mut |_| {});
+        let run = npy_positions(&dir.join("trajectory.npy"));
+        let sim_bits: Vec<u64> = sim.recording.positions.iter().flatten().map(|x| x.to_bits()).collect();
+        assert!(run.len() > 3 * 50 * 10 && run.len() <= sim_bits.len(), "{} run values", run.len());
+        let first_diff = run.iter().zip(&sim_bits).position(|(a, b)| a != b);
+        assert_eq!(first_diff, None, "the served run and the simulator's replay differ (value index)");
+
+        // Nothing left behind.
+        let me = std::process::id();
+        assert_eq!(children_of(me), Vec::<u32>::new(), "robots left running");
+        let tag = format!("wcrun-{me}-");
+        assert!(shm_files_with(&tag).is_empty(), "leftover files {:?}", shm_files_with(&tag));
+    });
+}
+
+#[test]
+fn serve_without_a_target_source_is_refused_with_exit_2() {
+    let out_dir = scratch("serve-refused").join("run");
+    let out = wavechain(&["run", "--preset", "line", "--serve", "--out", s(&out_dir)]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "stderr: {stderr}");
+    assert!(stderr.contains("--serve needs a source of targets"), "stderr: {stderr}");
+    assert!(!out_dir.exists(), "a refused --serve wrote {}", out_dir.display());
+}
