@@ -143,6 +143,11 @@ fn a_served_line_chain_re_forms_into_a_circle_sent_while_it_runs() {
         let run = npy_positions(&dir.join("trajectory.npy"));
         let sim_bits: Vec<u64> = sim.recording.positions.iter().flatten().map(|x| x.to_bits()).collect();
         assert!(run.len() > 3 * 50 * 10 && run.len() <= sim_bits.len(), "{} run values", run.len());
+        eprintln!(
+            "served: hand-over at step {handover_step}, arrival at {arrive_step}; window errors line {line_window:e}, \
+             circle {window:e}; {} frames compared with the simulator",
+            run.len() / (3 * 50)
+        );
         let first_diff = run.iter().zip(&sim_bits).position(|(a, b)| a != b);
         assert_eq!(first_diff, None, "the served run and the simulator's replay differ (value index)");
 
