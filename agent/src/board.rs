@@ -25,8 +25,8 @@ use rustix::thread::futex;
 use crate::integrate::Kinematics;
 use crate::metrics::{AgentMetrics, Windows};
 pub use crate::protocol::layout::{
-    loss, status, wait, AtomicKinematics, AtomicLegParams, AtomicMetrics, FaultRecord, Header, LegParams, RecordEntry, ReplayEntry,
-    Slot, MAX_LEGS,
+    loss, status, wait, AtomicKinematics, AtomicLegParams, AtomicMetrics, FaultRecord, Header, LegParams, RecordEntry,
+    ReplayEntry, Slot, MAX_LEGS,
 };
 use crate::protocol::LAYOUT_VERSION;
 

@@ -328,8 +328,9 @@ fn write_leg_points(dir: &Path, setup: &Setup) -> Result<()> {
             if file.as_os_str() != crate::serve::leg_file_name(i + 1).as_str() {
                 continue;
             }
-            let text: String =
-                std::iter::once("x,y,z\n".to_string()).chain(points.iter().map(|p| format!("{:?},{:?},{:?}\n", p[0], p[1], p[2]))).collect();
+            let text: String = std::iter::once("x,y,z\n".to_string())
+                .chain(points.iter().map(|p| format!("{:?},{:?},{:?}\n", p[0], p[1], p[2])))
+                .collect();
             std::fs::write(dir.join(file), text).with_context(|| format!("writing {}", dir.join(file).display()))?;
         }
     }

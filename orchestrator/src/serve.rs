@@ -84,9 +84,9 @@ pub fn validate_target(
     if arrive_step > setup.steps {
         return Err(TargetError::PastHorizon { arrive_step, arrive_secs: spec.t_arrive_secs, steps: setup.steps });
     }
-    setup.trial_plan(&spec.target, handover_step, spec.t_arrive_secs, positions, velocities).map_err(|e| {
-        TargetError::Unreachable { t_arrive_secs: setup.scenario.t_arrive_secs, reason: e.to_string() }
-    })?;
+    setup
+        .trial_plan(&spec.target, handover_step, spec.t_arrive_secs, positions, velocities)
+        .map_err(|e| TargetError::Unreachable { t_arrive_secs: setup.scenario.t_arrive_secs, reason: e.to_string() })?;
     Ok(spec)
 }
 

@@ -49,7 +49,13 @@ fn a_served_line_chain_re_forms_into_a_circle_sent_while_it_runs() {
     watchdog(400, "served line chain", || {
         let scenario = support::scenario(
             "line",
-            &[("agents", "50"), ("refine", "discrete"), ("duration_secs", "12"), ("runtime.real_time_factor", "1")],
+            &[
+                ("agents", "50"),
+                ("refine", "discrete"),
+                ("duration_secs", "12"),
+                ("record_stride", "1"),
+                ("runtime.real_time_factor", "1"),
+            ],
         );
         let (mut setup, rtf) = serve_setup(scenario).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(rtf, 1.0, "the pace is the scenario's real_time_factor");
@@ -58,43 +64,33 @@ fn a_served_line_chain_re_forms_into_a_circle_sent_while_it_runs() {
         let dir = scratch("serve-circle");
         let (target_tx, target_rx) = mpsc::channel();
         let (event_tx, event_rx) = mpsc::channel();
-        // The feeder: a target once the line has formed, two bad ones once the circle is
-        // accepted, then the source closes (the run ends after the circle's window).
+        // The feeder: once the line has formed, two bad targets (refused while the chain
+        // holds the line), a moment of holding, the circle, then the source closes (the
+        // run ends after the circle's window).
         let feeder = std::thread::spawn(move || {
             wait_for(&event_rx, "leg 0's arrival", |e| matches!(e, ServeEvent::Arrived { leg: 0, .. }));
-            target_tx.send(circle()).unwrap_or_else(|e| panic!("{e}"));
-            let accepted = wait_for(&event_rx, "the circle accepted", |e| {
-                matches!(e, ServeEvent::Accepted { .. } | ServeEvent::Refused(_))
-            });
             target_tx.send(vec![[0.0; 3]]).unwrap_or_else(|e| panic!("{e}"));
             let mut bad = circle();
             bad[17][1] = f64::NAN;
             target_tx.send(bad).unwrap_or_else(|e| panic!("{e}"));
+            let refused: Vec<ServeEvent> =
+                (0..2).map(|_| wait_for(&event_rx, "a refusal", |e| matches!(e, ServeEvent::Refused(_)))).collect();
+            // Not a timed check: only so that the line is held for a while first.
+            std::thread::sleep(Duration::from_millis(300));
+            target_tx.send(circle()).unwrap_or_else(|e| panic!("{e}"));
+            let accepted = wait_for(&event_rx, "the circle's verdict", |e| {
+                matches!(e, ServeEvent::Accepted { .. } | ServeEvent::Refused(_))
+            });
             drop(target_tx);
-            // The two refusals and leg 1's arrival, in whatever order they come.
-            let (mut refused, mut arrived) = (Vec::new(), None);
-            while refused.len() < 2 || arrived.is_none() {
-                match wait_for(&event_rx, "two refusals and leg 1's arrival", |_| true) {
-                    e @ ServeEvent::Refused(_) => refused.push(e),
-                    e @ ServeEvent::Arrived { leg: 1, .. } => arrived = Some(e),
-                    _ => {}
-                }
-            }
-            (accepted, refused, arrived)
+            let arrived = wait_for(&event_rx, "leg 1's arrival", |e| matches!(e, ServeEvent::Arrived { leg: 1, .. }));
+            (accepted, refused, Some(arrived))
         });
         let mut events = |e: ServeEvent| {
             let _ = event_tx.send(e);
         };
-        let ex = serve_multiprocess(
-            &mut setup,
-            &dir,
-            RobotBin::Exe(wavechain_exe()),
-            false,
-            &target_rx,
-            &opts,
-            &mut events,
-        )
-        .unwrap_or_else(|e| panic!("serve: {e:#}"));
+        let ex =
+            serve_multiprocess(&mut setup, &dir, RobotBin::Exe(wavechain_exe()), false, &target_rx, &opts, &mut events)
+                .unwrap_or_else(|e| panic!("serve: {e:#}"));
         let (accepted, refused, arrived) = feeder.join().unwrap_or_else(|_| panic!("the feeder panicked"));
         assert!(ex.result.is_ok(), "the served run failed: {:?}", ex.result);
         let ServeEvent::Accepted { leg: 1, handover_step, arrive_step } = accepted else {
@@ -119,6 +115,8 @@ fn a_served_line_chain_re_forms_into_a_circle_sent_while_it_runs() {
         // The line held its formation until the hand-over (the refused targets did not touch it).
         let line_window = legs[0]["window_max"].as_f64().unwrap_or(f64::NAN);
         assert!(line_window < 1e-3, "window error against the line {line_window}");
+        assert!(line_window > 0.0, "the line's window was not measured: {summary}");
+        assert!(handover_step > setup.legs[0].handover_step + 20, "the circle took over at step {handover_step}");
         assert_eq!(summary["recording"]["ended"], "drained", "{summary}");
         // scenario.json has the leg, its points next to it.
         let sc: serde_json::Value = serde_json::from_str(
@@ -142,7 +140,8 @@ fn a_served_line_chain_re_forms_into_a_circle_sent_while_it_runs() {
         let sim = simulate(&sim_setup, &mut |_| {});
         let run = npy_positions(&dir.join("trajectory.npy"));
         let sim_bits: Vec<u64> = sim.recording.positions.iter().flatten().map(|x| x.to_bits()).collect();
-        assert!(run.len() > 3 * 50 * 10 && run.len() <= sim_bits.len(), "{} run values", run.len());
+        assert!(run.len() > 3 * 50 * usize::try_from(arrive_step).unwrap_or(0), "{} run values", run.len());
+        assert!(run.len() <= sim_bits.len(), "{} run values, {} simulated", run.len(), sim_bits.len());
         eprintln!(
             "served: hand-over at step {handover_step}, arrival at {arrive_step}; window errors line {line_window:e}, \
              circle {window:e}; {} frames compared with the simulator",

@@ -12,7 +12,10 @@ pub mod message;
 
 use std::mem::{align_of, offset_of, size_of};
 
-use layout::{AtomicKinematics, AtomicLegParams, AtomicMetrics, AtomicVec3, FaultRecord, Header, Kinematics, LegParams, Slot, MAX_LEGS};
+use layout::{
+    AtomicKinematics, AtomicLegParams, AtomicMetrics, AtomicVec3, FaultRecord, Header, Kinematics, LegParams, Slot,
+    MAX_LEGS,
+};
 use message::AgentState;
 
 use crate::metrics::{AgentMetrics, ErrorAcc, Windows};

@@ -159,7 +159,12 @@ impl Swarm {
 
     /// A target: checked, then the next leg (hand-over at the budget on the board), or
     /// refused with nothing changed.
-    fn take_target(&mut self, setup: &mut Setup, points: Vec<[f64; 3]>, pace: &Pace) -> Result<ServeEvent, RuntimeError> {
+    fn take_target(
+        &mut self,
+        setup: &mut Setup,
+        points: Vec<[f64; 3]>,
+        pace: &Pace,
+    ) -> Result<ServeEvent, RuntimeError> {
         let k = self.board.budget();
         let (pos, vel) = self.positions_velocities();
         let spec = match validate_target(setup, points, k, &pos, &vel) {
@@ -169,9 +174,8 @@ impl Swarm {
         let arrive_step = first_step_at(spec.t_arrive_secs, setup.dt_secs);
         let leg = setup.legs.len();
         let added = setup.push_leg(spec, k);
-        let params: Vec<LegParams> = (0..self.n)
-            .map(|j| LegParams { forcing: added.forcing[j], target: added.targets[j] })
-            .collect();
+        let params: Vec<LegParams> =
+            (0..self.n).map(|j| LegParams { forcing: added.forcing[j], target: added.targets[j] }).collect();
         if !self.board.push_leg(k, &params) {
             return Err(RuntimeError::Replan { leg, step: k, reason: "the board's leg table refused the leg".into() });
         }
@@ -182,7 +186,9 @@ impl Swarm {
         let (pos, vel) = self.positions_velocities();
         let replay = handover_replay(setup, leg, &pos, &vel)?;
         self.write_replay_from(k + 1, &replay);
-        tracing::info!("served leg {leg}: re-planned from the chain's state at step {k}, arrival at step {arrive_step}");
+        tracing::info!(
+            "served leg {leg}: re-planned from the chain's state at step {k}, arrival at step {arrive_step}"
+        );
         Ok(ServeEvent::Accepted { leg, handover_step: k, arrive_step })
     }
 
