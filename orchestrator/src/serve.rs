@@ -113,6 +113,52 @@ pub fn check_points(points: &[[f64; 3]], dims: usize) -> Result<(), TargetError>
 mod tests {
     use super::*;
 
+    fn line(duration_secs: &str) -> Setup {
+        let source = wavechain_config::Source {
+            preset: Some("line".into()),
+            file: None,
+            overrides: vec![("agents".into(), "12".into()), ("duration_secs".into(), duration_secs.into())],
+        };
+        let scenario = wavechain_config::load(&source).unwrap_or_else(|e| panic!("{e}"));
+        Setup::new(scenario).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    fn at_rest(setup: &Setup) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+        (setup.targets.clone(), vec![[0.0; 3]; setup.n_agents])
+    }
+
+    #[test]
+    fn a_target_is_refused_past_the_horizon_and_accepted_within_it() {
+        let setup = line("3");
+        let (pos, vel) = at_rest(&setup);
+        let pts = vec![[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]];
+        // T = 2 s after the hand-over: from step 0 it ends by 3 s, from 1.5 s it does not.
+        let spec = validate_target(&setup, pts.clone(), 0, &pos, &vel).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(spec.t_start_secs, Some(0.0));
+        assert!(matches!(spec.target, TargetSpec::Points { ref points, closed: false, .. } if *points == pts));
+        let late = first_step_at(1.5, setup.dt_secs);
+        assert!(matches!(
+            validate_target(&setup, pts, late, &pos, &vel),
+            Err(TargetError::PastHorizon { steps, .. }) if steps == setup.steps
+        ));
+    }
+
+    #[test]
+    fn a_served_leg_is_what_the_scenario_entry_makes_again() {
+        let mut setup = line("8");
+        let (pos, vel) = at_rest(&setup);
+        let pts = vec![[0.0, 1.0, 0.0], [0.5, 0.2, 0.0], [1.0, 0.0, 0.0]];
+        let k = first_step_at(2.5, setup.dt_secs);
+        let spec = validate_target(&setup, pts, k, &pos, &vel).unwrap_or_else(|e| panic!("{e}"));
+        let served = setup.push_leg(spec, k).clone();
+        let again = Setup::new(setup.scenario.clone()).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(again.legs.len(), 2);
+        let leg = &again.legs[1];
+        assert_eq!((leg.handover_step, leg.t_arrive_secs), (served.handover_step, served.t_arrive_secs));
+        assert_eq!((&leg.targets, &leg.forcing), (&served.targets, &served.forcing));
+        assert_eq!(again.steps, setup.steps, "the horizon does not move with the legs");
+    }
+
     #[test]
     fn points_are_refused_for_count_finiteness_and_dimensions() {
         assert_eq!(check_points(&[[0.0; 3]], 2), Err(TargetError::TooFewPoints(1)));
