@@ -77,12 +77,18 @@ fn a_served_line_chain_re_forms_into_a_circle_sent_while_it_runs() {
                 (0..2).map(|_| wait_for(&event_rx, "a refusal", |e| matches!(e, ServeEvent::Refused(_)))).collect();
             // Not a timed check: only so that the line is held for a while first.
             std::thread::sleep(Duration::from_millis(300));
+            let sent = std::time::Instant::now();
             target_tx.send(circle()).unwrap_or_else(|e| panic!("{e}"));
             let accepted = wait_for(&event_rx, "the circle's verdict", |e| {
                 matches!(e, ServeEvent::Accepted { .. } | ServeEvent::Refused(_))
             });
             drop(target_tx);
             let arrived = wait_for(&event_rx, "leg 1's arrival", |e| matches!(e, ServeEvent::Arrived { leg: 1, .. }));
+            // A figure, not a check: wall clock from sending the circle to its arrival step.
+            eprintln!(
+                "served: circle sent -> arrival step completed in {:.3} s of wall clock",
+                sent.elapsed().as_secs_f64()
+            );
             (accepted, refused, Some(arrived))
         });
         let mut events = |e: ServeEvent| {
