@@ -243,6 +243,10 @@ fn finish(
     };
     summary.recording = Some(RecordSummary::of(&recording, ended));
     if matches!(end, End::Served { .. }) {
+        // The robots' error windows are the launch's (after leg 0's arrival, against the
+        // leg in charge); each leg's error against its own target is in `legs`.
+        let [lo, hi] = setup.windows.bounds[0];
+        (summary.error.window_start_secs, summary.error.window_end_secs) = (setup.t_of(lo), setup.t_of(hi));
         summary.legs = crate::sim::LegWindows::of_recording(setup, &recording);
         write_leg_points(dir, setup)?;
     }

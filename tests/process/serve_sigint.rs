@@ -68,6 +68,7 @@ fn sigint_ends_a_served_run_with_its_outputs_kept_and_nothing_left() {
         )
         .unwrap_or_else(|e| panic!("summary.json: {e}"));
         assert_eq!(summary["recording"]["ended"], "interrupted", "{summary}");
+        assert_eq!(summary["error"]["window_start_secs"].as_f64(), Some(setup.t_of(setup.windows.bounds[0][0])));
         assert_eq!(summary["legs"].as_array().map(Vec::len), Some(2), "{summary}");
         for f in ["trajectory.csv", "trajectory.npy", "plan.csv", "scenario.json", "leg_1.csv", "trajectory.mcap"] {
             assert!(dir.join(f).is_file(), "{f} missing after SIGINT");
