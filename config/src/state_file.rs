@@ -28,17 +28,42 @@ struct Envelope {
 
 /// Write `state` to `path`.
 pub fn write(path: &Path, state: &ChainState) -> std::io::Result<()> {
-    let env = Envelope { magic: MAGIC, state: state.clone() };
-    let bytes = bincode::serde::encode_to_vec(&env, bincode::config::standard())
-        .map_err(|e| std::io::Error::other(format!("encoding chain state: {e}")))?;
-    std::fs::write(path, bytes)
+    std::fs::write(path, encode(state).map_err(std::io::Error::other)?)
 }
+
+/// A state file's bytes.
+pub fn encode(state: &ChainState) -> Result<Vec<u8>, String> {
+    let env = Envelope { magic: MAGIC, state: state.clone() };
+    bincode::serde::encode_to_vec(&env, bincode::config::standard()).map_err(|e| format!("encoding chain state: {e}"))
+}
+
+/// The largest state file: the magic, step and time, and two f64 triples (48 bytes) per
+/// robot of the largest chain ([`crate::AGENTS_RANGE`]), with room to spare. A longer
+/// file is refused before it is read, and no length inside a file can make the decoder
+/// claim more.
+pub const MAX_STATE_FILE_BYTES: usize = 64 + 2 * 48 * crate::AGENTS_RANGE.1 + 4096;
 
 /// Read a chain state; the error says what is wrong with the file.
 pub fn read(path: &Path) -> Result<ChainState, String> {
+    let len = std::fs::metadata(path).map_err(|e| format!("cannot read state file: {e}"))?.len();
+    if len > MAX_STATE_FILE_BYTES as u64 {
+        return Err(format!("the state file is {len} bytes, more than the limit of {MAX_STATE_FILE_BYTES}"));
+    }
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read state file: {e}"))?;
-    let (env, _): (Envelope, usize) = bincode::serde::decode_from_slice(&bytes, bincode::config::standard())
-        .map_err(|e| format!("not a wavechain state file ({e})"))?;
+    decode(&bytes)
+}
+
+/// A chain state from a state file's bytes; the error says what is wrong with them.
+pub fn decode(bytes: &[u8]) -> Result<ChainState, String> {
+    if bytes.len() > MAX_STATE_FILE_BYTES {
+        return Err(format!("the state file is {} bytes, more than the limit of {MAX_STATE_FILE_BYTES}", bytes.len()));
+    }
+    let config = bincode::config::standard().with_limit::<MAX_STATE_FILE_BYTES>();
+    let (env, used): (Envelope, usize) =
+        bincode::serde::decode_from_slice(bytes, config).map_err(|e| format!("not a wavechain state file ({e})"))?;
+    if used != bytes.len() {
+        return Err(format!("not a wavechain state file ({} bytes after the state)", bytes.len() - used));
+    }
     if env.magic != MAGIC {
         return Err("not a wavechain state file (bad magic)".into());
     }

@@ -194,7 +194,9 @@ pub fn assign(setup: &Setup, req: &HostsRequest, run: &str) -> Result<Assigned, 
         }
     }
     let fingerprint = plan_fingerprint(setup);
-    let scenario = serde_json::to_value(&setup.scenario).map_err(|e| HostError::zenoh("scenario to JSON", e))?;
+    // Every file the scenario names goes as its values: no host opens a path.
+    let (wire, files) = super::files::detach(&setup.scenario);
+    let scenario = serde_json::to_value(&wire).map_err(|e| HostError::zenoh("scenario to JSON", e))?;
     // A host starts its slice's robots when assigned: give it the scenario's start-up
     // deadline, and stop the hosts already assigned if a later one fails.
     let startup = Duration::from_secs_f64(setup.scenario.runtime.startup_deadline_secs) + CONTROL_TIMEOUT;
@@ -208,6 +210,7 @@ pub fn assign(setup: &Setup, req: &HostsRequest, run: &str) -> Result<Assigned, 
             run: run.to_string(),
             build: build_fingerprint(),
             scenario: scenario.clone(),
+            files: files.clone(),
             plan_fingerprint: fingerprint.clone(),
             slice: h.slice,
             left_host: i.checked_sub(1).map(|l| hosts[l].hello.name.clone()),

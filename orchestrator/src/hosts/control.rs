@@ -8,7 +8,10 @@ use zenoh::handlers::FifoChannelHandler;
 use zenoh::query::{ConsolidationMode, Query, QueryTarget, Queryable};
 use zenoh::{Session, Wait};
 
-use super::protocol::{build_fingerprint, decode, encode, ErrorKind, HostHello, Reply, Request, PROTOCOL_VERSION};
+use super::protocol::{
+    build_fingerprint, check_size, decode, encode, encode_bounded, ErrorKind, HostHello, Reply, Request,
+    PROTOCOL_VERSION,
+};
 use super::{keys, HostError};
 
 /// The host side: requests as they come.
@@ -30,8 +33,13 @@ pub struct Incoming {
 }
 
 impl Incoming {
+    /// Answers; a reply over [`super::protocol::MAX_REPLY_BYTES`] (which no legitimate
+    /// reply is) goes out as an error naming the limit instead, which the other side can read.
     pub fn respond(self, reply: &Reply) -> Result<(), HostError> {
-        self.query.reply(self.key.clone(), encode(reply)).wait().map_err(|e| HostError::zenoh("sending a reply", e))
+        let bytes = encode_bounded(reply, "orchestrator").unwrap_or_else(|e| {
+            encode(&Reply::Error { kind: ErrorKind::Failed, message: format!("the reply was not sent: {e}") })
+        });
+        self.query.reply(self.key.clone(), bytes).wait().map_err(|e| HostError::zenoh("sending a reply", e))
     }
 }
 
@@ -51,8 +59,11 @@ impl Server {
     /// The next request, waiting at most `timeout`.
     pub fn next(&self, timeout: Duration) -> Option<Incoming> {
         let query = self.queryable.recv_timeout(timeout).ok().flatten()?;
+        // The length is checked before the payload is copied or parsed.
         let request = match query.payload() {
-            Some(p) => decode::<Request>(&p.to_bytes(), "orchestrator").map_err(|e| e.to_string()),
+            Some(p) => check_size::<Request>(p.len(), "orchestrator")
+                .and_then(|()| decode::<Request>(&p.to_bytes(), "orchestrator"))
+                .map_err(|e| e.to_string()),
             None => Err("a request without payload".to_string()),
         };
         Some(Incoming { query, key: self.key.clone(), request })
@@ -81,12 +92,12 @@ pub struct Client {
 fn replies(
     session: &Session,
     key: &str,
-    request: &Request,
+    payload: Vec<u8>,
     timeout: Duration,
 ) -> Result<FifoChannelHandler<zenoh::query::Reply>, HostError> {
     session
         .get(key.to_string())
-        .payload(encode(request))
+        .payload(payload)
         .target(QueryTarget::All)
         .consolidation(ConsolidationMode::None)
         .timeout(timeout)
@@ -96,7 +107,10 @@ fn replies(
 
 fn reply_of(reply: zenoh::query::Reply, host: &str) -> Result<Reply, HostError> {
     match reply.into_result() {
-        Ok(sample) => decode(&sample.payload().to_bytes(), host),
+        Ok(sample) => {
+            check_size::<Reply>(sample.payload().len(), host)?;
+            decode(&sample.payload().to_bytes(), host)
+        }
         Err(e) => Err(HostError::Refused {
             host: host.to_string(),
             reason: e.payload().try_to_string().map(|s| s.into_owned()).unwrap_or_else(|_| "error reply".into()),
@@ -116,13 +130,17 @@ impl Client {
 
     /// Sends `request`, waits at most `timeout` for the answer. A host's `Error` reply is
     /// returned as `HostError::Refused`.
+    /// A request over [`super::protocol::MAX_REQUEST_BYTES`] is refused here, unsent.
     pub fn call(&self, request: &Request, timeout: Duration) -> Result<Reply, HostError> {
-        let rx = replies(&self.session, &self.key, request, timeout)?;
-        let no_reply = || HostError::NoReply {
-            host: self.host.clone(),
-            request: request.name().into(),
-            secs: timeout.as_secs_f64(),
-        };
+        self.call_bytes(encode_bounded(request, &self.host)?, request.name(), timeout)
+    }
+
+    /// Sends `payload` as it is, unchecked, as a request named `name` (for errors): what
+    /// [`Client::call`] sends once encoded, and what a test of a host's decoders sends.
+    pub fn call_bytes(&self, payload: Vec<u8>, name: &str, timeout: Duration) -> Result<Reply, HostError> {
+        let rx = replies(&self.session, &self.key, payload, timeout)?;
+        let no_reply =
+            || HostError::NoReply { host: self.host.clone(), request: name.into(), secs: timeout.as_secs_f64() };
         let reply = rx.recv_deadline(Instant::now() + timeout).ok().flatten().ok_or_else(no_reply)?;
         // A query nobody answered in time ends with zenoh's own error reply ("Timeout"),
         // e.g. when the host's queryable is still known but its network is gone: no answer
@@ -157,7 +175,7 @@ pub fn discover(
     let mut by_host: std::collections::BTreeMap<String, Result<HostHello, HostError>> = Default::default();
     loop {
         let left = deadline.saturating_duration_since(Instant::now());
-        let rx = replies(session, &keys::any_host_ctl(), &request, left.max(AGAIN_AFTER))?;
+        let rx = replies(session, &keys::any_host_ctl(), encode(&request), left.max(AGAIN_AFTER))?;
         while by_host.len() < want {
             let Ok(Some(reply)) = rx.recv_deadline(deadline) else { break };
             let host = reply

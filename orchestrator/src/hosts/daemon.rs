@@ -15,8 +15,9 @@ use super::protocol::{
 };
 use super::session::SessionSpec;
 use super::slice::SliceRun;
-use super::{alive, keys, HostError};
+use super::{alive, files, keys, HostError};
 use crate::setup::Setup;
+use wavechain_config::Scenario;
 
 /// How to start a host daemon.
 #[derive(Debug, Clone, Default)]
@@ -90,6 +91,43 @@ struct Hosted {
     error: Option<String>,
 }
 
+/// The checks of an assignment that need no plan, in the order a user would fix them:
+/// the build, the run's name, the slice against `--max-robots` (before the scenario is
+/// parsed: parsing costs in proportion to N), the scenario (it names no path: its files'
+/// values come with it), its validity, the slice against the chain. What a host of build
+/// `build` named `host` answers an assignment it refuses; the scenario it would plan.
+#[allow(clippy::result_large_err)]
+pub fn admissible(a: &Assignment, build: &str, host: &str, max_robots: usize) -> Result<Scenario, Reply> {
+    if a.build != build {
+        return Err(error(ErrorKind::OtherBuild, format!("this host is `{build}`, the orchestrator `{}`", a.build)));
+    }
+    keys::check_name(&a.run).map_err(|e| error(ErrorKind::BadRequest, e.to_string()))?;
+    if a.slice.len() > max_robots {
+        return Err(error(
+            ErrorKind::BadSlice,
+            format!(
+                "{} asks host {host} for {} robots; it runs at most {max_robots} (--max-robots)",
+                a.slice,
+                a.slice.len(),
+            ),
+        ));
+    }
+    let mut scenario: Scenario = serde_json::from_value(a.scenario.clone())
+        .map_err(|e| error(ErrorKind::BadScenario, format!("the scenario does not parse here: {e}")))?;
+    files::attach(&mut scenario, a.files.clone())
+        .map_err(|e| error(ErrorKind::BadScenario, format!("host {host} refuses the scenario: {e}")))?;
+    let problems = scenario.validate();
+    if !problems.is_empty() {
+        let list: Vec<String> = problems.iter().map(|p| format!("{p:?}")).collect();
+        return Err(error(ErrorKind::BadScenario, format!("the scenario is invalid here: {}", list.join("; "))));
+    }
+    let n = scenario.agents;
+    if a.slice.is_empty() || a.slice.last >= n {
+        return Err(error(ErrorKind::BadSlice, format!("{} does not fit a chain of {n} robots", a.slice)));
+    }
+    Ok(scenario)
+}
+
 /// The daemon's state between requests.
 pub struct Daemon {
     session: Session,
@@ -147,45 +185,15 @@ impl Daemon {
         }
     }
 
-    /// Every check of an assignment, in the order a user would fix them.
+    /// Every check of an assignment, in the order a user would fix them, then the plan.
     // The error is the reply itself, serialised straight back once per request: boxing it
     // would buy nothing.
     #[allow(clippy::result_large_err)]
     fn accept(&self, a: &Assignment) -> Result<(String, Setup), Reply> {
-        if a.build != self.build {
-            return Err(error(
-                ErrorKind::OtherBuild,
-                format!("this host is `{}`, the orchestrator `{}`", self.build, a.build),
-            ));
-        }
         if let Some(r) = &self.run {
             return Err(error(ErrorKind::Busy, format!("host {} is running {}", self.name, r.assignment.run)));
         }
-        keys::check_name(&a.run).map_err(|e| error(ErrorKind::BadRequest, e.to_string()))?;
-        // Before the scenario is parsed or planned: both cost in proportion to N.
-        if a.slice.len() > self.max_robots {
-            return Err(error(
-                ErrorKind::BadSlice,
-                format!(
-                    "{} asks host {} for {} robots; it runs at most {} (--max-robots)",
-                    a.slice,
-                    self.name,
-                    a.slice.len(),
-                    self.max_robots
-                ),
-            ));
-        }
-        let scenario: wavechain_config::Scenario = serde_json::from_value(a.scenario.clone())
-            .map_err(|e| error(ErrorKind::BadScenario, format!("the scenario does not parse here: {e}")))?;
-        let problems = scenario.validate();
-        if !problems.is_empty() {
-            let list: Vec<String> = problems.iter().map(|p| format!("{p:?}")).collect();
-            return Err(error(ErrorKind::BadScenario, format!("the scenario is invalid here: {}", list.join("; "))));
-        }
-        let n = scenario.agents;
-        if a.slice.is_empty() || a.slice.last >= n {
-            return Err(error(ErrorKind::BadSlice, format!("{} does not fit a chain of {n} robots", a.slice)));
-        }
+        let scenario = admissible(a, &self.build, &self.name, self.max_robots)?;
         let setup = Setup::new(scenario).map_err(|e| error(ErrorKind::BadScenario, format!("planning here: {e}")))?;
         let mine = plan_fingerprint(&setup);
         if mine != a.plan_fingerprint {
@@ -205,7 +213,7 @@ impl Daemon {
     fn handle(&mut self, request: Result<Request, String>) -> Reply {
         let request = match request {
             Ok(r) => r,
-            Err(e) => return error(ErrorKind::BadRequest, e),
+            Err(e) => return error(ErrorKind::BadRequest, format!("host {}: the request is refused: {e}", self.name)),
         };
         let unknown = |run: &str| error(ErrorKind::UnknownRun, format!("no run {run} here"));
         let failed = |m: String| error(ErrorKind::Failed, m);

@@ -123,12 +123,20 @@ impl LinkMsg {
         let u32_at = |o: usize| u32::from_le_bytes(b[o..o + 4].try_into().unwrap_or([0; 4]));
         let u64_at = |o: usize| u64::from_le_bytes(b[o..o + 8].try_into().unwrap_or([0; 8]));
         let agent = u32_at(4) as usize;
+        // A word a notice does not use must be zero: a notice decodes to what encodes
+        // to the same bytes, nothing else.
+        let spare = |from: usize| -> Result<(), String> {
+            match b[from..].iter().all(|x| *x == 0) {
+                true => Ok(()),
+                false => Err(format!("notice of kind {} with nonzero spare bytes {from}..{NOTICE_BYTES}", u32_at(0))),
+            }
+        };
         match u32_at(0) {
             LOST => {
                 Ok(LinkMsg::Lost { agent, after: u64_at(8), bridge_to: u64_at(16).checked_sub(1).map(|p| p as usize) })
             }
-            BRIDGED => Ok(LinkMsg::Bridged { agent, at: u64_at(8) }),
-            ALIVE => Ok(LinkMsg::Alive { agent }),
+            BRIDGED => spare(16).map(|()| LinkMsg::Bridged { agent, at: u64_at(8) }),
+            ALIVE => spare(8).map(|()| LinkMsg::Alive { agent }),
             k => Err(format!("notice of unknown kind {k}")),
         }
     }
@@ -358,6 +366,9 @@ mod tests {
         let mut b = LinkMsg::Bridged { agent: 1, at: 3 }.encode();
         b[0] = 9;
         assert!(LinkMsg::decode(&b).is_err());
+        let mut b = LinkMsg::Alive { agent: 1 }.encode();
+        b[20] = 1;
+        assert!(LinkMsg::decode(&b).is_err_and(|e| e.contains("spare")));
         assert!(LinkMsg::decode(&[0u8; 23]).is_err());
     }
 }

@@ -9,8 +9,10 @@
 //! - [`session`]: the one zenoh session of a process (peer mode, explicit endpoints, no
 //!   scouting unless a `--zenoh-config` file says otherwise).
 //! - [`keys`]: every key expression, each naming the run and the host or link.
-//! - [`protocol`]: the orchestrator <-> host-daemon messages (serde_json) and the build
-//!   and plan fingerprints both sides compare.
+//! - [`protocol`]: the orchestrator <-> host-daemon messages (serde_json), their size
+//!   limits, and the build and plan fingerprints both sides compare.
+//! - [`files`]: the files a scenario names, sent as values (a host never opens a path it
+//!   was sent).
 //! - [`control`]: request/reply over a zenoh queryable (host side) and `get` (orchestrator
 //!   side), every call bounded by a deadline.
 //! - [`alive`]: liveliness tokens and watches: a lost host (or orchestrator) is seen as
@@ -36,6 +38,7 @@ pub mod alive;
 pub mod assign;
 pub mod control;
 pub mod daemon;
+pub mod files;
 pub mod keys;
 pub mod latency;
 mod legs;
@@ -64,6 +67,8 @@ pub enum HostError {
     NoReply { host: String, request: String, secs: f64 },
     #[error("host {host}: {reason}")]
     Refused { host: String, reason: String },
+    #[error("host {host}: a {kind} of {bytes} bytes, more than the limit of {limit} bytes")]
+    TooLarge { host: String, kind: &'static str, bytes: usize, limit: usize },
     #[error("host {host}: malformed message: {reason}")]
     Malformed { host: String, reason: String },
     #[error("{0}")]

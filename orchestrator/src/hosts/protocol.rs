@@ -24,8 +24,10 @@ use crate::setup::Setup;
 /// `Handover` (re-formations across hosts). 6: loss and bridge notices on a cut's link,
 /// `Lost`, `Collect` from a frame (collected during the run), a slice's recording
 /// carries its fault information. 7: [`WireAcc`] carries the squared errors' max
-/// (`max_sq`, as `ErrorAcc` does). 8: the `Alive` notice on a cut's link.
-pub const PROTOCOL_VERSION: u32 = 8;
+/// (`max_sq`, as `ErrorAcc` does). 8: the `Alive` notice on a cut's link. 9: an
+/// assignment's scenario names no path, its files' values travel in [`Assignment::files`];
+/// requests and replies have a size limit, a recording comes in pages.
+pub const PROTOCOL_VERSION: u32 = 9;
 
 /// This build as a host sees it: the crate version, the robots' wire/board layout
 /// (`wavechain_agent::protocol::LAYOUT_VERSION`) and the host protocol version. Hosts that
@@ -276,8 +278,12 @@ pub struct Assignment {
     pub run: String,
     /// The orchestrator's [`build_fingerprint`].
     pub build: String,
-    /// The resolved scenario (as `scenario.json`); the host plans from it.
+    /// The resolved scenario (as `scenario.json`, every path blanked); the host plans
+    /// from it and [`Assignment::files`].
     pub scenario: serde_json::Value,
+    /// The values of every file the scenario names, read by the orchestrator: a host
+    /// never opens a path it was sent.
+    pub files: super::files::Files,
     /// The orchestrator's [`plan_fingerprint`]: the host refuses to run a different plan.
     pub plan_fingerprint: String,
     /// This host's slice.
@@ -469,14 +475,78 @@ impl From<&WireMetrics> for AgentMetrics {
     }
 }
 
+/// The longest f64 serde_json writes (`-2.2250738585072014e-308`): the worst case the
+/// limits below are sized from.
+pub const MAX_F64_CHARS: usize = 24;
+
+/// The most bytes a request may have. The largest legitimate one is an assignment of the
+/// largest chain ([`wavechain_config::AGENTS_RANGE`]: 100 000 robots) that starts from a
+/// state file (each robot's position and velocity, at most 2 x 77 bytes in JSON: 15.4 MB)
+/// or a hand-over of it (the same), plus the points of its curves; the test
+/// `the_largest_legitimate_messages_fit_their_limits` measures one. Points beyond what
+/// fits are refused by the orchestrator before anything is sent, naming this limit.
+pub const MAX_REQUEST_BYTES: usize = 64 << 20;
+
+/// The most bytes a reply may have. The largest legitimate one is a recording page of a
+/// slice of the largest chain: per robot its final state and accounting and fault
+/// counters (under 1 kB in JSON), plus at most [`RECORDING_PAGE_SAMPLES`] recorded
+/// positions (77 bytes each); measured by the same test.
+pub const MAX_REPLY_BYTES: usize = 128 << 20;
+
+/// Recorded positions (frames x robots) one `Collect` reply carries at most: a host
+/// answers with at most [`recording_page_frames`] frames, the orchestrator asks again
+/// from the next frame until a page comes back short.
+pub const RECORDING_PAGE_SAMPLES: usize = 400_000;
+
+/// Frames of a slice of `robots` robots in one recording page (at least one).
+pub fn recording_page_frames(robots: usize) -> usize {
+    (RECORDING_PAGE_SAMPLES / robots.max(1)).max(1)
+}
+
+/// A message kind with its own size limit.
+pub trait Bounded {
+    /// The kind, as the limit's error names it.
+    const KIND: &'static str;
+    /// [`MAX_REQUEST_BYTES`] or [`MAX_REPLY_BYTES`].
+    const MAX_BYTES: usize;
+}
+
+impl Bounded for Request {
+    const KIND: &'static str = "request";
+    const MAX_BYTES: usize = MAX_REQUEST_BYTES;
+}
+
+impl Bounded for Reply {
+    const KIND: &'static str = "reply";
+    const MAX_BYTES: usize = MAX_REPLY_BYTES;
+}
+
 /// A message as bytes on the wire.
 pub fn encode<T: Serialize>(message: &T) -> Vec<u8> {
     // Serializing these plain types to a Vec cannot fail (no maps with non-string keys).
     serde_json::to_vec(message).unwrap_or_else(|e| format!("{{\"unserializable\":\"{e}\"}}").into_bytes())
 }
 
-/// A message from the wire; `from` names the sender for the error.
-pub fn decode<T: DeserializeOwned>(bytes: &[u8], from: &str) -> Result<T, HostError> {
+/// A message's bytes, refused (naming the limit) if they are more than its kind may be:
+/// the sending side's check, so that a message a peer would refuse is never sent.
+pub fn encode_bounded<T: Serialize + Bounded>(message: &T, to: &str) -> Result<Vec<u8>, HostError> {
+    let bytes = encode(message);
+    check_size::<T>(bytes.len(), to)?;
+    Ok(bytes)
+}
+
+/// Whether `len` bytes may be a message of kind `T`; `peer` names the other side.
+pub fn check_size<T: Bounded>(len: usize, peer: &str) -> Result<(), HostError> {
+    if len > T::MAX_BYTES {
+        return Err(HostError::TooLarge { host: peer.to_string(), kind: T::KIND, bytes: len, limit: T::MAX_BYTES });
+    }
+    Ok(())
+}
+
+/// A message from the wire; `from` names the sender for the error. Its length is
+/// checked before a byte is parsed.
+pub fn decode<T: DeserializeOwned + Bounded>(bytes: &[u8], from: &str) -> Result<T, HostError> {
+    check_size::<T>(bytes.len(), from)?;
     serde_json::from_slice(bytes).map_err(|e| HostError::Malformed { host: from.to_string(), reason: e.to_string() })
 }
 
@@ -554,6 +624,93 @@ mod tests {
         assert!(e.contains("h1"), "{e}");
     }
 
+    /// The longest f64 in JSON, as [`MAX_F64_CHARS`] says.
+    const WORST: f64 = -2.2250738585072014e-308;
+
+    /// The largest legitimate recording page: a slice of the largest chain, every robot
+    /// lost and detected, every counter at its widest, a full page of frames.
+    fn largest_recording() -> SliceRecording {
+        use crate::faults::{Detection, FaultInfo, RobotCounters};
+        let n = wavechain_config::AGENTS_RANGE.1;
+        let frames = recording_page_frames(n);
+        let acc = WireAcc { max_sq: WORST, sum_sq: WORST, count: u64::MAX };
+        SliceRecording {
+            run: "r".repeat(128),
+            slice: Slice { first: 0, last: n - 1 },
+            steps: vec![u64::MAX; frames],
+            positions: vec![[WORST; 3]; frames * n],
+            final_position: vec![[WORST; 3]; n],
+            final_velocity: vec![[WORST; 3]; n],
+            metrics: vec![
+                WireMetrics { at_arrival: WORST, windows: [acc; 3], accel_max: WORST, last_step: u64::MAX };
+                n
+            ],
+            wall_secs: WORST,
+            startup_secs: WORST,
+            links: vec![
+                LinkLatency {
+                    from: usize::MAX,
+                    to: usize::MAX,
+                    samples: u64::MAX,
+                    median_us: WORST,
+                    p99_us: WORST,
+                    max_us: WORST,
+                    mean_us: WORST
+                };
+                2
+            ],
+            faults: FaultInfo {
+                lost: (0..n).map(|j| j + usize::MAX / 2).collect(),
+                chaos: vec![],
+                detections: (0..n)
+                    .map(|j| Detection {
+                        agent: j + usize::MAX / 2,
+                        pid: u32::MAX,
+                        how: "hung (no progress for 10000000.0 s)".into(),
+                        last_published_step: Some(u64::MAX),
+                        detected_at_secs: WORST,
+                        latency_secs: WORST,
+                    })
+                    .collect(),
+                counters: Default::default(),
+                per_robot: (0..n)
+                    .map(|j| RobotCounters {
+                        agent: j + usize::MAX / 2,
+                        dropped: u64::MAX,
+                        rejected: u64::MAX,
+                        stale: u64::MAX,
+                    })
+                    .collect(),
+            },
+        }
+    }
+
+    #[test]
+    fn the_largest_legitimate_messages_fit_their_limits() {
+        let n = wavechain_config::AGENTS_RANGE.1;
+        assert_eq!(format!("{WORST:?}").len(), MAX_F64_CHARS);
+        assert_eq!(String::from_utf8(encode(&WORST)).map(|s| s.len()), Ok(MAX_F64_CHARS));
+        let reply = encode(&Reply::Recording(Box::new(largest_recording())));
+        eprintln!("largest recording page: {} bytes, limit {MAX_REPLY_BYTES}", reply.len());
+        assert!(reply.len() <= MAX_REPLY_BYTES, "{} bytes", reply.len());
+        check_size::<Reply>(reply.len(), "h").expect("fits");
+        let handover = Request::Handover(Box::new(Handover {
+            run: "r".repeat(128),
+            leg: usize::MAX,
+            step: u64::MAX,
+            positions: vec![[WORST; 3]; n],
+            velocities: vec![[WORST; 3]; n],
+            replay_fingerprint: "f".repeat(16),
+        }));
+        let bytes = encode_bounded(&handover, "h").expect("a hand-over of the largest chain fits");
+        eprintln!("largest hand-over: {} bytes, limit {MAX_REQUEST_BYTES}", bytes.len());
+        // One byte over is refused, naming the kind and the limit.
+        let e = check_size::<Request>(MAX_REQUEST_BYTES + 1, "h1").expect_err("over").to_string();
+        assert!(e.contains("h1") && e.contains("request") && e.contains(&MAX_REQUEST_BYTES.to_string()), "{e}");
+        let e = decode::<Reply>(&vec![b' '; MAX_REPLY_BYTES + 1], "h2").expect_err("over").to_string();
+        assert!(e.contains(&MAX_REPLY_BYTES.to_string()), "{e}");
+    }
+
     #[test]
     fn a_handover_crosses_with_exact_floats_and_its_replay_fingerprint_sees_every_bit() {
         let h = Handover {
@@ -589,7 +746,7 @@ mod tests {
         let here = setup(&[("agents", "40"), ("method", "two-sided")]);
         let json = serde_json::to_value(&here.scenario).expect("to json");
         let wire = encode(&json);
-        let scenario: wavechain_config::Scenario = decode(&wire, "test").expect("from json");
+        let scenario: wavechain_config::Scenario = serde_json::from_slice(&wire).expect("from json");
         let there = Setup::new(scenario).expect("plan");
         assert_eq!(plan_fingerprint(&here), plan_fingerprint(&there));
         // Any change of the plan's inputs changes it.

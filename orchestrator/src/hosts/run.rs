@@ -82,7 +82,7 @@ pub fn run_to_end(setup: &Setup, assigned: &Assigned, progress: &mut dyn FnMut(u
     // recorded is kept).
     let mut result = result;
     for (h, k) in assigned.hosts.iter().zip(held.iter_mut()).filter(|(_, k)| k.lost.is_none()) {
-        if let Err(e) = collect(assigned, h, k, CONTROL_TIMEOUT * 6) {
+        if let Err(e) = collect(setup, assigned, h, k, CONTROL_TIMEOUT * 6) {
             if result.is_ok() {
                 result = Err(e);
             }
@@ -95,27 +95,57 @@ pub fn run_to_end(setup: &Setup, assigned: &Assigned, progress: &mut dyn FnMut(u
     }
 }
 
-/// Frames of host `h` the orchestrator does not hold yet.
-fn collect(assigned: &Assigned, h: &AssignedHost, k: &mut Held, timeout: Duration) -> Result<(), RunAcrossError> {
-    let request = Request::Collect { run: assigned.run.clone(), from_frame: k.frames as u64 };
-    match h.client.call(&request, timeout)? {
-        Reply::Recording(mut r) => {
-            let n = h.slice.len();
-            if r.slice != h.slice || r.positions.len() != r.steps.len() * n {
+/// Frames of host `h` the orchestrator does not hold yet, a page
+/// ([`super::protocol::recording_page_frames`]) per call until a page comes back short.
+fn collect(
+    setup: &Setup,
+    assigned: &Assigned,
+    h: &AssignedHost,
+    k: &mut Held,
+    timeout: Duration,
+) -> Result<(), RunAcrossError> {
+    let n = h.slice.len();
+    // `setup.recorded_steps().len()` without listing them: every stride, and the last step.
+    let (steps, stride) = (setup.steps, setup.record_stride.max(1));
+    let frames = usize::try_from(steps / stride + 1 + u64::from(!steps.is_multiple_of(stride))).unwrap_or(usize::MAX);
+    let page = super::protocol::recording_page_frames(n);
+    loop {
+        let request = Request::Collect { run: assigned.run.clone(), from_frame: k.frames as u64 };
+        match h.client.call(&request, timeout)? {
+            Reply::Recording(mut r) => {
+                if r.slice != h.slice
+                    || r.positions.len() != r.steps.len() * n
+                    || r.steps.len() > page
+                    || k.frames + r.steps.len() > frames
+                {
+                    return Err(HostError::Malformed {
+                        host: h.hello.name.clone(),
+                        reason: format!(
+                            "its recording of {} ({} frames from frame {}) does not fit its slice {} \
+                             (pages of {page} frames, {frames} in all)",
+                            r.slice,
+                            r.steps.len(),
+                            k.frames,
+                            h.slice
+                        ),
+                    }
+                    .into());
+                }
+                let full = r.steps.len() == page;
+                k.frames += r.steps.len();
+                k.positions.append(&mut r.positions);
+                k.last = Some(*r);
+                if !full {
+                    return Ok(());
+                }
+            }
+            other => {
                 return Err(HostError::Malformed {
                     host: h.hello.name.clone(),
-                    reason: format!("its recording of {} does not fit its slice {}", r.slice, h.slice),
+                    reason: format!("answer to collect: {other:?}"),
                 }
-                .into());
-            }
-            k.frames += r.steps.len();
-            k.positions.append(&mut r.positions);
-            k.last = Some(*r);
-            Ok(())
-        }
-        other => {
-            Err(HostError::Malformed { host: h.hello.name.clone(), reason: format!("answer to collect: {other:?}") }
                 .into())
+            }
         }
     }
 }
@@ -220,7 +250,7 @@ fn supervise(
         }
         if last_collect.elapsed() >= COLLECT_EVERY {
             for &i in &alive {
-                collect(assigned, &assigned.hosts[i], &mut held[i], CONTROL_TIMEOUT)?;
+                collect(setup, assigned, &assigned.hosts[i], &mut held[i], CONTROL_TIMEOUT)?;
             }
             last_collect = Instant::now();
         }

@@ -275,7 +275,9 @@ impl SliceRun {
         let records = self.swarm.local_records(&self.setup, from);
         let mut steps = Vec::new();
         let mut positions = Vec::new();
-        for (f, step) in self.setup.recorded_steps().into_iter().enumerate().skip(from) {
+        // One page at most: a reply stays within `MAX_REPLY_BYTES` whatever the slice.
+        let page = super::protocol::recording_page_frames(self.slice.len());
+        for (f, step) in self.setup.recorded_steps().into_iter().enumerate().skip(from).take(page) {
             if step >= done {
                 break;
             }
