@@ -155,10 +155,10 @@ fn run_is_simulate(tag: &str, cwd: &Path, hosts: &[Host], scenario: &[&str]) {
     }
 }
 
-/// An orchestrator-side session connected to the first host, once both hosts answer.
+/// An orchestrator-side session connected to every host, once each answers.
 fn control_session(hosts: &[Host]) -> zenoh::Session {
     let spec = SessionSpec {
-        connect: vec![ep(hosts[0].port)],
+        connect: hosts.iter().map(|h| ep(h.port)).collect(),
         connect_deadline: Some(Duration::from_secs(10)),
         ..Default::default()
     };
@@ -310,7 +310,7 @@ fn files_travel_as_values_and_a_host_refuses_a_path_by_name() {
     watchdog(600, "files as values", || {
         let dir = scratch("wire-files");
         let (orch, host_cwd) = (dir.join("orch"), dir.join("hostcwd"));
-        for d in [&orch, &host_cwd, &orch.join("first"), &host_cwd.join("first")] {
+        for d in [&orch, &host_cwd] {
             std::fs::create_dir_all(d).expect("dir");
         }
         // The orchestrator's files: a curve and where an earlier run of 12 robots ended.

@@ -22,7 +22,8 @@ use wavechain::hosts::protocol::{
     SliceRecording, SliceStates, WireAcc, WireMetrics,
 };
 use wavechain::hosts::protocol::{Assignment, Slice};
-use wavechain_agent::board::{Board, BoardInit, FeedbackInit, Header, Kinematics, Slot};
+use wavechain_agent::board::{Board, BoardInit, FeedbackInit, Header, Slot};
+use wavechain_agent::integrate::Kinematics;
 use wavechain_agent::message::{flags, AgentState, Reject};
 use wavechain_agent::metrics::Windows;
 use wavechain_config::{ChainState, InitialSpec, TargetSpec};
@@ -257,7 +258,7 @@ fn the_seed_assignment_is_admissible() {
 }
 
 proptest! {
-    #![proptest_config(config(384))]
+    #![proptest_config(config(1024))]
 
     /// A request: refused with the sender named, or a request that encodes back to
     /// itself; an assignment gets an answer from the host's checks, never a panic.
@@ -296,13 +297,13 @@ proptest! {
     #[test]
     fn link_messages(bytes in inputs(link_seeds(), 100, usize::MAX)) {
         match LinkMsg::decode(&bytes) {
-            Ok(m) => prop_assert_eq!(m.encode(), bytes),
+            Ok(m) => prop_assert_eq!(&m.encode(), &bytes),
             Err(e) => prop_assert!(!e.is_empty()),
         }
         match decode_state(&bytes) {
             Ok(s) => {
                 prop_assert_eq!(bytes.len(), STATE_BYTES);
-                prop_assert_eq!(encode_state(&s).to_vec(), bytes);
+                prop_assert_eq!(&encode_state(&s).to_vec(), &bytes);
             }
             Err(e) => prop_assert!(e.contains("bytes")),
         }
@@ -366,7 +367,7 @@ proptest! {
         match wavechain_config::decode_state(&bytes) {
             Ok(s) => {
                 let again = wavechain_config::encode_state(&s).map_err(fail)?;
-                prop_assert_eq!(again, bytes);
+                prop_assert_eq!(&again, &bytes);
             }
             Err(e) => prop_assert!(!e.is_empty()),
         }
