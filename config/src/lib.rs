@@ -46,7 +46,10 @@ pub use law::LawTable;
 pub use points::parse_points;
 pub use presets::{preset_names, preset_toml};
 pub use schema::{Field, FIELDS};
-pub use state_file::{decode as decode_state, encode as encode_state, read as read_state, write as write_state, ChainState, MAX_STATE_FILE_BYTES};
+pub use state_file::{
+    decode as decode_state, encode as encode_state, read as read_state, write as write_state, ChainState,
+    MAX_STATE_FILE_BYTES,
+};
 pub use types::{
     ClosedCurve, HostsSpec, Integrator, Method, Refine, RuntimeSpec, Scenario, SmoothStep, DEFAULT_COURANT,
 };

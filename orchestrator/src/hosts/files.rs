@@ -50,7 +50,9 @@ pub fn named_paths(s: &Scenario) -> Vec<(String, PathBuf)> {
     let mut out: Vec<(String, PathBuf)> = curves(s)
         .into_iter()
         .filter_map(|(key, c)| match c {
-            TargetSpec::Points { file, .. } if !file.as_os_str().is_empty() => Some((format!("{key}.file"), file.clone())),
+            TargetSpec::Points { file, .. } if !file.as_os_str().is_empty() => {
+                Some((format!("{key}.file"), file.clone()))
+            }
             _ => None,
         })
         .collect();

@@ -483,14 +483,15 @@ pub const MAX_F64_CHARS: usize = 24;
 /// largest chain ([`wavechain_config::AGENTS_RANGE`]: 100 000 robots) that starts from a
 /// state file (each robot's position and velocity, at most 2 x 77 bytes in JSON: 15.4 MB)
 /// or a hand-over of it (the same), plus the points of its curves; the test
-/// `the_largest_legitimate_messages_fit_their_limits` measures one. Points beyond what
+/// `the_largest_legitimate_messages_fit_their_limits` measures one (15.4 MB). Points beyond what
 /// fits are refused by the orchestrator before anything is sent, naming this limit.
 pub const MAX_REQUEST_BYTES: usize = 64 << 20;
 
 /// The most bytes a reply may have. The largest legitimate one is a recording page of a
 /// slice of the largest chain: per robot its final state and accounting and fault
-/// counters (under 1 kB in JSON), plus at most [`RECORDING_PAGE_SAMPLES`] recorded
-/// positions (77 bytes each); measured by the same test.
+/// counters and detection (under 1 kB in JSON), plus at most [`RECORDING_PAGE_SAMPLES`]
+/// recorded positions (77 bytes each); measured by the same test: 124.1 MB, every number
+/// at its longest.
 pub const MAX_REPLY_BYTES: usize = 128 << 20;
 
 /// Recorded positions (frames x robots) one `Collect` reply carries at most: a host
