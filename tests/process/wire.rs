@@ -370,3 +370,25 @@ fn files_travel_as_values_and_a_host_refuses_a_path_by_name() {
         let _ = std::fs::remove_dir_all(&dir);
     });
 }
+
+#[test]
+fn a_recording_of_more_than_one_page_per_slice_is_collected_whole() {
+    watchdog(900, "recording pages", || {
+        let dir = scratch("wire-pages");
+        let mut hosts = two_hosts(&dir, &dir);
+        // 50 robots a slice: pages of 8000 frames; every one of 11 881 steps recorded.
+        let page = wavechain::hosts::protocol::recording_page_frames(50);
+        let args = ["--preset", "line", "--agents", "100", "--record-stride", "1", "--duration-secs", "30"];
+        run_is_simulate("pages", &dir, &hosts, &args);
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("pages-run/summary.json")).expect("summary.json"),
+        )
+        .expect("json");
+        let frames = summary["steps"].as_u64().expect("steps") as usize + 1;
+        assert!(frames > page, "{frames} frames fit one page of {page}: the test needs more");
+        let rows = std::fs::read(dir.join("pages-run/trajectory.csv")).expect("csv").iter().filter(|b| **b == b'\n').count();
+        assert_eq!(rows, 1 + 100 * frames, "a row per robot and frame, and the header");
+        finish(&mut hosts);
+        let _ = std::fs::remove_dir_all(&dir);
+    });
+}
