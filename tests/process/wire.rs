@@ -380,13 +380,13 @@ fn a_recording_of_more_than_one_page_per_slice_is_collected_whole() {
         let page = wavechain::hosts::protocol::recording_page_frames(50);
         let args = ["--preset", "line", "--agents", "100", "--record-stride", "1", "--duration-secs", "30"];
         run_is_simulate("pages", &dir, &hosts, &args);
-        let summary: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(dir.join("pages-run/summary.json")).expect("summary.json"),
-        )
-        .expect("json");
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("pages-run/summary.json")).expect("summary.json"))
+                .expect("json");
         let frames = summary["steps"].as_u64().expect("steps") as usize + 1;
         assert!(frames > page, "{frames} frames fit one page of {page}: the test needs more");
-        let rows = std::fs::read(dir.join("pages-run/trajectory.csv")).expect("csv").iter().filter(|b| **b == b'\n').count();
+        let rows =
+            std::fs::read(dir.join("pages-run/trajectory.csv")).expect("csv").iter().filter(|b| **b == b'\n').count();
         assert_eq!(rows, 1 + 100 * frames, "a row per robot and frame, and the header");
         finish(&mut hosts);
         let _ = std::fs::remove_dir_all(&dir);

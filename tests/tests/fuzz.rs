@@ -217,8 +217,7 @@ fn reply_seeds() -> Vec<Vec<u8>> {
         max_us: 30.0,
         mean_us: 12.0,
     };
-    let mut faults = wavechain::faults::FaultInfo::default();
-    faults.lost = vec![4];
+    let faults = wavechain::faults::FaultInfo { lost: vec![4], ..Default::default() };
     [
         Reply::Hello(HostHello {
             name: "h1".into(),
@@ -239,7 +238,7 @@ fn reply_seeds() -> Vec<Vec<u8>> {
             step_max: 4,
             lost: vec![2],
             error: Some("x".into()),
-            links: vec![link.clone()],
+            links: vec![link],
         }),
         Reply::Recording(Box::new(SliceRecording {
             run: "r1".into(),

@@ -156,17 +156,23 @@ mod tests {
     use super::*;
 
     fn scenario() -> Scenario {
-        let mut s = Scenario::default();
-        s.target = TargetSpec::Points {
-            file: "/tmp/p.csv".into(),
-            closed: false,
-            points: vec![[0.1 + 0.2, 1.0, -0.0], [1.0 / 3.0, 2.0, 3.0]],
-        };
-        s.initial = InitialSpec::State {
-            file: "final_state.bin".into(),
-            state: ChainState { step: 3, t_secs: 0.1, positions: vec![[1e-310; 3]; 3], velocities: vec![[-2.5; 3]; 3] },
-        };
-        s
+        Scenario {
+            target: TargetSpec::Points {
+                file: "/tmp/p.csv".into(),
+                closed: false,
+                points: vec![[0.1 + 0.2, 1.0, -0.0], [1.0 / 3.0, 2.0, 3.0]],
+            },
+            initial: InitialSpec::State {
+                file: "final_state.bin".into(),
+                state: ChainState {
+                    step: 3,
+                    t_secs: 0.1,
+                    positions: vec![[1e-310; 3]; 3],
+                    velocities: vec![[-2.5; 3]; 3],
+                },
+            },
+            ..Scenario::default()
+        }
     }
 
     #[test]
