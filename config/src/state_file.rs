@@ -37,11 +37,14 @@ pub fn encode(state: &ChainState) -> Result<Vec<u8>, String> {
     bincode::serde::encode_to_vec(&env, bincode::config::standard()).map_err(|e| format!("encoding chain state: {e}"))
 }
 
+/// The most robots a state file holds: the largest chain (`AGENTS_RANGE`, which
+/// `validate` asserts at compile time is no larger; named here, below it).
+pub const MAX_STATE_ROBOTS: usize = 100_000;
+
 /// The largest state file: the magic, step and time, and two f64 triples (48 bytes) per
-/// robot of the largest chain ([`crate::AGENTS_RANGE`]), with room to spare. A longer
-/// file is refused before it is read, and no length inside a file can make the decoder
-/// claim more.
-pub const MAX_STATE_FILE_BYTES: usize = 64 + 2 * 48 * crate::AGENTS_RANGE.1 + 4096;
+/// robot of the largest chain, with room to spare. A longer file is refused before it is
+/// read, and no length inside a file can make the decoder claim more.
+pub const MAX_STATE_FILE_BYTES: usize = 64 + 2 * 48 * MAX_STATE_ROBOTS + 4096;
 
 /// Read a chain state; the error says what is wrong with the file.
 pub fn read(path: &Path) -> Result<ChainState, String> {

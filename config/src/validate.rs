@@ -8,6 +8,8 @@ use crate::Problem;
 
 /// Smallest and largest number of agents.
 pub const AGENTS_RANGE: (usize, usize) = (3, 100_000);
+// A state file of the largest chain is within the state file's limit.
+const _: () = assert!(crate::state_file::MAX_STATE_ROBOTS >= AGENTS_RANGE.1);
 /// Largest number of integration steps of one run.
 pub const MAX_STEPS: u64 = 50_000_000;
 /// Largest agents x steps of one run.
