@@ -200,6 +200,31 @@ mod tests {
     }
 
     #[test]
+    fn every_curve_that_names_a_file_crosses_as_values() {
+        let pts = |k: f64| vec![[k, 0.0, 0.0], [k, 1.0, 0.0], [k, 2.0, 0.5]];
+        let points = |f: &str, k: f64| TargetSpec::Points { file: f.into(), closed: false, points: pts(k) };
+        let leg = |target| wavechain_config::LegSpec { target, t_arrive_secs: 3.0, t_start_secs: None };
+        let s = Scenario {
+            target: points("a.csv", 1.0),
+            initial: InitialSpec::Curve { curve: points("b.csv", 2.0) },
+            legs: vec![leg(TargetSpec::default()), leg(points("c.csv", 3.0))],
+            ..Scenario::default()
+        };
+        let keys: Vec<String> = named_paths(&s).into_iter().map(|(k, _)| k).collect();
+        assert_eq!(keys, ["target.file", "initial.curve.file", "legs[1].target.file"]);
+        let (mut wire, files) = detach(&s);
+        assert!(named_paths(&wire).is_empty());
+        assert_eq!(files.legs, vec![None, Some(pts(3.0))]);
+        assert_eq!(files.initial_curve, Some(pts(2.0)));
+        attach(&mut wire, files).expect("attach");
+        let InitialSpec::Curve { curve: TargetSpec::Points { points, .. } } = &wire.initial else { panic!("curve") };
+        assert_eq!(*points, pts(2.0));
+        let TargetSpec::Points { points, .. } = &wire.legs[1].target else { panic!("leg") };
+        assert_eq!(*points, pts(3.0));
+        assert_eq!(wire.legs[0].target, TargetSpec::default());
+    }
+
+    #[test]
     fn a_path_or_a_missing_or_stray_value_is_refused_by_name() {
         let mut s = scenario();
         let e = attach(&mut s, Files::default()).expect_err("a path");
