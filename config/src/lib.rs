@@ -48,10 +48,11 @@ pub use presets::{preset_names, preset_toml};
 pub use schema::{Field, FIELDS};
 pub use state_file::{read as read_state, write as write_state, ChainState};
 pub use types::{
-    ClosedCurve, HostsSpec, Integrator, Method, Refine, RuntimeSpec, Scenario, SmoothStep, DEFAULT_COURANT,
+    ClosedCurve, HostsSpec, Integrator, Method, Refine, Ros2Qos, Ros2Spec, RuntimeSpec, Scenario, SmoothStep,
+    DEFAULT_COURANT, DEFAULT_ROS2_RATE_HZ, MAX_ROS2_RATE_HZ,
 };
 pub use validate::{
-    AGENTS_RANGE, MAX_AGENT_STEPS, MAX_RECORDED_SAMPLES, MAX_SINE_ROWS, MAX_SINE_TERMS, MAX_STEPS, MIN_POINTS,
+    ros2_namespace, AGENTS_RANGE, MAX_AGENT_STEPS, MAX_RECORDED_SAMPLES, MAX_SINE_ROWS, MAX_SINE_TERMS, MAX_STEPS, MIN_POINTS,
 };
 
 /// Where a scenario comes from; the layers are applied in this order.

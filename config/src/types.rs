@@ -66,6 +66,45 @@ pub struct Scenario {
     /// Used by `run` and `experiment`; the `--hosts`, `--slices`, `--slice-weights` and
     /// `--zenoh-config` flags override it.
     pub hosts: HostsSpec,
+    /// The chain as a ROS 2 node (`[ros2]`, `--ros2`): `run`, `simulate` and `replay`
+    /// publish it; every other command refuses `ros2.enabled = true` (`docs/ros2.md`).
+    pub ros2: Ros2Spec,
+}
+
+/// `[ros2]`: the orchestrator as the ROS 2 node `wavechain` (`docs/ros2.md`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Ros2Spec {
+    /// Publish the chain on ROS 2 (`--ros2` sets it).
+    pub enabled: bool,
+    /// The namespace of the topics: `<namespace>/chain`, `/markers`, `/error`, `/target`.
+    pub namespace: String,
+    /// Reliability of the published topics.
+    pub qos: Ros2Qos,
+    /// At most this many frames a second of wall clock (> 0, at most [`MAX_ROS2_RATE_HZ`]).
+    pub rate_hz: f64,
+}
+
+/// The default of `ros2.rate_hz`: the Foxglove live view's frame rate.
+pub const DEFAULT_ROS2_RATE_HZ: f64 = 30.0;
+/// The largest `ros2.rate_hz`.
+pub const MAX_ROS2_RATE_HZ: f64 = 1000.0;
+
+impl Default for Ros2Spec {
+    fn default() -> Self {
+        Ros2Spec { enabled: false, namespace: "/wavechain".into(), qos: Ros2Qos::Reliable, rate_hz: DEFAULT_ROS2_RATE_HZ }
+    }
+}
+
+/// `ros2.qos`: the reliability of the published topics (history: keep the last frames).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Ros2Qos {
+    /// Every frame is resent until each reliable subscriber has it (RViz's default).
+    #[default]
+    Reliable,
+    /// Frames are sent once (`ros2 topic echo --qos-reliability best_effort` matches it).
+    BestEffort,
 }
 
 /// `[hosts]`: the hosts of a chain across hosts, in chain order (`docs/hosts.md`).
@@ -111,6 +150,7 @@ impl Default for Scenario {
             legs: Vec::new(),
             law: crate::LawTable::default(),
             hosts: HostsSpec::default(),
+            ros2: Ros2Spec::default(),
         }
     }
 }

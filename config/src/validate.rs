@@ -209,6 +209,7 @@ pub(crate) fn validate_with(s: &Scenario, faults: &[(usize, &crate::Fault)]) -> 
     }
     initial(&mut c, s);
     runtime(&mut c, s);
+    ros2(&mut c, &s.ros2);
     let timing_ok = agents_ok && c_ok && t_ok && dt_ok && dur_ok && s.duration_secs().is_finite();
     self::faults(&mut c, s, faults, agents_ok, timing_ok);
     c.problems
@@ -466,6 +467,50 @@ fn runtime(c: &mut Checker, s: &Scenario) {
     if !(tol.is_finite() && tol > 0.0) {
         c.push("blast_tolerance", format!("must be finite and > 0, got {tol}"));
     }
+}
+
+/// `[ros2]`: a namespace ROS 2 accepts (absolute, `/`-separated names of letters, digits
+/// and `_`, each starting with a letter or `_`, no `__`), a bounded rate.
+fn ros2(c: &mut Checker, r: &crate::Ros2Spec) {
+    if let Err(why) = ros2_namespace(&r.namespace) {
+        c.push("ros2.namespace", format!("`{}` is not a ROS 2 namespace: {why}", r.namespace));
+    }
+    if c.positive("ros2.rate_hz", r.rate_hz) && r.rate_hz > crate::MAX_ROS2_RATE_HZ {
+        c.push("ros2.rate_hz", format!("must be at most {}, got {}", crate::MAX_ROS2_RATE_HZ, r.rate_hz));
+    }
+}
+
+/// Why `ns` is not an absolute ROS 2 namespace (`/` alone is the root).
+pub fn ros2_namespace(ns: &str) -> Result<(), String> {
+    if !ns.starts_with('/') {
+        return Err("it must start with `/`".into());
+    }
+    if ns == "/" {
+        return Ok(());
+    }
+    if ns.ends_with('/') {
+        return Err("it must not end with `/`".into());
+    }
+    if ns.len() > 200 {
+        return Err("longer than 200 characters".into());
+    }
+    for seg in ns[1..].split('/') {
+        let mut chars = seg.chars();
+        match chars.next() {
+            None => return Err("an empty name between two `/`".into()),
+            Some(ch) if !(ch.is_ascii_alphabetic() || ch == '_') => {
+                return Err(format!("the name `{seg}` must start with a letter or `_`"))
+            }
+            _ => {}
+        }
+        if !seg.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '_') {
+            return Err(format!("the name `{seg}` holds a character other than letters, digits and `_`"));
+        }
+        if seg.contains("__") {
+            return Err(format!("the name `{seg}` holds `__`"));
+        }
+    }
+    Ok(())
 }
 
 /// The faults are checked whatever else is wrong; what they need of N and of the timing

@@ -9,9 +9,9 @@ use wavechain_config::{load, Field, Scenario, Source, FIELDS};
 /// Tables (and arrays of tables) of the schema: not scalar fields, no entry. (`[hosts]`
 /// holds lists; `run`'s `--hosts`, `--slices`, `--slice-weights`, `--zenoh-config`
 /// override its keys.)
-const TABLES: &[&str] = &["target", "initial", "fault", "legs", "runtime", "post_arrival", "law", "hosts"];
+const TABLES: &[&str] = &["target", "initial", "fault", "legs", "runtime", "post_arrival", "law", "hosts", "ros2"];
 /// Nested tables whose scalar fields are entries (`runtime.step_deadline_secs`).
-const NESTED: &[&str] = &["runtime", "post_arrival"];
+const NESTED: &[&str] = &["runtime", "post_arrival", "ros2"];
 
 /// Every scalar key of the schema: the serialized default with every optional field set.
 fn schema_keys() -> BTreeSet<String> {

@@ -31,12 +31,27 @@ pub fn check_runtime_support(setup: &Setup) -> Result<(), String> {
     Ok(())
 }
 
-/// What a run shows besides its files: `trajectory.mcap` (on unless `--no-mcap`) and
-/// the live view (`--live`).
+/// What a run shows besides its files: `trajectory.mcap` (on unless `--no-mcap`; with
+/// `ros2.enabled` also `trajectory.ros2.mcap`), the live view (`--live`) and the ROS 2
+/// node (`--ros2`), both watching the run's board.
 #[derive(Debug, Default, Clone, Copy)]
 pub struct Views<'a> {
     pub no_mcap: bool,
     pub live: Option<&'a crate::view::live::LiveServer>,
+    pub ros2: Option<&'a crate::ros2::Ros2Node>,
+}
+
+/// The recordings of a finished run: `trajectory.mcap`, and `trajectory.ros2.mcap` when
+/// the scenario has `ros2.enabled`; none with `--no-mcap`.
+fn write_views(dir: &Path, setup: &Setup, rec: &Recording, faults: Option<&FaultReport>, views: &Views<'_>) -> Result<()> {
+    if views.no_mcap {
+        return Ok(());
+    }
+    crate::view::mcap::write(dir, setup, rec, faults)?;
+    if setup.scenario.ros2.enabled {
+        crate::ros2::bag::write(dir, setup, rec, faults)?;
+    }
+    Ok(())
 }
 
 /// What `simulate` does not do, as a message for the user: the faults whose meaning is
@@ -124,9 +139,7 @@ pub fn run_in_process_with(
             &outcome.final_state,
         )?;
     }
-    if !views.no_mcap {
-        crate::view::mcap::write(dir, setup, &outcome.recording, fault_report.as_ref())?;
-    }
+    write_views(dir, setup, &outcome.recording, fault_report.as_ref(), &views)?;
     Ok(Simulated { summary, fault_report, ended: outcome.ended })
 }
 
@@ -166,6 +179,10 @@ pub fn run_multiprocess_with(
         if let Some(live) = views.live {
             let (board, stop) = (swarm.board_path().to_path_buf(), &stop_watch);
             scope.spawn(move || crate::view::live::watch_board(live, setup, &board, stop));
+        }
+        if let Some(node) = views.ros2 {
+            let (board, stop) = (swarm.board_path().to_path_buf(), &stop_watch);
+            scope.spawn(move || node.watch_board(setup, &board, stop));
         }
         let result = swarm.run_scenario(setup, &mut |k| bar.set_position(k));
         stop_watch.store(true, std::sync::atomic::Ordering::Release);
@@ -218,9 +235,7 @@ pub fn run_multiprocess_with(
     if let Some(states) = &final_state {
         crate::output::write_final_state(dir, setup.steps, setup.t_of(setup.steps), states)?;
     }
-    if !views.no_mcap {
-        crate::view::mcap::write(dir, setup, &recording, fault_report.as_ref())?;
-    }
+    write_views(dir, setup, &recording, fault_report.as_ref(), &views)?;
     Ok(Executed { summary, fault_report, result })
 }
 

@@ -25,6 +25,7 @@ pub mod paper;
 pub mod progress;
 pub mod record;
 pub mod report;
+pub mod ros2;
 pub mod runtime;
 pub mod setup;
 pub mod signals;

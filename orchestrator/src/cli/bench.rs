@@ -48,7 +48,7 @@ pub(super) fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
 fn bench_setup(args: &BenchArgs, n: usize) -> Result<Setup, CliError> {
     let mut a = args.run.scenario.clone();
     a.fields.set("agents", n.to_string());
-    let probe = setup_of(&a)?;
+    let probe = Setup::new(a.load_without_ros2("bench")?).map_err(CliError::bad_input)?;
     a.fields.set("duration_secs", format!("{}", probe.dt_secs * args.bench_steps as f64));
     setup_of(&a)
 }

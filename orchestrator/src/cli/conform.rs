@@ -9,7 +9,7 @@ pub(super) fn cmd_conform(args: &ConformArgs) -> Result<(), CliError> {
     if !a.fields.values.iter().any(|(k, _)| k == "agents") {
         a.fields.set("agents", "12".into());
     }
-    let scenario = a.load()?;
+    let scenario = a.load_without_ros2("conform")?;
     if scenario.agents < 8 {
         return Err(CliError::bad_input(anyhow::anyhow!("conform needs a chain of at least 8 robots")));
     }

@@ -97,9 +97,13 @@ pub struct ReplayArgs {
     /// Serve the run to the Foxglove app over WebSocket on ADDR:PORT [default: 127.0.0.1:8765].
     #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = crate::view::live::DEFAULT_ADDR)]
     pub live: Option<String>,
-    /// Seconds to wait for a first Foxglove client before streaming.
+    /// Seconds to wait for a first Foxglove client (or ROS 2 subscriber) before streaming.
     #[arg(long, value_name = "SECS", default_value_t = 60.0)]
     pub live_wait_secs: f64,
+    /// Publish the run on ROS 2 as `simulate --ros2` does, with the run's own `[ros2]`
+    /// table (namespace, qos, rate_hz; docs/ros2.md); alone, without the live view.
+    #[arg(long)]
+    pub ros2: bool,
 }
 
 #[derive(Args, Debug, Clone, Default)]

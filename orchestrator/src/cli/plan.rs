@@ -2,11 +2,12 @@
 
 use anyhow::Context;
 
-use super::{setup_of, ScenarioArgs};
+use super::ScenarioArgs;
+use crate::setup::Setup;
 use crate::error::CliError;
 
 pub(super) fn cmd_plan(args: &ScenarioArgs) -> Result<(), CliError> {
-    let setup = setup_of(args)?;
+    let setup = Setup::new(args.load_without_ros2("plan")?).map_err(CliError::bad_input)?;
     let dir = args.out_dir("plan");
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let f = dir.join("plan.csv");

@@ -3,7 +3,7 @@
 use anyhow::anyhow;
 
 use super::print::{print_fault_summary, print_summary};
-use super::replay::start_live;
+use super::replay::{start_live, start_ros2};
 use super::report::cmd_report;
 use super::{setup_of, RunArgs};
 use crate::error::{ended_early, CliError};
@@ -23,13 +23,25 @@ pub(super) fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     let robot_bin = args.robot_bin()?;
     let dir = args.scenario.out_dir("run");
     let live = args.scenario.live.as_deref().map(start_live).transpose()?;
-    let views = crate::execute::Views { no_mcap: args.scenario.no_mcap, live: live.as_ref() };
+    let ros2 = start_ros2(&setup.scenario)?;
+    let views = crate::execute::Views { no_mcap: args.scenario.no_mcap, live: live.as_ref(), ros2: ros2.as_ref() };
     let Executed { summary, fault_report, result } =
         crate::execute::run_multiprocess_with(&setup, &dir, robot_bin, true, views)?;
-    if let Some(live) = live {
+    if let Some(node) = &ros2 {
+        // The run's faults and losses, in simulated time, once the run is recorded.
+        for (t_ns, level, text) in crate::ros2::bag::rosout_events(&setup, fault_report.as_ref()) {
+            node.log(t_ns, level, &text);
+        }
+    }
+    if live.is_some() || ros2.is_some() {
         // Let the last frame reach the clients, then close the socket.
         std::thread::sleep(std::time::Duration::from_millis(500));
+    }
+    if let Some(live) = live {
         live.stop();
+    }
+    if let Some(node) = ros2 {
+        node.stop();
     }
     if let Some(report) = &fault_report {
         print_fault_summary(&summary, report);
@@ -53,6 +65,11 @@ pub(super) fn cmd_run_hosts(setup: &Setup, args: &RunArgs, req: &HostsRequest) -
     if args.scenario.live.is_some() {
         return Err(CliError::bad_input(anyhow!(
             "--live watches the run board of a chain on this host; a chain across hosts has one board per host"
+        )));
+    }
+    if setup.scenario.ros2.enabled {
+        return Err(CliError::bad_input(anyhow!(
+            "ros2.enabled (--ros2) watches the run board of a chain on this host; a chain across hosts has one board per host"
         )));
     }
     let dir = args.scenario.out_dir("run");

@@ -40,6 +40,11 @@ pub struct ScenarioArgs {
     /// (`run`) or once simulated (`simulate`) [default: 127.0.0.1:8765; port 0: any free].
     #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = crate::view::live::DEFAULT_ADDR)]
     pub live: Option<String>,
+    /// Publish the chain as the ROS 2 node `wavechain` (`run`, `simulate`; the same as
+    /// `--ros2.enabled true`; the `[ros2]` table and `--ros2.*` flags set the rest; see
+    /// docs/ros2.md) and write trajectory.ros2.mcap.
+    #[arg(long)]
+    pub ros2: bool,
     /// Overrides gathered from dotted flags (`--target.radius 2`) before clap parsing.
     #[arg(skip)]
     pub dotted: Vec<(String, String)>,
@@ -120,7 +125,11 @@ fn nested_fields_help() -> String {
 
 impl ScenarioArgs {
     pub fn source(&self) -> Result<Source, CliError> {
-        let mut overrides = self.fields.values.clone();
+        let mut overrides = Vec::new();
+        if self.ros2 {
+            overrides.push(("ros2.enabled".to_string(), "true".to_string()));
+        }
+        overrides.extend(self.fields.values.iter().cloned());
         overrides.extend(self.dotted.iter().cloned());
         for spec in &self.fault {
             let table = wavechain_config::fault_flag_to_toml(spec)
@@ -139,6 +148,14 @@ impl ScenarioArgs {
     /// Load and validate the scenario: bad input is reported whole, before anything runs.
     pub fn load(&self) -> Result<Scenario, CliError> {
         wavechain_config::load(&self.source()?).map_err(CliError::bad_input)
+    }
+
+    /// Load and validate the scenario of a command that does not publish on ROS 2: one
+    /// with `ros2.enabled` (`--ros2`, `[ros2] enabled = true`) is refused.
+    pub fn load_without_ros2(&self, command: &str) -> Result<Scenario, CliError> {
+        let s = self.load()?;
+        refuse_ros2(&s, command)?;
+        Ok(s)
     }
 
     /// A short name for the scenario: the preset, the file stem, or "default".
@@ -181,4 +198,14 @@ pub fn split_dotted_flags(args: Vec<String>) -> (Vec<String>, Vec<(String, Strin
         }
     }
     (rest, dotted)
+}
+
+/// `ros2.enabled` in a command that does not publish on ROS 2: exit 2, naming those that do.
+pub fn refuse_ros2(s: &Scenario, command: &str) -> Result<(), CliError> {
+    if s.ros2.enabled {
+        return Err(CliError::bad_input(anyhow::anyhow!(
+            "ros2.enabled (--ros2): `{command}` does not publish on ROS 2; `run`, `simulate` and `replay --ros2` do"
+        )));
+    }
+    Ok(())
 }

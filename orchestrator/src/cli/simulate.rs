@@ -1,7 +1,7 @@
 //! `wavechain simulate`: the chain in one process, the reference simulator.
 
 use super::print::{print_fault_summary, print_summary};
-use super::replay::{start_live, stream_dir};
+use super::replay::{start_live, start_ros2, stream_dir};
 use super::report::cmd_report;
 use super::{setup_of, ScenarioArgs};
 use crate::error::{ended_early, CliError};
@@ -12,8 +12,9 @@ pub(super) fn cmd_simulate(args: &ScenarioArgs) -> Result<(), CliError> {
     let dir = args.out_dir("simulate");
     // Listen first: a port in use fails before anything runs.
     let live = args.live.as_deref().map(start_live).transpose()?;
+    let ros2 = start_ros2(&setup.scenario)?;
     let bar = crate::progress::bar(&setup, "simulate");
-    let views = crate::execute::Views { no_mcap: args.no_mcap, live: None };
+    let views = crate::execute::Views { no_mcap: args.no_mcap, live: None, ros2: None };
     let crate::execute::Simulated { summary, fault_report, ended } =
         crate::execute::run_in_process_with(&setup, &dir, &mut |k| bar.set_position(k), views)?;
     bar.finish_and_clear();
@@ -24,9 +25,14 @@ pub(super) fn cmd_simulate(args: &ScenarioArgs) -> Result<(), CliError> {
     if args.plots {
         cmd_report(&dir)?;
     }
+    if live.is_some() || ros2.is_some() {
+        stream_dir(live.as_ref(), ros2.as_ref(), &dir, 60.0)?;
+    }
     if let Some(live) = live {
-        stream_dir(&live, &dir, 60.0)?;
         live.stop();
+    }
+    if let Some(node) = ros2 {
+        node.stop();
     }
     match ended {
         crate::sim::Ended::Completed => Ok(()),

@@ -111,21 +111,11 @@ impl LiveServer {
         std::thread::sleep(Duration::from_millis(300));
         let spec = SceneSpec::new(setup);
         let n = rec.n_agents;
-        let times: Vec<f64> = rec.steps.iter().map(|&k| setup.t_of(k)).collect();
-        let min_gap = Duration::from_secs_f64(1.0 / MAX_FPS);
-        let start = Instant::now();
-        let mut last_sent: Option<Instant> = None;
-        for f in paced_frames(&times) {
-            let due = start + Duration::from_secs_f64(times[f].max(0.0));
-            let due = last_sent.map_or(due, |t| due.max(t + min_gap));
-            if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                std::thread::sleep(wait);
-            }
-            if crate::signals::interrupted().is_some() {
-                return;
-            }
+        let done = pace(setup, rec, MAX_FPS, &mut |f| {
             self.channels.log_frame(&spec, setup, rec.steps[f], &rec.positions[f * n..(f + 1) * n], rec.leaders.get(f));
-            last_sent = Some(Instant::now());
+        });
+        if !done {
+            return;
         }
         // Logging only queues a message for each client; the SDK drops what is still
         // queued when the server stops, so the last frames get time to go out.
@@ -151,23 +141,41 @@ impl Drop for LiveServer {
 }
 
 /// Publish a running chain from its board until `stop` is set (then the last complete
-/// frame once more). Reads only: the newest recorded frame every robot has completed, of
-/// the robots drawn (at most `scene::MAX_SHOWN`).
+/// frame once more). Reads only: the newest recorded frame that every robot has
+/// completed, of the robots drawn (at most `scene::MAX_SHOWN`).
 pub fn watch_board(server: &LiveServer, setup: &Setup, board_path: &Path, stop: &AtomicBool) {
+    let spec = SceneSpec::live(setup);
+    read_board(setup, board_path, stop, &spec.shown, MAX_FPS, &mut |step, positions| {
+        server.publish(&spec, setup, step, positions)
+    });
+}
+
+/// Hand a running chain's frames to `publish` until `stop` is set (then the last
+/// complete frame once more): the newest recorded frame that every robot has completed,
+/// at most `fps` times a second of wall clock, as `(step, positions in agent order)`
+/// with the robots `read` filled in (the others NaN). The live view and the ROS 2 node
+/// both watch a run so; the robots do not know it.
+pub fn read_board(
+    setup: &Setup,
+    board_path: &Path,
+    stop: &AtomicBool,
+    read: &[usize],
+    fps: f64,
+    publish: &mut dyn FnMut(u64, &[[f64; 3]]),
+) {
     let board = match Board::open(board_path) {
         Ok(b) => b,
         Err(e) => {
-            tracing::warn!("live view: cannot map the run board {}: {e}", board_path.display());
+            tracing::warn!("watching the run: cannot map the run board {}: {e}", board_path.display());
             return;
         }
     };
-    let spec = SceneSpec::live(setup);
     let steps = setup.recorded_steps();
     let n = setup.n_agents;
     let mut sent: Option<usize> = None;
     // The board hands out a robot's whole recording: bound the copying to ~50 MB/s.
-    let bytes = (spec.shown.len() * steps.len() * 24) as f64;
-    let period = Duration::from_secs_f64((1.0 / MAX_FPS).max(bytes / 50e6));
+    let bytes = (read.len() * steps.len() * 24) as f64;
+    let period = Duration::from_secs_f64((1.0 / fps).max(bytes / 50e6));
     let mut positions = vec![[f64::NAN; 3]; n];
     loop {
         let stopping = stop.load(Ordering::Acquire);
@@ -180,13 +188,13 @@ pub fn watch_board(server: &LiveServer, setup: &Setup, board_path: &Path, stop: 
         let complete = steps.iter().take_while(|&&k| k < done).count();
         if complete > 0 && sent != Some(complete - 1) {
             let f = complete - 1;
-            for &j in &spec.shown {
+            for &j in read {
                 // A lost robot: its last recorded frame.
                 let rec = board.records(j);
                 let have = steps.iter().take_while(|&&k| k < board.slot(j).progress.load(Ordering::Acquire)).count();
                 positions[j] = rec[f.min(have.saturating_sub(1))];
             }
-            server.publish(&spec, setup, steps[f], &positions);
+            publish(steps[f], &positions);
             sent = Some(f);
         }
         if stopping {
@@ -196,13 +204,43 @@ pub fn watch_board(server: &LiveServer, setup: &Setup, board_path: &Path, stop: 
     }
 }
 
+/// Hand a finished recording's frames to `publish` (by frame index) at the pace of
+/// simulated time: the frames [`paced_frames_at`] `fps` picks, each at its simulated
+/// time from the start and never sooner than 1/`fps` s of wall clock after the one
+/// before (a slow machine makes the stream late, not faster). Returns false when
+/// interrupted (SIGINT/SIGTERM) before the end.
+pub fn pace(setup: &Setup, rec: &Recording, fps: f64, publish: &mut dyn FnMut(usize)) -> bool {
+    let times: Vec<f64> = rec.steps.iter().map(|&k| setup.t_of(k)).collect();
+    let min_gap = Duration::from_secs_f64(1.0 / fps);
+    let start = Instant::now();
+    let mut last_sent: Option<Instant> = None;
+    for f in paced_frames_at(&times, fps) {
+        let due = start + Duration::from_secs_f64(times[f].max(0.0));
+        let due = last_sent.map_or(due, |t| due.max(t + min_gap));
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        if crate::signals::interrupted().is_some() {
+            return false;
+        }
+        publish(f);
+        last_sent = Some(Instant::now());
+    }
+    true
+}
+
 /// The frames a finished recording streams, by their simulated times (seconds, in
 /// order): the first frame of each 1/[`MAX_FPS`] s slot of simulated time
 /// (`floor(t * MAX_FPS)`), so at least one frame per 1/[`MAX_FPS`] s of simulated time
 /// wherever the recording has one and at most [`MAX_FPS`] a simulated second, and the
 /// last frame always.
 pub fn paced_frames(times: &[f64]) -> Vec<usize> {
-    let slot = |t: f64| (t * MAX_FPS).floor();
+    paced_frames_at(times, MAX_FPS)
+}
+
+/// [`paced_frames`] at `fps` frames a second of simulated time.
+pub fn paced_frames_at(times: &[f64], fps: f64) -> Vec<usize> {
+    let slot = |t: f64| (t * fps).floor();
     let mut frames = Vec::new();
     for (f, &t) in times.iter().enumerate() {
         let first_of_slot = f == 0 || slot(t) > slot(times[f - 1]);

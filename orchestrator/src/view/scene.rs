@@ -23,6 +23,24 @@ pub const PLAN_TOPIC: &str = "/plan";
 pub const ERROR_TOPIC: &str = "/error";
 pub const FAULTS_TOPIC: &str = "/faults";
 
+/// The colours (RGBA in [0, 1]) of both views: leaders, followers, the chain's line, the
+/// target curve.
+pub const LEADER_RGBA: [f64; 4] = [1.0, 0.5, 0.0, 1.0];
+pub const FOLLOWER_RGBA: [f64; 4] = [0.12, 0.47, 0.71, 1.0];
+pub const CHAIN_RGBA: [f64; 4] = [0.12, 0.47, 0.71, 0.6];
+pub const TARGET_RGBA: [f64; 4] = [0.0, 0.0, 0.0, 1.0];
+/// A leader's sphere is this many times a follower's.
+pub const LEADER_SCALE: f64 = 2.0;
+
+/// One frame's tracking error: `|z_j - p_j|` of each measured robot (against the target
+/// of the leg in charge), their max and RMS.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameError {
+    pub per_robot: Vec<f64>,
+    pub max: f64,
+    pub rms: f64,
+}
+
 /// What every frame shares: which robots are drawn, how big, each leg's target curve.
 #[derive(Debug, Clone)]
 pub struct SceneSpec {
@@ -66,6 +84,29 @@ impl SceneSpec {
         spec
     }
 
+    /// Whether robot `j` is a leader (drawn bigger, in another colour).
+    pub fn is_leader(&self, j: usize) -> bool {
+        j == 0 || j + 1 == self.n
+    }
+
+    /// The target curve of leg `leg` (leg 0's if there is no such leg).
+    pub fn curve(&self, leg: usize) -> &[[f64; 3]] {
+        self.curves.get(leg).or(self.curves.first()).map_or(&[], Vec::as_slice)
+    }
+
+    /// The tracking error of the measured robots at `step` (`positions` in agent order).
+    pub fn error(&self, setup: &Setup, step: u64, positions: &[[f64; 3]]) -> FrameError {
+        let targets = &setup.legs[setup.leg_at(step)].targets;
+        let per_robot: Vec<f64> = self
+            .measured
+            .iter()
+            .map(|&j| wavechain_agent::metrics::norm(std::array::from_fn(|d| positions[j][d] - targets[j][d])))
+            .collect();
+        let max = per_robot.iter().copied().fold(0.0f64, f64::max);
+        let rms = (per_robot.iter().map(|e| e * e).sum::<f64>() / per_robot.len().max(1) as f64).sqrt();
+        FrameError { per_robot, max, rms }
+    }
+
     /// The scene at simulated time `t_ns`: `positions` in agent order, `leg` in charge.
     pub fn scene(&self, t_ns: u64, positions: &[[f64; 3]], leg: usize) -> SceneUpdate {
         let ts = Some(timestamp(t_ns));
@@ -75,18 +116,15 @@ impl SceneSpec {
             .iter()
             .map(|&j| {
                 let p = positions[j];
-                let leader = j == 0 || j + 1 == self.n;
+                let leader = self.is_leader(j);
+                let size = self.sphere_m * if leader { LEADER_SCALE } else { 1.0 };
                 SpherePrimitive {
                     pose: Some(Pose {
                         position: Some(Vector3 { x: p[0], y: p[1], z: p[2] }),
                         orientation: Some(Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }),
                     }),
-                    size: Some(Vector3 {
-                        x: self.sphere_m * if leader { 2.0 } else { 1.0 },
-                        y: self.sphere_m * if leader { 2.0 } else { 1.0 },
-                        z: self.sphere_m * if leader { 2.0 } else { 1.0 },
-                    }),
-                    color: Some(if leader { rgba(1.0, 0.5, 0.0, 1.0) } else { rgba(0.12, 0.47, 0.71, 1.0) }),
+                    size: Some(Vector3 { x: size, y: size, z: size }),
+                    color: Some(rgba(if leader { LEADER_RGBA } else { FOLLOWER_RGBA })),
                 }
             })
             .collect();
@@ -100,9 +138,8 @@ impl SceneSpec {
             colors: Vec::new(),
             indices: Vec::new(),
         };
-        let chain = line(self.shown.iter().map(|&j| point(positions[j])).collect(), rgba(0.12, 0.47, 0.71, 0.6), 2.0);
-        let curve = self.curves.get(leg).or(self.curves.first()).cloned().unwrap_or_default();
-        let target = line(curve.into_iter().map(point).collect(), rgba(0.0, 0.0, 0.0, 1.0), 3.0);
+        let chain = line(self.shown.iter().map(|&j| point(positions[j])).collect(), rgba(CHAIN_RGBA), 2.0);
+        let target = line(self.curve(leg).iter().copied().map(point).collect(), rgba(TARGET_RGBA), 3.0);
         let entity = |id: &str, spheres: Vec<SpherePrimitive>, lines: Vec<LinePrimitive>| SceneEntity {
             timestamp: ts,
             frame_id: "world".into(),
@@ -122,7 +159,7 @@ fn norm3(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
-fn rgba(r: f64, g: f64, b: f64, a: f64) -> Color {
+fn rgba([r, g, b, a]: [f64; 4]) -> Color {
     Color { r, g, b, a }
 }
 
@@ -200,16 +237,9 @@ impl Channels {
         let leg = setup.leg_at(step);
         self.chain.log_with_time(&spec.scene(t_ns, positions, leg), t_ns);
         let meta = foxglove::PartialMetadata::with_log_time(t_ns);
-        let targets = &setup.legs[leg].targets;
-        let errors: Vec<f64> = spec
-            .measured
-            .iter()
-            .map(|&j| wavechain_agent::metrics::norm(std::array::from_fn(|d| positions[j][d] - targets[j][d])))
-            .collect();
-        let max = errors.iter().copied().fold(0.0f64, f64::max);
-        let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len().max(1) as f64).sqrt();
+        let FrameError { per_robot, max, rms } = spec.error(setup, step, positions);
         let t = setup.t_of(step);
-        let mut msg = json!({"t_secs": t, "step": step, "leg": leg, "max": max, "rms": rms, "per_robot": errors});
+        let mut msg = json!({"t_secs": t, "step": step, "leg": leg, "max": max, "rms": rms, "per_robot": per_robot});
         if spec.measured.len() != spec.n {
             msg["robots"] = json!(spec.measured);
         }
