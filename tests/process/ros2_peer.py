@@ -23,7 +23,7 @@ from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.annotations import final
 from cyclonedds.idl.types import float32, float64, int32, sequence, uint8, uint32
-from cyclonedds.sub import DataReader
+from cyclonedds.sub import DataReader, InvalidSample
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
@@ -231,7 +231,8 @@ def main():
         rec["topic"] = topic
         print(json.dumps(rec), flush=True)
 
-    proc = subprocess.Popen(command, stdin=subprocess.DEVNULL)
+    # The command's own output goes to stderr: stdout is the samples'.
+    proc = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=sys.stderr)
     deadline = time.monotonic() + deadline_secs
     quiet_since = None
     while time.monotonic() < deadline:
@@ -239,7 +240,9 @@ def main():
         for topic, r in readers.items():
             for s in r.take(N=100):
                 got = True
-                emit(topic, s)
+                # A writer leaving shows as a sample without data.
+                if not isinstance(s, InvalidSample):
+                    emit(topic, s)
         if proc.poll() is not None:
             if got:
                 quiet_since = None

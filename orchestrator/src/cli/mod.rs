@@ -296,10 +296,12 @@ pub fn main_with(laws: wavechain_agent::law::Registry) -> ! {
     if args.get(1).map(String::as_str) == Some("__pipe-node") {
         std::process::exit(crate::bench::pipes::node_main(args.get(2..).unwrap_or(&[])));
     }
-    // zenoh warns at start-up about choices made on purpose (gossip off): errors only.
+    // zenoh warns at start-up about choices made on purpose (gossip off), RustDDS about
+    // every datagram over 1500 bytes (a frame of the chain is one) and ros2-client that
+    // ROS_DISTRO is unset (no ROS install is needed): errors only.
     tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()),
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error,rustdds=error,ros2_client=error".into()),
         )
         .with_writer(std::io::stderr)
         .init();

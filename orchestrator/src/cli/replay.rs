@@ -25,10 +25,11 @@ pub(super) fn start_live(addr: &str) -> Result<crate::view::live::LiveServer, Cl
 
 /// Stream a run directory to the live view's clients and/or the ROS 2 node's
 /// subscribers (both at once, each at its own pace), each after waiting up to
-/// `wait_secs` for a first client.
+/// `wait_secs` for a first client; `events` go to `/rosout` as the stream passes them.
 pub(super) fn stream_dir(
     live: Option<&crate::view::live::LiveServer>,
     ros2: Option<&crate::ros2::Ros2Node>,
+    events: &[(u64, ros2_client::log::LogLevel, String)],
     dir: &Path,
     wait_secs: f64,
 ) -> Result<(), CliError> {
@@ -42,8 +43,6 @@ pub(super) fn stream_dir(
         leaders: Vec::new(),
     };
     let wait = std::time::Duration::from_secs_f64(wait_secs.max(0.0));
-    // A run directory keeps its faults as text (faults.json): the stream is the frames.
-    let events = Vec::new();
     std::thread::scope(|scope| {
         if let Some(live) = live {
             eprintln!("live view: streaming {} ({} frames) once a client is connected", dir.display(), rec.frames());
@@ -51,7 +50,7 @@ pub(super) fn stream_dir(
         }
         if let Some(node) = ros2 {
             eprintln!("ros2: streaming {} ({} frames) once a subscriber is discovered", dir.display(), rec.frames());
-            scope.spawn(|| node.stream(&setup, &rec, &events, wait));
+            scope.spawn(|| node.stream(&setup, &rec, events, wait));
         }
     });
     Ok(())
@@ -72,7 +71,8 @@ pub(super) fn cmd_replay(args: &ReplayArgs) -> Result<(), CliError> {
     } else {
         None
     };
-    stream_dir(live.as_ref(), ros2.as_ref(), &args.dir, args.live_wait_secs)?;
+    // A run directory keeps its faults as text (faults.json): the stream is the frames.
+    stream_dir(live.as_ref(), ros2.as_ref(), &[], &args.dir, args.live_wait_secs)?;
     if let Some(live) = live {
         live.stop();
     }

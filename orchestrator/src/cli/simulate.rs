@@ -26,7 +26,8 @@ pub(super) fn cmd_simulate(args: &ScenarioArgs) -> Result<(), CliError> {
         cmd_report(&dir)?;
     }
     if live.is_some() || ros2.is_some() {
-        stream_dir(live.as_ref(), ros2.as_ref(), &dir, 60.0)?;
+        let events = crate::ros2::bag::rosout_events(&setup, fault_report.as_ref());
+        stream_dir(live.as_ref(), ros2.as_ref(), &events, &dir, 60.0)?;
     }
     if let Some(live) = live {
         live.stop();

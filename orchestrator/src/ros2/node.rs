@@ -1,6 +1,5 @@
 //! The live ROS 2 node `wavechain`: its publishers (`<ns>/chain`, `<ns>/markers`,
-//! `<ns>/error`, `/clock`, `/rosout`), a thread spinning it (discovery of the
-//! subscribers, the node's graph), and the two ways frames reach it: a running chain's
+//! `<ns>/error`, `/clock`, `/rosout`), and the two ways frames reach it: a running chain's
 //! board ([`Ros2Node::watch_board`], as the live view reads it) and a finished recording
 //! at the pace of simulated time ([`Ros2Node::stream`]).
 
@@ -88,11 +87,12 @@ pub struct Ros2Node {
     markers: Publisher<MarkerArray>,
     error: Publisher<Float64MultiArray>,
     clock: Publisher<Clock>,
-    spinner: Option<std::thread::JoinHandle<()>>,
+    /// The frame topics' full names (`/wavechain/chain`, ...), for their subscribers.
+    frame_topics: Vec<String>,
     node: Node,
     spec: Ros2Spec,
     domain_id: u16,
-    // Last: dropped after the node and its writers.
+    // Last: dropped after the node and its writers (fields drop in order).
     _context: Context,
 }
 
@@ -116,20 +116,15 @@ impl Ros2Node {
         let options = NodeOptions::new().enable_rosout(true).start_parameter_services(false);
         let name = NodeName::new("/", NODE_NAME).map_err(|e| dds("the node's name")(e.to_string()))?;
         let mut node = context.new_node(name, options).map_err(|e| dds("creating the node")(e.to_string()))?;
+        let frame_topics = names.iter().map(|n| n.to_string()).collect();
         let [chain, markers, error] = names;
         let chain = publisher(&mut node, &chain, &msg::POSE_ARRAY, &qos)?;
         let markers = publisher(&mut node, &markers, &msg::MARKER_ARRAY, &qos)?;
         let error = publisher(&mut node, &error, &msg::FLOAT64_MULTI_ARRAY, &qos)?;
         let clock = publisher(&mut node, &topic_name("/", "clock")?, &msg::CLOCK, &qos)?;
-        let spinner = node.spinner().map_err(|e| dds("the node's spinner")(e.to_string()))?;
-        let spinner = std::thread::Builder::new()
-            .name("ros2-spinner".into())
-            .spawn(move || {
-                if let Err(e) = futures::executor::block_on(spinner.spin()) {
-                    tracing::warn!("ROS 2 node: the spinner stopped: {e}");
-                }
-            })
-            .map_err(|e| dds("starting the spinner thread")(e.to_string()))?;
+        // No spinner: RustDDS runs discovery on its own threads, the publishers are
+        // synchronous, and the node serves no parameters (a spinner would also
+        // subscribe to `/clock`, which this node publishes).
         eprintln!(
             "ros2: node /{NODE_NAME} on domain {domain_id}, topics {}/{{chain,markers,error}}, /clock, /rosout",
             if ns == "/" { "" } else { ns }
@@ -139,7 +134,7 @@ impl Ros2Node {
             markers,
             error,
             clock,
-            spinner: Some(spinner),
+            frame_topics,
             node,
             spec: spec.clone(),
             domain_id,
@@ -161,9 +156,7 @@ impl Ros2Node {
 
     /// Whether a subscriber of any of the frame topics has been discovered.
     pub fn has_subscribers(&self) -> bool {
-        self.chain.get_subscription_count(&self.node) > 0
-            || self.markers.get_subscription_count(&self.node) > 0
-            || self.error.get_subscription_count(&self.node) > 0
+        self.frame_topics.iter().any(|t| self.node.subscription_count(t) > 0)
     }
 
     /// Publish one frame: `/clock` first (a `use_sim_time` node sees the frame's time),
@@ -234,24 +227,9 @@ impl Ros2Node {
         }
     }
 
-    /// Stop the spinner and leave the domain.
-    pub fn stop(mut self) {
-        self.shutdown();
-    }
-
-    fn shutdown(&mut self) {
-        if let Some(h) = self.spinner.take() {
-            self.node.stop_spinner();
-            if h.join().is_err() {
-                tracing::warn!("ROS 2 node: the spinner thread panicked");
-            }
-        }
-    }
-}
-
-impl Drop for Ros2Node {
-    fn drop(&mut self) {
-        self.shutdown();
+    /// Leave the domain (the writers, the node, then the participant, in that order).
+    pub fn stop(self) {
+        drop(self);
     }
 }
 
