@@ -354,3 +354,37 @@ fn the_robot_binaries_do_not_link_dds() {
         assert!(orchestrator.contains(p), "wavechain's tree lacks {p}: the check would not see it");
     }
 }
+
+#[test]
+fn commands_that_do_not_publish_refuse_ros2_and_a_bad_domain_id_is_bad_input() {
+    watchdog(120, "ros2 refusals", || {
+        let dir = scratch("ros2-refuse");
+        for args in [
+            vec!["plan", "--ros2"],
+            vec!["plan", "--ros2.enabled", "true"],
+            vec!["conform", "--ros2"],
+            vec!["bench", "--ros2", "--only", "sim", "--sizes", "10"],
+        ] {
+            let mut a = args.clone();
+            let out_dir = dir.join(args[0]);
+            a.extend(["--out", s(&out_dir)]);
+            let out = wavechain(&a);
+            assert_eq!(out.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+            assert!(String::from_utf8_lossy(&out.stderr).contains("does not publish on ROS 2"), "{args:?}");
+            assert!(!out_dir.exists(), "{args:?} wrote its directory");
+        }
+        let out_dir = dir.join("sim");
+        let out = Command::new(wavechain_exe())
+            .args(["simulate", "--preset", "line", "--agents", "10", "--ros2", "--out", s(&out_dir)])
+            .env("ROS_DOMAIN_ID", "233")
+            .stdin(Stdio::null())
+            .output()
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(String::from_utf8_lossy(&out.stderr).contains("ROS_DOMAIN_ID=233"), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(!out_dir.exists(), "simulate ran despite the bad domain id");
+        let out = wavechain(&["simulate", "--ros2", "--ros2.namespace", "chain", "--out", s(&out_dir)]);
+        assert_eq!(out.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&out.stderr).contains("ros2.namespace"), "{}", String::from_utf8_lossy(&out.stderr));
+    });
+}

@@ -30,3 +30,27 @@ pub fn decode<M: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<M, CdrErro
     let rep = RepresentationIdentifier::from_bytes(&head[..2]).map_err(|e| CdrError(e.to_string()))?;
     deserialize_from_cdr_with_rep_id::<M>(body, rep).map(|(m, _)| m).map_err(|e| CdrError(e.to_string()))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ros2::msg::{Header, Point, Pose, PoseArray, Quaternion, Time};
+
+    #[test]
+    fn a_pose_array_round_trips_with_its_header_and_little_endian_layout() {
+        let m = PoseArray {
+            header: Header { stamp: Time { sec: 3, nanosec: 250 }, frame_id: "world".into() },
+            poses: vec![Pose { position: Point { x: 1.5, y: -0.0, z: f64::MIN_POSITIVE }, orientation: Quaternion::IDENTITY }],
+        };
+        let bytes = encode(&m).unwrap_or_else(|e| panic!("{e}"));
+        // Encapsulation CDR_LE, then sec, nanosec, the string (length with its NUL).
+        assert_eq!(&bytes[..4], &[0, 1, 0, 0]);
+        assert_eq!(&bytes[4..12], &[3, 0, 0, 0, 250, 0, 0, 0]);
+        assert_eq!(&bytes[12..16], &6u32.to_le_bytes());
+        assert_eq!(&bytes[16..22], b"world\0");
+        let back: PoseArray = decode(&bytes).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(back, m);
+        assert_eq!(back.poses[0].position.y.to_bits(), (-0.0f64).to_bits());
+        assert!(decode::<PoseArray>(&bytes[..3]).is_err());
+    }
+}
