@@ -340,7 +340,10 @@ fn locate_in(root: &Table, path: &[&str], found: &mut Vec<(String, String)>) {
         if let Err(msg) = deserialize(&doc) {
             let key = join(&dotted, k);
             let nested = v.is_table()
-                && matches!(key.as_str(), "target" | "initial" | "runtime" | "initial.curve" | "post_arrival" | "law" | "ros2");
+                && matches!(
+                    key.as_str(),
+                    "target" | "initial" | "runtime" | "initial.curve" | "post_arrival" | "law" | "ros2"
+                );
             if nested {
                 let before = found.len();
                 let mut sub: Vec<&str> = path.to_vec();

@@ -52,7 +52,8 @@ pub use types::{
     DEFAULT_COURANT, DEFAULT_ROS2_RATE_HZ, MAX_ROS2_RATE_HZ,
 };
 pub use validate::{
-    ros2_namespace, AGENTS_RANGE, MAX_AGENT_STEPS, MAX_RECORDED_SAMPLES, MAX_SINE_ROWS, MAX_SINE_TERMS, MAX_STEPS, MIN_POINTS,
+    ros2_namespace, AGENTS_RANGE, MAX_AGENT_STEPS, MAX_RECORDED_SAMPLES, MAX_SINE_ROWS, MAX_SINE_TERMS, MAX_STEPS,
+    MIN_POINTS,
 };
 
 /// Where a scenario comes from; the layers are applied in this order.

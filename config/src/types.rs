@@ -92,7 +92,12 @@ pub const MAX_ROS2_RATE_HZ: f64 = 1000.0;
 
 impl Default for Ros2Spec {
     fn default() -> Self {
-        Ros2Spec { enabled: false, namespace: "/wavechain".into(), qos: Ros2Qos::Reliable, rate_hz: DEFAULT_ROS2_RATE_HZ }
+        Ros2Spec {
+            enabled: false,
+            namespace: "/wavechain".into(),
+            qos: Ros2Qos::Reliable,
+            rate_hz: DEFAULT_ROS2_RATE_HZ,
+        }
     }
 }
 

@@ -16,8 +16,9 @@ fn the_defaults_are_off_wavechain_reliable_and_the_live_views_rate() {
     assert_eq!(s.ros2.namespace, "/wavechain");
     assert_eq!(s.ros2.qos, Ros2Qos::Reliable);
     assert_eq!(s.ros2.rate_hz, 30.0);
-    let s = from_toml_str("[ros2]\nenabled = true\nnamespace = \"/a/b_2\"\nqos = \"best_effort\"\nrate_hz = 5.0\n", "t")
-        .unwrap_or_else(|e| panic!("{e}"));
+    let s =
+        from_toml_str("[ros2]\nenabled = true\nnamespace = \"/a/b_2\"\nqos = \"best_effort\"\nrate_hz = 5.0\n", "t")
+            .unwrap_or_else(|e| panic!("{e}"));
     assert!(s.ros2.enabled && s.ros2.qos == Ros2Qos::BestEffort && s.ros2.rate_hz == 5.0);
     assert_eq!(s.ros2.namespace, "/a/b_2");
 }

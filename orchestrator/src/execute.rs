@@ -43,7 +43,13 @@ pub struct Views<'a> {
 
 /// The recordings of a finished run: `trajectory.mcap`, and `trajectory.ros2.mcap` when
 /// the scenario has `ros2.enabled`; none with `--no-mcap`.
-fn write_views(dir: &Path, setup: &Setup, rec: &Recording, faults: Option<&FaultReport>, views: &Views<'_>) -> Result<()> {
+fn write_views(
+    dir: &Path,
+    setup: &Setup,
+    rec: &Recording,
+    faults: Option<&FaultReport>,
+    views: &Views<'_>,
+) -> Result<()> {
     if views.no_mcap {
         return Ok(());
     }

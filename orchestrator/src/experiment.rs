@@ -144,7 +144,9 @@ pub fn plan(path: &Path) -> Result<(Vec<String>, Vec<PlannedRun>), SweepError> {
             .and_then(|s| Setup::new(s).map_err(|e| e.to_string()))
             .and_then(|setup| {
                 if setup.scenario.ros2.enabled {
-                    return Err("ros2.enabled: `experiment` does not publish on ROS 2 (`run` and `simulate --ros2` do)".into());
+                    return Err(
+                        "ros2.enabled: `experiment` does not publish on ROS 2 (`run` and `simulate --ros2` do)".into(),
+                    );
                 }
                 crate::execute::check_runtime_support(&setup)
             });

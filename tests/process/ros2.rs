@@ -28,9 +28,14 @@ fn npy_frames(dir: &Path) -> Vec<Vec<[u64; 3]>> {
 /// What the tests need, or a clear failure (never a skip).
 fn prerequisites() {
     // Safety: geteuid has no preconditions.
-    assert_eq!(unsafe { libc::geteuid() }, 0, "the ROS 2 tests run DDS in a network namespace of their own: run as root");
+    assert_eq!(
+        unsafe { libc::geteuid() },
+        0,
+        "the ROS 2 tests run DDS in a network namespace of their own: run as root"
+    );
     for (prog, arg) in [("ip", "-V"), ("unshare", "--version")] {
-        let ok = Command::new(prog).arg(arg).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
+        let ok =
+            Command::new(prog).arg(arg).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
         assert!(ok, "`{prog}` is not on PATH (iproute2, util-linux; .ci/run installs them)");
     }
     let py = Command::new("python3")
@@ -74,12 +79,25 @@ struct Received {
 
 /// `wavechain ARGS` under the Cyclone DDS peer (subscribed before it starts).
 fn with_peer(domain: &str, wavechain_args: &[&str]) -> Received {
-    let mut args = vec!["python3".to_string(), script("ros2_peer.py"), domain.to_string(), "/wavechain".into(), "150".into(), "--".into()];
+    let mut args = vec![
+        "python3".to_string(),
+        script("ros2_peer.py"),
+        domain.to_string(),
+        "/wavechain".into(),
+        "150".into(),
+        "--".into(),
+    ];
     args.push(wavechain_exe().display().to_string());
     args.extend(wavechain_args.iter().map(|a| a.to_string()));
     let out = in_netns(domain, &args);
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "peer exit {:?}\nstdout (tail): {}\nstderr: {}", out.status.code(), tail(&stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "peer exit {:?}\nstdout (tail): {}\nstderr: {}",
+        out.status.code(),
+        tail(&stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     let mut by_topic = std::collections::BTreeMap::<String, Vec<serde_json::Value>>::new();
     let mut exit = None;
     for line in stdout.lines() {
@@ -147,7 +165,18 @@ fn simulate_ros2_reaches_a_cyclonedds_peer_bit_for_bit_and_its_bag_decodes_with_
         let d = domain(0);
         let got = with_peer(
             &d,
-            &["simulate", "--preset", "knot", "--agents", "20", "--fault", "drop:agent=5,p=0.2", "--out", s(&dir), "--ros2"],
+            &[
+                "simulate",
+                "--preset",
+                "knot",
+                "--agents",
+                "20",
+                "--fault",
+                "drop:agent=5,p=0.2",
+                "--out",
+                s(&dir),
+                "--ros2",
+            ],
         );
         let frames = npy_frames(&dir);
         let stamps = frame_stamps("knot", &[("agents", "20")]);
@@ -163,7 +192,8 @@ fn simulate_ros2_reaches_a_cyclonedds_peer_bit_for_bit_and_its_bag_decodes_with_
         assert!(markers.len() >= seen.len() / 2, "{} marker arrays", markers.len());
         for m in &markers {
             let ms = m["markers"].as_array().cloned().unwrap_or_default();
-            let kinds: Vec<(i64, i64)> = ms.iter().map(|x| (x["id"].as_i64().unwrap_or(-1), x["type"].as_i64().unwrap_or(-1))).collect();
+            let kinds: Vec<(i64, i64)> =
+                ms.iter().map(|x| (x["id"].as_i64().unwrap_or(-1), x["type"].as_i64().unwrap_or(-1))).collect();
             assert_eq!(kinds, vec![(0, 7), (1, 7), (2, 4), (3, 4)], "{m}");
             let points: Vec<i64> = ms.iter().map(|x| x["points"].as_i64().unwrap_or(-1)).collect();
             assert_eq!(&points[..3], &[18, 2, 20], "{m}");
@@ -177,7 +207,13 @@ fn simulate_ros2_reaches_a_cyclonedds_peer_bit_for_bit_and_its_bag_decodes_with_
         for e in &errors {
             assert_eq!(e["labels"], serde_json::json!([ERROR_LABEL]));
             assert_eq!(e["sizes"], serde_json::json!([22]));
-            let data: Vec<f64> = e["data"].as_array().cloned().unwrap_or_default().iter().map(|b| f64::from_bits(b.as_u64().unwrap_or(0))).collect();
+            let data: Vec<f64> = e["data"]
+                .as_array()
+                .cloned()
+                .unwrap_or_default()
+                .iter()
+                .map(|b| f64::from_bits(b.as_u64().unwrap_or(0)))
+                .collect();
             assert_eq!(data.len(), 22);
             let max = data[2..].iter().copied().fold(0.0f64, f64::max);
             assert_eq!(data[0].to_bits(), max.to_bits(), "max of {data:?}");
@@ -185,22 +221,38 @@ fn simulate_ros2_reaches_a_cyclonedds_peer_bit_for_bit_and_its_bag_decodes_with_
             assert!((data[1] - rms).abs() <= 1e-12 * rms.max(1.0), "rms {} vs {rms}", data[1]);
         }
         // /clock: simulated time, never going back.
-        let clock: Vec<(i64, i64)> = got.by_topic.get("clock").cloned().unwrap_or_default().iter().map(|c| (c["stamp"][0].as_i64().unwrap_or(-1), c["stamp"][1].as_i64().unwrap_or(-1))).collect();
+        let clock: Vec<(i64, i64)> = got
+            .by_topic
+            .get("clock")
+            .cloned()
+            .unwrap_or_default()
+            .iter()
+            .map(|c| (c["stamp"][0].as_i64().unwrap_or(-1), c["stamp"][1].as_i64().unwrap_or(-1)))
+            .collect();
         assert!(clock.len() >= seen.len() / 2, "{} clock messages", clock.len());
         assert!(clock.windows(2).all(|w| w[0] <= w[1]), "{clock:?}");
         assert!(clock.iter().all(|c| stamps.contains(c)), "a /clock stamp that is no frame's time");
         // /rosout: the fault, as the node's warning.
         let rosout = got.by_topic.get("rosout").cloned().unwrap_or_default();
         assert!(
-            rosout.iter().any(|r| r["name"] == "wavechain" && r["level"] == 30 && r["msg"].as_str().is_some_and(|m| m.contains("drop"))),
+            rosout.iter().any(|r| r["name"] == "wavechain"
+                && r["level"] == 30
+                && r["msg"].as_str().is_some_and(|m| m.contains("drop"))),
             "no fault warning on /rosout: {rosout:?}"
         );
 
         // The bag, decoded by mcap-ros2-support: every recorded frame, bit for bit.
         let bag = dir.join("trajectory.ros2.mcap");
-        let out = Command::new("python3").arg(script("ros2_bag.py")).arg(&bag).output().unwrap_or_else(|e| panic!("python3: {e}"));
+        let out = Command::new("python3")
+            .arg(script("ros2_bag.py"))
+            .arg(&bag)
+            .output()
+            .unwrap_or_else(|e| panic!("python3: {e}"));
         assert!(out.status.success(), "ros2_bag.py: {}", String::from_utf8_lossy(&out.stderr));
-        let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout).lines().map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}"))).collect();
+        let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+            .collect();
         let head = &lines[0];
         assert_eq!(head["profile"], "ros2");
         let of = |t: &str| lines.iter().filter(|l| l["topic"] == t).cloned().collect::<Vec<_>>();
@@ -214,13 +266,20 @@ fn simulate_ros2_reaches_a_cyclonedds_peer_bit_for_bit_and_its_bag_decodes_with_
             assert_eq!(c["schema_encoding"], "ros2msg");
             assert_eq!(c["message_encoding"], "cdr");
         }
-        for (t, schema) in [("/wavechain/markers", "visualization_msgs/msg/MarkerArray"), ("/wavechain/error", "std_msgs/msg/Float64MultiArray"), ("/clock", "rosgraph_msgs/msg/Clock")] {
+        for (t, schema) in [
+            ("/wavechain/markers", "visualization_msgs/msg/MarkerArray"),
+            ("/wavechain/error", "std_msgs/msg/Float64MultiArray"),
+            ("/clock", "rosgraph_msgs/msg/Clock"),
+        ] {
             let ms = of(t);
             assert_eq!(ms.len(), frames.len(), "{t}");
             assert!(ms.iter().all(|m| m["schema"] == schema), "{t}");
         }
         let rosout = of("/rosout");
-        assert!(rosout.iter().any(|r| r["msg"].as_str().is_some_and(|m| m.contains("drop")) && r["level"] == 30), "{rosout:?}");
+        assert!(
+            rosout.iter().any(|r| r["msg"].as_str().is_some_and(|m| m.contains("drop")) && r["level"] == 30),
+            "{rosout:?}"
+        );
     });
 }
 
@@ -234,7 +293,18 @@ fn run_ros2_reaches_a_cyclonedds_peer_and_leaves_the_trajectory_unchanged() {
         // does not wait for subscribers in `run`) has frames to publish once discovered.
         let got = with_peer(
             &domain(1),
-            &["run", "--preset", "knot", "--agents", "12", "--runtime.real-time-factor", "1", "--out", s(&dir), "--ros2"],
+            &[
+                "run",
+                "--preset",
+                "knot",
+                "--agents",
+                "12",
+                "--runtime.real-time-factor",
+                "1",
+                "--out",
+                s(&dir),
+                "--ros2",
+            ],
         );
         let frames = npy_frames(&dir);
         let stamps = frame_stamps("knot", &[("agents", "12"), ("runtime.real_time_factor", "1")]);
@@ -256,14 +326,17 @@ fn udp_sockets(pid: u32) -> Option<Vec<String>> {
     let inodes: Vec<String> = fds
         .flatten()
         .filter_map(|e| std::fs::read_link(e.path()).ok())
-        .filter_map(|l| l.to_string_lossy().strip_prefix("socket:[").and_then(|r| r.strip_suffix(']')).map(str::to_string))
+        .filter_map(|l| {
+            l.to_string_lossy().strip_prefix("socket:[").and_then(|r| r.strip_suffix(']')).map(str::to_string)
+        })
         .collect();
     let mut table = String::new();
     for f in ["udp", "udp6"] {
         table.push_str(&std::fs::read_to_string(format!("/proc/{pid}/net/{f}")).ok()?);
     }
     // Column 10 of each row is the socket's inode.
-    let udp: std::collections::BTreeSet<&str> = table.lines().skip(1).filter_map(|l| l.split_whitespace().nth(9)).collect();
+    let udp: std::collections::BTreeSet<&str> =
+        table.lines().skip(1).filter_map(|l| l.split_whitespace().nth(9)).collect();
     Some(inodes.into_iter().filter(|i| udp.contains(i.as_str())).collect())
 }
 
@@ -337,7 +410,10 @@ fn normal_dependencies(pkg: &str) -> std::collections::BTreeSet<String> {
         .output()
         .unwrap_or_else(|e| panic!("cargo tree: {e}"));
     assert!(out.status.success(), "cargo tree -p {pkg}: {}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8_lossy(&out.stdout).lines().filter_map(|l| l.split_whitespace().next().map(str::to_string)).collect()
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .collect()
 }
 
 #[test]
@@ -381,10 +457,18 @@ fn commands_that_do_not_publish_refuse_ros2_and_a_bad_domain_id_is_bad_input() {
             .output()
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
-        assert!(String::from_utf8_lossy(&out.stderr).contains("ROS_DOMAIN_ID=233"), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("ROS_DOMAIN_ID=233"),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         assert!(!out_dir.exists(), "simulate ran despite the bad domain id");
         let out = wavechain(&["simulate", "--ros2", "--ros2.namespace", "chain", "--out", s(&out_dir)]);
         assert_eq!(out.status.code(), Some(2));
-        assert!(String::from_utf8_lossy(&out.stderr).contains("ros2.namespace"), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("ros2.namespace"),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     });
 }

@@ -8,6 +8,13 @@ use crate::error::{CliError, EXIT_FAILURE, EXIT_INTERRUPTED};
 use crate::setup::Setup;
 
 pub(super) fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
+    // Every form of the bench, `--link` and `--hosts` too (a scenario's own
+    // `ros2.enabled` is refused where the scenario is loaded).
+    if args.run.scenario.ros2 {
+        return Err(CliError::bad_input(anyhow::anyhow!(
+            "--ros2: `bench` does not publish on ROS 2; `run`, `simulate` and `replay --ros2` do"
+        )));
+    }
     if args.link {
         outln!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
         return crate::hosts::ping::print_link_bench(args.link_samples).map_err(CliError::from);

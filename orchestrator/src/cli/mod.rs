@@ -301,7 +301,8 @@ pub fn main_with(laws: wavechain_agent::law::Registry) -> ! {
     // ROS_DISTRO is unset (no ROS install is needed): errors only.
     tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error,rustdds=error,ros2_client=error".into()),
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "warn,zenoh=error,rustdds=error,ros2_client=error".into()),
         )
         .with_writer(std::io::stderr)
         .init();

@@ -3,8 +3,8 @@
 use anyhow::Context;
 
 use super::ScenarioArgs;
-use crate::setup::Setup;
 use crate::error::CliError;
+use crate::setup::Setup;
 
 pub(super) fn cmd_plan(args: &ScenarioArgs) -> Result<(), CliError> {
     let setup = Setup::new(args.load_without_ros2("plan")?).map_err(CliError::bad_input)?;

@@ -75,7 +75,8 @@ impl<W: std::io::Write + std::io::Seek> Bag<W> {
     fn channel(&mut self, topic: &str, ty: &TypeInfo) -> Result<u16, BagError> {
         let path = self.path.clone();
         let err = move |source| BagError::Mcap { path, source };
-        let schema = self.writer.add_schema(&ty.full_name(), "ros2msg", ty.definition.as_bytes()).map_err(err.clone())?;
+        let schema =
+            self.writer.add_schema(&ty.full_name(), "ros2msg", ty.definition.as_bytes()).map_err(err.clone())?;
         let mut meta = BTreeMap::new();
         meta.insert("offered_qos_profiles".to_string(), String::new());
         self.writer.add_channel(schema, topic, "cdr", &meta).map_err(err)
@@ -84,7 +85,12 @@ impl<W: std::io::Write + std::io::Seek> Bag<W> {
     fn message<M: Serialize>(&mut self, channel: u16, t_ns: u64, m: &M) -> Result<(), BagError> {
         let data = encode(m).map_err(|source| BagError::Cdr { path: self.path.clone(), source })?;
         self.sequence = self.sequence.wrapping_add(1);
-        let header = mcap::records::MessageHeader { channel_id: channel, sequence: self.sequence, log_time: t_ns, publish_time: t_ns };
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: self.sequence,
+            log_time: t_ns,
+            publish_time: t_ns,
+        };
         self.writer
             .write_to_known_channel(&header, &data)
             .map_err(|source| BagError::Mcap { path: self.path.clone(), source })

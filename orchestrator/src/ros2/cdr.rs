@@ -15,7 +15,8 @@ pub struct CdrError(String);
 /// The serialized payload of `msg`: encapsulation header (`CDR_LE`, options 0) and body.
 pub fn encode<M: Serialize>(msg: &M) -> Result<Vec<u8>, CdrError> {
     let body = <CDRSerializerAdapter<M> as SerializerAdapter<M>>::to_bytes(msg).map_err(|e| CdrError(e.to_string()))?;
-    let payload = SerializedPayload::new_from_bytes(<CDRSerializerAdapter<M> as SerializerAdapter<M>>::output_encoding(), body);
+    let payload =
+        SerializedPayload::new_from_bytes(<CDRSerializerAdapter<M> as SerializerAdapter<M>>::output_encoding(), body);
     Ok(bytes_of(payload))
 }
 
@@ -40,7 +41,10 @@ mod tests {
     fn a_pose_array_round_trips_with_its_header_and_little_endian_layout() {
         let m = PoseArray {
             header: Header { stamp: Time { sec: 3, nanosec: 250 }, frame_id: "world".into() },
-            poses: vec![Pose { position: Point { x: 1.5, y: -0.0, z: f64::MIN_POSITIVE }, orientation: Quaternion::IDENTITY }],
+            poses: vec![Pose {
+                position: Point { x: 1.5, y: -0.0, z: f64::MIN_POSITIVE },
+                orientation: Quaternion::IDENTITY,
+            }],
         };
         let bytes = encode(&m).unwrap_or_else(|e| panic!("{e}"));
         // Encapsulation CDR_LE, then sec, nanosec, the string (length with its NUL).

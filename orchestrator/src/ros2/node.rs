@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 
 use ros2_client::log::LogLevel;
 use ros2_client::qos::{Durability, History, Reliability, WhenFull};
-use ros2_client::{Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile};
 use ros2_client::RosoutRaw;
+use ros2_client::{Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile};
 use serde::Serialize;
 use wavechain_config::{Ros2Qos, Ros2Spec};
 
@@ -77,8 +77,7 @@ pub fn qos_of(spec: &Ros2Spec) -> QosProfile {
 
 /// A topic's name under the namespace: `<ns>/<base>` (`/chain` in the root namespace).
 pub fn topic_name(namespace: &str, base: &str) -> Result<Name, Ros2Error> {
-    Name::new(namespace, base)
-        .map_err(|e| Ros2Error::Name { namespace: namespace.to_string(), reason: e.to_string() })
+    Name::new(namespace, base).map_err(|e| Ros2Error::Name { namespace: namespace.to_string(), reason: e.to_string() })
 }
 
 /// A started node and its publishers.
@@ -111,8 +110,8 @@ impl Ros2Node {
         let ns = spec.namespace.as_str();
         let names = [topic_name(ns, "chain")?, topic_name(ns, "markers")?, topic_name(ns, "error")?];
         STARTED.fetch_add(1, Ordering::AcqRel);
-        let context =
-            Context::with_options(ContextOptions::new().domain_id(domain_id)).map_err(|e| dds("joining the domain")(e.to_string()))?;
+        let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
+            .map_err(|e| dds("joining the domain")(e.to_string()))?;
         let options = NodeOptions::new().enable_rosout(true).start_parameter_services(false);
         let name = NodeName::new("/", NODE_NAME).map_err(|e| dds("the node's name")(e.to_string()))?;
         let mut node = context.new_node(name, options).map_err(|e| dds("creating the node")(e.to_string()))?;

@@ -104,7 +104,9 @@ impl Ros2Node {
         let topic = node
             .create_topic(&name, MessageTypeName::new(msg::PATH.package, msg::PATH.name), &qos)
             .map_err(|e| dds(format!("topic {name}"))(e.to_string()))?;
-        let sub = node.create_subscription(&topic, None).map_err(|e| dds(format!("subscription to {name}"))(e.to_string()))?;
+        let sub = node
+            .create_subscription(&topic, None)
+            .map_err(|e| dds(format!("subscription to {name}"))(e.to_string()))?;
         Ok(TargetSubscription { sub })
     }
 }
@@ -162,7 +164,10 @@ mod tests {
             header: header(frame),
             poses: points
                 .iter()
-                .map(|&p| PoseStamped { header: header(""), pose: Pose { position: Point::from(p), orientation: Quaternion::IDENTITY } })
+                .map(|&p| PoseStamped {
+                    header: header(""),
+                    pose: Pose { position: Point::from(p), orientation: Quaternion::IDENTITY },
+                })
                 .collect(),
         }
     }
