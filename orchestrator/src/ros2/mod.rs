@@ -1,7 +1,8 @@
 //! The chain in ROS 2 (`--ros2`, `docs/ros2.md`): the orchestrator as the node
 //! `wavechain` over DDS (ros2-client on RustDDS; no ROS install), and the rosbag2
 //! recording `trajectory.ros2.mcap`. Robots never link it; nothing here starts unless a
-//! scenario has `ros2.enabled` (the counter [`nodes_started`] says whether it did).
+//! scenario has `ros2.enabled` (`tests/process/ros2.rs` checks that a `simulate` without
+//! it holds no UDP socket).
 //!
 //! - `msg`: the message types (serde, `.msg` field order) and their rosbag2 schemas;
 //! - `cdr`: the one CDR encoder, the DDS writers' own (for the bag);
@@ -18,4 +19,4 @@ pub mod msg;
 pub mod node;
 pub mod target;
 
-pub use node::{nodes_started, Ros2Error, Ros2Node};
+pub use node::{Ros2Error, Ros2Node};

@@ -4,7 +4,7 @@
 //! at the pace of simulated time ([`Ros2Node::stream`]).
 
 use std::path::Path as FsPath;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use ros2_client::log::LogLevel;
@@ -29,14 +29,6 @@ const HISTORY_DEPTH: usize = 32;
 /// How long a finished stream waits after its last frame before the node goes (the
 /// reliable writers resend what a subscriber missed meanwhile).
 const DRAIN: Duration = Duration::from_secs(1);
-
-/// How many nodes this process has started: `--ros2` off starts none.
-static STARTED: AtomicUsize = AtomicUsize::new(0);
-
-/// How many ROS 2 nodes this process has started (DDS participants created).
-pub fn nodes_started() -> usize {
-    STARTED.load(Ordering::Acquire)
-}
 
 #[derive(Debug, thiserror::Error)]
 pub enum Ros2Error {
@@ -109,7 +101,6 @@ impl Ros2Node {
         let qos = qos_of(spec);
         let ns = spec.namespace.as_str();
         let names = [topic_name(ns, "chain")?, topic_name(ns, "markers")?, topic_name(ns, "error")?];
-        STARTED.fetch_add(1, Ordering::AcqRel);
         let context = Context::with_options(ContextOptions::new().domain_id(domain_id))
             .map_err(|e| dds("joining the domain")(e.to_string()))?;
         let options = NodeOptions::new().enable_rosout(true).start_parameter_services(false);

@@ -96,7 +96,7 @@ pub struct Polled {
 impl Ros2Node {
     /// Subscribe to `<ns>/target` (reliable, the last 10 messages kept).
     pub fn subscribe_target(&mut self) -> Result<TargetSubscription, Ros2Error> {
-        let name = topic_name(&self.namespace().to_string(), "target")?;
+        let name = topic_name(self.namespace(), "target")?;
         let qos = QosProfile::subscription_default()
             .reliability_reliable(WhenFull::DEFAULT)
             .history(History::KeepLast { depth: 10 });
