@@ -52,7 +52,7 @@ pub const FIELDS: &[Field] = &[
     Field { key: "runtime.template", value: "BOOL", doc: "Fork the robots from one template process instead of an exec each (faster start-up)", unset: None },
     Field { key: "post_arrival.damping", value: "BETA", doc: "Relative-velocity damping beta of the followers after the last arrival (>= 0; 0 = off)", unset: None },
     Field { key: "post_arrival.damping_substeps", value: "S", doc: "Damping relaxation sub-steps a step (1 to 1000; each after the first costs an exchange)", unset: Some("ceil(64 beta dt / h^2)") },
-    Field { key: "ros2.enabled", value: "BOOL", doc: "Publish the chain as the ROS 2 node `wavechain` (run, simulate, replay; --ros2 sets it)", unset: None },
+    Field { key: "ros2.enabled", value: "BOOL", doc: "Publish the chain as the ROS 2 node `wavechain` and write trajectory.ros2.mcap (run, simulate; --ros2 sets it)", unset: None },
     Field { key: "ros2.namespace", value: "NS", doc: "ROS 2 namespace of the topics (/NAME[/NAME...]): NS/chain, NS/markers, NS/error", unset: None },
     Field { key: "ros2.qos", value: "reliable|best_effort", doc: "Reliability of the published ROS 2 topics", unset: None },
     Field { key: "ros2.rate_hz", value: "HZ", doc: "At most this many ROS 2 frames a second of wall clock (> 0, at most 1000)", unset: None },
