@@ -97,9 +97,13 @@ pub struct ReplayArgs {
     /// Serve the run to the Foxglove app over WebSocket on ADDR:PORT [default: 127.0.0.1:8765].
     #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = crate::view::live::DEFAULT_ADDR)]
     pub live: Option<String>,
-    /// Seconds to wait for a first Foxglove client before streaming.
+    /// Seconds to wait for a first Foxglove client (or ROS 2 subscriber) before streaming.
     #[arg(long, value_name = "SECS", default_value_t = 60.0)]
     pub live_wait_secs: f64,
+    /// Publish the run on ROS 2 as `simulate --ros2` does, with the run's own `[ros2]`
+    /// table (namespace, qos, rate_hz; docs/ros2.md); alone, without the live view.
+    #[arg(long)]
+    pub ros2: bool,
 }
 
 #[derive(Args, Debug, Clone, Default)]
@@ -298,10 +302,13 @@ pub fn main_with(laws: wavechain_agent::law::Registry) -> ! {
     if args.get(1).map(String::as_str) == Some("__pipe-node") {
         std::process::exit(crate::bench::pipes::node_main(args.get(2..).unwrap_or(&[])));
     }
-    // zenoh warns at start-up about choices made on purpose (gossip off): errors only.
+    // zenoh warns at start-up about choices made on purpose (gossip off), RustDDS about
+    // every datagram over 1500 bytes (a frame of the chain is one) and ros2-client that
+    // ROS_DISTRO is unset (no ROS install is needed): errors only.
     tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()),
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "warn,zenoh=error,rustdds=error,ros2_client=error".into()),
         )
         .with_writer(std::io::stderr)
         .init();
