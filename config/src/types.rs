@@ -63,8 +63,8 @@ pub struct Scenario {
     /// The followers' law (`[law]`: `kind` and its parameters), see [`crate::LawTable`].
     pub law: crate::LawTable,
     /// A chain across hosts (`[hosts]`): which `wavechain host` daemons run its slices.
-    /// Used by `run` and `experiment`; the `--hosts`, `--slices`, `--slice-weights` and
-    /// `--zenoh-config` flags override it.
+    /// Used by `run` and `experiment`; the `--hosts`, `--slices`, `--slice-weights`,
+    /// `--zenoh-config` and `--keys` flags override it.
     pub hosts: HostsSpec,
 }
 
@@ -72,7 +72,8 @@ pub struct Scenario {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HostsSpec {
-    /// Each host daemon's endpoint (`tcp/ADDR:PORT`); empty: the chain runs on this host.
+    /// Each host daemon's endpoint (`tls/ADDR:PORT`, or `tcp/` on loopback); empty: the
+    /// chain runs on this host.
     pub endpoints: Vec<String>,
     /// Slice sizes, one per host, adding up to `agents` [default: equal slices].
     pub slices: Option<Vec<usize>>,
@@ -81,6 +82,9 @@ pub struct HostsSpec {
     /// A zenoh configuration file (JSON5) for the orchestrator's session, passed as is
     /// (relative to the working directory).
     pub zenoh_config: Option<PathBuf>,
+    /// The orchestrator's key bundle (`DIR/orchestrator` made by `wavechain keys init`):
+    /// mutual TLS to `tls/` endpoints (relative to the working directory).
+    pub keys: Option<PathBuf>,
 }
 
 impl Default for Scenario {

@@ -134,9 +134,13 @@ fn hosts(c: &mut Checker, s: &Scenario) {
     let h = &s.hosts;
     let k = h.endpoints.len();
     if k == 0 {
-        for (key, set) in [("hosts.slices", h.slices.is_some()), ("hosts.slice_weights", h.slice_weights.is_some())] {
+        for (key, set) in [
+            ("hosts.slices", h.slices.is_some()),
+            ("hosts.slice_weights", h.slice_weights.is_some()),
+            ("hosts.keys", h.keys.is_some()),
+        ] {
             if set {
-                c.push(key, "needs hosts.endpoints (the hosts the slices go to)".into());
+                c.push(key, "needs hosts.endpoints (the hosts it is for)".into());
             }
         }
         return;

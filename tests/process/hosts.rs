@@ -37,6 +37,40 @@ fn ep(port: u16) -> String {
     format!("tcp/127.0.0.1:{port}")
 }
 
+/// The mutual-TLS endpoint of a local port.
+fn tls_ep(port: u16) -> String {
+    format!("tls/127.0.0.1:{port}")
+}
+
+/// A deployment's keys, made by `wavechain keys init DIR --hosts h0,h1,...` itself.
+struct Keys {
+    dir: std::path::PathBuf,
+}
+
+impl Keys {
+    fn init(dir: &Path, n_hosts: usize) -> Keys {
+        let names: Vec<String> = (0..n_hosts).map(|i| format!("h{i}")).collect();
+        let (dir_s, names_s) = (dir.display().to_string(), names.join(","));
+        let o = wavechain(&["keys", "init", &dir_s, "--hosts", &names_s]);
+        assert!(o.status.success(), "keys init: {}", stderr(&o));
+        Keys { dir: dir.to_path_buf() }
+    }
+
+    /// Host `i`'s bundle (its name is `h<i>`).
+    fn host(&self, i: usize) -> String {
+        self.dir.join(format!("host-h{i}")).display().to_string()
+    }
+
+    fn orchestrator(&self) -> String {
+        self.dir.join("orchestrator").display().to_string()
+    }
+}
+
+/// The orchestrator's bundle of the keys a test made in `dir/keys`.
+fn orchestrator_keys(dir: &Path) -> String {
+    dir.join("keys").join("orchestrator").display().to_string()
+}
+
 /// A running `wavechain host`, stopped (SIGTERM, then SIGKILL) and reaped on drop.
 struct Host {
     child: Child,
@@ -45,8 +79,18 @@ struct Host {
 
 impl Host {
     fn start(port: u16, extra: &[&str]) -> Host {
+        Host::start_with(port, &["--listen", &ep(port)], extra)
+    }
+
+    /// Listening on `tls/127.0.0.1:PORT` with the bundle `keys`.
+    fn start_tls(port: u16, keys: &str, extra: &[&str]) -> Host {
+        Host::start_with(port, &["--listen", &tls_ep(port), "--keys", keys], extra)
+    }
+
+    fn start_with(port: u16, listen: &[&str], extra: &[&str]) -> Host {
         let child = Command::new(wavechain_exe())
-            .args(["host", "--listen", &ep(port)])
+            .arg("host")
+            .args(listen)
             .env("RUST_LOG", "warn")
             .args(extra)
             .stdin(Stdio::null())
@@ -192,6 +236,147 @@ fn bad_hosts_are_refused_before_any_robot_starts() {
     });
 }
 
+/// Without keys, plain TCP is for loopback only: a host listening on a wider address, or
+/// a run to a host there, is refused (exit 2) naming `--keys` and the opt-out; a private
+/// key that group or others may read is refused naming the file and its mode; and a
+/// `tls/` endpoint needs keys.
+#[test]
+fn plain_tcp_beyond_loopback_and_readable_keys_are_refused() {
+    watchdog(120, "refusals", || {
+        let dir = scratch("hosts-refusals");
+        let port = free_port();
+        let wide = format!("tcp/0.0.0.0:{port}");
+        let o = wavechain(&["host", "--listen", &wide]);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{e}");
+        assert!(e.contains(&wide) && e.contains("--keys") && e.contains("--insecure-plain-tcp"), "{e}");
+        let out = dir.join("run");
+        let e = refused(&[wide.clone()], &[], &out);
+        assert!(e.contains(&wide) && e.contains("--keys") && e.contains("--insecure-plain-tcp"), "{e}");
+        let e = refused(&[tls_ep(port)], &[], &out);
+        assert!(e.contains("needs --keys"), "{e}");
+
+        let keys = Keys::init(&dir.join("keys"), 1);
+        // `keys init` made every private key 0600.
+        for key in [dir.join("keys/ca.key"), dir.join("keys/orchestrator/orchestrator.key"), dir.join("keys/host-h0/host-h0.key")] {
+            let mode = std::fs::metadata(&key).map(|m| std::os::unix::fs::PermissionsExt::mode(&m.permissions()) & 0o777);
+            assert_eq!(mode.ok(), Some(0o600), "{}", key.display());
+        }
+        let key = dir.join("keys/host-h0/host-h0.key");
+        std::fs::set_permissions(&key, std::os::unix::fs::PermissionsExt::from_mode(0o644)).expect("chmod");
+        let o = wavechain(&["host", "--keys", &keys.host(0), "--listen", &tls_ep(port)]);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{e}");
+        assert!(e.contains(&key.display().to_string()) && e.contains("0644"), "{e}");
+        assert!(TcpListener::bind(("127.0.0.1", port)).is_ok(), "the refused host listened");
+        // The orchestrator's key likewise.
+        let okey = dir.join("keys/orchestrator/orchestrator.key");
+        std::fs::set_permissions(&okey, std::os::unix::fs::PermissionsExt::from_mode(0o640)).expect("chmod");
+        let e = refused(&[tls_ep(port)], &["--keys", &keys.orchestrator()], &out);
+        assert!(e.contains(&okey.display().to_string()) && e.contains("0640"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    });
+}
+
+/// The independent zenoh peer (`tests/process/zenoh_outsider.py`, zenoh's own Python
+/// binding) knocking on `endpoint` as `tls` says, for `secs` seconds, in the background.
+fn outsider(endpoint: &str, host: &str, secs: f64, tls: &[String], spam: bool) -> Child {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/process/zenoh_outsider.py");
+    let mut c = Command::new("python3");
+    c.arg(&script).args([endpoint, host, &secs.to_string()]).args(tls);
+    if spam {
+        c.arg("--spam");
+    }
+    c.env("RUST_LOG", "error").stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+    c.spawn().unwrap_or_else(|e| {
+        panic!("python3 {}: {e} (the TLS tests need python3 and eclipse-zenoh; .ci/run installs it)", script.display())
+    })
+}
+
+/// What the outsider saw (`replies`, `ok_replies`, `alive`); it must end within 60 s
+/// of its own deadline (else it is killed and the test fails).
+fn outsider_saw(mut child: Child, secs: f64) -> serde_json::Value {
+    let until = Instant::now() + Duration::from_secs_f64(secs + 60.0);
+    while child.try_wait().expect("wait").is_none() {
+        if Instant::now() > until {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("the zenoh outsider did not end within {secs} s + 60 s");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let o = child.wait_with_output().expect("outsider output");
+    assert!(o.status.success(), "the zenoh outsider failed ({}): {}", o.status, stderr(&o));
+    let line = String::from_utf8_lossy(&o.stdout).lines().last().unwrap_or_default().to_string();
+    serde_json::from_str(&line).unwrap_or_else(|e| panic!("outsider said {line:?}: {e}; {}", stderr(&o)))
+}
+
+/// Hosts over mutual TLS, and a zenoh peer that is not of the deployment: with plain TCP,
+/// with TLS but no certificate, and with a certificate of another CA (`keys init` in
+/// another directory), it gets no reply from a host's control key and starts no robot,
+/// and while it publishes garbage on the run's keys the run beside it records
+/// `simulate`'s bytes. The same client with the orchestrator's certificate does get
+/// replies (the check is not vacuous); with a host's certificate (signed by the CA, not
+/// the orchestrator's identity) it connects (it sees the hosts' liveliness tokens) but
+/// the host's access control answers none of its queries.
+#[test]
+fn outsiders_get_no_reply_and_change_nothing_and_only_the_orchestrator_may_command() {
+    watchdog(600, "outsiders", || {
+        let chain = HostChain::start("hosts-outsider", 2);
+        let dir = chain.dir.clone();
+        let ep0 = chain.endpoints()[0].clone();
+        let bundle = |d: &Path, id: &str| -> Vec<String> {
+            let b = d.join(id);
+            vec![
+                "--ca".into(),
+                dir.join("keys/ca.crt").display().to_string(),
+                "--cert".into(),
+                b.join(format!("{id}.crt")).display().to_string(),
+                "--key".into(),
+                b.join(format!("{id}.key")).display().to_string(),
+            ]
+        };
+        let other = dir.join("other-keys");
+        Keys::init(&other, 1);
+        let ca_only = vec!["--ca".to_string(), dir.join("keys/ca.crt").display().to_string()];
+        let knock = |secs: f64| {
+            vec![
+                ("plain TCP", outsider(&ep0.replace("tls/", "tcp/"), "h0", secs, &[], true)),
+                ("TLS without a certificate", outsider(&ep0, "h0", secs, &ca_only, true)),
+                ("another CA's certificate", outsider(&ep0, "h0", secs, &bundle(&other, "orchestrator"), true)),
+            ]
+        };
+        // Alone with the hosts: nothing answers, nothing starts.
+        for (who, child) in knock(3.0) {
+            let saw = outsider_saw(child, 3.0);
+            assert_eq!(saw["replies"], 0, "{who}: {saw}");
+            assert_eq!(saw["alive"], 0, "{who}: it connected: {saw}");
+        }
+        for h in &chain.hosts {
+            assert!(children_of(h.child.id()).is_empty(), "an outsider started robots on host {}", h.port);
+        }
+        // Beside a run, publishing garbage on its keys all along: the run is simulate's.
+        let spam = knock(20.0);
+        run_is_simulate("beside outsiders", &dir, &chain.endpoints(), &["--preset", "line", "--agents", "20"], None);
+        for (who, child) in spam {
+            let saw = outsider_saw(child, 20.0);
+            assert_eq!(saw["replies"], 0, "{who}: {saw}");
+        }
+        // Not vacuous: the deployment's orchestrator certificate gets the host's replies.
+        let saw = outsider_saw(outsider(&ep0, "h0", 0.0, &bundle(&dir.join("keys"), "orchestrator"), false), 0.0);
+        assert!(saw["replies"].as_u64().is_some_and(|n| n >= 1), "the orchestrator's certificate: {saw}");
+        assert!(saw["alive"].as_u64().is_some_and(|n| n >= 1), "{saw}");
+        // A host's certificate: connected, but only the orchestrator may query a host.
+        let saw = outsider_saw(outsider(&ep0, "h0", 2.0, &bundle(&dir.join("keys"), "host-h1"), false), 2.0);
+        assert!(saw["alive"].as_u64().is_some_and(|n| n >= 1), "a host's certificate connects: {saw}");
+        assert_eq!(saw["replies"], 0, "a host's certificate may not query a host: {saw}");
+        for h in &chain.hosts {
+            assert!(children_of(h.child.id()).is_empty(), "robots left on host {}", h.port);
+        }
+        chain.finish("outsiders");
+    });
+}
+
 /// Iceoryx2 files and boards a daemon's runs left (its domains are tagged with its pid).
 fn leftovers(daemon: u32, work_dir: &Path) -> Vec<String> {
     let mut left = shm_files_with(&format!("wcrun-{daemon}-"));
@@ -238,12 +423,12 @@ impl HostChain {
         let dir = scratch(tag);
         let ports: Vec<u16> = (0..n).map(|_| free_port()).collect();
         let work: Vec<std::path::PathBuf> = (0..n).map(|i| dir.join(format!("host{i}"))).collect();
-        let hosts = start_chain_of_hosts(&ports, &work);
+        let hosts = start_chain_of_hosts(&dir, &ports, &work);
         HostChain { dir, work, hosts }
     }
 
     fn endpoints(&self) -> Vec<String> {
-        self.hosts.iter().map(|h| ep(h.port)).collect()
+        self.hosts.iter().map(|h| tls_ep(h.port)).collect()
     }
 
     /// No host has a robot, a shared-memory file or a board of a run left.
@@ -267,24 +452,27 @@ impl HostChain {
     }
 }
 
-/// Host daemons on these ports of 127.0.0.1, each connected to the previous one, each
-/// with its own board directory.
-fn start_chain_of_hosts(ports: &[u16], work: &[std::path::PathBuf]) -> Vec<Host> {
+/// Host daemons `h0`, `h1`, ... on these ports of 127.0.0.1, over mutual TLS with keys
+/// made in `dir/keys`, each connected to the previous one, each with its own board
+/// directory.
+fn start_chain_of_hosts(dir: &Path, ports: &[u16], work: &[std::path::PathBuf]) -> Vec<Host> {
+    let keys = Keys::init(&dir.join("keys"), ports.len());
     let mut hosts = Vec::new();
     for i in 0..ports.len() {
         std::fs::create_dir_all(&work[i]).expect("work dir");
         let mut extra = vec!["--board-dir".to_string(), work[i].display().to_string()];
         if i > 0 {
-            extra.extend(["--connect".to_string(), ep(ports[i - 1])]);
+            extra.extend(["--connect".to_string(), tls_ep(ports[i - 1])]);
         }
         let extra: Vec<&str> = extra.iter().map(String::as_str).collect();
-        hosts.push(Host::start(ports[i], &extra));
+        hosts.push(Host::start_tls(ports[i], &keys.host(i), &extra));
     }
     hosts
 }
 
-/// `simulate` (into `dir/sim`) and `run --hosts endpoints` (into `dir/run`) of the same
-/// scenario; asserts that the run across hosts records what `simulate` records.
+/// `simulate` (into `dir/sim`) and `run --hosts endpoints --keys dir/keys/orchestrator`
+/// (into `dir/run`) of the same scenario; asserts that the run across hosts records what
+/// `simulate` records.
 fn run_is_simulate(tag: &str, dir: &Path, endpoints: &[String], overrides: &[&str], slices: Option<&str>) {
     let n_hosts = endpoints.len();
     let (sim, run) = (dir.join("sim"), dir.join("run"));
@@ -298,10 +486,10 @@ fn run_is_simulate(tag: &str, dir: &Path, endpoints: &[String], overrides: &[&st
     assert!(o.status.success(), "{tag}: simulate: {}", stderr(&o));
 
     let endpoints = endpoints.join(",");
-    let run_s = run.display().to_string();
+    let (run_s, keys) = (run.display().to_string(), orchestrator_keys(dir));
     let mut args = vec!["run"];
     args.extend_from_slice(&common);
-    args.extend(["--hosts", &endpoints, "--out", &run_s]);
+    args.extend(["--hosts", &endpoints, "--keys", &keys, "--out", &run_s]);
     if let Some(s) = slices {
         args.extend(["--slices", s]);
     }
@@ -427,7 +615,8 @@ fn crash_at_cut_is_simulate(tag: &str, dir: &Path, endpoints: &str, policy: &str
     let out_s = out.display().to_string();
     let args =
         ["run", "--preset", "circle", "--agents", "30", "--on-neighbor-loss", policy, "--fault", fault, "--no-mcap"];
-    let o = wavechain(&[&args[..], &["--hosts", endpoints, "--out", &out_s]].concat());
+    let keys = orchestrator_keys(dir);
+    let o = wavechain(&[&args[..], &["--hosts", endpoints, "--keys", &keys, "--out", &out_s]].concat());
     assert!(o.status.success(), "{tag}: run --hosts: {}", stderr(&o));
     let setup = setup_of(&[("agents", "30"), ("on_neighbor_loss", policy)], &[fault]);
     let sim = wavechain::sim::simulate_with_faults(&setup, &wavechain::faults::records(&setup.scenario), &mut |_| {});
@@ -490,9 +679,12 @@ fn a_hosts_table_runs_a_scenario_and_a_sweep_across_hosts() {
         let hosts = HostChain::start("hosts-table", 2);
         let (dir, endpoints) = (hosts.dir.clone(), hosts.endpoints());
         let chain = dir.join("chain.toml");
+        // The orchestrator's keys from the table too (`hosts.keys`).
         let table = format!(
-            "agents = 30\n[hosts]\nendpoints = [\"{}\", \"{}\"]\nslices = [14, 16]\n",
-            endpoints[0], endpoints[1]
+            "agents = 30\n[hosts]\nendpoints = [\"{}\", \"{}\"]\nslices = [14, 16]\nkeys = {:?}\n",
+            endpoints[0],
+            endpoints[1],
+            orchestrator_keys(&dir)
         );
         std::fs::write(&chain, &table).expect("scenario");
         let out = dir.join("run");
@@ -589,7 +781,8 @@ fn two_hosts_pace_their_slices_and_slow_pacing_reproduces_lockstep() {
         let fast = dir.join("fast");
         let (hosts_s, fast_s) = (endpoints.join(","), fast.display().to_string());
         let args = ["run", "--preset", "circle", "--agents", "10", "--runtime.real-time-factor", "1e6", "--no-mcap"];
-        let o = wavechain(&[&args[..], &["--hosts", &hosts_s, "--out", &fast_s]].concat());
+        let keys = orchestrator_keys(&dir);
+        let o = wavechain(&[&args[..], &["--hosts", &hosts_s, "--keys", &keys, "--out", &fast_s]].concat());
         assert!(o.status.success(), "fast paced run across hosts: {}", stderr(&o));
         let stale = summary(&fast)["perf"]["stale_samples"].as_u64();
         assert!(stale.is_some_and(|v| v > 0), "no stale samples at a real-time factor of 1e6: {stale:?}");
@@ -673,7 +866,7 @@ impl Drop for Orchestrator {
 
 /// A run long enough to be interfered with: 40 robots for 40 simulated seconds (several
 /// thousand steps, tens of seconds of wall time on 2 cores).
-fn long_run_args<'a>(hosts: &'a str, out: &'a str) -> Vec<&'a str> {
+fn long_run_args<'a>(hosts: &'a str, keys: &'a str, out: &'a str) -> Vec<&'a str> {
     vec![
         "run",
         "--preset",
@@ -685,6 +878,8 @@ fn long_run_args<'a>(hosts: &'a str, out: &'a str) -> Vec<&'a str> {
         "--no-mcap",
         "--hosts",
         hosts,
+        "--keys",
+        keys,
         "--out",
         out,
     ]
@@ -702,11 +897,11 @@ fn kill_a_host_mid_run(tag: &str, extra: &[&str], within: Duration) -> (std::pro
     let dir = scratch(tag);
     let ports = [free_port(), free_port()];
     let work = [dir.join("host0"), dir.join("host1")];
-    let mut hosts = start_chain_of_hosts(&ports, &work);
-    let endpoints = format!("{},{}", ep(ports[0]), ep(ports[1]));
+    let mut hosts = start_chain_of_hosts(&dir, &ports, &work);
+    let endpoints = format!("{},{}", tls_ep(ports[0]), tls_ep(ports[1]));
     let out = dir.join("run");
-    let out_s = out.display().to_string();
-    let mut orch = Orchestrator::start(&[&long_run_args(&endpoints, &out_s)[..], extra].concat());
+    let (out_s, keys) = (out.display().to_string(), orchestrator_keys(&dir));
+    let mut orch = Orchestrator::start(&[&long_run_args(&endpoints, &keys, &out_s)[..], extra].concat());
     orch.wait_under_way(2, Duration::from_millis(1500));
 
     let (a, b) = (hosts[0].child.id(), hosts[1].child.id());
@@ -723,8 +918,9 @@ fn kill_a_host_mid_run(tag: &str, extra: &[&str], within: Duration) -> (std::pro
     });
     let e = orch.stderr();
     eprintln!("{tag}: orchestrator ended {:.2} s after the kill", killed.elapsed().as_secs_f64());
-    let named = format!("host 127.0.0.1_{} (robots 20..=39)", ports[1]);
-    assert!(e.contains(&named) && e.contains("lost"), "{tag}: stderr names the lost host and its slice: {e}");
+    // The host's name is its certificate's.
+    let named = "host h1 (robots 20..=39)";
+    assert!(e.contains(named) && e.contains("lost"), "{tag}: stderr names the lost host and its slice: {e}");
 
     // The survivor's robots are stopped by their daemon (or finished); the killed daemon's
     // robots are orphans: they see their parent gone (parent-death signal, parent check),
@@ -815,8 +1011,8 @@ fn an_orchestrator_killed_mid_run_stops_every_hosts_robots_and_the_hosts_serve_o
         let mut chain = HostChain::start("hosts-orch-killed", 2);
         let (dir, endpoints) = (chain.dir.clone(), chain.endpoints());
         let out = dir.join("killed");
-        let out_s = out.display().to_string();
-        let mut orch = Orchestrator::start(&long_run_args(&endpoints.join(","), &out_s));
+        let (out_s, keys) = (out.display().to_string(), orchestrator_keys(&dir));
+        let mut orch = Orchestrator::start(&long_run_args(&endpoints.join(","), &keys, &out_s));
         orch.wait_under_way(2, Duration::from_millis(1500));
 
         let daemons: Vec<u32> = chain.hosts.iter().map(|h| h.child.id()).collect();
@@ -977,19 +1173,36 @@ fn hosts_in_their_own_network_and_mount_namespaces_record_what_simulate_records(
         let net = format!("10.{}.{}", 200 + me % 50, (me / 50) % 256);
         let addr = |k: u32| format!("{net}.{k}");
         let port = 7450; // each daemon has a network of its own
-        let endpoint = |k: u32| format!("tcp/{}:{port}", addr(k));
+        // Non-loopback addresses: mutual TLS, keys made for this test.
+        let endpoint = |k: u32| format!("tls/{}:{port}", addr(k));
         let mut ns = Namespaced { hosts: Vec::new(), veths: Vec::new() };
         let dir = scratch("hosts-netns");
+        let keys = Keys::init(&dir.join("keys"), 2);
 
         // Host A listens on its link to us (.2) and on its link to host B (.9); host B
         // listens on its link to us (.6) and connects to A over theirs.
-        let a_args: Vec<String> =
-            ["--listen", &format!("{},{}", endpoint(2), endpoint(9)), "--board-dir", "/dev/shm/work"]
-                .map(String::from)
-                .into();
-        let b_args: Vec<String> = ["--listen", &endpoint(6), "--connect", &endpoint(9), "--board-dir", "/dev/shm/work"]
-            .map(String::from)
-            .into();
+        let a_args: Vec<String> = [
+            "--listen",
+            &format!("{},{}", endpoint(2), endpoint(9)),
+            "--keys",
+            &keys.host(0),
+            "--board-dir",
+            "/dev/shm/work",
+        ]
+        .map(String::from)
+        .into();
+        let b_args: Vec<String> = [
+            "--listen",
+            &endpoint(6),
+            "--connect",
+            &endpoint(9),
+            "--keys",
+            &keys.host(1),
+            "--board-dir",
+            "/dev/shm/work",
+        ]
+        .map(String::from)
+        .into();
         for args in [a_args, b_args] {
             let child = Namespaced::spawn_held(&args);
             ns.hosts.push(Host { child, port });
@@ -1057,12 +1270,12 @@ fn namespaces_clean(tag: &str, daemons: &[u32], robots: &[u32]) {
 /// refuses (exit 2, nothing started) because neighbouring hosts are not connected, or,
 /// while a host still takes a dead session for a live one, the run's cut links do not
 /// connect within their bound (exit 3, said so).
-fn until_reconnected(tag: &str, hosts: &str, probe: &Path) {
+fn until_reconnected(tag: &str, hosts: &str, keys: &str, probe: &Path) {
     let probe_s = probe.display().to_string();
     let until = Instant::now() + Duration::from_secs(120);
     loop {
-        let o =
-            wavechain(&["run", "--preset", "line", "--agents", "6", "--no-mcap", "--hosts", hosts, "--out", &probe_s]);
+        let args = ["run", "--preset", "line", "--agents", "6", "--no-mcap", "--hosts", hosts, "--keys", keys];
+        let o = wavechain(&[&args[..], &["--out", &probe_s]].concat());
         if o.status.success() {
             return;
         }
@@ -1110,9 +1323,11 @@ fn a_host_cut_off_the_network_mid_run_loses_only_its_slice() {
         let net = format!("10.{}.{}", 200 + me % 50, (me / 50) % 256);
         let addr = |k: u32| format!("{net}.{k}");
         let port = 7450;
-        let endpoint = |k: u32| format!("tcp/{}:{port}", addr(k));
+        let endpoint = |k: u32| format!("tls/{}:{port}", addr(k));
         let mut ns = Namespaced { hosts: Vec::new(), veths: Vec::new() };
         let dir = scratch("hosts-partition");
+        let keys = Keys::init(&dir.join("keys"), 3);
+        let orch_keys = keys.orchestrator();
 
         // A listens on its links to us (.34) and to B (.45); B on its links to us (.38) and
         // to C (.49), and connects to A; C listens on its link to us (.42), connects to B.
@@ -1121,8 +1336,8 @@ fn a_host_cut_off_the_network_mid_run_loses_only_its_slice() {
             vec!["--listen".into(), format!("{},{}", endpoint(38), endpoint(49)), "--connect".into(), endpoint(45)],
             vec!["--listen".into(), endpoint(42), "--connect".into(), endpoint(49)],
         ];
-        for mut a in args {
-            a.extend(["--board-dir".into(), "/dev/shm/work".into()]);
+        for (i, mut a) in args.into_iter().enumerate() {
+            a.extend(["--keys".into(), keys.host(i), "--board-dir".into(), "/dev/shm/work".into()]);
             ns.hosts.push(Host { child: Namespaced::spawn_held(&a), port });
         }
         let pids: Vec<u32> = ns.hosts.iter().map(|h| h.child.id()).collect();
@@ -1148,7 +1363,7 @@ fn a_host_cut_off_the_network_mid_run_loses_only_its_slice() {
             }
         };
         let (whole, a_to_b) = ([v("xb"), v("yb"), v("zb")], [v("yb")]);
-        let named = format!("host {}_{port} (robots 10..=19)", addr(38));
+        let named = "host h1 (robots 10..=19)".to_string();
 
         for (cut_off, policy) in [(true, "hold"), (true, "abort"), (false, "hold"), (false, "abort")] {
             let tag = format!("{} under {policy}", if cut_off { "B cut off" } else { "link A-B cut" });
@@ -1167,6 +1382,8 @@ fn a_host_cut_off_the_network_mid_run_loses_only_its_slice() {
                 policy,
                 "--hosts",
                 &hosts_s,
+                "--keys",
+                &orch_keys,
                 "--out",
                 &out_s,
             ];
@@ -1243,7 +1460,7 @@ fn a_host_cut_off_the_network_mid_run_loses_only_its_slice() {
             }
             namespaces_clean(&tag, &pids, &robots);
             set_b(devs, "up");
-            until_reconnected(&tag, &hosts_s, &dir.join(format!("probe-{}-{policy}", u8::from(cut_off))));
+            until_reconnected(&tag, &hosts_s, &orch_keys, &dir.join(format!("probe-{}-{policy}", u8::from(cut_off))));
         }
 
         // The three hosts serve the next run as they did before the partitions.

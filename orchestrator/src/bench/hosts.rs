@@ -31,6 +31,7 @@ use rustix::process::{kill_process, Pid, Signal};
 
 use super::RuntimeRun;
 use crate::hosts::assign::{assign, HostsRequest};
+use crate::hosts::tls::TempKeys;
 use crate::hosts::protocol::LinkLatency;
 use crate::hosts::run::run_to_end;
 use crate::hosts::session::free_local_port;
@@ -61,22 +62,29 @@ struct LocalDaemon {
 /// Host daemons on 127.0.0.1, stopped and cleaned up on drop.
 pub struct LocalHosts {
     daemons: Vec<LocalDaemon>,
+    /// The orchestrator's bundle when the daemons speak mutual TLS.
+    orchestrator_keys: Option<PathBuf>,
 }
 
 impl LocalHosts {
     /// Starts `count` daemons of `exe` (each connected to the previous one), work
-    /// directories `dir/host<i>`; returns once each listens (bounded).
-    pub fn start(exe: &Path, count: usize, dir: &Path) -> Result<LocalHosts> {
-        let mut hosts = LocalHosts { daemons: Vec::new() };
+    /// directories `dir/<tag><i>`; with `keys`, over mutual TLS as hosts `h<i>` of them;
+    /// returns once each listens (bounded).
+    pub fn start(exe: &Path, count: usize, dir: &Path, tag: &str, keys: Option<&TempKeys>) -> Result<LocalHosts> {
+        let mut hosts = LocalHosts { daemons: Vec::new(), orchestrator_keys: keys.map(TempKeys::orchestrator_dir) };
         for i in 0..count {
             let port = free_local_port().context("choosing a free port on 127.0.0.1")?;
-            let endpoint = format!("tcp/127.0.0.1:{port}");
-            let work_dir = dir.join(format!("host{i}"));
+            let proto = if keys.is_some() { "tls" } else { "tcp" };
+            let endpoint = format!("{proto}/127.0.0.1:{port}");
+            let work_dir = dir.join(format!("{tag}{i}"));
             std::fs::create_dir_all(&work_dir).with_context(|| format!("creating {}", work_dir.display()))?;
             let log = work_dir.join("daemon.log");
             let err = File::create(&log).with_context(|| format!("creating {}", log.display()))?;
             let mut cmd = Command::new(exe);
             cmd.args(["host", "--listen", &endpoint]);
+            if let Some(k) = keys {
+                cmd.arg("--keys").arg(k.host_dir(i));
+            }
             if let Some(prev) = hosts.daemons.last() {
                 cmd.args(["--connect", &prev.endpoint]);
             }
@@ -248,7 +256,10 @@ pub struct HostsRow {
     pub agents: usize,
     pub steps: u64,
     pub one_host: RuntimeRun,
+    /// Across the daemons over plain TCP (loopback).
     pub across: AcrossRun,
+    /// Across the daemons over mutual TLS.
+    pub across_tls: AcrossRun,
 }
 
 impl HostsRow {
@@ -258,15 +269,20 @@ impl HostsRow {
 }
 
 /// The scenario at one N: once on one host (as `run` would, pinning as the scenario says),
-/// once across the daemons.
-pub fn bench_hosts_one(setup: &Setup, hosts: &LocalHosts, first: bool) -> Result<HostsRow> {
+/// once across the plain-TCP daemons, once across the TLS daemons.
+pub fn bench_hosts_one(setup: &Setup, hosts: &LocalHosts, tls_hosts: &LocalHosts, first: bool) -> Result<HostsRow> {
     let one_host = super::run_runtime(setup, &RobotBin::SelfExe, None).context("the one-host run of the bench")?;
     let across = run_across(setup, hosts, first).context("the run across hosts of the bench")?;
-    Ok(HostsRow { agents: setup.n_agents, steps: setup.steps, one_host, across })
+    let across_tls = run_across(setup, tls_hosts, first).context("the run across hosts over TLS of the bench")?;
+    Ok(HostsRow { agents: setup.n_agents, steps: setup.steps, one_host, across, across_tls })
 }
 
 fn run_across(setup: &Setup, hosts: &LocalHosts, first: bool) -> Result<AcrossRun> {
-    let req = HostsRequest { endpoints: hosts.endpoints(), ..HostsRequest::default() };
+    let req = HostsRequest {
+        endpoints: hosts.endpoints(),
+        keys: hosts.orchestrator_keys.clone(),
+        ..HostsRequest::default()
+    };
     let run = format!("wcbench-{}-{}", std::process::id(), setup.n_agents);
     let t0 = Instant::now();
     // The daemons connect to each other in the background: the first assignment may find
@@ -363,4 +379,28 @@ pub fn print_table(rows: &[HostsRow], n_hosts: usize) {
     }
     outln!("  from the relay forwarding the robot's step-k state to it handing the neighbour's step-k state");
     outln!("  back (one host's clock): the link's round trip plus the other side's step");
+    outln!();
+    outln!("== {n_hosts} host daemons: plain TCP (loopback) vs mutual TLS with the hosts' access control ==");
+    outln!(
+        "{:>6} | {:>10} {:>10} {:>8} | {:>17} {:>17}",
+        "N",
+        "TCP st/s",
+        "TLS st/s",
+        "TLS/TCP",
+        "TCP cut wait med",
+        "TLS cut wait med"
+    );
+    for r in rows {
+        let med = |a: &AcrossRun| a.worst_link().map_or("-".into(), |l| format!("{:.0} us", l.median_us));
+        outln!(
+            "{:>6} | {:>10.0} {:>10.0} {:>7.0}% | {:>17} {:>17}",
+            r.agents,
+            r.across.steps_per_sec,
+            r.across_tls.steps_per_sec,
+            100.0 * r.across_tls.steps_per_sec / r.across.steps_per_sec.max(1e-12),
+            med(&r.across),
+            med(&r.across_tls)
+        );
+    }
+    outln!("  same scenario, same daemons' build, in this invocation (target: TLS within 10 % of TCP at N = 1000)");
 }

@@ -10,7 +10,7 @@ use crate::setup::Setup;
 pub(super) fn cmd_bench(args: &BenchArgs) -> Result<(), CliError> {
     if args.link {
         outln!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
-        return crate::hosts::ping::print_link_bench(args.link_samples).map_err(CliError::from);
+        return crate::hosts::ping::print_link_bench(args.link_samples, &std::env::temp_dir()).map_err(CliError::from);
     }
     if !args.run.across.hosts.is_empty() {
         return cmd_bench_hosts(args);
@@ -75,9 +75,11 @@ pub(super) fn cmd_bench_hosts(args: &BenchArgs) -> Result<(), CliError> {
         || args.run.across.slices.is_some()
         || args.run.across.slice_weights.is_some()
         || args.run.across.zenoh_config.is_some()
+        || args.run.across.keys.is_some()
+        || args.run.across.insecure_plain_tcp
     {
         return Err(CliError::bad_input(anyhow::anyhow!(
-            "bench --hosts: --pinned, --only, --slices, --slice-weights and --zenoh-config do not apply (equal slices on 127.0.0.1)"
+            "bench --hosts: --pinned, --only, --slices, --slice-weights, --zenoh-config, --keys and --insecure-plain-tcp do not apply (equal slices on 127.0.0.1, keys of its own)"
         )));
     }
     let mut setups = Vec::new();
@@ -96,26 +98,38 @@ pub(super) fn cmd_bench_hosts(args: &BenchArgs) -> Result<(), CliError> {
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let exe = std::env::current_exe().context("locating the wavechain binary")?;
     outln!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
-    let hosts = crate::bench::hosts::LocalHosts::start(&exe, count, &dir).context("starting the host daemons")?;
-    eprintln!("bench: {count} host daemons at {}", hosts.endpoints().join(", "));
+    let keys = crate::hosts::tls::TempKeys::make(&dir, count).context("making the bench's keys")?;
+    let hosts = crate::bench::hosts::LocalHosts::start(&exe, count, &dir, "host", None)
+        .context("starting the host daemons")?;
+    let tls_hosts = crate::bench::hosts::LocalHosts::start(&exe, count, &dir, "tls-host", Some(&keys))
+        .context("starting the TLS host daemons")?;
+    eprintln!(
+        "bench: {count} host daemons at {}, and over TLS at {}",
+        hosts.endpoints().join(", "),
+        tls_hosts.endpoints().join(", ")
+    );
     let mut rows = Vec::new();
     for (i, setup) in setups.iter().enumerate() {
         eprintln!("bench: N = {}, {} steps, 1 host then {count} hosts ...", setup.n_agents, setup.steps);
-        let row = crate::bench::hosts::bench_hosts_one(setup, &hosts, i == 0);
+        let row = crate::bench::hosts::bench_hosts_one(setup, &hosts, &tls_hosts, i == 0);
         match row {
             Ok(r) => rows.push(r),
             Err(e) => {
                 let code = if crate::signals::interrupted().is_some() { EXIT_INTERRUPTED } else { EXIT_FAILURE };
                 drop(hosts);
+                drop(tls_hosts);
+                drop(keys);
                 let _ = std::fs::remove_dir(&dir);
                 return Err(CliError { code, error: e });
             }
         }
     }
     hosts.stop().map_err(CliError::from)?;
+    tls_hosts.stop().map_err(CliError::from)?;
+    drop(keys);
     crate::bench::hosts::print_table(&rows, count);
     outln!();
-    crate::hosts::ping::print_link_bench(args.link_samples).map_err(CliError::from)?;
+    crate::hosts::ping::print_link_bench(args.link_samples, &dir).map_err(CliError::from)?;
     let _ = std::fs::remove_dir(&dir);
     Ok(())
 }

@@ -8,8 +8,9 @@ use crate::hosts::across::before_start;
 use crate::hosts::daemon::{Daemon, DaemonOptions};
 use crate::hosts::protocol::build_fingerprint;
 use crate::hosts::session::SessionSpec;
+use crate::hosts::tls::Identity;
 
-/// `wavechain host --listen tcp/ADDR:PORT [--connect ...] [--zenoh-config FILE]`.
+/// `wavechain host --keys DIR --listen tls/ADDR:PORT [--connect ...] [--zenoh-config FILE]`.
 pub(super) fn cmd_host(args: &HostArgs) -> Result<(), CliError> {
     let opts = DaemonOptions {
         session: SessionSpec {
@@ -18,6 +19,9 @@ pub(super) fn cmd_host(args: &HostArgs) -> Result<(), CliError> {
             config_file: args.zenoh_config.clone(),
             // Hosts may start in any order: connects are retried in the background.
             connect_deadline: None,
+            keys: args.keys.as_deref().map(Identity::load).transpose().map_err(before_start)?,
+            host_acl: true,
+            insecure_plain_tcp: args.insecure_plain_tcp,
         },
         name: args.name.clone(),
         pretend_build: args.pretend_build.clone(),

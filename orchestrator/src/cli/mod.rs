@@ -18,6 +18,7 @@ mod bench;
 mod conform;
 mod experiment;
 mod host;
+mod keys;
 mod plan;
 mod print;
 mod replay;
@@ -77,6 +78,26 @@ pub enum Command {
     Replay(ReplayArgs),
     /// The daemon of one machine in a chain across hosts (see docs/hosts.md).
     Host(HostArgs),
+    /// The deployment's keys for chains across hosts: a CA, the orchestrator's and each
+    /// host's certificate (see docs/hosts.md, "Keys").
+    #[command(subcommand)]
+    Keys(KeysCommand),
+}
+
+#[derive(Subcommand, Debug, Clone)]
+pub enum KeysCommand {
+    /// A new CA in DIR (new or empty), the orchestrator's bundle DIR/orchestrator and one
+    /// bundle DIR/host-NAME per host.
+    Init {
+        /// The key directory (ca.key in it is the deployment's secret: keep it off the hosts).
+        dir: PathBuf,
+        /// The hosts' names (each host's identity is host-NAME; `wavechain host --keys
+        /// DIR/host-NAME` answers as NAME).
+        #[arg(long, value_delimiter = ',', value_name = "NAME,...")]
+        hosts: Vec<String>,
+    },
+    /// One more host's bundle DIR/host-NAME, signed by the CA in DIR.
+    Add { dir: PathBuf, name: String },
 }
 
 #[derive(Args, Debug, Clone)]
@@ -104,8 +125,9 @@ pub struct ReplayArgs {
 
 #[derive(Args, Debug, Clone, Default)]
 pub struct HostArgs {
-    /// Endpoint to listen on for the orchestrator and the neighbouring hosts, tcp/ADDR:PORT
-    /// (repeatable or comma-separated).
+    /// Endpoint to listen on for the orchestrator and the neighbouring hosts, tls/ADDR:PORT
+    /// with --keys (tcp/ADDR:PORT on a loopback address only, unless
+    /// --insecure-plain-tcp) (repeatable or comma-separated).
     #[arg(long, value_delimiter = ',')]
     pub listen: Vec<String>,
     /// Endpoints of other hosts to connect to (the hosts of neighbouring slices must be
@@ -116,7 +138,16 @@ pub struct HostArgs {
     /// set on top of it).
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
-    /// The host's name [default: from its first --listen endpoint].
+    /// This host's key bundle (DIR/host-NAME made by `wavechain keys init`): mutual TLS
+    /// with the deployment's CA; the host's name is its certificate's.
+    #[arg(long, value_name = "DIR")]
+    pub keys: Option<PathBuf>,
+    /// INSECURE: allow plain TCP on a non-loopback address; anyone who reaches the port
+    /// can then command this host.
+    #[arg(long)]
+    pub insecure_plain_tcp: bool,
+    /// The host's name [default: its --keys identity, else from its first --listen
+    /// endpoint].
     #[arg(long)]
     pub name: Option<String>,
     /// Tests only: pose as a host of another build.
@@ -352,6 +383,7 @@ pub fn run(args: Vec<String>) -> Result<(), CliError> {
         }
         Command::Replay(a) => replay::cmd_replay(&a),
         Command::Host(a) => host::cmd_host(&a),
+        Command::Keys(k) => keys::cmd_keys(&k),
         Command::Study(a) => crate::study::cmd_study(&a),
         Command::Paper(a) => {
             let robot_bin = a.robots.robot_bin()?;

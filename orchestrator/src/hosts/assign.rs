@@ -14,6 +14,7 @@ use super::protocol::{
     build_fingerprint, check_slices, plan_fingerprint, split_by_weight, Assignment, HostHello, Reply, Request, Slice,
 };
 use super::session::{check_endpoint, SessionSpec};
+use super::tls::{check_transport, Identity};
 use super::{alive, keys, HostError};
 use crate::setup::Setup;
 
@@ -23,8 +24,8 @@ pub const CONTROL_TIMEOUT: Duration = Duration::from_secs(10);
 /// A chain across hosts: the flags that override the scenario's `[hosts]` table.
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct HostsArgs {
-    /// Run the chain across hosts: each host's endpoint (tcp/ADDR:PORT of a running
-    /// `wavechain host`), in chain order (overrides `hosts.endpoints`). For `bench`: a
+    /// Run the chain across hosts: each host's endpoint (tls/ADDR:PORT of a running
+    /// `wavechain host`, with --keys; tcp/ on loopback), in chain order (overrides `hosts.endpoints`). For `bench`: a
     /// COUNT of host daemons the bench starts itself on 127.0.0.1 (`bench --hosts 2`).
     #[arg(long, value_delimiter = ',', value_name = "ENDPOINT,...")]
     pub hosts: Vec<String>,
@@ -37,6 +38,14 @@ pub struct HostsArgs {
     /// A zenoh configuration file (JSON5) for the orchestrator's session, passed as is.
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<std::path::PathBuf>,
+    /// The orchestrator's key bundle (DIR/orchestrator made by `wavechain keys init`):
+    /// mutual TLS to `tls/` hosts signed by the same CA (overrides `hosts.keys`).
+    #[arg(long, value_name = "DIR")]
+    pub keys: Option<std::path::PathBuf>,
+    /// INSECURE: allow plain TCP to non-loopback hosts; anyone on the path can then read
+    /// and forge the run's traffic.
+    #[arg(long)]
+    pub insecure_plain_tcp: bool,
 }
 
 impl HostsArgs {
@@ -58,6 +67,8 @@ impl HostsArgs {
             sizes,
             weights,
             zenoh_config: self.zenoh_config.clone().or_else(|| spec.zenoh_config.clone()),
+            keys: self.keys.clone().or_else(|| spec.keys.clone()),
+            insecure_plain_tcp: self.insecure_plain_tcp,
         })
     }
 }
@@ -72,6 +83,10 @@ pub struct HostsRequest {
     pub weights: Option<Vec<f64>>,
     /// A zenoh configuration file for the orchestrator's own session.
     pub zenoh_config: Option<std::path::PathBuf>,
+    /// The orchestrator's key bundle (mutual TLS).
+    pub keys: Option<std::path::PathBuf>,
+    /// Plain TCP to non-loopback hosts allowed.
+    pub insecure_plain_tcp: bool,
 }
 
 /// One host of a run, checked and assigned.
@@ -143,6 +158,15 @@ pub fn assign(setup: &Setup, req: &HostsRequest, run: &str) -> Result<Assigned, 
         }
     }
     let slices = slices_for(req, setup.n_agents)?;
+    let keys = req.keys.as_deref().map(Identity::load).transpose()?;
+    if let Some(id) = keys.as_ref().filter(|id| !id.is_orchestrator()) {
+        return Err(HostError::Keys {
+            path: id.key.display().to_string(),
+            reason: format!("`{}` is not the orchestrator's identity (give DIR/orchestrator)", id.name),
+        });
+    }
+    // Refused before anything is dialled: plain TCP beyond loopback, tls/ without keys.
+    check_transport(&req.endpoints, keys.as_ref(), req.insecure_plain_tcp || req.zenoh_config.is_some(), "--hosts")?;
     // A plain TCP connect names the unreachable host precisely (zenoh's own error lists
     // all endpoints at once).
     for e in &req.endpoints {
@@ -157,6 +181,9 @@ pub fn assign(setup: &Setup, req: &HostsRequest, run: &str) -> Result<Assigned, 
         connect: req.endpoints.clone(),
         config_file: req.zenoh_config.clone(),
         connect_deadline: Some(CONTROL_TIMEOUT),
+        keys,
+        host_acl: false,
+        insecure_plain_tcp: req.insecure_plain_tcp,
     };
     let session = spec.open()?;
     // Declared before any host is assigned: a host checks that it sees it before it

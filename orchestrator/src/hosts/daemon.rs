@@ -58,6 +58,23 @@ pub fn default_max_robots() -> usize {
 impl DaemonOptions {
     /// The name the daemon answers to.
     pub fn host_name(&self) -> Result<String, HostError> {
+        if let Some(id) = &self.session.keys {
+            // The certificate says who the host is: its name is its identity's.
+            let Some(own) = id.host_name() else {
+                return Err(HostError::Keys {
+                    path: id.key.display().to_string(),
+                    reason: format!("`{}` is not a host's identity (give a host's bundle, DIR/host-NAME)", id.name),
+                });
+            };
+            if let Some(n) = self.name.as_ref().filter(|n| *n != own) {
+                return Err(HostError::BadName {
+                    name: n.clone(),
+                    reason: format!("the --keys bundle is host `{own}`'s (a host's name is its certificate's)"),
+                });
+            }
+            keys::check_name(own)?;
+            return Ok(own.to_string());
+        }
         let name = match (&self.name, self.session.listen.first()) {
             (Some(n), _) => n.clone(),
             (None, Some(ep)) => keys::name_of_endpoint(ep),

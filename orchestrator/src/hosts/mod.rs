@@ -9,6 +9,9 @@
 //! - [`session`]: the one zenoh session of a process (peer mode, explicit endpoints, no
 //!   scouting unless a `--zenoh-config` file says otherwise).
 //! - [`keys`]: every key expression, each naming the run and the host or link.
+//! - [`tls`]: mutual TLS (a key bundle per process) and a host's access control; plain
+//!   TCP only on loopback unless opted out.
+//! - [`pki`]: `wavechain keys`: the deployment's CA and one certificate per identity.
 //! - [`protocol`]: the orchestrator <-> host-daemon messages (serde_json) and the build
 //!   and plan fingerprints both sides compare.
 //! - [`control`]: request/reply over a zenoh queryable (host side) and `get` (orchestrator
@@ -44,8 +47,10 @@ pub mod ping;
 pub mod protocol;
 pub mod relay;
 pub mod run;
+pub mod pki;
 pub mod session;
 pub mod slice;
+pub mod tls;
 
 /// What can go wrong on the zenoh side; each names the endpoint, host or key involved.
 #[derive(Debug, thiserror::Error)]
@@ -54,6 +59,8 @@ pub enum HostError {
     BadEndpoint { endpoint: String, reason: String },
     #[error("zenoh config file {path}: {reason}")]
     BadConfigFile { path: String, reason: String },
+    #[error("keys {path}: {reason}")]
+    Keys { path: String, reason: String },
     #[error("host name `{name}`: {reason}")]
     BadName { name: String, reason: String },
     #[error("opening the zenoh session (listen {listen:?}, connect {connect:?}): {reason}")]

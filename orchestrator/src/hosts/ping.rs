@@ -1,6 +1,6 @@
-//! The cut link's cost, measured: a zenoh round trip (two sessions over TCP on
-//! 127.0.0.1, one `AgentState` each way, `express`, the same publications a cut uses)
-//! next to a raw TCP ping-pong of the same 72 bytes (`TCP_NODELAY`), the floor for any
+//! The cut link's cost, measured: a zenoh round trip (two sessions on 127.0.0.1, over
+//! mutual TLS with hosts' keys and access control, and over plain TCP; one `AgentState`
+//! each way, `express`, the same publications a cut uses) next to a raw TCP ping-pong of the same 72 bytes (`TCP_NODELAY`), the floor for any
 //! engine over TCP. Printed by `wavechain bench --link`.
 
 use std::io::{Read, Write};
@@ -10,7 +10,8 @@ use std::time::{Duration, Instant};
 use wavechain_agent::message::AgentState;
 
 use super::link::{Cut, STATE_BYTES};
-use super::session::{free_local_endpoint, SessionSpec};
+use super::session::{free_local_port, SessionSpec};
+use super::tls::TempKeys;
 use super::HostError;
 
 /// Round-trip times, in microseconds.
@@ -40,11 +41,19 @@ const WARMUP: usize = 200;
 const TIMEOUT: Duration = Duration::from_secs(10);
 
 /// `samples` zenoh round trips through a cut (robot 0 on one session, robot 1 echoing
-/// on the other).
-pub fn zenoh_round_trips(samples: usize) -> Result<RoundTrips, HostError> {
-    let ep = free_local_endpoint().map_err(|e| HostError::zenoh("choosing a local port", e))?;
-    let a = SessionSpec { listen: vec![ep.clone()], ..Default::default() }.open()?;
-    let b = SessionSpec { connect: vec![ep], connect_deadline: Some(TIMEOUT), ..Default::default() }.open()?;
+/// on the other); with `keys`, over mutual TLS between hosts `h0` and `h1` of it, each
+/// session with a host's access control, as between two host daemons.
+pub fn zenoh_round_trips(samples: usize, keys: Option<&TempKeys>) -> Result<RoundTrips, HostError> {
+    let port = free_local_port().map_err(|e| HostError::zenoh("choosing a local port", e))?;
+    let (ep, ka, kb) = match keys {
+        Some(k) => (format!("tls/127.0.0.1:{port}"), Some(k.host(0)?), Some(k.host(1)?)),
+        None => (format!("tcp/127.0.0.1:{port}"), None, None),
+    };
+    let host_acl = keys.is_some();
+    let a = SessionSpec { listen: vec![ep.clone()], keys: ka, host_acl, ..Default::default() }.open()?;
+    let b =
+        SessionSpec { connect: vec![ep], connect_deadline: Some(TIMEOUT), keys: kb, host_acl, ..Default::default() }
+            .open()?;
     let run = format!("bench-{}", std::process::id());
     let mut near = Cut::open(&a, &run, 0, 1)?;
     let mut far = Cut::open(&b, &run, 1, 0)?;
@@ -111,23 +120,32 @@ pub fn tcp_round_trips(samples: usize) -> std::io::Result<RoundTrips> {
     Ok(RoundTrips::of(times))
 }
 
-/// Both, as printed by `wavechain bench --link`.
-pub fn print_link_bench(samples: usize) -> anyhow::Result<()> {
+/// All three, as printed by `wavechain bench --link`: zenoh over mutual TLS (keys made
+/// for the bench under `dir`), zenoh over plain TCP, raw TCP, in this one invocation.
+pub fn print_link_bench(samples: usize, dir: &std::path::Path) -> anyhow::Result<()> {
     use anyhow::Context;
-    let z = zenoh_round_trips(samples).context("zenoh round trips")?;
+    let keys = TempKeys::make(dir, 2).context("bench keys")?;
+    let tls = zenoh_round_trips(samples, Some(&keys)).context("zenoh round trips over TLS")?;
+    drop(keys);
+    let z = zenoh_round_trips(samples, None).context("zenoh round trips")?;
     let t = tcp_round_trips(samples).context("TCP round trips")?;
     outln!(
-        "{:<34} {:>8} {:>12} {:>10} {:>10}",
+        "{:<38} {:>8} {:>12} {:>10} {:>10}",
         "link round trip (127.0.0.1)",
         "samples",
         "median us",
         "p99 us",
         "mean us"
     );
-    for (name, r) in [("zenoh 1.10 (express, 72 B)", z), ("raw TCP ping-pong (nodelay, 72 B)", t)] {
-        outln!("{:<34} {:>8} {:>12.1} {:>10.1} {:>10.1}", name, r.samples, r.median_us, r.p99_us, r.mean_us);
+    for (name, r) in [
+        ("zenoh 1.10 mutual TLS (express, 72 B)", tls),
+        ("zenoh 1.10 plain TCP (express, 72 B)", z),
+        ("raw TCP ping-pong (nodelay, 72 B)", t),
+    ] {
+        outln!("{:<38} {:>8} {:>12.1} {:>10.1} {:>10.1}", name, r.samples, r.median_us, r.p99_us, r.mean_us);
     }
-    outln!("zenoh / TCP (median): {:.2}x", z.median_us / t.median_us.max(1e-9));
+    outln!("zenoh TLS / zenoh TCP (median): {:.2}x", tls.median_us / z.median_us.max(1e-9));
+    outln!("zenoh TCP / raw TCP (median): {:.2}x", z.median_us / t.median_us.max(1e-9));
     Ok(())
 }
 
@@ -145,10 +163,12 @@ mod tests {
     }
 
     #[test]
-    fn both_round_trips_complete() {
-        let z = zenoh_round_trips(50).expect("zenoh");
+    fn every_round_trip_completes() {
+        let keys = TempKeys::make(&std::env::temp_dir(), 2).expect("keys");
+        let tls = zenoh_round_trips(50, Some(&keys)).expect("zenoh over TLS");
+        let z = zenoh_round_trips(50, None).expect("zenoh");
         let t = tcp_round_trips(50).expect("tcp");
-        assert_eq!((z.samples, t.samples), (50, 50));
-        assert!(z.median_us > 0.0 && t.median_us > 0.0);
+        assert_eq!((tls.samples, z.samples, t.samples), (50, 50, 50));
+        assert!(tls.median_us > 0.0 && z.median_us > 0.0 && t.median_us > 0.0);
     }
 }

@@ -15,15 +15,23 @@ use std::time::Duration;
 
 use zenoh::{Config, Session, Wait};
 
+use super::tls::{check_transport, host_acl, Identity, MAX_MESSAGE_BYTES};
 use super::HostError;
 
 /// How to open a process's session.
 #[derive(Debug, Clone, Default)]
 pub struct SessionSpec {
-    /// Endpoints to listen on (`tcp/ADDR:PORT`).
+    /// Endpoints to listen on (`tls/ADDR:PORT`, or `tcp/` on loopback).
     pub listen: Vec<String>,
-    /// Endpoints to connect to (`tcp/ADDR:PORT`).
+    /// Endpoints to connect to (`tls/ADDR:PORT`, or `tcp/` on loopback).
     pub connect: Vec<String>,
+    /// This process's key bundle: TLS with mutual authentication, TLS only.
+    pub keys: Option<Identity>,
+    /// A host daemon's session: with keys, zenoh's access control lets only the
+    /// orchestrator's identity query the control key (see [`super::tls`]).
+    pub host_acl: bool,
+    /// Plain TCP to non-loopback addresses allowed (`--insecure-plain-tcp`).
+    pub insecure_plain_tcp: bool,
     /// A zenoh configuration file (JSON5), passed to zenoh as is.
     pub config_file: Option<PathBuf>,
     /// `Some(d)`: every `connect` endpoint must be reached within `d` or `open` fails
@@ -33,21 +41,21 @@ pub struct SessionSpec {
     pub connect_deadline: Option<Duration>,
 }
 
-/// Checks `tcp/HOST:PORT` (the one transport this build has) and resolves it, so a typo
-/// is reported as such and not as a connection failure.
+/// Checks `tcp/HOST:PORT` or `tls/HOST:PORT` (the transports this build has) and resolves
+/// it, so a typo is reported as such and not as a connection failure.
 pub fn check_endpoint(endpoint: &str) -> Result<SocketAddr, HostError> {
     let bad = |reason: &str| HostError::BadEndpoint { endpoint: endpoint.to_string(), reason: reason.to_string() };
     let Some((proto, rest)) = endpoint.split_once('/') else {
-        return Err(bad("expected tcp/ADDR:PORT, e.g. tcp/127.0.0.1:7450"));
+        return Err(bad("expected tls/ADDR:PORT or tcp/ADDR:PORT, e.g. tcp/127.0.0.1:7450"));
     };
-    if proto != "tcp" {
+    if proto != "tcp" && proto != "tls" {
         return Err(bad(&format!(
-            "transport `{proto}` is not built in (only tcp); use tcp/ADDR:PORT or a --zenoh-config file"
+            "transport `{proto}` is not built in (only tls and tcp); use tls/ADDR:PORT or tcp/ADDR:PORT"
         )));
     }
     let addr = rest.split('#').next().unwrap_or(rest);
     let Some((host, port)) = addr.rsplit_once(':') else {
-        return Err(bad("missing :PORT (expected tcp/ADDR:PORT)"));
+        return Err(bad(&format!("missing :PORT (expected {proto}/ADDR:PORT)")));
     };
     if host.is_empty() {
         return Err(bad("missing address before :PORT"));
@@ -82,6 +90,24 @@ impl SessionSpec {
             // Without a file every endpoint is one of ours: check it up front.
             for e in self.listen.iter().chain(&self.connect) {
                 check_endpoint(e)?;
+            }
+        }
+        // A file may set TLS up itself (a tls/ endpoint without --keys); plain TCP beyond
+        // loopback needs the opt-out whoever configured it.
+        for (endpoints, flag) in [(&self.listen, "--listen"), (&self.connect, "--connect/--hosts")] {
+            let ours: Vec<String> = endpoints
+                .iter()
+                .filter(|e| !(self.config_file.is_some() && self.keys.is_none() && e.starts_with("tls/")))
+                .cloned()
+                .collect();
+            check_transport(&ours, self.keys.as_ref(), self.insecure_plain_tcp, flag)?;
+        }
+        c.insert_json5("transport/link/rx/max_message_size", &MAX_MESSAGE_BYTES.to_string())
+            .map_err(|e| HostError::zenoh("transport/link/rx/max_message_size", e))?;
+        if let Some(id) = &self.keys {
+            id.apply(&mut c)?;
+            if self.host_acl {
+                c.insert_json5("access_control", &host_acl()).map_err(|e| HostError::zenoh("access_control", e))?;
             }
         }
         if !self.listen.is_empty() {
@@ -147,7 +173,7 @@ mod tests {
         assert!(check_endpoint("tcp/127.0.0.1:7450").is_ok());
         assert!(check_endpoint("tcp/[::1]:7450").is_ok());
         for (bad, why) in [
-            ("127.0.0.1:7450", "expected tcp/"),
+            ("127.0.0.1:7450", "expected tls/"),
             ("udp/127.0.0.1:7450", "not built in"),
             ("tcp/127.0.0.1", "missing :PORT"),
             ("tcp/127.0.0.1:99999", "not a number"),
