@@ -148,9 +148,10 @@ impl Drop for TempKeys {
 /// The access control of host `host`'s session (zenoh's `access_control`, subjects by
 /// certificate common name): the orchestrator may do anything under `wc/`; every other
 /// identity of the deployment (any TLS peer: the CA checked it) may publish, subscribe,
-/// reply and declare its own host liveliness token, but neither query (a host's control
-/// key is the only queryable) nor declare any other token (a run's token says its
-/// orchestrator is alive).
+/// reply, and query or declare tokens on a run's link and status keys and the hosts'
+/// liveliness keys only: never query a control key (`wc/host/<host>/ctl`, also not
+/// through a wildcard: a query is allowed only where a rule's key includes all of it) nor
+/// declare a run's token (it says the run's orchestrator is alive).
 pub fn host_acl() -> String {
     serde_json::json!({
         "enabled": true,
@@ -173,11 +174,14 @@ pub fn host_acl() -> String {
                 "key_exprs": ["wc/**"],
             },
             {
-                "id": "peer_token",
-                "messages": ["liveliness_token"],
+                // zenoh also checks the interests behind subscriptions and liveliness
+                // watches as queries and tokens: allowed on a run's data keys and the
+                // hosts' tokens, never on a control key nor on a run's token.
+                "id": "peer_interest",
+                "messages": ["query", "liveliness_token"],
                 "flows": ["ingress", "egress"],
                 "permission": "allow",
-                "key_exprs": ["wc/host/*/alive"],
+                "key_exprs": ["wc/run/*/link/**", "wc/run/*/status/**", "wc/host/*/alive"],
             },
         ],
         "subjects": [
@@ -186,7 +190,7 @@ pub fn host_acl() -> String {
         ],
         "policies": [
             { "rules": ["orchestrator"], "subjects": ["orchestrator"] },
-            { "rules": ["peer_data", "peer_token"], "subjects": ["tls_peer"] },
+            { "rules": ["peer_data", "peer_interest"], "subjects": ["tls_peer"] },
         ],
     })
     .to_string()
