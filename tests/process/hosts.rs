@@ -258,8 +258,13 @@ fn plain_tcp_beyond_loopback_and_readable_keys_are_refused() {
 
         let keys = Keys::init(&dir.join("keys"), 1);
         // `keys init` made every private key 0600.
-        for key in [dir.join("keys/ca.key"), dir.join("keys/orchestrator/orchestrator.key"), dir.join("keys/host-h0/host-h0.key")] {
-            let mode = std::fs::metadata(&key).map(|m| std::os::unix::fs::PermissionsExt::mode(&m.permissions()) & 0o777);
+        for key in [
+            dir.join("keys/ca.key"),
+            dir.join("keys/orchestrator/orchestrator.key"),
+            dir.join("keys/host-h0/host-h0.key"),
+        ] {
+            let mode =
+                std::fs::metadata(&key).map(|m| std::os::unix::fs::PermissionsExt::mode(&m.permissions()) & 0o777);
             assert_eq!(mode.ok(), Some(0o600), "{}", key.display());
         }
         let key = dir.join("keys/host-h0/host-h0.key");
@@ -1173,7 +1178,7 @@ fn hosts_in_their_own_network_and_mount_namespaces_record_what_simulate_records(
         let net = format!("10.{}.{}", 200 + me % 50, (me / 50) % 256);
         let addr = |k: u32| format!("{net}.{k}");
         let port = 7450; // each daemon has a network of its own
-        // Non-loopback addresses: mutual TLS, keys made for this test.
+                         // Non-loopback addresses: mutual TLS, keys made for this test.
         let endpoint = |k: u32| format!("tls/{}:{port}", addr(k));
         let mut ns = Namespaced { hosts: Vec::new(), veths: Vec::new() };
         let dir = scratch("hosts-netns");

@@ -31,10 +31,10 @@ use rustix::process::{kill_process, Pid, Signal};
 
 use super::RuntimeRun;
 use crate::hosts::assign::{assign, HostsRequest};
-use crate::hosts::tls::TempKeys;
 use crate::hosts::protocol::LinkLatency;
 use crate::hosts::run::run_to_end;
 use crate::hosts::session::free_local_port;
+use crate::hosts::tls::TempKeys;
 use crate::hosts::HostError;
 use crate::runtime::RobotBin;
 use crate::setup::Setup;
@@ -278,11 +278,8 @@ pub fn bench_hosts_one(setup: &Setup, hosts: &LocalHosts, tls_hosts: &LocalHosts
 }
 
 fn run_across(setup: &Setup, hosts: &LocalHosts, first: bool) -> Result<AcrossRun> {
-    let req = HostsRequest {
-        endpoints: hosts.endpoints(),
-        keys: hosts.orchestrator_keys.clone(),
-        ..HostsRequest::default()
-    };
+    let req =
+        HostsRequest { endpoints: hosts.endpoints(), keys: hosts.orchestrator_keys.clone(), ..HostsRequest::default() };
     let run = format!("wcbench-{}-{}", std::process::id(), setup.n_agents);
     let t0 = Instant::now();
     // The daemons connect to each other in the background: the first assignment may find

@@ -99,8 +99,8 @@ pub(super) fn cmd_bench_hosts(args: &BenchArgs) -> Result<(), CliError> {
     let exe = std::env::current_exe().context("locating the wavechain binary")?;
     outln!("machine: {} cores; {}", available_cores(), crate::bench::machine_line());
     let keys = crate::hosts::tls::TempKeys::make(&dir, count).context("making the bench's keys")?;
-    let hosts = crate::bench::hosts::LocalHosts::start(&exe, count, &dir, "host", None)
-        .context("starting the host daemons")?;
+    let hosts =
+        crate::bench::hosts::LocalHosts::start(&exe, count, &dir, "host", None).context("starting the host daemons")?;
     let tls_hosts = crate::bench::hosts::LocalHosts::start(&exe, count, &dir, "tls-host", Some(&keys))
         .context("starting the TLS host daemons")?;
     eprintln!(

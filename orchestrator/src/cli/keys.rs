@@ -14,7 +14,11 @@ pub(super) fn cmd_keys(cmd: &KeysCommand) -> Result<(), CliError> {
     match cmd {
         KeysCommand::Init { dir, hosts } => {
             let made = pki::init(dir, hosts).map_err(bad)?;
-            println!("CA: {} (secret: {}; keep it off the hosts)", dir.join(pki::CA_CERT).display(), dir.join("ca.key").display());
+            println!(
+                "CA: {} (secret: {}; keep it off the hosts)",
+                dir.join(pki::CA_CERT).display(),
+                dir.join("ca.key").display()
+            );
             for b in made {
                 println!("bundle: {} (copy to its machine; its .key is secret)", b.display());
             }

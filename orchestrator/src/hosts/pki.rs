@@ -168,9 +168,11 @@ mod tests {
         let made = init(&d, &["a".into(), "b".into()]).expect("init");
         assert_eq!(made.len(), 3);
         add(&d, "c").expect("add");
-        for (dir, id) in
-            [(d.clone(), "ca".to_string()), (d.join("orchestrator"), ORCHESTRATOR.into()), (d.join("host-c"), "host-c".into())]
-        {
+        for (dir, id) in [
+            (d.clone(), "ca".to_string()),
+            (d.join("orchestrator"), ORCHESTRATOR.into()),
+            (d.join("host-c"), "host-c".into()),
+        ] {
             let key = dir.join(format!("{id}.key"));
             let mode = std::fs::metadata(&key).expect("key").permissions().mode() & 0o777;
             assert_eq!(mode, 0o600, "{}", key.display());

@@ -216,7 +216,9 @@ pub fn check_transport(
         match (proto, keys) {
             ("tls", Some(_)) => {}
             ("tls", None) => {
-                return Err(refuse(format!("a tls/ endpoint needs --keys DIR (a bundle made by `wavechain keys init`) for {flag}")))
+                return Err(refuse(format!(
+                    "a tls/ endpoint needs --keys DIR (a bundle made by `wavechain keys init`) for {flag}"
+                )))
             }
             ("tcp", Some(_)) => {
                 return Err(refuse(format!("with --keys every endpoint is tls/ADDR:PORT ({flag})")));
