@@ -251,7 +251,7 @@ fn plain_tcp_beyond_loopback_and_readable_keys_are_refused() {
         assert_eq!(o.status.code(), Some(2), "{e}");
         assert!(e.contains(&wide) && e.contains("--keys") && e.contains("--insecure-plain-tcp"), "{e}");
         let out = dir.join("run");
-        let e = refused(&[wide.clone()], &[], &out);
+        let e = refused(std::slice::from_ref(&wide), &[], &out);
         assert!(e.contains(&wide) && e.contains("--keys") && e.contains("--insecure-plain-tcp"), "{e}");
         let e = refused(&[tls_ep(port)], &[], &out);
         assert!(e.contains("needs --keys"), "{e}");
@@ -1505,11 +1505,17 @@ fn bench_across_hosts_starts_its_daemons_and_leaves_nothing() {
         // Both cut sides at both sizes, then the link bench.
         let cut_lines = text.lines().filter(|l| l.contains(" <- ") && !l.contains("remote")).count();
         assert_eq!(cut_lines, 4, "{text}");
-        assert!(text.contains("zenoh / TCP"), "{text}");
+        // Over TCP and over mutual TLS, in the same invocation: steps/s and round trips.
+        assert!(text.contains("plain TCP (loopback) vs mutual TLS"), "{text}");
+        let tls_rows =
+            text.lines().filter(|l| l.trim_start().starts_with("12 |") || l.trim_start().starts_with("24 |"));
+        assert_eq!(tls_rows.count(), 2, "a TCP/TLS row per N: {text}");
+        assert!(text.contains("zenoh TLS / zenoh TCP") && text.contains("zenoh TCP / raw TCP"), "{text}");
         // The daemons are gone, their ports free, the bench's directory removed.
         let line = e.lines().find(|l| l.contains("host daemons at")).unwrap_or_else(|| panic!("no endpoints: {e}"));
-        let endpoints: Vec<&str> = line.split("at ").nth(1).unwrap_or("").split(", ").collect();
-        assert_eq!(endpoints.len(), 2, "{line}");
+        let endpoints: Vec<&str> =
+            line.split([' ', ',']).filter(|t| t.starts_with("tcp/") || t.starts_with("tls/")).collect();
+        assert_eq!(endpoints.len(), 4, "2 over TCP, 2 over TLS: {line}");
         for ep in endpoints {
             assert!(processes_with(&format!("--listen {ep}")).is_empty(), "a daemon at {ep} outlived the bench");
             let port: u16 = ep.rsplit(':').next().and_then(|p| p.trim().parse().ok()).expect("port");
