@@ -13,8 +13,8 @@ use super::control::{discover, Client};
 use super::protocol::{
     build_fingerprint, check_slices, plan_fingerprint, split_by_weight, Assignment, HostHello, Reply, Request, Slice,
 };
-use super::session::{check_endpoint, SessionSpec};
-use super::tls::{check_transport, Identity};
+use super::session::SessionSpec;
+use super::tls::{check_endpoint, check_transport, Identity};
 use super::{alive, keys, HostError};
 use crate::setup::Setup;
 

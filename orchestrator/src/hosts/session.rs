@@ -9,13 +9,13 @@
 //! zenoh starts its thread pools once per process (`zenoh-runtime`), and each session
 //! adds its own transport tasks: one session per process, never one per robot.
 
-use std::net::{SocketAddr, TcpListener, ToSocketAddrs};
+use std::net::TcpListener;
 use std::path::PathBuf;
 use std::time::Duration;
 
 use zenoh::{Config, Session, Wait};
 
-use super::tls::{check_transport, host_acl, Identity, MAX_MESSAGE_BYTES};
+use super::tls::{check_endpoint, check_transport, host_acl, Identity, MAX_MESSAGE_BYTES};
 use super::HostError;
 
 /// How to open a process's session.
@@ -39,32 +39,6 @@ pub struct SessionSpec {
     /// `None`: zenoh keeps retrying in the background (a host daemon: hosts may start in
     /// any order).
     pub connect_deadline: Option<Duration>,
-}
-
-/// Checks `tcp/HOST:PORT` or `tls/HOST:PORT` (the transports this build has) and resolves
-/// it, so a typo is reported as such and not as a connection failure.
-pub fn check_endpoint(endpoint: &str) -> Result<SocketAddr, HostError> {
-    let bad = |reason: &str| HostError::BadEndpoint { endpoint: endpoint.to_string(), reason: reason.to_string() };
-    let Some((proto, rest)) = endpoint.split_once('/') else {
-        return Err(bad("expected tls/ADDR:PORT or tcp/ADDR:PORT, e.g. tcp/127.0.0.1:7450"));
-    };
-    if proto != "tcp" && proto != "tls" {
-        return Err(bad(&format!(
-            "transport `{proto}` is not built in (only tls and tcp); use tls/ADDR:PORT or tcp/ADDR:PORT"
-        )));
-    }
-    let addr = rest.split('#').next().unwrap_or(rest);
-    let Some((host, port)) = addr.rsplit_once(':') else {
-        return Err(bad(&format!("missing :PORT (expected {proto}/ADDR:PORT)")));
-    };
-    if host.is_empty() {
-        return Err(bad("missing address before :PORT"));
-    }
-    port.parse::<u16>().map_err(|_| bad(&format!("port `{port}` is not a number in 0..=65535")))?;
-    addr.to_socket_addrs()
-        .map_err(|e| bad(&format!("cannot resolve `{addr}`: {e}")))?
-        .next()
-        .ok_or_else(|| bad(&format!("`{addr}` resolves to no address")))
 }
 
 fn json_list(items: &[String]) -> String {

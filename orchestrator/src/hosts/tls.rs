@@ -14,12 +14,12 @@
 //! Without keys, plain TCP is allowed on loopback addresses only, unless the user opts
 //! out loudly (`--insecure-plain-tcp`).
 
+use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
 
 use zenoh::Config;
 
 use super::pki::{check_private_mode, CA_CERT, HOST_PREFIX, ORCHESTRATOR};
-use super::session::check_endpoint;
 use super::HostError;
 
 /// The bound on one received zenoh message (`transport/link/rx/max_message_size`,
@@ -194,6 +194,32 @@ pub fn host_acl() -> String {
         ],
     })
     .to_string()
+}
+
+/// Checks `tcp/HOST:PORT` or `tls/HOST:PORT` (the transports this build has) and resolves
+/// it, so a typo is reported as such and not as a connection failure.
+pub fn check_endpoint(endpoint: &str) -> Result<SocketAddr, HostError> {
+    let bad = |reason: &str| HostError::BadEndpoint { endpoint: endpoint.to_string(), reason: reason.to_string() };
+    let Some((proto, rest)) = endpoint.split_once('/') else {
+        return Err(bad("expected tls/ADDR:PORT or tcp/ADDR:PORT, e.g. tcp/127.0.0.1:7450"));
+    };
+    if proto != "tcp" && proto != "tls" {
+        return Err(bad(&format!(
+            "transport `{proto}` is not built in (only tls and tcp); use tls/ADDR:PORT or tcp/ADDR:PORT"
+        )));
+    }
+    let addr = rest.split('#').next().unwrap_or(rest);
+    let Some((host, port)) = addr.rsplit_once(':') else {
+        return Err(bad(&format!("missing :PORT (expected {proto}/ADDR:PORT)")));
+    };
+    if host.is_empty() {
+        return Err(bad("missing address before :PORT"));
+    }
+    port.parse::<u16>().map_err(|_| bad(&format!("port `{port}` is not a number in 0..=65535")))?;
+    addr.to_socket_addrs()
+        .map_err(|e| bad(&format!("cannot resolve `{addr}`: {e}")))?
+        .next()
+        .ok_or_else(|| bad(&format!("`{addr}` resolves to no address")))
 }
 
 /// Whether `endpoint`'s address is a loopback address.
