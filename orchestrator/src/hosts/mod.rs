@@ -9,6 +9,9 @@
 //! - [`session`]: the one zenoh session of a process (peer mode, explicit endpoints, no
 //!   scouting unless a `--zenoh-config` file says otherwise).
 //! - [`keys`]: every key expression, each naming the run and the host or link.
+//! - [`tls`]: mutual TLS (a key bundle per process) and a host's access control; plain
+//!   TCP only on loopback unless opted out.
+//! - [`pki`]: `wavechain keys`: the deployment's CA and one certificate per identity.
 //! - [`protocol`]: the orchestrator <-> host-daemon messages (serde_json), their size
 //!   limits, and the build and plan fingerprints both sides compare.
 //! - [`files`]: the files a scenario names, sent as values (a host never opens a path it
@@ -44,11 +47,13 @@ pub mod latency;
 mod legs;
 pub mod link;
 pub mod ping;
+pub mod pki;
 pub mod protocol;
 pub mod relay;
 pub mod run;
 pub mod session;
 pub mod slice;
+pub mod tls;
 
 /// What can go wrong on the zenoh side; each names the endpoint, host or key involved.
 #[derive(Debug, thiserror::Error)]
@@ -57,6 +62,8 @@ pub enum HostError {
     BadEndpoint { endpoint: String, reason: String },
     #[error("zenoh config file {path}: {reason}")]
     BadConfigFile { path: String, reason: String },
+    #[error("keys {path}: {reason}")]
+    Keys { path: String, reason: String },
     #[error("host name `{name}`: {reason}")]
     BadName { name: String, reason: String },
     #[error("opening the zenoh session (listen {listen:?}, connect {connect:?}): {reason}")]
