@@ -302,11 +302,52 @@ pub fn serve_multiprocess(
     opts: &ServeOptions,
     events: &mut dyn FnMut(ServeEvent),
 ) -> Result<Executed> {
+    serve_multiprocess_with(setup, dir, robot_bin, handle_interrupts, targets, opts, events, Views::default())
+}
+
+/// `serve_multiprocess`, watched live (`--live`) and/or by the ROS 2 node (`--ros2`) as
+/// `run` is, and with `trajectory.mcap` (and `trajectory.ros2.mcap`) unless `no_mcap`.
+/// The watchers read the board with the launch's setup (the served legs are pushed onto
+/// `setup` while they read): the frames' positions are the chain's, the target curve
+/// and the error in them those of the launch's leg; the recordings written at the end
+/// have every leg.
+#[allow(clippy::too_many_arguments)]
+pub fn serve_multiprocess_with(
+    setup: &mut Setup,
+    dir: &Path,
+    robot_bin: RobotBin,
+    handle_interrupts: bool,
+    targets: &std::sync::mpsc::Receiver<Vec<[f64; 3]>>,
+    opts: &ServeOptions,
+    events: &mut dyn FnMut(ServeEvent),
+    views: Views<'_>,
+) -> Result<Executed> {
+    let watched = if views.live.is_some() || views.ros2.is_some() {
+        Some(Setup::new(setup.scenario.clone()).context("the watchers' copy of the setup")?)
+    } else {
+        None
+    };
     let launch = LaunchOptions { robot_bin, board_dir: None, handle_interrupts };
     let mut swarm = Swarm::launch(setup, &launch).context("starting the robot processes")?;
     let startup = swarm.startup_secs();
     tracing::info!("{} robots connected in {startup:.3} s; serving", setup.n_agents);
-    let served = swarm.serve(setup, targets, opts, events);
+    let stop_watch = std::sync::atomic::AtomicBool::new(false);
+    let board = swarm.board_path().to_path_buf();
+    let served = std::thread::scope(|scope| {
+        if let Some(watched) = &watched {
+            if let Some(live) = views.live {
+                let (board, stop) = (&board, &stop_watch);
+                scope.spawn(move || crate::view::live::watch_board(live, watched, board, stop));
+            }
+            if let Some(node) = views.ros2 {
+                let (board, stop) = (&board, &stop_watch);
+                scope.spawn(move || node.watch_board(watched, board, stop));
+            }
+        }
+        let served = swarm.serve(setup, targets, opts, events);
+        stop_watch.store(true, std::sync::atomic::Ordering::Release);
+        served
+    });
     let (result, end) = match served {
         Ok(e @ ServeEnd::Interrupted { step }) => {
             (Ok(()), End::Served { step, consistent: false, how: serve_end_name(&e) })
@@ -314,7 +355,7 @@ pub fn serve_multiprocess(
         Ok(e) => (Ok(()), End::Served { step: e.step(), consistent: true, how: serve_end_name(&e) }),
         Err(e) => (Err(e), End::Early),
     };
-    finish(setup, dir, swarm, startup, result, end, Views::default())
+    finish(setup, dir, swarm, startup, result, end, views)
 }
 
 /// `summary.json`'s `recording.ended` of a served run.

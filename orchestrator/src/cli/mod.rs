@@ -24,6 +24,7 @@ mod replay;
 mod report;
 mod run;
 mod scenario;
+mod serve;
 mod simulate;
 
 use std::path::{Path, PathBuf};
@@ -226,9 +227,9 @@ pub struct RunArgs {
     #[command(flatten)]
     pub across: HostsArgs,
     /// Keep the chain alive, paced at real time, and start a new leg for each target
-    /// received while it runs, until SIGINT (docs/serve.md). Needs a target source (a
-    /// ROS 2 `nav_msgs/msg/Path` subscription, `--ros2`), which this build does not
-    /// have: refused.
+    /// received while it runs, until SIGINT (docs/serve.md). The targets are the ROS 2
+    /// node's `nav_msgs/msg/Path` subscription `<ros2.namespace>/target`: needs `--ros2`
+    /// (refused without it, and across hosts).
     #[arg(long)]
     pub serve: bool,
 }

@@ -16,11 +16,7 @@ use crate::setup::Setup;
 
 pub(super) fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     if args.serve {
-        // The engine is `execute::serve_multiprocess`; it needs a source of targets.
-        return Err(CliError::bad_input(anyhow!(
-            "--serve needs a source of targets (--ros2: a nav_msgs/msg/Path subscription), and this build has none; \
-             nothing was run (see docs/serve.md)"
-        )));
+        return super::serve::cmd_serve(args);
     }
     let setup = setup_of(&args.scenario)?;
     crate::execute::check_runtime_support(&setup).map_err(|e| CliError::bad_input(anyhow::anyhow!(e)))?;

@@ -4,7 +4,7 @@
 //! at the pace of simulated time ([`Ros2Node::stream`]).
 
 use std::path::Path as FsPath;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use ros2_client::log::LogLevel;
@@ -81,6 +81,9 @@ pub struct Ros2Node {
     /// The frame topics' full names (`/wavechain/chain`, ...), for their subscribers.
     frame_topics: Vec<String>,
     node: Node,
+    /// The simulated time of the last published frame (the stamp of `/rosout` records
+    /// that answer something happening now, such as a refused target).
+    last_t_ns: AtomicU64,
     spec: Ros2Spec,
     domain_id: u16,
     // Last: dropped after the node and its writers (fields drop in order).
@@ -126,6 +129,7 @@ impl Ros2Node {
             clock,
             frame_topics,
             node,
+            last_t_ns: AtomicU64::new(0),
             spec: spec.clone(),
             domain_id,
             _context: context,
@@ -152,10 +156,16 @@ impl Ros2Node {
     /// Publish one frame: `/clock` first (a `use_sim_time` node sees the frame's time),
     /// then the chain, the markers and the error.
     pub fn publish(&self, f: &Frame) {
+        self.last_t_ns.store(f.t_ns, Ordering::Release);
         warn_on("/clock", self.clock.publish(f.clock));
         warn_on("chain", self.chain.publish(f.chain.clone()));
         warn_on("markers", self.markers.publish(f.markers.clone()));
         warn_on("error", self.error.publish(f.error.clone()));
+    }
+
+    /// The simulated time of the last frame published (0 before the first).
+    pub fn sim_time_ns(&self) -> u64 {
+        self.last_t_ns.load(Ordering::Acquire)
     }
 
     /// A record on `/rosout` stamped with simulated time `t_ns`.
