@@ -79,14 +79,14 @@ struct Received {
 
 /// `wavechain ARGS` under the Cyclone DDS peer (subscribed before it starts).
 fn with_peer(domain: &str, wavechain_args: &[&str]) -> Received {
-    let mut args = vec![
-        "python3".to_string(),
-        script("ros2_peer.py"),
-        domain.to_string(),
-        "/wavechain".into(),
-        "150".into(),
-        "--".into(),
-    ];
+    with_peer_driving(domain, &[], wavechain_args)
+}
+
+/// `with_peer`, the peer given `peer_opts` (its `--serve-circle R N`) before `--`.
+fn with_peer_driving(domain: &str, peer_opts: &[&str], wavechain_args: &[&str]) -> Received {
+    let mut args = vec!["python3".to_string(), script("ros2_peer.py"), domain.to_string(), "/wavechain".into(), "150".into()];
+    args.extend(peer_opts.iter().map(|a| a.to_string()));
+    args.push("--".into());
     args.push(wavechain_exe().display().to_string());
     args.extend(wavechain_args.iter().map(|a| a.to_string()));
     let out = in_netns(domain, &args);
@@ -316,6 +316,76 @@ fn run_ros2_reaches_a_cyclonedds_peer_and_leaves_the_trajectory_unchanged() {
         // The node only reads the board: the trajectory is the simulator's, bit for bit.
         ok(&wavechain(&["simulate", "--preset", "knot", "--agents", "12", "--out", s(&reference)]));
         assert!(npy_frames(&reference) == frames, "run --ros2 changed the trajectory");
+    });
+}
+
+#[test]
+fn run_ros2_serve_re_forms_the_chain_into_a_path_a_cyclonedds_peer_publishes() {
+    prerequisites();
+    watchdog(300, "run --ros2 --serve", || {
+        let dir = scratch("ros2-serve").join("run");
+        // The peer: once the line has formed, a 1-pose Path (refused), then a circle of
+        // radius 0.7 sampled at 200 points; SIGINT 1.5 s after the circle's arrival.
+        let got = with_peer_driving(
+            &domain(2),
+            &["--serve-circle", "0.7", "200"],
+            &[
+                "run",
+                "--preset",
+                "line",
+                "--agents",
+                "50",
+                "--refine",
+                "discrete",
+                "--duration-secs",
+                "60",
+                "--record-stride",
+                "1",
+                "--out",
+                s(&dir),
+                "--ros2",
+                "--serve",
+            ],
+        );
+        let logs: Vec<(u64, String)> = got
+            .by_topic
+            .get("rosout")
+            .map(|v| v.iter().map(|m| (m["level"].as_u64().unwrap_or(0), m["msg"].as_str().unwrap_or("").to_string())).collect())
+            .unwrap_or_default();
+        let has = |level: u64, prefix: &str| logs.iter().any(|(l, m)| *l == level && m.starts_with(prefix));
+        assert!(has(40, "target refused: a target needs at least 2 poses, got 1"), "no refusal ERROR: {logs:?}");
+        assert!(has(20, "target accepted: leg 1,"), "no INFO for the circle's leg: {logs:?}");
+        assert!(has(20, "leg 1 arrived"), "no INFO for the circle's arrival: {logs:?}");
+        assert!(!has(20, "target accepted: leg 2"), "a third leg: {logs:?}");
+        let chain = got.by_topic.get("chain").map(Vec::len).unwrap_or(0);
+        assert!(chain > 0, "no pose array reached the peer");
+
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("summary.json")).unwrap_or_else(|e| panic!("summary.json: {e}")),
+        )
+        .unwrap_or_else(|e| panic!("summary.json: {e}"));
+        assert_eq!(summary["recording"]["ended"], "interrupted", "{summary}");
+        let legs = summary["legs"].as_array().unwrap_or_else(|| panic!("no legs in {summary}"));
+        assert_eq!(legs.len(), 2, "the line and the circle only (the malformed Path is no leg): {summary}");
+        let (line, circle) =
+            (legs[0]["window_max"].as_f64().unwrap_or(f64::NAN), legs[1]["window_max"].as_f64().unwrap_or(f64::NAN));
+        assert!(line > 0.0 && line < 1e-3, "the line's window error {line} (it held its formation)");
+        assert!(circle > 0.0 && circle < 1e-3, "the circle's window error {circle}");
+        assert!(dir.join("leg_1.csv").is_file() && dir.join("trajectory.ros2.mcap").is_file());
+
+        // A figure, not a check.
+        let t_arrive_secs = 2.0;
+        let wall = got.by_topic.get("served").and_then(|v| v[0]["wall_secs"].as_f64()).unwrap_or(f64::NAN);
+        eprintln!(
+            "served over ROS 2: circle published -> its arrival INFO in {wall:.3} s of wall clock \
+             (t_arrive_secs + 1 s = {:.3} s); window errors line {line:e}, circle {circle:e}",
+            t_arrive_secs + 1.0
+        );
+
+        // Nothing left behind: the orchestrator's shared memory.
+        let pid = got.by_topic.get("exit").and_then(|v| v[0]["pid"].as_u64()).unwrap_or_else(|| panic!("no pid"));
+        let tag = format!("wcrun-{pid}-");
+        assert!(shm_files_with(&tag).is_empty(), "leftover files {:?}", shm_files_with(&tag));
     });
 }
 

@@ -8,10 +8,20 @@ the deadline. One JSON line per sample on stdout: the topic, the stamp, and the 
 positions as the bits of each float64 (so the test compares them bit for bit); the
 command's exit code last.
 
-usage: ros2_peer.py DOMAIN_ID NAMESPACE DEADLINE_SECS -- COMMAND...
+With `--serve-circle RADIUS POINTS` (a `wavechain run --ros2 --serve`), it also drives
+the served chain on `rt/<ns>/target` (`nav_msgs::msg::dds_::Path_`): once leg 0 has
+arrived (its INFO on /rosout) it publishes a malformed Path (1 pose) and waits for its
+ERROR, then a circle of RADIUS in the xy plane sampled at POINTS points, waits for its
+leg's arrival, holds 1.5 s (the leg's error window, arrival + 2/c, is 1 s at c = 2)
+and sends the command SIGINT. A line `{"topic": "served", ...}` has the wall clock
+from publishing the circle to its arrival's INFO.
+
+usage: ros2_peer.py DOMAIN_ID NAMESPACE DEADLINE_SECS [--serve-circle R N] -- COMMAND...
 """
 
 import json
+import math
+import signal
 import struct
 import subprocess
 import sys
@@ -20,6 +30,7 @@ from dataclasses import dataclass
 
 from cyclonedds.core import Policy, Qos
 from cyclonedds.domain import DomainParticipant
+from cyclonedds.pub import DataWriter
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.annotations import final
 from cyclonedds.idl.types import float32, float64, int32, sequence, uint8, uint32
@@ -71,6 +82,63 @@ class Pose(IdlStruct, typename="geometry_msgs::msg::dds_::Pose_"):
 class PoseArray(IdlStruct, typename="geometry_msgs::msg::dds_::PoseArray_"):
     header: Header
     poses: sequence[Pose]
+
+
+@dataclass
+@final
+class PoseStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
+    header: Header
+    pose: Pose
+
+
+@dataclass
+@final
+class Path(IdlStruct, typename="nav_msgs::msg::dds_::Path_"):
+    header: Header
+    poses: sequence[PoseStamped]
+
+
+def path_of(points):
+    ident = Quaternion(0.0, 0.0, 0.0, 1.0)
+    poses = [PoseStamped(Header(Time(0, 0), ""), Pose(Point(x, y, z), ident)) for (x, y, z) in points]
+    return Path(Header(Time(0, 0), "world"), poses)
+
+
+class Server:
+    """The `--serve-circle` driver: one step at a time, as the /rosout records come."""
+
+    def __init__(self, dp, prefix, radius, n):
+        qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(10))
+        self.writer = DataWriter(dp, Topic(dp, f"rt{prefix}/target", Path), qos=qos)
+        self.circle = [
+            (radius * math.cos(2 * math.pi * i / (n - 1)), radius * math.sin(2 * math.pi * i / (n - 1)), 0.0)
+            for i in range(n)
+        ]
+        self.state = "wait-leg0"
+        self.sent_at = None
+        self.hold_until = None
+
+    def on_log(self, level, msg):
+        if self.state == "wait-leg0" and msg.startswith("leg 0 arrived"):
+            self.state = "wait-match"
+        elif self.state == "wait-refusal" and level == 40 and msg.startswith("target refused"):
+            self.writer.write(path_of(self.circle))
+            self.sent_at = time.monotonic()
+            self.state = "wait-leg1"
+        elif self.state == "wait-leg1" and msg.startswith("leg 1 arrived"):
+            wall = time.monotonic() - self.sent_at
+            print(json.dumps({"topic": "served", "wall_secs": wall}), flush=True)
+            self.hold_until = time.monotonic() + 1.5
+            self.state = "hold"
+
+    def tick(self, proc):
+        if self.state == "wait-match" and self.writer.get_matched_subscriptions():
+            # The malformed one first: a single pose.
+            self.writer.write(path_of([(0.5, 0.5, 0.0)]))
+            self.state = "wait-refusal"
+        elif self.state == "hold" and time.monotonic() >= self.hold_until:
+            proc.send_signal(signal.SIGINT)
+            self.state = "done"
 
 
 @dataclass
@@ -193,6 +261,7 @@ def main():
     sep = sys.argv.index("--")
     domain, ns, deadline_secs = int(sys.argv[1]), sys.argv[2], float(sys.argv[3])
     command = sys.argv[sep + 1 :]
+    opts = sys.argv[4:sep]
     prefix = "" if ns == "/" else ns
     dp = DomainParticipant(domain)
     qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(1000))
@@ -203,6 +272,10 @@ def main():
         "clock": DataReader(dp, Topic(dp, "rt/clock", Clock), qos=qos),
         "rosout": DataReader(dp, Topic(dp, "rt/rosout", Log), qos=qos),
     }
+
+    server = None
+    if opts[:1] == ["--serve-circle"]:
+        server = Server(dp, prefix, float(opts[1]), int(opts[2]))
 
     def emit(topic, s):
         if topic == "chain":
@@ -228,6 +301,8 @@ def main():
             rec = {"stamp": stamp(s.clock)}
         else:
             rec = {"stamp": stamp(s.stamp), "level": s.level, "name": s.name, "msg": s.msg}
+            if server is not None:
+                server.on_log(s.level, s.msg)
         rec["topic"] = topic
         print(json.dumps(rec), flush=True)
 
@@ -243,6 +318,8 @@ def main():
                 # A writer leaving shows as a sample without data.
                 if not isinstance(s, InvalidSample):
                     emit(topic, s)
+        if server is not None and proc.poll() is None:
+            server.tick(proc)
         if proc.poll() is not None:
             if got:
                 quiet_since = None
@@ -257,7 +334,7 @@ def main():
         proc.wait()
         print(json.dumps({"topic": "exit", "code": None, "why": "deadline"}), flush=True)
         return 1
-    print(json.dumps({"topic": "exit", "code": proc.returncode}), flush=True)
+    print(json.dumps({"topic": "exit", "code": proc.returncode, "pid": proc.pid}), flush=True)
     return 0
 
 

@@ -165,11 +165,21 @@ fn a_served_line_chain_re_forms_into_a_circle_sent_while_it_runs() {
 }
 
 #[test]
-fn serve_without_a_target_source_is_refused_with_exit_2() {
+fn serve_without_ros2_across_hosts_or_in_simulate_is_refused_with_exit_2() {
     let out_dir = scratch("serve-refused").join("run");
-    let out = wavechain(&["run", "--preset", "line", "--serve", "--out", s(&out_dir)]);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "stderr: {stderr}");
-    assert!(stderr.contains("--serve needs a source of targets"), "stderr: {stderr}");
-    assert!(!out_dir.exists(), "a refused --serve wrote {}", out_dir.display());
+    let o = s(&out_dir);
+    for (args, why) in [
+        (vec!["run", "--preset", "line", "--serve", "--out", o], "--serve takes its targets from ROS 2"),
+        (
+            vec!["run", "--preset", "line", "--serve", "--ros2", "--hosts", "2", "--out", o],
+            "a chain across hosts (--hosts or [hosts]) cannot be served",
+        ),
+        (vec!["simulate", "--preset", "line", "--serve", "--out", o], "--serve"),
+    ] {
+        let out = wavechain(&args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: stderr: {stderr}");
+        assert!(stderr.contains(why), "{args:?}: stderr: {stderr}");
+        assert!(!out_dir.exists(), "a refused --serve wrote {}", out_dir.display());
+    }
 }
