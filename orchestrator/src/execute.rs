@@ -271,11 +271,14 @@ fn finish(
         let [lo, hi] = setup.windows.bounds[0];
         (summary.error.window_start_secs, summary.error.window_end_secs) = (setup.t_of(lo), setup.t_of(hi));
         summary.legs = crate::sim::LegWindows::of_recording(setup, &recording);
-        write_leg_points(dir, setup)?;
     }
     let fault_report = fault_report_of(setup, &metrics, &fault_info, Some(&recording), &mut summary);
     // What was recorded is kept, whatever ended the run.
     write_run_dir(dir, setup, &recording, &summary)?;
+    if matches!(end, End::Served { .. }) {
+        // After `write_run_dir`, which makes `dir`.
+        write_leg_points(dir, setup)?;
+    }
     if let Some(report) = &fault_report {
         crate::output::write_json(&dir.join("faults.json"), report)?;
     }

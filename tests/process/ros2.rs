@@ -84,7 +84,8 @@ fn with_peer(domain: &str, wavechain_args: &[&str]) -> Received {
 
 /// `with_peer`, the peer given `peer_opts` (its `--serve-circle R N`) before `--`.
 fn with_peer_driving(domain: &str, peer_opts: &[&str], wavechain_args: &[&str]) -> Received {
-    let mut args = vec!["python3".to_string(), script("ros2_peer.py"), domain.to_string(), "/wavechain".into(), "150".into()];
+    let mut args =
+        vec!["python3".to_string(), script("ros2_peer.py"), domain.to_string(), "/wavechain".into(), "150".into()];
     args.extend(peer_opts.iter().map(|a| a.to_string()));
     args.push("--".into());
     args.push(wavechain_exe().display().to_string());
@@ -350,7 +351,11 @@ fn run_ros2_serve_re_forms_the_chain_into_a_path_a_cyclonedds_peer_publishes() {
         let logs: Vec<(u64, String)> = got
             .by_topic
             .get("rosout")
-            .map(|v| v.iter().map(|m| (m["level"].as_u64().unwrap_or(0), m["msg"].as_str().unwrap_or("").to_string())).collect())
+            .map(|v| {
+                v.iter()
+                    .map(|m| (m["level"].as_u64().unwrap_or(0), m["msg"].as_str().unwrap_or("").to_string()))
+                    .collect()
+            })
             .unwrap_or_default();
         let has = |level: u64, prefix: &str| logs.iter().any(|(l, m)| *l == level && m.starts_with(prefix));
         assert!(has(40, "target refused: a target needs at least 2 poses, got 1"), "no refusal ERROR: {logs:?}");

@@ -88,11 +88,9 @@ fn log_event(node: &crate::ros2::Ros2Node, dt_secs: f64, e: &ServeEvent) {
                 *arrive_step as f64 * dt_secs
             ),
         ),
-        ServeEvent::Arrived { leg, step } => (
-            ns(*step),
-            LogLevel::Info,
-            format!("leg {leg} arrived: step {step} (t = {:.3} s)", *step as f64 * dt_secs),
-        ),
+        ServeEvent::Arrived { leg, step } => {
+            (ns(*step), LogLevel::Info, format!("leg {leg} arrived: step {step} (t = {:.3} s)", *step as f64 * dt_secs))
+        }
     };
     eprintln!("serve: {text}");
     node.log(t_ns, level, &text);
