@@ -4,7 +4,8 @@
 //! `mcap-ros2-support` (`tests/process/ros2_bag.py`). Every DDS test runs in a network
 //! namespace of its own with only the loopback device (DDS discovery is multicast: it
 //! never leaves the namespace), on a domain id derived from the test's pid. Also: with
-//! `--ros2` off nothing of DDS starts, and the robot binaries do not link it.
+//! `--ros2` off nothing of DDS starts, and the robot binaries do not link it. The peer also
+//! drives `run --ros2 --serve` (`--serve-circle`): a malformed Path, then a circle.
 
 mod support;
 
@@ -47,6 +48,15 @@ fn prerequisites() {
         "python3 lacks cyclonedds or mcap-ros2-support (.ci/run's pip line installs them): {}",
         String::from_utf8_lossy(&py.stderr)
     );
+}
+
+/// The DDS tests with a chain take turns: `run --ros2` and `run --ros2 --serve` are
+/// chains at the wall clock's pace, and a second chain (or simulation and peer) beside
+/// one on a small machine starves its robots (stale samples change its trajectory) and
+/// the peer's discovery.
+fn paced_run_turn() -> std::sync::MutexGuard<'static, ()> {
+    static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    TURN.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 /// A domain id of this test process's own (`k` tells a process's tests apart).
@@ -161,6 +171,7 @@ fn frame_stamps(preset: &str, overrides: &[(&str, &str)]) -> Vec<(i64, i64)> {
 #[test]
 fn simulate_ros2_reaches_a_cyclonedds_peer_bit_for_bit_and_its_bag_decodes_with_mcap_ros2() {
     prerequisites();
+    let _turn = paced_run_turn();
     watchdog(300, "simulate --ros2", || {
         let dir = scratch("ros2-sim").join("run");
         let d = domain(0);
@@ -287,6 +298,7 @@ fn simulate_ros2_reaches_a_cyclonedds_peer_bit_for_bit_and_its_bag_decodes_with_
 #[test]
 fn run_ros2_reaches_a_cyclonedds_peer_and_leaves_the_trajectory_unchanged() {
     prerequisites();
+    let _turn = paced_run_turn();
     watchdog(300, "run --ros2", || {
         let base = scratch("ros2-run");
         let (dir, reference) = (base.join("run"), base.join("sim"));
@@ -323,6 +335,7 @@ fn run_ros2_reaches_a_cyclonedds_peer_and_leaves_the_trajectory_unchanged() {
 #[test]
 fn run_ros2_serve_re_forms_the_chain_into_a_path_a_cyclonedds_peer_publishes() {
     prerequisites();
+    let _turn = paced_run_turn();
     watchdog(300, "run --ros2 --serve", || {
         let dir = scratch("ros2-serve").join("run");
         // The peer: once the line has formed, a 1-pose Path (refused), then a circle of
@@ -435,6 +448,7 @@ fn watch_udp(child: &mut std::process::Child, until: Instant) -> (usize, usize) 
 #[test]
 fn without_ros2_a_simulate_opens_no_udp_socket_and_with_it_one_does() {
     prerequisites();
+    let _turn = paced_run_turn();
     watchdog(240, "no DDS without --ros2", || {
         let dir = scratch("ros2-off");
         // Long enough to be watched many times: N = 3000.
