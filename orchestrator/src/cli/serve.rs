@@ -9,7 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::anyhow;
 use ros2_client::log::LogLevel;
 
-use super::print::print_summary;
+use super::print::{print_fault_summary, print_summary};
 use super::replay::{start_live, start_ros2};
 use super::report::cmd_report;
 use super::RunArgs;
@@ -57,11 +57,18 @@ pub(super) fn cmd_serve(args: &RunArgs) -> Result<(), CliError> {
         stop.store(true, Ordering::Release);
         executed
     });
-    let Executed { summary, result, .. } = executed?;
+    let Executed { summary, fault_report, result } = executed?;
+    // The run's faults and losses, in simulated time, once the run is recorded (as `run --ros2`).
+    for (t_ns, level, text) in crate::ros2::bag::rosout_events(&setup, fault_report.as_ref()) {
+        node.log(t_ns, level, &text);
+    }
     // Let the last frame and log records reach the subscribers, then leave the domain.
     std::thread::sleep(std::time::Duration::from_millis(500));
     if let Some(live) = live {
         live.stop();
+    }
+    if let Some(report) = &fault_report {
+        print_fault_summary(&summary, report);
     }
     print_summary(&summary, &dir);
     if args.scenario.plots {
