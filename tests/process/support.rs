@@ -202,3 +202,20 @@ pub fn shm_files_with(needle: &str) -> Vec<String> {
     }
     out
 }
+
+/// SIGTERM `child`, then its exit status (SIGKILL after 20 s): how a test stops a daemon.
+pub fn stop_child(child: &mut std::process::Child) -> std::process::ExitStatus {
+    // SAFETY: a pid of our own child, not yet reaped.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let until = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            return s;
+        }
+        if std::time::Instant::now() > until {
+            let _ = child.kill();
+            return child.wait().expect("wait");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}

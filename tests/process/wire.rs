@@ -76,19 +76,7 @@ impl Host {
 
     /// SIGTERM, then its exit status (SIGKILL after 20 s).
     fn stop(&mut self) -> std::process::ExitStatus {
-        // Safety: a pid of our own child, not yet reaped.
-        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
-        let until = Instant::now() + Duration::from_secs(20);
-        loop {
-            if let Some(s) = self.child.try_wait().expect("wait") {
-                return s;
-            }
-            if Instant::now() > until {
-                let _ = self.child.kill();
-                return self.child.wait().expect("wait");
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        support::stop_child(&mut self.child)
     }
 }
 

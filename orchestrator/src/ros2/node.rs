@@ -198,16 +198,9 @@ impl Ros2Node {
     /// `events` (simulated time in ns, level, text; in time order) go to `/rosout` as
     /// the stream passes their time.
     pub fn stream(&self, setup: &Setup, rec: &Recording, events: &[(u64, LogLevel, String)], wait: Duration) {
-        let until = Instant::now() + wait;
-        while !self.has_subscribers() && Instant::now() < until {
-            if crate::signals::interrupted().is_some() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
+        if !crate::view::live::wait_for_subscriber(wait, || self.has_subscribers()) {
+            return;
         }
-        // A subscriber of one topic is often one of several (RViz, a script): the others
-        // get discovered before the first frame.
-        std::thread::sleep(Duration::from_millis(300));
         let spec = SceneSpec::new(setup);
         let n = rec.n_agents;
         let mut next_event = 0;

@@ -22,6 +22,22 @@ use super::scene::{step_ns, Channels, SceneSpec};
 use crate::record::Recording;
 use crate::setup::Setup;
 
+/// Waits up to `wait` for `subscribed()` to hold, then 300 ms more: a client that
+/// subscribes topic by topic (the Foxglove app's panels, RViz beside a script) gets its
+/// other subscriptions in before the first frame. `false` if interrupted (SIGINT) while
+/// waiting: the stream is not started. The one rule of `--live`'s and `--ros2`'s streams.
+pub fn wait_for_subscriber(wait: Duration, subscribed: impl Fn() -> bool) -> bool {
+    let until = Instant::now() + wait;
+    while !subscribed() && Instant::now() < until {
+        if crate::signals::interrupted().is_some() {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    true
+}
+
 /// The default address of `--live` (loopback: nothing is exposed unless asked).
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 /// At most this many frames a second of wall clock.
@@ -97,18 +113,11 @@ impl LiveServer {
     /// never sooner than 1/[`MAX_FPS`] s of wall clock after the one before (a slow
     /// machine makes the stream late, not faster).
     pub fn stream(&self, setup: &Setup, rec: &Recording, wait: Duration) {
-        let until = Instant::now() + wait;
         let subscribed =
             || self.channels.chain.has_sinks() || self.channels.error.has_sinks() || self.channels.plan.has_sinks();
-        while !subscribed() && Instant::now() < until {
-            if crate::signals::interrupted().is_some() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
+        if !wait_for_subscriber(wait, subscribed) {
+            return;
         }
-        // A client that subscribes panel by panel (the Foxglove app) gets its other
-        // channels in before the first frame.
-        std::thread::sleep(Duration::from_millis(300));
         let spec = SceneSpec::new(setup);
         let n = rec.n_agents;
         let done = pace(setup, rec, MAX_FPS, &mut |f| {
