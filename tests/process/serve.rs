@@ -33,17 +33,6 @@ fn npy_positions(path: &std::path::Path) -> Vec<u64> {
     bytes[10 + header..].chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect()
 }
 
-/// Waits (bounded) for the first event `want` accepts.
-fn wait_for(rx: &mpsc::Receiver<ServeEvent>, what: &str, want: impl Fn(&ServeEvent) -> bool) -> ServeEvent {
-    loop {
-        match rx.recv_timeout(Duration::from_secs(120)) {
-            Ok(e) if want(&e) => return e,
-            Ok(_) => {}
-            Err(e) => panic!("waiting for {what}: {e}"),
-        }
-    }
-}
-
 #[test]
 fn a_served_line_chain_re_forms_into_a_circle_sent_while_it_runs() {
     watchdog(400, "served line chain", || {

@@ -13,16 +13,6 @@ use wavechain::runtime::{RobotBin, ServeEvent, ServeOptions};
 use wavechain::sim::simulate;
 use wavechain::Setup;
 
-fn wait_for(rx: &mpsc::Receiver<ServeEvent>, what: &str, want: impl Fn(&ServeEvent) -> bool) -> ServeEvent {
-    loop {
-        match rx.recv_timeout(Duration::from_secs(120)) {
-            Ok(e) if want(&e) => return e,
-            Ok(_) => {}
-            Err(e) => panic!("waiting for {what}: {e}"),
-        }
-    }
-}
-
 #[test]
 fn sigint_ends_a_served_run_with_its_outputs_kept_and_nothing_left() {
     watchdog(300, "served run, SIGINT", || {

@@ -219,3 +219,18 @@ pub fn stop_child(child: &mut std::process::Child) -> std::process::ExitStatus {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
 }
+
+/// Waits (bounded: 120 s) for the first serve event `want` accepts.
+pub fn wait_for(
+    rx: &std::sync::mpsc::Receiver<wavechain::runtime::ServeEvent>,
+    what: &str,
+    want: impl Fn(&wavechain::runtime::ServeEvent) -> bool,
+) -> wavechain::runtime::ServeEvent {
+    loop {
+        match rx.recv_timeout(std::time::Duration::from_secs(120)) {
+            Ok(e) if want(&e) => return e,
+            Ok(_) => {}
+            Err(e) => panic!("waiting for {what}: {e}"),
+        }
+    }
+}
